@@ -33,6 +33,7 @@ IDENTIFIERS = {
     "qov": "QoVPlant",
     "road": "RoadProfile",
     "pwm": "PwmSignal",
+    "sensor": "SensorChain",
 }
 
 __all__ = [

@@ -30,7 +30,7 @@ from cosim.params import Parameters
 FMU_SRC = Path(__file__).resolve().parents[3] / "fmu_src"
 
 #: Model folders, in build order.
-MODELS = ("pwm", "road", "qov", "observer")
+MODELS = ("pwm", "road", "qov", "sensor", "observer")
 
 TYPES = ("Real", "Integer", "Boolean")
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -44,8 +44,10 @@ UNITS: dict[str, dict[str, int]] = {
     "m/s2": {"m": 1, "s": -2},
     "s": {"s": 1},
     "1/s": {"s": -1},
+    "1/s2": {"s": -2},
     "Hz": {"s": -1},
     "1/m": {"m": -1},
+    "1/m2": {"m": -2},
     "s/m": {"m": -1, "s": 1},
     "kg": {"kg": 1},
     "kg/s": {"kg": 1, "s": -1},
