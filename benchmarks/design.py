@@ -15,7 +15,7 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 from _common import header, median_time
 from cosim.design import design_observer, solve_gamma
-from cosim.params import load_parameters
+from cosim.vehicle.params import load_parameters
 
 CASES = [
     ("default (separate, force)", {}),

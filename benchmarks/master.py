@@ -3,7 +3,7 @@
 Run: PYTHONPATH=src python benchmarks/master.py [--repeats N] [--ssp-repeats N] [--duration S]
 
 Scenarios test1 (bumps) and test2 (ISO 8608 road), 20 s at 1 ms, exported once with
-``cosim.ssp`` (all three masters run the same FMUs with the same parameter values):
+``cosim.master.ssp`` (all three masters run the same FMUs with the same parameter values):
 
 - ours: ``cosim.master.CoSimulation`` under Gauss-Seidel and Jacobi;
 - libcosim: ``libcosimpy`` ``CosimExecution.from_ssp_file`` (Jacobi), no observer attached.
@@ -37,10 +37,10 @@ from pathlib import Path
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 from _common import header
-from cosim.experiment import design_for, ensure_fmus, scenario_system
+from cosim.experiments.experiment import design_for, ensure_fmus, scenario_system
+from cosim.experiments.scenario import load_scenario
 from cosim.master import CoSimulation, System
-from cosim.scenario import load_scenario
-from cosim.ssp import export_ssp, fmpy_parameter_set
+from cosim.master.ssp import export_ssp, fmpy_parameter_set
 
 SCENARIOS = (("test1", "bumps"), ("test2", "ISO road"))
 N_FMUS = 4

@@ -24,10 +24,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import header
-from cosim.experiment import design_for, ensure_fmus, scenario_system
+from cosim.experiments.experiment import design_for, ensure_fmus, scenario_system
+from cosim.experiments.scenario import load_scenario
+from cosim.hil.realtime import DEFAULT_SPIN, Pacer
 from cosim.master import CoSimulation
-from cosim.realtime import DEFAULT_SPIN, Pacer
-from cosim.scenario import load_scenario
 
 TARGET_P99 = 0.5e-3  # s
 

@@ -51,7 +51,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
 
-    from cosim.experiment import ensure_fmus
+    from cosim.experiments.experiment import ensure_fmus
     from cosim.sweep import load_spec, run_sweep
 
     print(header(f"sweep: {args.runs} runs of test 2 (20 s at 1 ms), median of "

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import main
-from cosim.params import DEFAULT_PARAMS_FILE
+from cosim.vehicle.params import DEFAULT_PARAMS_FILE
 
 
 def _cosim(*args: str) -> subprocess.CompletedProcess[str]:

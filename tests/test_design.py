@@ -9,7 +9,7 @@ import pytest
 
 from cosim.design import ObserverDesign, design_observer, error_system, verify
 from cosim.errors import DesignError
-from cosim.params import load_parameters
+from cosim.vehicle.params import load_parameters
 
 P = load_parameters()
 

@@ -6,7 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from cosim.results import read_csv
+from cosim.master.results import read_csv
 
 
 def _cosim(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:

@@ -24,8 +24,8 @@ from fmpy.fmi2 import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim.model import state_space
-from cosim.params import load_parameters
+from cosim.vehicle.model import state_space
+from cosim.vehicle.params import load_parameters
 
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 OUTPUTS = {"pwm": ["u"], "road": ["z_r", "dz_r"],

@@ -13,10 +13,10 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.util import read_csv
 from scipy.signal import welch
 
-from cosim import reference as ref
 from cosim.fmu import MODELS, declarations
+from cosim.fmu import reference as ref
 from cosim.fmu.build import LS_REF, run_reference
-from cosim.params import load_parameters
+from cosim.vehicle.params import load_parameters
 from fmu_host import slave
 
 

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cosim import reference as ref
 from cosim.design import design_observer
 from cosim.fmu import gain_starts
-from cosim.model import f_nl, force_row, state_space
-from cosim.params import load_parameters
+from cosim.fmu import reference as ref
+from cosim.vehicle.model import f_nl, force_row, state_space
+from cosim.vehicle.params import load_parameters
 from fmu_host import slave
 
 P = load_parameters()

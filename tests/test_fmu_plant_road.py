@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from cosim import reference as ref
-from cosim.params import load_parameters
+from cosim.fmu import reference as ref
+from cosim.vehicle.params import load_parameters
 from fmu_host import slave
 
 STATES = ("z_def", "dz_s", "t_def", "dz_us", "F_ER")

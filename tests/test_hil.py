@@ -21,9 +21,11 @@ import numpy as np
 import pytest
 
 from cosim.design import ObserverDesign
-from cosim.experiment import default_design, scenario_system, score
-from cosim.hil import Bridge
-from cosim.hil_protocol import (
+from cosim.experiments.experiment import default_design, scenario_system, score
+from cosim.experiments.metrics import esr
+from cosim.experiments.scenario import load_scenario
+from cosim.hil.bridge import Bridge
+from cosim.hil.protocol import (
     FLAG_GAP,
     REPLY,
     SAMPLE,
@@ -34,11 +36,9 @@ from cosim.hil_protocol import (
     encode_sample,
     parse_address,
 )
+from cosim.hil.replay import ObserverStepper, estimate
+from cosim.hil.rig_emulator import rig_samples, send_plan
 from cosim.master import CoSimulation
-from cosim.metrics import esr
-from cosim.replay import ObserverStepper, estimate
-from cosim.rig_emulator import rig_samples, send_plan
-from cosim.scenario import load_scenario
 
 DURATION = 1.5  # s of scenario played over UDP in the two-process test
 STREAM = 7

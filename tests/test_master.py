@@ -16,8 +16,8 @@ from cosim.master import (
     SystemDefinitionError,
     simulate,
 )
-from cosim.model import force_row, state_space
-from cosim.params import load_parameters
+from cosim.vehicle.model import force_row, state_space
+from cosim.vehicle.params import load_parameters
 
 P = load_parameters()
 H = 1e-3
@@ -104,7 +104,7 @@ def test_rerun_reuses_instances_and_repeats(fmus: dict[str, Path], gain: np.ndar
 
 
 def test_csv_round_trip(fmus: dict[str, Path], gain: np.ndarray, tmp_path: Path) -> None:
-    from cosim.results import read_csv
+    from cosim.master.results import read_csv
 
     res = simulate(_two_fmu_system(fmus, gain, stop=0.05), progress=False)
     back = read_csv(res.to_csv(tmp_path / "r.csv"))

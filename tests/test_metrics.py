@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cosim.errors import CosimUserError
-from cosim.metrics import esr, nrmse, window
+from cosim.experiments.metrics import esr, nrmse, window
 
 
 def test_esr_by_hand() -> None:

@@ -1,10 +1,10 @@
-"""cosim.model against hand-computed entries from Table 1."""
+"""cosim.vehicle.model against hand-computed entries from Table 1."""
 
 import numpy as np
 import pytest
 
-from cosim.model import damper_force, derivatives, f_nl, force_row, state_space
-from cosim.params import load_parameters
+from cosim.vehicle.model import damper_force, derivatives, f_nl, force_row, state_space
+from cosim.vehicle.params import load_parameters
 
 P = load_parameters()
 

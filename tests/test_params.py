@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from cosim.errors import ParameterError
-from cosim.params import DEFAULT_PARAMS_FILE, Parameters, load_parameter_file
+from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters, load_parameter_file
 
 BASE = DEFAULT_PARAMS_FILE.read_text(encoding="utf-8")
 

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import cosim.experiment
-import cosim.realtime as rt
+import cosim.experiments.experiment
+import cosim.hil.realtime as rt
 from cosim.cli import main
-from cosim.realtime import Pacer, RealtimeError, check_factor
-from cosim.results import read_csv
-from cosim.scenario import SCENARIO_DIR
+from cosim.experiments.scenario import SCENARIO_DIR
+from cosim.hil.realtime import Pacer, RealtimeError, check_factor
+from cosim.master.results import read_csv
 
 
 class FakeClock:
@@ -114,7 +114,7 @@ def test_priority_is_restored() -> None:
 def test_cli_realtime_run_writes_lateness(tmp_path: Path, fmus: dict[str, Path],
                                           monkeypatch: pytest.MonkeyPatch,
                                           capsys: pytest.CaptureFixture[str]) -> None:
-    monkeypatch.setattr(cosim.experiment, "ensure_fmus", lambda *a, **k: fmus)
+    monkeypatch.setattr(cosim.experiments.experiment, "ensure_fmus", lambda *a, **k: fmus)
     short = tmp_path / "short.toml"
     short.write_text((SCENARIO_DIR / "test2.toml").read_text()
                      .replace("duration = 20.0", "duration = 1.2"))

@@ -10,9 +10,9 @@ import pytest
 
 from cosim.cli import main
 from cosim.design import ObserverDesign
-from cosim.experiment import default_design, scenario_system, score
-from cosim.master import CoSimulation
-from cosim.replay import (
+from cosim.experiments.experiment import default_design, scenario_system, score
+from cosim.experiments.scenario import load_scenario
+from cosim.hil.replay import (
     EXAMPLE,
     ObserverStepper,
     ReplayError,
@@ -22,8 +22,8 @@ from cosim.replay import (
     parse_columns,
     replay,
 )
-from cosim.rig_emulator import rig_samples
-from cosim.scenario import load_scenario
+from cosim.hil.rig_emulator import rig_samples
+from cosim.master import CoSimulation
 
 HEADER = "time,acc_s,acc_us,u,F_D\n"
 GOOD = ["0.000,0.1,0.2,0.1,1.0", "0.001,0.2,0.1,0.1,2.0", "0.003,0.1,0.0,0.1,1.5"]
@@ -120,7 +120,7 @@ def test_skip_bad_rows_counts(tmp_path: Path) -> None:
 def test_example_recording_is_regenerated_from_the_plant(tmp_path: Path,
                                                          fmus: dict[str, Path]) -> None:
     path = make_example_recording(tmp_path / "ex.csv", duration=1.2, fmus=fmus)
-    assert path.read_text().startswith("# made by cosim.replay.make_example_recording")
+    assert path.read_text().startswith("# made by cosim.hil.replay.make_example_recording")
     rec = load_recording(path)
     shipped = load_recording(EXAMPLE)
     assert len(rec.time) < len(shipped.time)

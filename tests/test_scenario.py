@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.scenario import ScenarioError, load_scenario, shipped_scenarios
+from cosim.experiments.scenario import ScenarioError, load_scenario, shipped_scenarios
 
 BASE = shipped_scenarios()[0].read_text(encoding="utf-8")
 

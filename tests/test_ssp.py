@@ -1,4 +1,4 @@
-"""cosim.ssp: the SSP 1.0 export, validated by fmpy and run by two independent masters.
+"""cosim.master.ssp: the SSP 1.0 export, validated by fmpy and run by two independent masters.
 
 The runs are shortened to 2 s (test1/test4 with the bumps moved into the window) so that the
 cross-master checks stay fast. The fixture's observer FMU carries the *placeholder* gain as
@@ -19,10 +19,10 @@ from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
 from cosim.cli import main
-from cosim.experiment import CONNECTIONS, design_for, scenario_system
+from cosim.experiments.experiment import CONNECTIONS, design_for, scenario_system
+from cosim.experiments.scenario import Scenario, load_scenario
 from cosim.master import Connection, System, simulate
-from cosim.scenario import Scenario, load_scenario
-from cosim.ssp import NS, SSD_NAME, export_ssp, fmpy_parameter_set, read_step
+from cosim.master.ssp import NS, SSD_NAME, export_ssp, fmpy_parameter_set, read_step
 
 DURATION = 2.0  # s
 COMPARED = ("plant.F_D", "observer.F_D_hat", "pwm.u")
@@ -99,9 +99,9 @@ def test_parameter_bindings_carry_every_value_with_its_type(
 def test_cli_export_and_bad_scenario(fmus: dict[str, Path], tmp_path: Path,
                                      monkeypatch: pytest.MonkeyPatch,
                                      capsys: pytest.CaptureFixture[str]) -> None:
-    import cosim.experiment
+    import cosim.experiments.experiment
 
-    monkeypatch.setattr(cosim.experiment, "ensure_fmus", lambda *a, **k: fmus)
+    monkeypatch.setattr(cosim.experiments.experiment, "ensure_fmus", lambda *a, **k: fmus)
     out = tmp_path / "sub" / "t2.ssp"
     assert main(["export-ssp", "test2", str(out)]) == 0
     assert read_ssd(str(out)).system.name == "test2"

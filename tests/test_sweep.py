@@ -13,10 +13,10 @@ from typing import Any
 
 import pytest
 
-from cosim import sweep_exec
 from cosim.cli import main
+from cosim.sweep import executors as sweep_exec
 from cosim.sweep import run_sweep
-from cosim.sweep_spec import SweepSpecError, expand, load_spec
+from cosim.sweep.spec import SweepSpecError, expand, load_spec
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -215,13 +215,13 @@ def test_interrupt_then_resume(tmp_path: Path, fmus: dict[str, Path],
                 raise KeyboardInterrupt
             yield outcome
 
-    monkeypatch.setattr("cosim.sweep.serial", interrupted)
+    monkeypatch.setattr("cosim.sweep.run.serial", interrupted)
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
         run_sweep(spec, out, workers=1, fmus=fmus, progress=False, plots=False)
     with (out / "results.csv").open("a") as fh:
         fh.write("7,test2,7,12")  # a line cut short by a killed process
-    monkeypatch.setattr("cosim.sweep.serial", real_serial)
+    monkeypatch.setattr("cosim.sweep.run.serial", real_serial)
     with pytest.raises(Exception, match="--resume"):
         run_sweep(spec, out, workers=1, fmus=fmus, progress=False)
     res = run_sweep(spec, out, workers=1, fmus=fmus, progress=False, plots=False, resume=True)

@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 
 from cosim import __version__
 from cosim.errors import CosimUserError
-from cosim.params import FORMULATIONS, PERFORMANCES
+from cosim.vehicle.params import FORMULATIONS, PERFORMANCES
 
 EXIT_USER_ERROR = 2
 
@@ -54,7 +54,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 #: Modules that add their own subcommands through ``register_cli(subparsers)``.
-FEATURE_MODULES = ("cosim.ssp", "cosim.hil", "cosim.rig_emulator", "cosim.replay", "cosim.sweep")
+FEATURE_MODULES = ("cosim.experiments.export", "cosim.hil.bridge", "cosim.hil.rig_emulator",
+                   "cosim.hil.replay", "cosim.sweep.run")
 
 
 def _add_design(sub: argparse._SubParsersAction) -> None:
@@ -85,8 +86,8 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
 
 def _run_design(args: argparse.Namespace) -> int:
     from cosim.design import design_observer
-    from cosim.params import load_parameter_file
-    from cosim.report import format_design
+    from cosim.design.report import format_design
+    from cosim.vehicle.params import load_parameter_file
 
     pfile = load_parameter_file(args.params)
     d = pfile.design
@@ -128,7 +129,7 @@ def _run_build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from cosim.design import ObserverDesign
-    from cosim.experiment import default_design
+    from cosim.experiments.experiment import default_design
     from cosim.fmu import build_fmus, gain_starts
 
     design = ObserverDesign.from_json(args.design) if args.design else default_design()
@@ -167,13 +168,13 @@ def _run_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from cosim.design import ObserverDesign
-    from cosim.experiment import design_for, ensure_fmus, run_experiment
+    from cosim.experiments.experiment import design_for, ensure_fmus, run_experiment
+    from cosim.experiments.plots import run_figures
+    from cosim.experiments.scenario import load_scenario
     from cosim.master import CosimError
-    from cosim.plots import run_figures
-    from cosim.scenario import load_scenario
 
     if args.realtime is not None:
-        from cosim.realtime import check_factor, run_paced
+        from cosim.hil.realtime import check_factor, run_paced
 
         check_factor(args.realtime)
     sc = load_scenario(args.scenario)
@@ -207,7 +208,7 @@ def _run_run(args: argparse.Namespace) -> int:
     print(f"  NRMSE       {100 * res.nrmse:.2f} %    (eq 21)")
     written = [csv_path, f1, f2]
     if pacer is not None:
-        from cosim.results import write_csv
+        from cosim.master.results import write_csv
 
         for line in pacer.stats().summary().splitlines():
             print(f"  {line}")
@@ -234,7 +235,7 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
 def _run_table2(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from cosim.table2 import format_table2, run_table2
+    from cosim.experiments.table2 import format_table2, run_table2
 
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)

@@ -1,4 +1,6 @@
-"""The FMUs: declarations (variables.toml), generated XML/C, compile-and-pack build.
+"""The four FMUs: declarations (variables.toml), generated XML/C, the compile-and-pack build
+(:mod:`cosim.fmu.build`), and pure-Python references of their algorithms that the tests
+compare the C code with (:mod:`cosim.fmu.reference`).
 
 Public API::
 

@@ -37,7 +37,7 @@ from cosim.fmu.generate import (
     variables_c,
     variables_h,
 )
-from cosim.params import DEFAULT_PARAMS_FILE, Parameters, load_parameters
+from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters, load_parameters
 
 #: Default output folder (git-ignored).
 DEFAULT_BUILD_DIR = Path(__file__).resolve().parents[3] / "build" / "fmus"
@@ -75,7 +75,7 @@ def placeholder_gain(p: Parameters) -> np.ndarray:
     """
     from scipy.signal import place_poles
 
-    from cosim.model import state_space
+    from cosim.vehicle.model import state_space
 
     ss = state_space(p)
     res = place_poles(ss.A.T, ss.C.T, [-30.0, -40.0, -50.0, -60.0, -70.0])

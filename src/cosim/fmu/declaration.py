@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import CosimUserError
-from cosim.params import Parameters
+from cosim.vehicle.params import Parameters
 
 #: Folder holding the C sources of the FMUs.
 FMU_SRC = Path(__file__).resolve().parents[3] / "fmu_src"
@@ -162,7 +162,7 @@ def load_declaration(
     """Load and validate ``fmu_src/<model>/variables.toml``.
 
     ``params`` supplies the Table 1 start values referenced with ``param = ...`` (default:
-    :func:`cosim.params.load_parameters`). ``starts`` overrides start values of Real
+    :func:`cosim.vehicle.params.load_parameters`). ``starts`` overrides start values of Real
     parameters by name. Raises :class:`DeclarationError` naming the file and variable.
     """
     folder = Path(model) if isinstance(model, Path) else FMU_SRC / model
@@ -175,7 +175,7 @@ def load_declaration(
     except tomllib.TOMLDecodeError as exc:
         raise DeclarationError(f"{src}: not valid TOML ({exc})") from None
     if params is None:
-        from cosim.params import load_parameters
+        from cosim.vehicle.params import load_parameters
 
         params = load_parameters()
     m = raw.get("model")

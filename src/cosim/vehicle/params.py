@@ -12,11 +12,11 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from cosim.data.tomlfile import read_toml
 from cosim.errors import ParameterError
-from cosim.tomlfile import read_toml
 
 #: The parameter set shipped with the package (Table 1 of the paper).
-DEFAULT_PARAMS_FILE = Path(__file__).resolve().parents[2] / "models" / "inove_1to5.toml"
+DEFAULT_PARAMS_FILE = Path(__file__).resolve().parents[3] / "models" / "inove_1to5.toml"
 
 FORMULATIONS = ("separate", "paper")
 PERFORMANCES = ("force", "states")

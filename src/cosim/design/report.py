@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.design import VERIFY_RTOL, ObserverDesign
-from cosim.model import STATE_NAMES
+from cosim.design.lmi import VERIFY_RTOL, ObserverDesign
+from cosim.vehicle.model import STATE_NAMES
 
 
 def format_design(design: ObserverDesign, source: str = "") -> str:

@@ -1,7 +1,7 @@
 """UDP rig bridge (``cosim hil``): the observer FMU stepped on a live rig's sample stream.
 
-The packet format (version 1) is documented in :mod:`cosim.hil_protocol`; the rig emulator
-that plays a scenario to the bridge is :mod:`cosim.rig_emulator`.
+The packet format (version 1) is documented in :mod:`cosim.hil.protocol`; the rig emulator
+that plays a scenario to the bridge is :mod:`cosim.hil.rig_emulator`.
 
 The bridge steps the observer FMU from the previous sample's time to each new sample's time
 (any spacing). Traffic that would corrupt the estimate is dropped, counted and logged: wrong
@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
-from cosim.hil_protocol import (
+from cosim.hil.protocol import (
     DEFAULT_LISTEN,
     DEFAULT_REPLY,
     FLAG_FORCE,
@@ -46,7 +46,7 @@ from cosim.hil_protocol import (
 )
 
 if TYPE_CHECKING:
-    from cosim.replay import ObserverStepper
+    from cosim.hil.replay import ObserverStepper
 
 _LOG_FIRST = 10  # log the first few rejections of each kind, then every 1000th
 log = logging.getLogger("cosim.hil")
@@ -163,7 +163,7 @@ def serve(bridge: Bridge, listen: tuple[str, int], reply: tuple[str, int], *,
           max_packets: int | None = None, idle_timeout: float | None = None,
           duration: float | None = None, ready: Any = None) -> BridgeCounts:
     """Receive on ``listen`` until a limit, an interrupt or SIGTERM; reply to ``reply``."""
-    from cosim.realtime import raise_priority, restore_priority
+    from cosim.hil.realtime import raise_priority, restore_priority
 
     sock = bind_udp(listen, "--listen")
     scheduler, old_sched = raise_priority()  # blocks in recv: no busy loop at RT priority
@@ -246,7 +246,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_hil(args: argparse.Namespace) -> int:
-    from cosim.replay import ObserverStepper, load_design, observer_fmu
+    from cosim.hil.replay import ObserverStepper, load_design, observer_fmu
 
     listen = parse_address(args.listen, "--listen")
     reply = parse_address(args.reply, "--reply")

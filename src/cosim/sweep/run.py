@@ -1,13 +1,13 @@
 """Parameter sweeps and Monte Carlo robustness studies: ``cosim sweep SPEC.toml``.
 
-The spec (:mod:`cosim.sweep_spec`) names base scenarios and the parameters to vary; it is
+The spec (:mod:`cosim.sweep.spec`) names base scenarios and the parameters to vary; it is
 expanded into rows, each fully determined by its values. The rows run serially, in a local
 process pool (default: one worker per core) or on a Dask distributed cluster
-(:mod:`cosim.sweep_exec`); each finished row is appended to ``results.csv`` at once
-(:mod:`cosim.sweep_table`), so an interrupted sweep loses no finished row and ``--resume``
+(:mod:`cosim.sweep.executors`); each finished row is appended to ``results.csv`` at once
+(:mod:`cosim.sweep.table`), so an interrupted sweep loses no finished row and ``--resume``
 computes only the missing ones. At the end the table is sorted by row and written as parquet
 too (with pyarrow), with ``summary.md``, ``sweep.json`` and the figures
-(:mod:`cosim.sweep_plots`).
+(:mod:`cosim.sweep.plots`).
 """
 
 from __future__ import annotations
@@ -25,9 +25,9 @@ from typing import Any
 
 from cosim import __version__
 from cosim.errors import CosimUserError
-from cosim.sweep_exec import Outcome, dask_cluster, local_pool, serial
-from cosim.sweep_spec import SweepSpec, Task, expand, load_spec
-from cosim.sweep_table import Record, ResultTable, columns, summary_markdown
+from cosim.sweep.executors import Outcome, dask_cluster, local_pool, serial
+from cosim.sweep.spec import SweepSpec, Task, expand, load_spec
+from cosim.sweep.table import Record, ResultTable, columns, summary_markdown
 
 __all__ = ["SweepResult", "load_spec", "register_cli", "run_sweep"]
 
@@ -103,7 +103,7 @@ def _outcomes(todo: list[Task], fmus: Mapping[str, Path] | None, workers: int,
     if not todo:
         return
     if fmus is None:
-        from cosim.experiment import ensure_fmus
+        from cosim.experiments.experiment import ensure_fmus
 
         fmus = ensure_fmus()
     by_row = {t.row: t for t in todo}
@@ -139,7 +139,7 @@ def _reports(res: SweepResult, plots: bool) -> list[Path]:
     meta.write_text(json.dumps(_metadata(res), indent=2) + "\n", encoding="utf-8")
     files.append(meta)
     if plots and res.rows:
-        from cosim.sweep_plots import sweep_figures
+        from cosim.sweep.plots import sweep_figures
 
         files += sweep_figures(res.spec, res.rows, out)
     return files
@@ -258,7 +258,7 @@ def _run_cli(args: argparse.Namespace) -> int:
         return 0
     fmus = None
     if args.fmu_dir:
-        from cosim.experiment import ensure_fmus
+        from cosim.experiments.experiment import ensure_fmus
 
         fmus = ensure_fmus(args.fmu_dir)
     try:

@@ -16,8 +16,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import LogNorm
 
-from cosim.plots import save_figure
-from cosim.sweep_spec import Axis, SweepSpec
+from cosim.experiments.plots import save_figure
+from cosim.sweep.spec import Axis, SweepSpec
 
 Record = dict[str, Any]
 

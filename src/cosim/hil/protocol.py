@@ -10,8 +10,8 @@ Packet format, version 1, little-endian, one sample or one reply per datagram:
   were lost just before this one and stepped over), stream, seq, time (f64, the sample's),
   F_D_hat (f64, N, the estimate at that time).
 
-The bridge (:mod:`cosim.hil`) drops and counts traffic that would corrupt the estimate; the
-rig emulator (:mod:`cosim.rig_emulator`) plays a scenario's plant in this format.
+The bridge (:mod:`cosim.hil.bridge`) drops and counts traffic that would corrupt the estimate; the
+rig emulator (:mod:`cosim.hil.rig_emulator`) plays a scenario's plant in this format.
 """
 
 from __future__ import annotations

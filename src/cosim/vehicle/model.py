@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.params import Parameters
+from cosim.vehicle.params import Parameters
 
 STATE_NAMES = ("z_def", "dz_s", "t_def", "dz_us", "F_ER")
 STATE_UNITS = ("m", "m/s", "m", "m/s", "N")

@@ -1,15 +1,17 @@
-"""SSP 1.0 export of a scenario: ``SystemStructure.ssd`` plus ``resources/*.fmu`` in one zip.
+"""SSP 1.0 export of a co-simulation :class:`~cosim.master.System`: ``SystemStructure.ssd``
+plus ``resources/*.fmu`` in one zip.
 
 The package is what other masters (libcosim, fmpy's SSP runner, SSP-aware tools) load to run
-the same experiment as :func:`cosim.experiment.run_experiment`:
+the same system as this package's master. For an experiment
+(:mod:`cosim.experiments.export`, ``cosim export-ssp``):
 
 - one ``ssd:Component`` per FMU instance (road, pwm, plant, observer), ``source`` =
   ``resources/<modelIdentifier>.fmu``, type ``application/x-fmu-sharedlibrary``;
 - ``ssd:Connectors`` (``ssc:Real``) for every connected variable (kind input or output) and
   for every recorded output, so that runners which only report connectors (fmpy) report them;
-- ``ssd:Connections`` exactly :data:`cosim.experiment.CONNECTIONS`;
+- ``ssd:Connections`` exactly :data:`cosim.experiments.experiment.CONNECTIONS`;
 - one inline ``ssd:ParameterBinding`` per component carrying every parameter value that
-  :func:`cosim.experiment.scenario_system` passes (``ssv:Real`` / ``ssv:Integer`` /
+  :func:`cosim.experiments.experiment.scenario_system` passes (``ssv:Real`` / ``ssv:Integer`` /
   ``ssv:Boolean`` by the FMU variable's type), the observer gain ``L_ij`` included;
 - ``ssd:DefaultExperiment`` with startTime and stopTime. SSP 1.0 has no standard attribute for
   the communication step, so it travels in two annotations of the DefaultExperiment: the OSP
@@ -19,7 +21,6 @@ the same experiment as :func:`cosim.experiment.run_experiment`:
 
 from __future__ import annotations
 
-import argparse
 import math
 import zipfile
 from collections.abc import Mapping
@@ -32,8 +33,7 @@ from fmpy import read_model_description
 
 from cosim import __version__
 from cosim.errors import CosimUserError
-from cosim.master import Component, System
-from cosim.scenario import Scenario
+from cosim.master.cosimulation import Component, System
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -72,20 +72,6 @@ def export_ssp(system: System, out: str | Path, *, name: str, description: str =
     except OSError as exc:
         raise SspExportError(f"{out}: cannot write SSP package ({exc})") from None
     return out
-
-
-def export_scenario(scenario: Scenario, out: str | Path) -> Path:
-    """``cosim export-ssp``: the scenario with its own design and the built FMUs.
-
-    SSP runners (libcosim, fmpy's simulate_ssp) are Jacobi masters: each input over a step is
-    the source's output at its start, so the system is wired for Jacobi (the observer holds
-    its samples, HinfObserver input_hold = 0).
-    """
-    from cosim.experiment import design_for, ensure_fmus, scenario_system
-
-    design = design_for(scenario.params, scenario.design)
-    system = scenario_system(scenario, design, ensure_fmus(), algorithm="jacobi")
-    return export_ssp(system, out, name=scenario.name, description=scenario.description)
 
 
 def ssd_xml(system: System, infos: Mapping[str, dict[str, Any]], *, name: str,
@@ -231,31 +217,3 @@ def fmpy_parameter_set(system: System) -> Any:
     params = [Parameter(name=f"{c.name}.{var}", value=value)
               for c in system.components for var, value in c.parameters.items()]
     return ParameterSet(name="cosim", parameters=params)
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def register_cli(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``cosim export-ssp SCENARIO OUT.ssp``."""
-    p = subparsers.add_parser(
-        "export-ssp",
-        help="write a scenario as an SSP 1.0 package (.ssp) for other co-simulation masters",
-        description="Build whatever is stale, design the observer for the scenario, and write "
-        "an SSP 1.0 package: SystemStructure.ssd (the four FMU instances, their connectors "
-        "and connections, every parameter value as an inline parameter binding, the default "
-        "experiment with the communication step in an annotation) and resources/*.fmu. "
-        "SCENARIO is a shipped name (test1 ... test6) or a TOML file.",
-    )
-    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
-    p.add_argument("out", metavar="OUT.ssp", help="the SSP package to write")
-    p.set_defaults(handler=_run_export)
-
-
-def _run_export(args: argparse.Namespace) -> int:
-    from cosim.scenario import load_scenario
-
-    sc = load_scenario(args.scenario)
-    path = export_scenario(sc, args.out)
-    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, 4 FMUs)")
-    return 0

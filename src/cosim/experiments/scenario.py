@@ -13,8 +13,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
-from cosim.params import (
+from cosim.vehicle.params import (
     DEFAULT_PARAMS_FILE,
     FORMULATIONS,
     MODEL_PARAMETERS,
@@ -23,10 +24,9 @@ from cosim.params import (
     Parameters,
     load_parameter_file,
 )
-from cosim.tomlfile import read_toml
 
 #: Folder of the shipped scenarios.
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "models" / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parents[3] / "models" / "scenarios"
 
 ROAD_PROFILES = {"bumps": 1, "iso": 2, "chirp": 3}
 ISO_CLASSES = "ABCDEFGH"

@@ -1,7 +1,7 @@
 """Rig emulator (``cosim rig-emulator``): a scenario's plant played over UDP to ``cosim hil``.
 
 The scenario's road, PWM and plant FMUs run offline; their samples are sent in real time in
-the packet format of :mod:`cosim.hil_protocol`, optionally with injected faults, and the
+the packet format of :mod:`cosim.hil.protocol`, optionally with injected faults, and the
 returned estimate is scored (ESR, NRMSE) with the round-trip latency.
 """
 
@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cosim.hil_protocol import (
+from cosim.hil.protocol import (
     DEFAULT_LISTEN,
     DEFAULT_REPLY,
     MAX_DATAGRAM,
@@ -35,8 +35,8 @@ from cosim.hil_protocol import (
 )
 
 if TYPE_CHECKING:
-    from cosim.realtime import LatenessStats
-    from cosim.scenario import Scenario
+    from cosim.experiments.scenario import Scenario
+    from cosim.hil.realtime import LatenessStats
 
 
 def rig_samples(scenario: Scenario, fmus: dict[str, Path]) -> np.ndarray:
@@ -46,7 +46,7 @@ def rig_samples(scenario: Scenario, fmus: dict[str, Path]) -> np.ndarray:
     the end of each step). The plant does not depend on the observer, so computing them
     ahead of the real-time playback gives the same stream as stepping the plant live.
     """
-    from cosim.experiment import CONNECTIONS
+    from cosim.experiments.experiment import CONNECTIONS
     from cosim.master import Component, CoSimulation, System
 
     system = System.build(
@@ -154,7 +154,7 @@ class _ReplyPoller:
 def emulate(samples: np.ndarray, step: float, to: tuple[str, int], listen: tuple[str, int],
             *, factor: float = 1.0, faults: bool = False, wait: float = 1.0) -> EmulatorRun:
     """Send the samples in real time (one per step / factor) and collect the replies."""
-    from cosim.realtime import Pacer
+    from cosim.hil.realtime import Pacer
 
     stream = int.from_bytes(os.urandom(4), "little")
     run = EmulatorRun(samples)
@@ -208,7 +208,7 @@ class EmulatorScore:
 
 def score_run(run: EmulatorRun, metric_start: float) -> EmulatorScore:
     """Score the replies against the plant's force over t >= metric_start."""
-    from cosim.metrics import esr, nrmse
+    from cosim.experiments.metrics import esr, nrmse
 
     seqs = np.array(sorted(run.replies), dtype=int)
     if seqs.size == 0:
@@ -275,8 +275,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_emulator(args: argparse.Namespace) -> int:
-    from cosim.realtime import check_factor
-    from cosim.scenario import load_scenario
+    from cosim.experiments.scenario import load_scenario
+    from cosim.hil.realtime import check_factor
 
     to = parse_address(args.to, "--to")
     listen = parse_address(args.listen, "--listen")
@@ -301,7 +301,7 @@ def _run_emulator(args: argparse.Namespace) -> int:
 
 
 def _fmus(fmu_dir: str | None) -> dict[str, Path]:
-    from cosim.experiment import fmus_in
+    from cosim.experiments.experiment import fmus_in
 
     return fmus_in(fmu_dir)
 

@@ -51,7 +51,7 @@ from fmpy.fmi2 import (
 )
 
 from cosim.errors import CosimUserError
-from cosim.results import SimulationResult
+from cosim.master.results import SimulationResult
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")

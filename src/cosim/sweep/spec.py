@@ -54,10 +54,10 @@ from typing import Any
 
 import numpy as np
 
+from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
-from cosim.params import FORMULATIONS, MODEL_PARAMETERS, PERFORMANCES
-from cosim.scenario import ISO_CLASSES, Scenario, load_scenario
-from cosim.tomlfile import read_toml
+from cosim.experiments.scenario import ISO_CLASSES, Scenario, load_scenario
+from cosim.vehicle.params import FORMULATIONS, MODEL_PARAMETERS, PERFORMANCES
 
 Value = float | int | str
 GROUPS = ("plant", "road", "pwm", "observer", "design", "model")

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 #: Logical fields of a recording; F_D (the measured force, a load cell) is optional.
 FIELDS = ("time", "acc_s", "acc_us", "u", "F_D")
 REQUIRED = FIELDS[:4]
-EXAMPLE = Path(__file__).resolve().parents[2] / "models" / "example_recording.csv"
+EXAMPLE = Path(__file__).resolve().parents[3] / "models" / "example_recording.csv"
 _XHAT0 = ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def", "xhat0_dz_us", "xhat0_F_ER")
 _MAX_REASONS = 5
 
@@ -134,7 +134,7 @@ class ObserverStepper:
 
 def _observer_parameters(design: ObserverDesign, xhat0: tuple[float, ...] | None
                          ) -> dict[str, float | int]:
-    from cosim.experiment import observer_parameters
+    from cosim.experiments.experiment import observer_parameters
 
     # samples arrive at the end of each step, as under Gauss-Seidel: first-order hold
     out = observer_parameters(design, "gauss-seidel")
@@ -295,7 +295,7 @@ class ReplayResult:
 def replay(rec: Recording, design: ObserverDesign, fmu: str | Path, transient: float = 1.0,
            xhat0: tuple[float, ...] | None = None) -> ReplayResult:
     """Run the observer FMU over a recording; score it when a measured force exists."""
-    from cosim.metrics import esr, nrmse, window
+    from cosim.experiments.metrics import esr, nrmse, window
 
     with ObserverStepper(fmu, design, xhat0) as stepper:
         f_hat = estimate(stepper, rec.time, rec.acc_s, rec.acc_us, rec.u)
@@ -326,7 +326,7 @@ def figure_data(data: np.ndarray) -> np.ndarray:
 
 def observer_fmu(fmu_dir: str | Path | None) -> Path:
     """The observer FMU: from a folder of built FMUs as is, else the (cached) default build."""
-    from cosim.experiment import fmus_in
+    from cosim.experiments.experiment import fmus_in
 
     return fmus_in(fmu_dir, ("observer",))["observer"]
 
@@ -334,7 +334,7 @@ def observer_fmu(fmu_dir: str | Path | None) -> Path:
 def load_design(path: str | None) -> ObserverDesign:
     """A design record (re-verified), or the default design of the parameter file."""
     from cosim.design import ObserverDesign
-    from cosim.experiment import default_design
+    from cosim.experiments.experiment import default_design
 
     return ObserverDesign.from_json(path) if path else default_design()
 
@@ -353,9 +353,9 @@ def make_example_recording(path: str | Path = EXAMPLE, *, scenario: str = "test5
     drops samples. Columns: time, acc_s, acc_us (noisy, m/s2), u (duty), F_D (the plant's
     true damper force, standing in for a load cell), 9 significant digits.
     """
-    from cosim.experiment import ensure_fmus
-    from cosim.rig_emulator import rig_samples
-    from cosim.scenario import load_scenario
+    from cosim.experiments.experiment import ensure_fmus
+    from cosim.experiments.scenario import load_scenario
+    from cosim.hil.rig_emulator import rig_samples
 
     sc = replace(load_scenario(scenario), duration=duration)
     data = rig_samples(sc, fmus if fmus is not None else ensure_fmus())
@@ -366,7 +366,7 @@ def make_example_recording(path: str | Path = EXAMPLE, *, scenario: str = "test5
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="", encoding="utf-8") as fh:
-        fh.write(f"# made by cosim.replay.make_example_recording(scenario={scenario!r}, "
+        fh.write(f"# made by cosim.hil.replay.make_example_recording(scenario={scenario!r}, "
                  f"duration={duration:g}, keep={keep:g}, seed={seed}): QoVPlant + RoadProfile +"
                  f" PwmSignal FMUs of {sc.name} ({sc.description}), sensor noise on, 1 ms"
                  f" step, samples dropped at random (uneven dt); F_D = plant's true force\n")
@@ -407,8 +407,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_replay(args: argparse.Namespace) -> int:
-    from cosim.plots import force_figure
-    from cosim.results import write_csv
+    from cosim.experiments.plots import force_figure
+    from cosim.master.results import write_csv
 
     rec = load_recording(args.data, parse_columns(args.columns),
                          skip_bad_rows=args.skip_bad_rows)

@@ -13,12 +13,12 @@ from pathlib import Path
 
 from cosim.design import ObserverDesign, design_observer
 from cosim.errors import CosimUserError
+from cosim.experiments.metrics import esr, nrmse, window
+from cosim.experiments.scenario import Scenario
 from cosim.fmu import IDENTIFIERS, build_fmus, gain_starts
 from cosim.master import Component, CoSimulation, System
-from cosim.metrics import esr, nrmse, window
-from cosim.params import DesignSettings, Parameters, load_parameter_file
-from cosim.results import SimulationResult
-from cosim.scenario import Scenario
+from cosim.master.results import SimulationResult
+from cosim.vehicle.params import DesignSettings, Parameters, load_parameter_file
 
 #: How the four instances are wired (DESIGN.md architecture). The plant integrates its road
 #: from the road velocity (QoVPlant road_input = 1): a held displacement would be a staircase.

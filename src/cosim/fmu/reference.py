@@ -17,8 +17,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from cosim.model import force_row, state_space
-from cosim.params import Parameters
+from cosim.vehicle.model import force_row, state_space
+from cosim.vehicle.params import Parameters
 
 _M64 = (1 << 64) - 1
 ISO_N0 = 0.1  # cycles/m, ISO 8608 reference spatial frequency

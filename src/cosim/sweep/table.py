@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from cosim.errors import CosimUserError
-from cosim.sweep_spec import SweepSpec
+from cosim.sweep.spec import SweepSpec
 
 Record = dict[str, Any]
 TAIL = ("status", "esr", "nrmse", "error", "wall_time_s", "worker", "key")

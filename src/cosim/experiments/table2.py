@@ -15,12 +15,12 @@ from pathlib import Path
 
 from cosim.design import ObserverDesign
 from cosim.errors import CosimUserError, DesignError
-from cosim.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
-from cosim.params import DesignSettings
-from cosim.plots import run_figures
-from cosim.scenario import Scenario, load_scenario, shipped_scenarios
+from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
+from cosim.experiments.plots import run_figures
+from cosim.experiments.scenario import Scenario, load_scenario, shipped_scenarios
+from cosim.vehicle.params import DesignSettings
 
-PAPER_TABLE2 = Path(__file__).resolve().parents[2] / "models" / "paper_table2.toml"
+PAPER_TABLE2 = Path(__file__).resolve().parents[3] / "models" / "paper_table2.toml"
 DESIGNS = ("default", "paper")
 
 

@@ -13,7 +13,7 @@ Dask transport: the FMU files travel with the tasks. The client reads the four `
 once and scatters their bytes to every worker (``client.scatter(..., broadcast=True)``); each
 worker process writes them once under its temp folder, named by their SHA-256, and extracts
 them once. No shared file system is needed; every worker needs the same Python environment
-(``cosim`` installed), since tasks refer to ``cosim.sweep_exec`` functions by name.
+(``cosim`` installed), since tasks refer to ``cosim.sweep.executors`` functions by name.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import CosimUserError
-from cosim.sweep_spec import GROUPS, Task, Value
+from cosim.sweep.spec import GROUPS, Task, Value
 
 _MAX_DESIGNS = 512  # cached designs per runner
 _MAX_SYSTEMS = 8  # loaded co-simulations (one per base scenario) per runner
@@ -100,7 +100,7 @@ class RowRunner:
         self._systems.clear()
 
     def _simulate(self, task: Task) -> tuple[float, float]:
-        from cosim.experiment import scenario_system, score
+        from cosim.experiments.experiment import scenario_system, score
 
         model, settings, overrides = split_values(task)
         design = self._design(model, settings)
@@ -120,7 +120,7 @@ class RowRunner:
 
     def _design(self, model: Any, settings: Any) -> Any:
         from cosim.errors import DesignError
-        from cosim.experiment import design_for
+        from cosim.experiments.experiment import design_for
 
         key = (model, settings)
         if key not in self._designs:

@@ -41,8 +41,8 @@ from cosim.errors import CosimUserError
 
 if TYPE_CHECKING:
     from cosim.design import ObserverDesign
-    from cosim.experiment import ExperimentResult
-    from cosim.scenario import Scenario
+    from cosim.experiments.experiment import ExperimentResult
+    from cosim.experiments.scenario import Scenario
 
 #: Default spin window before each deadline, s.
 DEFAULT_SPIN = 0.0003
@@ -230,7 +230,7 @@ def run_paced(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
 
     On a failure the partial result rides on the master's CosimError as usual.
     """
-    from cosim.experiment import scenario_system, score
+    from cosim.experiments.experiment import scenario_system, score
     from cosim.master import CoSimulation
 
     system = scenario_system(scenario, design, fmus, algorithm)

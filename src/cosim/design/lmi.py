@@ -34,8 +34,8 @@ import numpy as np
 from scipy.linalg import matrix_balance
 
 from cosim.errors import DesignError
-from cosim.model import StateSpace, force_row, state_space
-from cosim.params import FORMULATIONS, PERFORMANCES, Parameters
+from cosim.vehicle.model import StateSpace, force_row, state_space
+from cosim.vehicle.params import FORMULATIONS, PERFORMANCES, Parameters
 
 #: Default decay rate, 1/s: the paper's alpha = 10 (section 4.3).
 DEFAULT_ALPHA = 10.0

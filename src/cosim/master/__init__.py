@@ -1,0 +1,36 @@
+"""The co-simulation master: any set of FMI 2.0 co-simulation FMUs, coupled by variable name.
+
+- :mod:`cosim.master.cosimulation` — :class:`System` (instances, connections, recorded
+  variables, time grid) and :class:`CoSimulation`, fixed step, Gauss-Seidel or Jacobi;
+- :mod:`cosim.master.results` — the recorded result and its CSV form;
+- :mod:`cosim.master.ssp` — a system written as an SSP 1.0 package for other masters.
+
+The master knows nothing about what the FMUs model; :mod:`cosim.experiments` wires the
+package's four FMUs into it.
+"""
+
+from cosim.master.cosimulation import (
+    ALGORITHMS,
+    Component,
+    Connection,
+    CosimError,
+    CoSimulation,
+    System,
+    SystemDefinitionError,
+    simulate,
+)
+from cosim.master.results import SimulationResult, read_csv, write_csv
+
+__all__ = [
+    "ALGORITHMS",
+    "CoSimulation",
+    "Component",
+    "Connection",
+    "CosimError",
+    "SimulationResult",
+    "System",
+    "SystemDefinitionError",
+    "read_csv",
+    "simulate",
+    "write_csv",
+]
