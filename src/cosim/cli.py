@@ -68,7 +68,8 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
         "given take the [design] defaults of the parameter file.",
     )
     p.add_argument("--params", metavar="FILE", default=None,
-                   help="parameter TOML file (default: models/inove_1to5.toml, Table 1)")
+                   help="parameter TOML file (default: the shipped Table 1 file, "
+                   "inove_1to5.toml)")
     p.add_argument("--alpha", type=float, default=None, metavar="A",
                    help="decay rate in 1/s: every pole has Re < -A (paper: 10)")
     p.add_argument("--radius", type=float, default=None, metavar="R",

@@ -1,4 +1,4 @@
-"""Scenario files (models/scenarios/*.toml): the experiments of section 4.1, validated on load.
+"""Scenario files (the shipped ``scenarios/*.toml``): the experiments of section 4.1, validated.
 
 A scenario holds the road profile and its parameters, the PWM mode, the duration and step,
 sensor noise and seeds, the plant's and the observer's initial states, optional plant
@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from cosim.data import scenario_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
 from cosim.vehicle.params import (
@@ -26,7 +27,7 @@ from cosim.vehicle.params import (
 )
 
 #: Folder of the shipped scenarios.
-SCENARIO_DIR = Path(__file__).resolve().parents[3] / "models" / "scenarios"
+SCENARIO_DIR = scenario_dir()
 
 ROAD_PROFILES = {"bumps": 1, "iso": 2, "chirp": 3}
 ISO_CLASSES = "ABCDEFGH"

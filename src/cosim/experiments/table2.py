@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from cosim.data import paper_table2_file
 from cosim.design import ObserverDesign
 from cosim.errors import CosimUserError, DesignError
 from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
@@ -20,7 +21,7 @@ from cosim.experiments.plots import run_figures
 from cosim.experiments.scenario import Scenario, load_scenario, shipped_scenarios
 from cosim.vehicle.params import DesignSettings
 
-PAPER_TABLE2 = Path(__file__).resolve().parents[3] / "models" / "paper_table2.toml"
+PAPER_TABLE2 = paper_table2_file()
 DESIGNS = ("default", "paper")
 
 

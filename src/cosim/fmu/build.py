@@ -17,6 +17,7 @@ import subprocess
 import tempfile
 import zipfile
 from collections.abc import Iterable, Mapping
+from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
@@ -82,8 +83,13 @@ def placeholder_gain(p: Parameters) -> np.ndarray:
     return np.asarray(res.gain_matrix).T
 
 
-def _fmu_package_sources() -> list[Path]:
-    return sorted(Path(__file__).resolve().parent.glob("*.py"))
+#: The modules whose code shapes a built FMU (hashed into the build key).
+_GENERATOR_MODULES = ("build.py", "declaration.py", "generate.py")
+
+
+def _generator_sources() -> list[bytes]:
+    pkg = files("cosim.fmu")
+    return [(pkg / name).read_bytes() for name in _GENERATOR_MODULES]
 
 
 def _build_key(decl: ModelDeclaration, guid: str) -> str:
@@ -91,8 +97,8 @@ def _build_key(decl: ModelDeclaration, guid: str) -> str:
     h.update(guid.encode())
     h.update(decl.canonical().encode())
     h.update(" ".join(CFLAGS).encode())
-    for f in _fmu_package_sources():
-        h.update(f.read_bytes())
+    for code in _generator_sources():
+        h.update(code)
     if DEFAULT_PARAMS_FILE.exists():
         h.update(DEFAULT_PARAMS_FILE.read_bytes())
     return h.hexdigest()

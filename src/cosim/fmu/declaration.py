@@ -6,7 +6,7 @@ C side (``variables.h``, ``variables.c``) are generated from the loaded, validat
 so they cannot drift apart.
 
 A parameter may take its start value from the vehicle parameter set (Table 1, loaded from
-``models/inove_1to5.toml``) with ``param = "m_s"`` (or ``"dC[0]"``), and any Real parameter's
+the shipped ``inove_1to5.toml``) with ``param = "m_s"`` (or ``"dC[0]"``), and any Real parameter's
 start can be overridden at build time (the observer gain from a design).
 """
 
@@ -23,11 +23,12 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from cosim.data import fmu_src_dir
 from cosim.errors import CosimUserError
 from cosim.vehicle.params import Parameters
 
 #: Folder holding the C sources of the FMUs.
-FMU_SRC = Path(__file__).resolve().parents[3] / "fmu_src"
+FMU_SRC = fmu_src_dir()
 
 #: Model folders, in build order.
 MODELS = ("pwm", "road", "qov", "observer")

@@ -9,8 +9,9 @@ per-sample stepper the UDP bridge shares.
 - :func:`load_recording` reads a CSV (header row, ``#`` comment lines allowed) and checks every
   cell; an error names the file, the row (the file's line number, header included) and the
   column. ``skip_bad_rows`` skips and counts bad rows instead.
-- :func:`make_example_recording` regenerates ``models/example_recording.csv`` from our own
-  plant, road and PWM FMUs (sensor noise on).
+- :func:`make_example_recording` regenerates the shipped ``example_recording.csv`` (in a
+  checkout, ``models/example_recording.csv``) from our own plant, road and PWM FMUs (sensor
+  noise on).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cosim.data import recording_dir
 from cosim.errors import CosimUserError
 
 if TYPE_CHECKING:
@@ -34,7 +36,8 @@ if TYPE_CHECKING:
 #: Logical fields of a recording; F_D (the measured force, a load cell) is optional.
 FIELDS = ("time", "acc_s", "acc_us", "u", "F_D")
 REQUIRED = FIELDS[:4]
-EXAMPLE = Path(__file__).resolve().parents[3] / "models" / "example_recording.csv"
+#: The shipped example recording (``cosim replay example_recording``).
+EXAMPLE = recording_dir() / "example_recording.csv"
 _XHAT0 = ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def", "xhat0_dz_us", "xhat0_F_ER")
 _MAX_REASONS = 5
 
@@ -186,11 +189,20 @@ def parse_columns(text: str | None) -> dict[str, str]:
     return mapping
 
 
+def recording_path(name_or_path: str | Path) -> Path:
+    """A shipped recording by name (``example_recording``) or any path to a CSV file."""
+    p = Path(name_or_path)
+    if p.suffix or p.exists():
+        return p
+    return recording_dir() / f"{name_or_path}.csv"
+
+
 def load_recording(path: str | Path, columns: Mapping[str, str] | None = None, *,
                    skip_bad_rows: bool = False, force_required: bool | None = None
                    ) -> Recording:
-    """Read and check a recording; see the module docstring for the rules."""
-    path = Path(path)
+    """Read and check a recording (a file, or a shipped one by name); see the module
+    docstring for the rules."""
+    path = recording_path(path)
     mapping = dict(columns) if columns is not None else parse_columns(None)
     want_force = force_required if force_required is not None else mapping["F_D"] != "F_D"
     try:
@@ -342,10 +354,12 @@ def load_design(path: str | None) -> ObserverDesign:
 # --------------------------------------------------------------------------- example data
 
 
-def make_example_recording(path: str | Path = EXAMPLE, *, scenario: str = "test5",
+def make_example_recording(path: str | Path, *, scenario: str = "test5",
                            duration: float = 3.0, keep: float = 0.6, seed: int = 2026,
                            fmus: dict[str, Path] | None = None) -> Path:
-    """Regenerate the shipped example: our plant FMU, with sensor noise, sampled unevenly.
+    """Write an example recording like the shipped one (:data:`EXAMPLE`): our plant FMU,
+    with sensor noise, sampled unevenly. To regenerate the shipped file, run it in a checkout
+    with ``path="models/example_recording.csv"``.
 
     The scenario's road, PWM and QoVPlant FMUs run for ``duration`` s at the scenario's 1 ms
     step (sensor noise of decision 5 on). Each sample after the first is kept with
@@ -388,7 +402,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "CSV and, when a measured force column exists, print ESR (eq 20) and NRMSE (eq 21) "
         "and write the force figure. Bad cells, missing columns and non-increasing time are "
         "errors naming the row (the file's line number) and the column.")
-    p.add_argument("data", metavar="DATA.csv", help="recording with a header row")
+    p.add_argument("data", metavar="DATA",
+                   help="recording CSV with a header row, or a shipped one by name "
+                   "(example_recording)")
     p.add_argument("--columns", metavar="MAP", default=None,
                    help="FIELD=COLUMN pairs, comma separated, for fields whose column has "
                    "another name: time, acc_s, acc_us, u (required) and F_D (measured force, "

@@ -220,7 +220,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "ESR plots. Rows are written as they finish: after Ctrl-C, --resume runs only "
         "the missing rows. Results are identical bit for bit whatever the executor.",
     )
-    p.add_argument("spec", metavar="SPEC.toml", help="sweep spec (see models/*.toml)")
+    p.add_argument("spec", metavar="SPEC",
+                   help="a shipped sweep spec by name (robustness_tau, design_alpha, "
+                   "design_outputs) or a spec TOML file")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help=f"local worker processes (default: the cores, {default_workers()}; "
                    "1 runs in this process)")

@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim.data import sweep_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
 from cosim.experiments.scenario import ISO_CLASSES, Scenario, load_scenario
@@ -122,10 +123,25 @@ class SweepSpec:
         return len(self.scenarios) * math.prod(len(a.values) for a in self.grid) * self.samples
 
 
-def load_spec(path: str | Path) -> SweepSpec:
-    """Load and validate a sweep spec; raises :class:`SweepSpecError` naming the field."""
-    path = Path(path)
-    raw = read_toml(path, "sweep spec", SweepSpecError)
+def spec_path(name_or_path: str | Path) -> Path:
+    """A shipped sweep spec by name (``robustness_tau``) or any path to a spec TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    return sweep_dir() / f"{name_or_path}.toml"
+
+
+def shipped_specs() -> list[str]:
+    """Names of the shipped sweep specs."""
+    return sorted(p.stem for p in sweep_dir().glob("*.toml"))
+
+
+def load_spec(name_or_path: str | Path) -> SweepSpec:
+    """Load and validate a sweep spec, shipped (by name) or any file; raises
+    :class:`SweepSpecError` naming the field."""
+    path = spec_path(name_or_path)
+    raw = read_toml(path, "sweep spec", SweepSpecError,
+                    lambda: " (shipped: " + ", ".join(shipped_specs()) + ")")
     return _SpecReader(path, raw).spec()
 
 

@@ -12,11 +12,12 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from cosim.data import params_file
 from cosim.data.tomlfile import read_toml
 from cosim.errors import ParameterError
 
 #: The parameter set shipped with the package (Table 1 of the paper).
-DEFAULT_PARAMS_FILE = Path(__file__).resolve().parents[3] / "models" / "inove_1to5.toml"
+DEFAULT_PARAMS_FILE = params_file()
 
 FORMULATIONS = ("separate", "paper")
 PERFORMANCES = ("force", "states")
@@ -102,7 +103,7 @@ class ParameterFile:
 
 
 def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
-    """Load and validate a parameter TOML file (default: ``models/inove_1to5.toml``)."""
+    """Load and validate a parameter TOML file (default: the shipped Table 1 file)."""
     path = Path(path) if path is not None else DEFAULT_PARAMS_FILE
     raw = read_toml(path, "parameter file", ParameterError)
     src = str(path)
