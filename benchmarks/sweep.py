@@ -65,7 +65,7 @@ def main() -> None:
 
 def _bench(runs: int, repeats: int, tmp: Path, fmus: Any, run_sweep: Any, load_spec: Any
            ) -> None:
-    """The three timings; ``fmus`` is a private build (others may rebuild build/fmus)."""
+    """The three timings; ``fmus`` is a private build (not shared with other runs)."""
     from distributed import LocalCluster
 
     spec_path = tmp / "bench.toml"

@@ -1,10 +1,28 @@
-"""Shared fixtures: the four FMUs, built once per test session into a temporary folder."""
+"""Shared fixtures: a private FMU cache, and the four FMUs built once per test session."""
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+
+@pytest.fixture(scope="session", autouse=True)
+def fmu_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """COSIM_CACHE_DIR for the session (and every ``cosim`` it starts): the suite never
+    reads or writes the user's cache, and still builds the default FMUs only once."""
+    from cosim.fmu.cache import ENV_VAR
+
+    folder = tmp_path_factory.mktemp("cache")
+    before = os.environ.get(ENV_VAR)
+    os.environ[ENV_VAR] = str(folder)
+    yield folder
+    if before is None:
+        del os.environ[ENV_VAR]
+    else:
+        os.environ[ENV_VAR] = before
 
 
 @pytest.fixture(scope="session")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import zipfile
 from importlib.resources import files
 from pathlib import Path
@@ -51,3 +52,11 @@ def test_a_folder_inside_an_archive_is_copied_to_disk(tmp_path: Path) -> None:
     assert data.on_disk(inside, "test-fmu_src") == copy  # once per process
     assert data.on_disk(FMU_SRC, "fmu_src") == FMU_SRC  # a folder on disk is used as it is
 
+
+
+def test_no_module_finds_files_relative_to_its_source() -> None:
+    root = Path(str(files("cosim")))
+    users = [str(p.relative_to(root)) for p in root.rglob("*.py")
+             if any(isinstance(n, ast.Name) and n.id == "__file__"
+                    for n in ast.walk(ast.parse(p.read_text(encoding="utf-8"))))]
+    assert users == []

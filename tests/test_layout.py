@@ -86,7 +86,7 @@ def test_data_flows_one_way() -> None:
         for target, names in _imports(path):
             if target == "cosim":
                 wrong += [f"{module}: from cosim import {n}" for n in names
-                          if n != "__version__"]
+                          if n not in ("__version__", "DISTRIBUTION")]
                 continue
             other = _unit(target)
             assert other is not None, f"{module} imports unknown {target}"

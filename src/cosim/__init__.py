@@ -4,3 +4,5 @@ Data flows one way: parameters -> design -> FMU build -> master -> results -> me
 """
 
 __version__ = "0.1.0"
+#: The distribution name on the package index (the import name is ``cosim``).
+DISTRIBUTION = "cosim-er-observer"

@@ -121,7 +121,8 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--design", metavar="JSON", default=None,
                    help="design record written by `cosim design --json` (re-verified)")
     p.add_argument("--out", metavar="DIR", default=None,
-                   help="output folder (default: build/fmus, git-ignored)")
+                   help="output folder (default: the per-user FMU cache, $COSIM_CACHE_DIR or e.g. "
+                   "~/.cache/cosim-er-observer)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
     p.set_defaults(handler=_run_build)
 

@@ -6,12 +6,12 @@ Public API::
 
     build_fmus(out_dir=None, observer_starts=None, models=MODELS, *, force=False, params=None)
         -> dict[str, Path]   # {"pwm": .../PwmSignal.fmu, "road": ..., "qov": ..., "observer": ...}
+    cache_dir() -> Path      # where builds go without out_dir (cosim.fmu.cache)
     load_declaration(model, params=None, starts=None) -> ModelDeclaration
     gain_starts(L) -> dict[str, float]   # 5x2 gain -> {"L_11": ..., "L_52": ...}
 """
 
 from cosim.fmu.build import (
-    DEFAULT_BUILD_DIR,
     BuildError,
     build_fmus,
     declarations,
@@ -19,6 +19,7 @@ from cosim.fmu.build import (
     gain_starts,
     placeholder_gain,
 )
+from cosim.fmu.cache import CacheError, cache_dir, fmu_cache_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
     MODELS,
@@ -38,16 +39,18 @@ IDENTIFIERS = {
 }
 
 __all__ = [
-    "DEFAULT_BUILD_DIR",
     "FMU_SRC",
     "IDENTIFIERS",
     "MODELS",
     "BuildError",
+    "CacheError",
     "DeclarationError",
     "ModelDeclaration",
     "Variable",
     "build_fmus",
+    "cache_dir",
     "declarations",
+    "fmu_cache_dir",
     "gain_names",
     "gain_starts",
     "load_declaration",

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.errors import CosimUserError
+from cosim.fmu.cache import ENV_VAR, fmu_cache_dir, writable_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
     MODELS,
@@ -39,9 +40,6 @@ from cosim.fmu.generate import (
     variables_h,
 )
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters, load_parameters
-
-#: Default output folder (git-ignored).
-DEFAULT_BUILD_DIR = Path(__file__).resolve().parents[3] / "build" / "fmus"
 
 CFLAGS = (
     "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
@@ -84,7 +82,7 @@ def placeholder_gain(p: Parameters) -> np.ndarray:
 
 
 #: The modules whose code shapes a built FMU (hashed into the build key).
-_GENERATOR_MODULES = ("build.py", "declaration.py", "generate.py")
+_GENERATOR_MODULES = ("build.py", "cache.py", "declaration.py", "generate.py")
 
 
 def _generator_sources() -> list[bytes]:
@@ -135,35 +133,59 @@ def build_fmus(
     force: bool = False,
     params: Parameters | None = None,
 ) -> dict[str, Path]:
-    """Build the FMUs of ``models`` into ``out_dir``; return {model folder name: .fmu path}.
+    """Build the FMUs of ``models``; return {model folder name: .fmu path}.
 
-    ``observer_starts`` overrides start values of the observer's Real parameters (the ten
-    ``L_ij`` gains and Table 1 values). A model is rebuilt only when the hash of its sources,
-    resolved declaration, build flags and generator differs from the one stored in
-    ``out_dir/build-hash.json`` (or the .fmu is missing, or ``force``).
+    They go to ``out_dir``, else to the per-user FMU cache (:mod:`cosim.fmu.cache`), in a
+    sub-folder named by the build keys of the whole set. ``observer_starts`` overrides start
+    values of the observer's Real parameters (the ten ``L_ij`` gains and Table 1 values). A
+    model is rebuilt only when the hash of its sources, resolved declaration, build flags and
+    generator differs from the one stored in the folder's ``build-hash.json`` (or the .fmu is
+    missing, or ``force``).
     """
-    out = Path(out_dir) if out_dir is not None else DEFAULT_BUILD_DIR
-    out.mkdir(parents=True, exist_ok=True)
+    decls = declarations(observer_starts, models, params)
+    guids = {name: model_guid(decl) for name, decl in decls.items()}
+    keys = {name: _build_key(decl, guids[name]) for name, decl in decls.items()}
+    if out_dir is not None:
+        out = writable_dir(Path(out_dir))
+    else:
+        out = writable_dir(fmu_cache_dir() / set_digest(keys),
+                           f"set {ENV_VAR} to a writable folder")
     cache_path = out / _CACHE_FILE
     try:
         cache = json.loads(cache_path.read_text())
     except (OSError, ValueError):
         cache = {}
     result: dict[str, Path] = {}
-    for name, decl in declarations(observer_starts, models, params).items():
-        guid = model_guid(decl)
-        key = _build_key(decl, guid)
+    for name, decl in decls.items():
         fmu = out / f"{decl.identifier}.fmu"
-        if not force and cache.get(name) == key and fmu.exists():
+        if not force and cache.get(name) == keys[name] and fmu.exists():
             result[name] = fmu
             continue
-        _build_one(decl, guid, fmu)
-        cache[name] = key
-        tmp = cache_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(cache, indent=1, sort_keys=True))
-        os.replace(tmp, cache_path)
+        _build_one(decl, guids[name], fmu)
+        cache[name] = keys[name]
+        _write_atomic(cache_path, json.dumps(cache, indent=1, sort_keys=True).encode())
         result[name] = fmu
     return result
+
+
+def set_digest(keys: Mapping[str, str]) -> str:
+    """The name of a set of builds in the FMU cache: a digest of every model's build key."""
+    h = hashlib.sha256()
+    for name in sorted(keys):
+        h.update(f"{name}={keys[name]}\n".encode())
+    return h.hexdigest()[:16]
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    """Write ``path`` through a uniquely named temporary file, so that concurrent builds into
+    one folder never see a partial file."""
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise BuildError(f"{path}: cannot write ({exc.strerror or exc})") from None
 
 
 def write_sources(decl: ModelDeclaration, guid: str, dest: Path) -> list[Path]:
@@ -208,9 +230,7 @@ def _build_one(decl: ModelDeclaration, guid: str, fmu: Path) -> None:
         ref.mkdir(parents=True)
         write_reference(decl, staged, ref)
         _zip(root, staged)
-        fmu.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(staged, fmu.with_suffix(".fmu.tmp"))
-        os.replace(fmu.with_suffix(".fmu.tmp"), fmu)
+        _write_atomic(fmu, staged.read_bytes())
 
 
 def _zip(root: Path, target: Path) -> None:

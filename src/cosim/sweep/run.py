@@ -232,7 +232,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/sweeps/SPEC)")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="folder of the built FMUs (default: build/fmus); stale ones are built")
+                   help="build the FMUs into this folder, or use those there if up to date "
+                   "(default: the per-user FMU cache)")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep: skip rows already in DIR/results.csv")
     p.add_argument("--overwrite", action="store_true",

@@ -1,0 +1,111 @@
+"""The FMU cache: a per-user folder (never the package or the checkout), one folder per set of
+builds, cheap repeats, and a one-line error when it cannot be written."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from importlib.resources import files
+from pathlib import Path
+
+import pytest
+
+from cosim.fmu import build_fmus
+from cosim.fmu.cache import ENV_VAR, cache_dir, fmu_cache_dir
+
+
+def test_cache_folder_of_each_platform(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "mine"))
+    assert cache_dir() == tmp_path / "mine"
+    monkeypatch.delenv(ENV_VAR)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cache_dir() == tmp_path / "xdg" / "cosim-er-observer"
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/is/ignored")
+    assert cache_dir() == tmp_path / "home" / ".cache" / "cosim-er-observer"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    assert cache_dir() == tmp_path / "home" / ".cache" / "cosim-er-observer"
+    monkeypatch.setattr(sys, "platform", "darwin")
+    assert cache_dir() == tmp_path / "home" / "Library" / "Caches" / "cosim-er-observer"
+    monkeypatch.setattr(sys, "platform", "win32")
+    monkeypatch.setenv("LOCALAPPDATA", str(tmp_path / "local"))
+    assert cache_dir() == tmp_path / "local" / "cosim-er-observer" / "Cache"
+    assert fmu_cache_dir() == cache_dir() / "fmus"
+
+
+def test_the_suite_has_its_own_cache(fmu_cache: Path,
+                                     tmp_path_factory: pytest.TempPathFactory) -> None:
+    assert cache_dir() == fmu_cache
+    assert fmu_cache.is_relative_to(tmp_path_factory.getbasetemp())
+
+
+def test_default_builds_go_to_the_cache_one_folder_per_set(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "cache"))
+    first = build_fmus(models=["pwm", "observer"])
+    folder = first["pwm"].parent
+    assert folder.parent == tmp_path / "cache" / "fmus" and len(folder.name) == 16
+    assert first["observer"].parent == folder
+    mtimes = {k: os.stat(v).st_mtime_ns for k, v in first.items()}
+    again = build_fmus(models=["pwm", "observer"])  # a repeat costs no build
+    assert again == first and {k: os.stat(v).st_mtime_ns for k, v in again.items()} == mtimes
+    other = build_fmus(observer_starts={"L_11": 0.01}, models=["pwm", "observer"])
+    assert other["observer"].parent != folder  # another design: another folder
+    assert {k: os.stat(v).st_mtime_ns for k, v in first.items()} == mtimes  # untouched
+    package = Path(str(files("cosim")))
+    assert not list(package.rglob("*.fmu"))
+    assert not list(Path(str(files("cosim.data.models"))).rglob("*.fmu"))
+
+
+def _build(cache: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, ENV_VAR: str(cache)}
+    return subprocess.run([sys.executable, "-m", "cosim.cli", "build"], capture_output=True,
+                          text=True, timeout=300, env=env, cwd=cwd)
+
+
+def _one_line_naming(res: subprocess.CompletedProcess[str], path: Path) -> None:
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.startswith("cosim: error: ") and res.stderr.count("\n") == 1
+    assert "Traceback" not in res.stderr and str(path) in res.stderr
+    assert "cannot write FMUs" in res.stderr
+
+
+def test_a_cache_that_is_a_file_is_one_line(tmp_path: Path) -> None:
+    cache = tmp_path / "not-a-folder"
+    cache.write_text("")
+    _one_line_naming(_build(cache, tmp_path), cache)
+
+
+@contextmanager
+def _read_only(folder: Path) -> Iterator[None]:
+    """``folder`` read-only even for root (chattr +i), else by its mode bits."""
+    if os.geteuid() == 0:
+        chattr = shutil.which("chattr")
+        if chattr is None or subprocess.run([chattr, "+i", str(folder)],
+                                            capture_output=True).returncode != 0:
+            pytest.skip("root, and chattr +i does not work here: no read-only folder")
+        try:
+            yield
+        finally:
+            subprocess.run([chattr, "-i", str(folder)], check=True)
+    else:
+        folder.chmod(0o555)
+        try:
+            yield
+        finally:
+            folder.chmod(0o755)
+
+
+def test_a_read_only_cache_folder_is_one_line(tmp_path: Path) -> None:
+    cache = tmp_path / "read-only"
+    cache.mkdir()
+    with _read_only(cache):
+        with pytest.raises(OSError):
+            (cache / "probe").write_text("")
+        res = _build(cache, tmp_path)
+    _one_line_naming(res, cache)
