@@ -1,6 +1,6 @@
 # Two set-up-and-go targets for a fresh machine (Python 3.11, gcc, make):
 #   make demo   the main job: the paper's observer design, then its Table 2 and figures
-#   make test   the test suite (creates .venv, installs cosim[test], ruff + pytest)
+#   make test   the test suite (creates .venv, installs cosim-er-observer[test], ruff + pytest)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -8,9 +8,12 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test lint bench clean
 
+# The distribution was called cosim before it became cosim-er-observer: a .venv made before
+# the rename drops the old one (a no-op in a new .venv).
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
+	-$(BIN)/pip uninstall --quiet --yes cosim >/dev/null 2>&1
 	$(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 

@@ -22,3 +22,4 @@ def test_the_master_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     result = scope["result"]
     assert result.complete and len(result["plant.F_D"]) == 2001
     assert (tmp_path / "run.csv").is_file()
+

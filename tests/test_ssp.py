@@ -18,6 +18,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.ssp.ssd import read_ssd
 
+import cosim
 from cosim.cli import main
 from cosim.experiments.experiment import CONNECTIONS, design_for, scenario_system
 from cosim.experiments.scenario import Scenario, load_scenario
@@ -71,6 +72,9 @@ def test_package_layout_and_schema(case: tuple[System, Path, object]) -> None:
     for c in got:
         assert kinds[c.src, c.src_var] == "output" and kinds[c.dst, c.dst_var] == "input"
     assert read_step(ssp) == system.step
+    with zipfile.ZipFile(ssp) as zf:
+        root = ET.fromstring(zf.read(SSD_NAME))
+    assert root.get("generationTool") == f"cosim {cosim.__version__}"
 
 
 def test_parameter_bindings_carry_every_value_with_its_type(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import shutil
 import signal
@@ -14,6 +15,7 @@ from typing import Any
 
 import pytest
 
+import cosim
 from cosim.cli import main
 from cosim.sweep import executors as sweep_exec
 from cosim.sweep import run_sweep
@@ -148,6 +150,7 @@ def test_serial_sweep_records_failures_and_goes_on(small: Any) -> None:
             assert "plant" in r["error"] and "fmi2" in r["error"]
     out = res.out_dir
     assert (out / "results.parquet").exists() and (out / "summary.md").exists()
+    assert json.loads((out / "sweep.json").read_text())["cosim"] == cosim.__version__
     assert (out / "esr_heatmap.png").stat().st_size > 5_000
     assert (out / "esr_vs_plant_tau.png").exists()
     with (out / "results.csv").open() as fh:

@@ -343,8 +343,8 @@ def dask_cluster(tasks: Iterable[Task], fmus: Mapping[str, Path], scheduler: str
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise CosimUserError("--scheduler needs Dask distributed: pip install "
-                             "'cosim[dask]'") from None
+        raise CosimUserError("--scheduler needs Dask distributed: install "
+                             "cosim-er-observer with its dask extra") from None
     try:
         client = Client(scheduler, timeout="20s")
     except (OSError, TimeoutError, ValueError) as exc:

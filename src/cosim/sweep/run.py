@@ -228,7 +228,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    "1 runs in this process)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run on this existing Dask distributed cluster instead (FMU files "
-                   "are shipped to the workers; they need cosim installed)")
+                   "are shipped to the workers; they need cosim-er-observer installed)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/sweeps/SPEC)")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
