@@ -51,7 +51,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
 
-    from cosim.experiment import ensure_fmus
+    from cosim.experiments.experiment import ensure_fmus
     from cosim.sweep import load_spec, run_sweep
 
     print(header(f"sweep: {args.runs} runs of test 2 (20 s at 1 ms), median of "
@@ -65,7 +65,7 @@ def main() -> None:
 
 def _bench(runs: int, repeats: int, tmp: Path, fmus: Any, run_sweep: Any, load_spec: Any
            ) -> None:
-    """The three timings; ``fmus`` is a private build (others may rebuild build/fmus)."""
+    """The three timings; ``fmus`` is a private build (not shared with other runs)."""
     from distributed import LocalCluster
 
     spec_path = tmp / "bench.toml"

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -13,10 +15,11 @@ from typing import Any
 
 import pytest
 
-from cosim import sweep_exec
+import cosim
 from cosim.cli import main
+from cosim.sweep import executors as sweep_exec
 from cosim.sweep import run_sweep
-from cosim.sweep_spec import SweepSpecError, expand, load_spec
+from cosim.sweep.spec import SweepSpecError, expand, load_spec
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
@@ -147,6 +150,7 @@ def test_serial_sweep_records_failures_and_goes_on(small: Any) -> None:
             assert "plant" in r["error"] and "fmi2" in r["error"]
     out = res.out_dir
     assert (out / "results.parquet").exists() and (out / "summary.md").exists()
+    assert json.loads((out / "sweep.json").read_text())["cosim"] == cosim.__version__
     assert (out / "esr_heatmap.png").stat().st_size > 5_000
     assert (out / "esr_vs_plant_tau.png").exists()
     with (out / "results.csv").open() as fh:
@@ -215,13 +219,13 @@ def test_interrupt_then_resume(tmp_path: Path, fmus: dict[str, Path],
                 raise KeyboardInterrupt
             yield outcome
 
-    monkeypatch.setattr("cosim.sweep.serial", interrupted)
+    monkeypatch.setattr("cosim.sweep.run.serial", interrupted)
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
         run_sweep(spec, out, workers=1, fmus=fmus, progress=False, plots=False)
     with (out / "results.csv").open("a") as fh:
         fh.write("7,test2,7,12")  # a line cut short by a killed process
-    monkeypatch.setattr("cosim.sweep.serial", real_serial)
+    monkeypatch.setattr("cosim.sweep.run.serial", real_serial)
     with pytest.raises(Exception, match="--resume"):
         run_sweep(spec, out, workers=1, fmus=fmus, progress=False)
     res = run_sweep(spec, out, workers=1, fmus=fmus, progress=False, plots=False, resume=True)
@@ -235,9 +239,12 @@ def test_ctrl_c_in_the_cli_keeps_finished_rows(tmp_path: Path, fmus: dict[str, P
     spec_path = _spec(tmp_path, LONG.replace("duration = 3.0", "duration = 6.0"))
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
+    # sweep --fmu-dir rebuilds stale FMUs there (the default design's gain): use a copy, not
+    # the session's FMUs, which other tests compare with their own declaration
+    fmu_dir = shutil.copytree(fmus["qov"].parent, tmp_path / "fmus")
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(spec_path),
                              "--workers", "2", "--out", str(out),
-                             "--fmu-dir", str(fmus["qov"].parent)], env=env,
+                             "--fmu-dir", str(fmu_dir)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     csv_path = out / "results.csv"
     deadline = time.monotonic() + 120

@@ -1,15 +1,17 @@
-"""The FMUs: declarations (variables.toml), generated XML/C, compile-and-pack build.
+"""The four FMUs: declarations (variables.toml), generated XML/C, the compile-and-pack build
+(:mod:`cosim.fmu.build`), and pure-Python references of their algorithms that the tests
+compare the C code with (:mod:`cosim.fmu.reference`).
 
 Public API::
 
     build_fmus(out_dir=None, observer_starts=None, models=MODELS, *, force=False, params=None)
         -> dict[str, Path]   # {"pwm": .../PwmSignal.fmu, "road": ..., "qov": ..., "observer": ...}
+    cache_dir() -> Path      # where builds go without out_dir (cosim.fmu.cache)
     load_declaration(model, params=None, starts=None) -> ModelDeclaration
     gain_starts(L) -> dict[str, float]   # 5x2 gain -> {"L_11": ..., "L_52": ...}
 """
 
 from cosim.fmu.build import (
-    DEFAULT_BUILD_DIR,
     BuildError,
     build_fmus,
     declarations,
@@ -17,6 +19,7 @@ from cosim.fmu.build import (
     gain_starts,
     placeholder_gain,
 )
+from cosim.fmu.cache import CacheError, cache_dir, fmu_cache_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
     MODELS,
@@ -37,16 +40,18 @@ IDENTIFIERS = {
 }
 
 __all__ = [
-    "DEFAULT_BUILD_DIR",
     "FMU_SRC",
     "IDENTIFIERS",
     "MODELS",
     "BuildError",
+    "CacheError",
     "DeclarationError",
     "ModelDeclaration",
     "Variable",
     "build_fmus",
+    "cache_dir",
     "declarations",
+    "fmu_cache_dir",
     "gain_names",
     "gain_starts",
     "load_declaration",

@@ -6,7 +6,7 @@ C side (``variables.h``, ``variables.c``) are generated from the loaded, validat
 so they cannot drift apart.
 
 A parameter may take its start value from the vehicle parameter set (Table 1, loaded from
-``models/inove_1to5.toml``) with ``param = "m_s"`` (or ``"dC[0]"``), and any Real parameter's
+the shipped ``inove_1to5.toml``) with ``param = "m_s"`` (or ``"dC[0]"``), and any Real parameter's
 start can be overridden at build time (the observer gain from a design).
 """
 
@@ -23,11 +23,12 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from cosim.data import fmu_src_dir
 from cosim.errors import CosimUserError
-from cosim.params import Parameters
+from cosim.vehicle.params import Parameters
 
 #: Folder holding the C sources of the FMUs.
-FMU_SRC = Path(__file__).resolve().parents[3] / "fmu_src"
+FMU_SRC = fmu_src_dir()
 
 #: Model folders, in build order.
 MODELS = ("pwm", "road", "qov", "sensor", "observer")
@@ -164,7 +165,7 @@ def load_declaration(
     """Load and validate ``fmu_src/<model>/variables.toml``.
 
     ``params`` supplies the Table 1 start values referenced with ``param = ...`` (default:
-    :func:`cosim.params.load_parameters`). ``starts`` overrides start values of Real
+    :func:`cosim.vehicle.params.load_parameters`). ``starts`` overrides start values of Real
     parameters by name. Raises :class:`DeclarationError` naming the file and variable.
     """
     folder = Path(model) if isinstance(model, Path) else FMU_SRC / model
@@ -177,7 +178,7 @@ def load_declaration(
     except tomllib.TOMLDecodeError as exc:
         raise DeclarationError(f"{src}: not valid TOML ({exc})") from None
     if params is None:
-        from cosim.params import load_parameters
+        from cosim.vehicle.params import load_parameters
 
         params = load_parameters()
     m = raw.get("model")

@@ -1,0 +1,291 @@
+"""UDP rig bridge (``cosim hil``): the observer FMU stepped on a live rig's sample stream.
+
+The packet format (version 1) is documented in :mod:`cosim.hil.protocol`; the rig emulator
+that plays a scenario to the bridge is :mod:`cosim.hil.rig_emulator`.
+
+The bridge steps the observer FMU from the previous sample's time to each new sample's time
+(any spacing). Traffic that would corrupt the estimate is dropped, counted and logged: wrong
+length (truncated), wrong version or kind (malformed), NaN or Inf in a field, a sequence
+number not above the last one (duplicated or out of order), a time not after the last one.
+A sequence gap is counted as lost samples and stepped over by one longer step. A sample
+flagged "first of a stream" with a new stream id re-initialises the observer (a restarted
+rig); a stale packet of an earlier stream is dropped as out of order.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import math
+import signal
+import socket
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
+
+from cosim.hil.protocol import (
+    DEFAULT_LISTEN,
+    DEFAULT_REPLY,
+    FLAG_FORCE,
+    FLAG_GAP,
+    FLAG_START,
+    KIND_SAMPLE,
+    MAX_DATAGRAM,
+    SAMPLE,
+    VERSION,
+    HilError,
+    Sample,
+    bind_udp,
+    check_positive,
+    encode_reply,
+    parse_address,
+)
+
+if TYPE_CHECKING:
+    from cosim.hil.replay import ObserverStepper
+
+_LOG_FIRST = 10  # log the first few rejections of each kind, then every 1000th
+log = logging.getLogger("cosim.hil")
+
+#: Rejection reasons, in summary order, with their summary labels.
+REASONS = {
+    "truncated": "truncated", "malformed": "malformed", "nan": "NaN/Inf",
+    "duplicate": "duplicated", "out_of_order": "out of order", "bad_time": "time not after",
+}
+
+
+@dataclass
+class BridgeCounts:
+    """What the bridge saw; ``rejected`` by reason (see REASONS)."""
+
+    datagrams: int = 0
+    accepted: int = 0
+    replies: int = 0
+    lost: int = 0
+    gaps: int = 0
+    streams: int = 0
+    send_errors: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+
+    def summary(self) -> str:
+        """The exit summary: every count, on three lines."""
+        bad = ", ".join(f"{self.rejected[k]} {label}" for k, label in REASONS.items())
+        return (f"hil bridge: {self.datagrams} datagrams, {self.accepted} samples accepted, "
+                f"{self.replies} replies, {self.streams} stream(s)\n"
+                f"  dropped   {sum(self.rejected.values())}: {bad}\n"
+                f"  lost      {self.lost} samples in {self.gaps} gaps (stepped over)"
+                + (f"\n  send errors {self.send_errors}" if self.send_errors else ""))
+
+
+class Bridge:
+    """Sample datagrams in, reply datagrams out; the observer advances only on good samples."""
+
+    def __init__(self, stepper: ObserverStepper, record: IO[str] | None = None) -> None:
+        self.stepper = stepper
+        self.counts = BridgeCounts()
+        self.last: Sample | None = None
+        self._record = csv.writer(record) if record is not None else None
+        if self._record is not None:
+            self._record.writerow(["stream", "seq", "time", "acc_s", "acc_us", "u", "F_D",
+                                   "F_D_hat", "gap"])
+
+    def handle(self, data: bytes) -> bytes | None:
+        """Process one datagram; the reply to send, or None when it was dropped."""
+        self.counts.datagrams += 1
+        s = self._decode(data)
+        if s is None:
+            return None
+        last = self.last
+        if last is None or (s.start and s.stream != last.stream):
+            return self._start(s)
+        if s.stream != last.stream or s.seq < last.seq:
+            return self._reject("out_of_order", f"seq {s.seq} is older than the last, "
+                                f"{last.seq} (stream {s.stream})")
+        if s.seq == last.seq:
+            return self._reject("duplicate", f"seq {s.seq} received twice")
+        if not s.time > last.time:
+            return self._reject("bad_time", f"seq {s.seq}: time {s.time!r} is not after the "
+                                f"last sample's {last.time!r}")
+        gap = s.seq - last.seq - 1
+        if gap:
+            self.counts.lost += gap
+            self.counts.gaps += 1
+            if self.counts.gaps <= _LOG_FIRST or self.counts.gaps % 1000 == 0:
+                log.info("gap #%d: %d sample(s) lost before seq %d, stepping over %.3g ms",
+                         self.counts.gaps, gap, s.seq, 1e3 * (s.time - last.time))
+        f_hat = self.stepper.step(s.time, s.acc_s, s.acc_us, s.u)
+        return self._accept(s, f_hat, FLAG_GAP if gap else 0)
+
+    def _start(self, s: Sample) -> bytes:
+        self.counts.streams += 1
+        log.info("stream %d starts at seq %d, t = %.6g s", s.stream, s.seq, s.time)
+        return self._accept(s, self.stepper.start(s.time, s.acc_s, s.acc_us, s.u), 0)
+
+    def _accept(self, s: Sample, f_hat: float, flags: int) -> bytes:
+        self.last = s
+        self.counts.accepted += 1
+        if self._record is not None:
+            self._record.writerow([s.stream, s.seq, s.time, s.acc_s, s.acc_us, s.u, s.force,
+                                   f_hat, flags & FLAG_GAP])
+        return encode_reply(s.stream, s.seq, s.time, f_hat, flags)
+
+    def _decode(self, data: bytes) -> Sample | None:
+        if len(data) < SAMPLE.size:
+            return self._reject("truncated", f"{len(data)} bytes, a sample has {SAMPLE.size}")
+        if len(data) > SAMPLE.size:
+            return self._reject("malformed", f"{len(data)} bytes, a sample has {SAMPLE.size}")
+        version, kind, flags, stream, seq, t, a_s, a_us, u, force = SAMPLE.unpack(data)
+        if version != VERSION or kind != KIND_SAMPLE:
+            return self._reject("malformed", f"version {version}, kind {kind} (expected "
+                                f"version {VERSION}, kind {KIND_SAMPLE})")
+        values = {"time": t, "acc_s": a_s, "acc_us": a_us, "u": u}
+        if flags & FLAG_FORCE:
+            values["F_D"] = force
+        bad = [k for k, v in values.items() if not math.isfinite(v)]
+        if bad:
+            return self._reject("nan", f"seq {seq}: {bad[0]} = {values[bad[0]]!r}")
+        force = force if flags & FLAG_FORCE else math.nan
+        return Sample(seq, t, a_s, a_us, u, force, bool(flags & FLAG_START), stream)
+
+    def _reject(self, reason: str, detail: str) -> None:
+        n = self.counts.rejected[reason] = self.counts.rejected[reason] + 1
+        if n <= _LOG_FIRST or n % 1000 == 0:
+            more = " (further ones logged every 1000th)" if n == _LOG_FIRST else ""
+            log.warning("dropped %s datagram #%d: %s%s", REASONS[reason], n, detail, more)
+        return None
+
+
+def serve(bridge: Bridge, listen: tuple[str, int], reply: tuple[str, int], *,
+          max_packets: int | None = None, idle_timeout: float | None = None,
+          duration: float | None = None, ready: Any = None) -> BridgeCounts:
+    """Receive on ``listen`` until a limit, an interrupt or SIGTERM; reply to ``reply``."""
+    from cosim.hil.realtime import raise_priority, restore_priority
+
+    sock = bind_udp(listen, "--listen")
+    scheduler, old_sched = raise_priority()  # blocks in recv: no busy loop at RT priority
+    if ready is not None:
+        ready(sock.getsockname(), scheduler)
+    sock.settimeout(0.1)
+    t_start = time.monotonic()
+    t_last = math.inf  # the idle timeout starts with the first datagram
+    old = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        while max_packets is None or bridge.counts.datagrams < max_packets:
+            now = time.monotonic()
+            if duration is not None and now - t_start >= duration:
+                break
+            if idle_timeout is not None and now - t_last >= idle_timeout:
+                log.info("no datagram for %g s: stopping", idle_timeout)
+                break
+            try:
+                data = sock.recv(MAX_DATAGRAM)
+            except TimeoutError:
+                continue
+            except ConnectionRefusedError:  # an ICMP error of an earlier reply
+                continue
+            t_last = time.monotonic()
+            out = bridge.handle(data)
+            if out is not None:
+                _send(sock, out, reply, bridge.counts)
+    except KeyboardInterrupt:
+        log.info("interrupted: stopping")
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        restore_priority(old_sched)
+        sock.close()
+    return bridge.counts
+
+
+def _send(sock: socket.socket, data: bytes, to: tuple[str, int], counts: BridgeCounts) -> None:
+    try:
+        sock.sendto(data, to)
+        counts.replies += 1
+    except OSError as exc:
+        counts.send_errors += 1
+        if counts.send_errors <= _LOG_FIRST:
+            log.warning("reply to %s:%d not sent (%s)", to[0], to[1], exc.strerror)
+
+
+def _raise_interrupt(_signum: int, _frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    """Add ``cosim hil``."""
+    p = sub.add_parser(
+        "hil", help="UDP bridge: run the observer FMU on a live rig's sample stream",
+        description="Receive one sample per UDP datagram (seq, rig time, acc_s, acc_us, u, "
+        "optional measured force), step the observer FMU by each sample's time difference and "
+        "reply seq, time and F_D_hat. Bad datagrams are dropped, counted and logged; a summary "
+        "is printed at exit (Ctrl-C, SIGTERM or a limit). Packet format: see the README.")
+    p.add_argument("--listen", default=DEFAULT_LISTEN, metavar="HOST:PORT",
+                   help=f"address to bind, and only this one (default {DEFAULT_LISTEN})")
+    p.add_argument("--reply", default=DEFAULT_REPLY, metavar="HOST:PORT",
+                   help=f"where replies go (default {DEFAULT_REPLY})")
+    p.add_argument("--design", metavar="JSON", default=None,
+                   help="design record of `cosim design --json` (default: the default design)")
+    p.add_argument("--record", metavar="CSV", default=None,
+                   help="write every accepted sample and its estimate to this CSV "
+                   "(`cosim replay` re-runs it offline)")
+    p.add_argument("--max-packets", type=int, default=None, metavar="N",
+                   help="stop after N datagrams")
+    p.add_argument("--idle-timeout", type=float, default=None, metavar="S",
+                   help="stop after S seconds without a datagram, once traffic has started")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="stop after S seconds")
+    p.add_argument("--fmu-dir", metavar="DIR", default=None,
+                   help="use the HinfObserver.fmu in this folder as is (default: the build)")
+    p.set_defaults(handler=_run_hil)
+
+
+def _run_hil(args: argparse.Namespace) -> int:
+    from cosim.hil.replay import ObserverStepper, load_design, observer_fmu
+
+    listen = parse_address(args.listen, "--listen")
+    reply = parse_address(args.reply, "--reply")
+    for option in ("max_packets", "idle_timeout", "duration"):
+        check_positive(getattr(args, option), "--" + option.replace("_", "-"))
+    _setup_logging("cosim hil")
+    design = load_design(args.design)
+    fmu = observer_fmu(args.fmu_dir)
+    record = _open_record(args.record)
+
+    def ready(addr: tuple[str, int], scheduler: str) -> None:
+        print(f"cosim hil: listening on {addr[0]}:{addr[1]}, replying to {reply[0]}:"
+              f"{reply[1]} ({scheduler})", flush=True)
+
+    try:
+        with ObserverStepper(fmu, design) as stepper:
+            bridge = Bridge(stepper, record)
+            counts = serve(bridge, listen, reply, max_packets=args.max_packets,
+                           idle_timeout=args.idle_timeout, duration=args.duration, ready=ready)
+    finally:
+        if record is not None:
+            record.close()
+    print(counts.summary(), flush=True)
+    return 0
+
+
+def _open_record(path: str | None) -> IO[str] | None:
+    if path is None:
+        return None
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        return open(path, "w", newline="", encoding="utf-8")
+    except OSError as exc:
+        raise HilError(f"--record {path}: cannot write ({exc.strerror})") from None
+
+
+def _setup_logging(prefix: str) -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter(f"{prefix}: %(message)s"))
+    log.handlers[:] = [handler]
+    log.setLevel(logging.INFO)
+    log.propagate = False

@@ -1,0 +1,182 @@
+"""Vehicle and damper parameters (Table 1) and default design settings, loaded from TOML.
+
+Every field of the parameter file is a table ``{value, unit, description}``. Loading checks
+that each field is present, has the expected unit, is finite and, where physical, positive.
+Any problem raises :class:`ParameterError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from cosim.data import params_file
+from cosim.data.tomlfile import read_toml
+from cosim.errors import ParameterError
+
+#: The parameter set shipped with the package (Table 1 of the paper).
+DEFAULT_PARAMS_FILE = params_file()
+
+FORMULATIONS = ("separate", "paper")
+PERFORMANCES = ("force", "states")
+
+# (section, name, unit, positive?) for every numeric physical field.
+_PHYSICAL: tuple[tuple[str, str, str, bool], ...] = (
+    ("vehicle", "m_s", "kg", True),
+    ("vehicle", "m_us", "kg", True),
+    ("vehicle", "k_s", "N/m", True),
+    ("vehicle", "k_t", "N/m", True),
+    ("damper", "k_0", "N/m", False),
+    ("damper", "c_0", "N.s/m", False),
+    ("damper", "a_vel", "s/m", False),
+    ("damper", "a_disp", "1/m", False),
+    ("damper", "f_c", "N", False),
+    ("damper", "tau", "s", True),
+    ("damper", "u", "1", False),
+)
+
+#: The Table 1 values that the FMUs take as parameters (all but the nominal duty u).
+MODEL_PARAMETERS = tuple(name for _, name, _, _ in _PHYSICAL if name != "u")
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Quarter-of-vehicle and ER damper parameters, SI units (Table 1)."""
+
+    m_s: float  # kg, sprung mass (Table 1)
+    m_us: float  # kg, unsprung mass (Table 1)
+    k_s: float  # N/m, spring stiffness (Table 1)
+    k_t: float  # N/m, tire stiffness (Table 1)
+    k_0: float  # N/m, damper gas stiffness (Table 1, eq 2)
+    c_0: float  # N s/m, viscous damping (Table 1, eq 2)
+    a_vel: float  # s/m, tanh coefficient of dz_def (Table 1 a1, decision 2)
+    a_disp: float  # 1/m, tanh coefficient of z_def (Table 1 a2, decision 2)
+    f_c: float  # N, ER yield force (Table 1, eq 3)
+    tau: float  # s, damper time constant (Table 1, eq 4)
+    u: float  # 1, nominal PWM duty (Table 1, decision 4)
+    dC: tuple[float, float]  # m/s^2, sensor noise std of acc_s, acc_us (eq 7, decision 5)
+
+    def model_values(self) -> dict[str, float]:
+        """{name: value} of MODEL_PARAMETERS: the FMU parameter values of this set."""
+        return {name: getattr(self, name) for name in MODEL_PARAMETERS}
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["dC"] = list(self.dC)
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> Parameters:
+        names = {f.name for f in fields(cls)}
+        missing = names - set(data)
+        extra = set(data) - names
+        if missing or extra:
+            what = f"missing {sorted(missing)}" if missing else f"unknown {sorted(extra)}"
+            raise ParameterError(f"{source}: parameter set has {what} fields")
+        values = dict(data)
+        values["dC"] = _noise_pair(data["dC"], source, "dC")
+        for _, name, _, positive in _PHYSICAL:
+            values[name] = _number(data[name], source, name, positive)
+        _check_duty(values["u"], source, "u")
+        return cls(**values)
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """Default observer design settings (DESIGN.md decisions 6-8)."""
+
+    alpha: float  # 1/s, decay rate of eq 17-19; 10 from the paper, section 4.3
+    radius: float  # rad/s, Chilali-Gahinet disk bounding the observer poles
+    formulation: str  # "separate" or "paper" (decision 7)
+    performance: str  # "force" or "states" (decision 8)
+
+
+@dataclass(frozen=True)
+class ParameterFile:
+    """A loaded parameter file: the physical parameters and the design defaults."""
+
+    path: Path
+    params: Parameters
+    design: DesignSettings
+
+
+def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
+    """Load and validate a parameter TOML file (default: the shipped Table 1 file)."""
+    path = Path(path) if path is not None else DEFAULT_PARAMS_FILE
+    raw = read_toml(path, "parameter file", ParameterError)
+    src = str(path)
+    values: dict[str, Any] = {}
+    for section, name, unit, positive in _PHYSICAL:
+        entry = _entry(raw, src, section, name, unit)
+        values[name] = _number(entry, src, f"{section}.{name}", positive)
+    _check_duty(values["u"], src, "damper.u")
+    values["dC"] = _noise_pair(_entry(raw, src, "sensors", "dC", "m/s2"), src, "sensors.dC")
+    params = Parameters(**values)
+    design = DesignSettings(
+        alpha=_number(_entry(raw, src, "design", "alpha", "1/s"), src, "design.alpha", True),
+        radius=_number(_entry(raw, src, "design", "radius", "rad/s"), src, "design.radius", True),
+        formulation=_choice(_entry(raw, src, "design", "formulation", ""), src,
+                            "design.formulation", FORMULATIONS),
+        performance=_choice(_entry(raw, src, "design", "performance", ""), src,
+                            "design.performance", PERFORMANCES),
+    )
+    return ParameterFile(path=path, params=params, design=design)
+
+
+def load_parameters(path: str | Path | None = None) -> Parameters:
+    """Load only the physical parameters of a parameter file."""
+    return load_parameter_file(path).params
+
+
+def _entry(raw: dict[str, Any], src: str, section: str, name: str, unit: str) -> Any:
+    field = f"{section}.{name}"
+    table = raw.get(section)
+    if not isinstance(table, dict):
+        raise ParameterError(f"{src}: section [{section}] is missing")
+    if name not in table:
+        raise ParameterError(f"{src}: field {field} is missing")
+    entry = table[name]
+    if not isinstance(entry, dict) or "value" not in entry:
+        raise ParameterError(
+            f"{src}: field {field} must be a table {{ value = ..., unit = \"{unit}\", "
+            "description = ... }"
+        )
+    got = entry.get("unit")
+    if got != unit:
+        raise ParameterError(f"{src}: field {field} has unit {got!r}, expected {unit!r}")
+    if not isinstance(entry.get("description"), str) or not entry["description"].strip():
+        raise ParameterError(f"{src}: field {field} has no description")
+    return entry["value"]
+
+
+def _number(value: Any, src: str, field: str, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{src}: field {field} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{src}: field {field} must be finite, got {value!r}")
+    if positive and value <= 0.0:
+        raise ParameterError(f"{src}: field {field} must be > 0, got {value!r}")
+    if not positive and value < 0.0:
+        raise ParameterError(f"{src}: field {field} must be >= 0, got {value!r}")
+    return value
+
+
+def _check_duty(value: float, src: str, field: str) -> None:
+    if value > 1.0:
+        raise ParameterError(f"{src}: field {field} is a duty cycle in [0, 1], got {value!r}")
+
+
+def _noise_pair(value: Any, src: str, field: str) -> tuple[float, float]:
+    if not isinstance(value, list | tuple) or len(value) != 2:
+        raise ParameterError(f"{src}: field {field} must be a list of 2 numbers, got {value!r}")
+    a, b = (_number(v, src, field, True) for v in value)
+    return (a, b)
+
+
+def _choice(value: Any, src: str, field: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ParameterError(f"{src}: field {field} must be one of {list(allowed)}, got {value!r}")
+    return str(value)
