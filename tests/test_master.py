@@ -165,13 +165,13 @@ def test_unknown_parameter_and_missing_file(fmus: dict[str, Path], tmp_path: Pat
 
 
 def test_failure_mid_run_keeps_partial_results(fmus: dict[str, Path]) -> None:
-    # RK4 with one sub-step of 20 ms (max_substep lifted) is unstable for the 36 Hz
-    # wheel-hop mode: the plant's state overflows after some steps and its doStep returns
-    # fmi2Error.
+    # RK4 with one sub-step of 20 ms (max_substep lifted; c_0 = 0, so no damping rate asks
+    # for more sub-steps) is unstable for the 36 Hz wheel-hop mode: the plant's state
+    # overflows after some steps and its doStep returns fmi2Error.
     sysm = System.build(
         [
             Component("road", fmus["road"], {**BUMP, "bump_start": 0.0}),
-            Component("plant", fmus["qov"], {"n_substeps": 1, "max_substep": 1.0}),
+            Component("plant", fmus["qov"], {"n_substeps": 1, "max_substep": 1.0, "c_0": 0.0}),
         ],
         ["road.z_r -> plant.z_r"],
         ["plant.F_D"],

@@ -27,6 +27,7 @@ import pytest
 import yaml
 
 import cosim
+from cosim.fmu import IDENTIFIERS
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Folders of the source tree that the sdist carries whole.
@@ -192,7 +193,7 @@ def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> N
 
     built = _cosim(user, "build").stdout.splitlines()
     paths = {line.split()[0]: Path(line.split()[1]) for line in built}
-    assert sorted(paths) == ["observer", "pwm", "qov", "road"]
+    assert sorted(paths) == sorted(IDENTIFIERS)
     (folder,) = {p.parent for p in paths.values()}
     assert folder.parent == user["cache"] / "fmus" and all(p.is_file() for p in paths.values())
 

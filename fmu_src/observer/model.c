@@ -119,7 +119,7 @@ static int error_matrix(const Lin *m, const double *l, double ts, double *out)
     } else {
         double ah[NX * NX], e[NX * NX], ce[2 * NX];
         for (i = 0; i < n * n; i++) ah[i] = m->a[i] * h;
-        if (cosim_expm(n, ah, e) != 0) return -1;
+        if (cosim_expm_balanced(n, ah, e) != 0) return -1;
         for (k = 0; k < 2; k++) /* C e^(A h) */
             for (j = 0; j < n; j++) {
                 double s = 0.0;
@@ -248,7 +248,7 @@ static int discretise(ModelData *d, const Lin *m, const double *l, double h)
             for (j = 0; j < n; j++) big[i * n1 + j] = m->a[i * n + j] * h;
             big[i * n1 + n] = m->b[i] * h;
         }
-        if (cosim_expm(n1, big, e) != 0) return -1;
+        if (cosim_expm_balanced(n1, big, e) != 0) return -1;
         for (i = 0; i < n; i++) {
             for (j = 0; j < n; j++) d->w[W_PHI + i * n + j] = e[i * n1 + j];
             d->w[W_GAM + i * n] = e[i * n1 + n];
@@ -265,7 +265,7 @@ static int discretise(ModelData *d, const Lin *m, const double *l, double h)
             big[i * n3 + n + i] = h;
             big[(n + i) * n3 + 2 * n + i] = 1.0;
         }
-        if (cosim_expm(n3, big, e) != 0) return -1;
+        if (cosim_expm_balanced(n3, big, e) != 0) return -1;
         for (i = 0; i < n; i++) {
             for (j = 0; j < n; j++) {
                 d->w[W_PHI + i * n + j] = e[i * n3 + j];

@@ -167,14 +167,21 @@ static double deriv(const ModelData *d, const double *s, double *ds, double *f_e
     return f_d;
 }
 
-/* Sub-steps for the step h: at least n_substeps and h / max_substep, and for the hysteretic
- * models enough that the stiff Bouc-Wen rate (slope about 2 (beta + gamma) |v| |z|) stays at
- * |slope dt| <= 0.5, well inside RK4's stability region. Bounded by MAX_SUBSTEPS. */
+/* Sub-steps for the step h: at least n_substeps and h / max_substep, the damping rate on the
+ * unsprung mass at |rate dt| <= 0.1, and for the hysteretic models enough that the stiff Bouc-Wen rate (slope about 2 (beta + gamma) |v| |z|) stays at
+ * |slope dt| <= 0.25, well inside RK4's stability region. Bounded by MAX_SUBSTEPS. */
 static int substeps(const ModelData *d, const double *s, double h)
 {
     const double *r = d->r;
-    double need = h / r[R_max_substep];
+    double need = h / r[R_max_substep], visc;
     int n = d->i[I_n_substeps];
+    /* the damping rate on the unsprung mass at |rate dt| <= 0.1: with the lag on the field
+     * the tanh's slope f_c a_vel u acts at once, a stiff viscous term */
+    visc = r[R_c_0] + (d->i[I_damper_lag] == LAG_FIELD && d->i[I_damper_model] == DM_TANH
+                       ? r[R_f_c] * r[R_a_vel] * fabs(s[S_UEFF]) : 0.0);
+    if (d->i[I_damper_model] == DM_SPENCER)
+        visc = r[R_sp_c0a] + r[R_sp_c0b] * fabs(s[S_UEFF]);
+    if (h * visc / r[R_m_us] / 0.1 > need) need = h * visc / r[R_m_us] / 0.1;
     if (d->i[I_damper_model] != DM_TANH) {
         int sp = d->i[I_damper_model] == DM_SPENCER;
         double A = sp ? r[R_sp_A] : r[R_bw_A];
@@ -183,7 +190,7 @@ static int substeps(const ModelData *d, const double *s, double h)
         double v = fabs(s[S_DZS] - s[S_DZUS]) + 0.1; /* m/s, margin for the step's change */
         double slope = 2.0 * (r[sp ? R_sp_beta : R_bw_beta] + fabs(r[sp ? R_sp_gamma
                                                                       : R_bw_gamma])) * v * z;
-        if (h * slope / 0.5 > need) need = h * slope / 0.5;
+        if (h * slope / 0.25 > need) need = h * slope / 0.25;
     }
     if (need > (double)MAX_SUBSTEPS) need = MAX_SUBSTEPS;
     if (need > (double)n) n = (int)ceil(need - 1e-9);

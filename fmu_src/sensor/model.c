@@ -121,7 +121,8 @@ static int discretise(ModelData *d, double h)
 
 ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
 {
-    double a1 = input(d, t + h), a0 = d->i[I_input_hold] == 1 ? d->w[W_A0] : input(d, t);
+    int foh = d->i[I_input_hold] == 1;
+    double a1 = input(d, foh ? t + h : t), a0 = foh ? d->w[W_A0] : a1;
     double *x = d->w + W_X, v;
     if (d->i[I_filter] == 1) {
         double x0, x1;

@@ -91,6 +91,41 @@ static inline double cosim_norm1(int n, const double *a)
 }
 
 /*
+ * Diagonal balancing (Parlett and Reinsch 1969, as LAPACK's dgebal without permutations):
+ * d[i] powers of 2 such that b = D^-1 a D has rows and columns of comparable 1-norms; b is
+ * a similarity of a, so e^b = D^-1 e^a D, and badly scaled matrices (states in m beside
+ * states in m/s^3) lose far less accuracy in the exponential.
+ */
+static inline void cosim_balance(int n, double *a, double *d)
+{
+    int i, j, done = 0, sweeps = 0;
+    for (i = 0; i < n; i++) d[i] = 1.0;
+    while (!done && sweeps++ < 100) {
+        done = 1;
+        for (i = 0; i < n; i++) {
+            double c = 0.0, r = 0.0, f = 1.0, g, s;
+            for (j = 0; j < n; j++) {
+                if (j == i) continue;
+                c += fabs(a[j * n + i]);
+                r += fabs(a[i * n + j]);
+            }
+            if (c == 0.0 || r == 0.0) continue;
+            g = r / 2.0;
+            s = c + r;
+            while (c < g) { f *= 2.0; c *= 4.0; }
+            g = r * 2.0;
+            while (c >= g) { f /= 2.0; c /= 4.0; }
+            if ((c + r) / f < 0.95 * s) {
+                done = 0;
+                d[i] *= f;
+                for (j = 0; j < n; j++) a[i * n + j] /= f;
+                for (j = 0; j < n; j++) a[j * n + i] *= f;
+            }
+        }
+    }
+}
+
+/*
  * e = expm(a) for an n x n matrix (n <= COSIM_EXPM_MAX): scaling and squaring with a Taylor
  * polynomial of degree 24 on a matrix scaled to 1-norm <= 1/2 (truncation < 1e-30).
  * Returns 0 on success, -1 if the input is not finite or too large.
@@ -122,6 +157,20 @@ static inline int cosim_expm(int n, const double *a, double *e)
         cosim_matmul(n, e, e, tmp);
         memcpy(e, tmp, sizeof(double) * (size_t)nn);
     }
+    return 0;
+}
+
+/* e = expm(a), computed on the balanced matrix D^-1 a D and transformed back. */
+static inline int cosim_expm_balanced(int n, const double *a, double *e)
+{
+    double b[COSIM_EXPM_MAX * COSIM_EXPM_MAX], d[COSIM_EXPM_MAX];
+    int i, j;
+    if (n < 1 || n > COSIM_EXPM_MAX) return -1;
+    memcpy(b, a, sizeof(double) * (size_t)(n * n));
+    cosim_balance(n, b, d);
+    if (cosim_expm(n, b, e) != 0) return -1;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < n; j++) e[i * n + j] *= d[i] / d[j];
     return 0;
 }
 

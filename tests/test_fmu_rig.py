@@ -1,0 +1,254 @@
+"""The rig FMUs against their Python references: QoVPlant's realism options, SensorChain and
+the structured HinfObserver (continuous and discrete gains)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.fmi2 import FMU2Slave
+
+from cosim.fmu import declarations
+from cosim.fmu import reference as ref
+from cosim.fmu import rig_reference as rref
+from cosim.vehicle.dampers import plant_defaults
+from cosim.vehicle.observer_model import ObserverStructure, gain_names, observer_model
+from cosim.vehicle.params import load_parameters
+from fmu_host import slave
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    scale = max(float(np.max(np.abs(b))), 1e-300)
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / scale
+
+
+def _init(s: FMU2Slave, vr: dict[str, int], reals: dict[str, float],
+          ints: dict[str, int]) -> None:
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    if reals:
+        s.setReal([vr[k] for k in reals], list(reals.values()))
+    if ints:
+        s.setInteger([vr[k] for k in ints], list(ints.values()))
+    s.exitInitializationMode()
+
+
+def test_hysteretic_defaults_are_table1_scaled() -> None:
+    """QoVPlant's Bouc-Wen and Spencer defaults are the documented rescaling of Table 1."""
+    decl = declarations(models=["qov"])["qov"]
+    for name, value in plant_defaults(load_parameters()).items():
+        assert decl.variable(name).start == pytest.approx(value, rel=1e-12), name
+
+
+PLANT_CASES = {
+    "tanh, lag on the field": {"damper_model": 0, "damper_lag": 1},
+    "bouc-wen": {"damper_model": 1, "damper_lag": 1},
+    "bouc-wen, lag on the force": {"damper_model": 1, "damper_lag": 0},
+    "spencer": {"damper_model": 2, "damper_lag": 1},
+    "tanh, lift-off": {"damper_model": 0, "damper_lag": 0, "tyre_liftoff": 1},
+}
+
+
+@pytest.mark.parametrize("case", list(PLANT_CASES))
+def test_plant_realism_matches_solve_ivp(fmus: dict[str, Path], tmp_path: Path,
+                                         case: str) -> None:
+    p = load_parameters()
+    opts = {"damper_model": 0, "damper_lag": 0, "tyre_liftoff": 0, "g": 9.80665,
+            **plant_defaults(p), **PLANT_CASES[case]}
+    h, n = 1e-3, 400
+    times = h * np.arange(n + 1)
+    # a 1.5 cm pothole (the wheel leaves the road with lift-off) and a duty sequence
+    dz_r = np.array([-ref.bumps(t, 0.015, 0.05, 1, 1.0, 0.1)[1] for t in times])
+    u = np.array([ref.pwm(t, mode=1, hold=0.1, seed=3) for t in times])
+    names = ["F_D", "F_ER", "F_tyre", "z_def", "dz_def", "acc_s_clean", "acc_us_clean", "u_eff"]
+    got = {k: np.empty(n + 1) for k in names}
+    ints = {k: int(opts[k]) for k in ("damper_model", "damper_lag", "tyre_liftoff")}
+    ints["road_input"] = 1
+    reals = {k: v for k, v in opts.items() if k not in ints}
+    with slave(fmus["qov"], tmp_path) as (s, vr):
+        reals.update(u=u[0], dz_r=dz_r[0], noise_std_s=0.0, noise_std_us=0.0)
+        _init(s, vr, reals, ints)
+        out = [vr[k] for k in names]
+        got_rows = [s.getReal(out)]
+        for k in range(n):
+            s.doStep(times[k], h)
+            s.setReal([vr["dz_r"], vr["u"]], [dz_r[k + 1], u[k + 1]])
+            got_rows.append(s.getReal(out))
+    arr = np.array(got_rows)
+    for j, k in enumerate(names):
+        got[k] = arr[:, j]
+    want = rref.run_rig_plant(p, opts, times, dz_r, u)
+    if opts["tyre_liftoff"]:
+        assert np.min(want["F_tyre"]) == pytest.approx(-(p.m_s + p.m_us) * 9.80665)
+    # the contact force has a kink where the wheel leaves or meets the road: RK4 loses its
+    # order inside such a sub-step, hence the looser bound with lift-off
+    tol = 5e-5 if opts["tyre_liftoff"] else 2e-6
+    for k in names:
+        err = _rel(got[k], want[k])
+        print(f"{case} {k}: relative error {err:.2e}")
+        assert err < tol, (k, err)
+
+
+def test_plant_rejects_bad_realism_parameters(fmus: dict[str, Path], tmp_path: Path) -> None:
+    bad = [({"damper_model": 3}, {}), ({"damper_lag": 2}, {}),
+           ({"damper_model": 2, "damper_lag": 0}, {}), ({"tyre_liftoff": 2}, {}),
+           ({}, {"bw_A": 0.0}), ({}, {"bw_gamma": 2e8}), ({}, {"sp_c1a": -1.0}),
+           ({}, {"g": 0.0})]
+    for ints, reals in bad:
+        with slave(fmus["qov"], tmp_path, "bad") as (s, vr):
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            if ints:
+                s.setInteger([vr[k] for k in ints], list(ints.values()))
+            if reals:
+                s.setReal([vr[k] for k in reals], list(reals.values()))
+            with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+                s.exitInitializationMode()
+
+
+SENSOR_CASES = {
+    "filter": {},
+    "filter, held input": {"input_hold": 0},
+    "filter, delay, bias, noise, ADC": {"delay": 0.0023, "bias": 0.05, "noise_std": 0.1,
+                                        "noise_seed": 7, "adc": 1, "adc_bits": 10,
+                                        "adc_range": 4.0},
+    "no filter, delay": {"filter": 0, "delay": 0.002},
+    "no filter": {"filter": 0, "noise_std": 0.2},
+}
+
+
+@pytest.mark.parametrize("case", list(SENSOR_CASES))
+def test_sensor_chain_matches_reference(fmus: dict[str, Path], tmp_path: Path,
+                                        case: str) -> None:
+    opts = SENSOR_CASES[case]
+    rng = np.random.default_rng(3)
+    hs = rng.choice([5e-4, 1e-3, 2e-3], size=300)
+    times = np.concatenate([[0.0], np.cumsum(hs)])
+    a = 3.0 * np.sin(2 * np.pi * 30 * times) + np.where(times > 0.1, 2.0, 0.0)
+    ints = {k: v for k, v in opts.items() if k in ("filter", "noise_seed", "adc", "adc_bits",
+                                                  "input_hold")}
+    reals = {k: v for k, v in opts.items() if k not in ints}
+    hold = opts.get("input_hold", 1)
+    got = []
+    with slave(fmus["sensor"], tmp_path) as (s, vr):
+        _init(s, vr, {**reals, "a": a[0]}, ints)
+        got.append(s.getReal([vr["y"], vr["y_analog"]]))
+        for k in range(len(hs)):
+            s.setReal([vr["a"]], [a[k + 1] if hold == 1 else a[k]])
+            s.doStep(times[k], hs[k])
+            if hold == 0:
+                s.setReal([vr["a"]], [a[k + 1]])
+            got.append(s.getReal([vr["y"], vr["y_analog"]]))
+    got_a = np.array(got)
+    want = rref.run_sensor_chain(times, a, filter_=opts.get("filter", 1),
+                                 **{k: v for k, v in opts.items() if k != "filter"})
+    assert _rel(got_a[:, 1], want["y_analog"]) < 1e-12
+    if opts.get("adc"):  # quantised: equal up to a level where rounding ties differ
+        q = 2 * opts["adc_range"] / 2 ** opts["adc_bits"]
+        assert np.max(np.abs(got_a[:, 0] - want["y"])) <= q * (1 + 1e-9)
+        assert np.mean(got_a[:, 0] == want["y"]) > 0.99
+        assert np.max(got_a[:, 0]) <= opts["adc_range"]  # clipped
+    else:
+        assert _rel(got_a[:, 0], want["y"]) < 1e-12
+
+
+def test_sensor_chain_rejects_bad_parameters(fmus: dict[str, Path], tmp_path: Path) -> None:
+    bad = [({"cutoff": 0.0}, {}), ({"cutoff": -5.0}, {}), ({"adc_range": 0.0}, {}),
+           ({"delay": -1e-3}, {}), ({}, {"adc_bits": 0}), ({}, {"adc_bits": 33}),
+           ({"damping": 0.0}, {}), ({}, {"filter": 2})]
+    for reals, ints in bad:
+        with slave(fmus["sensor"], tmp_path, "bad") as (s, vr):
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            if reals:
+                s.setReal([vr[k] for k in reals], list(reals.values()))
+            if ints:
+                s.setInteger([vr[k] for k in ints], list(ints.values()))
+            with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+                s.exitInitializationMode()
+
+
+def _stable_gain(structure: ObserverStructure, design_step: float) -> np.ndarray:
+    """A stabilising gain for the structure: Kalman (discrete) or pole placement."""
+    from scipy.linalg import expm as _expm
+    from scipy.linalg import solve_continuous_are, solve_discrete_are
+
+    m = observer_model(load_parameters(), structure)
+    Q = m.G @ np.diag([1e-3] + [1e2] + [1e-2] * (m.G.shape[1] - 2)) @ m.G.T + 1e-9 * np.eye(m.n)
+    R = np.diag([0.01, 0.01])
+    if design_step > 0:
+        ad = _expm(m.A * design_step)
+        P = solve_discrete_are(ad.T, m.C.T, Q * design_step, R)
+        K = P @ m.C.T @ np.linalg.inv(m.C @ P @ m.C.T + R)
+        return K / design_step
+    P = solve_continuous_are(m.A.T, m.C.T, Q, R * 1e-3)
+    return P @ m.C.T @ np.linalg.inv(R * 1e-3)
+
+
+OBSERVER_CASES = {
+    "paper structure, continuous": (ObserverStructure(), 0.0, 1),
+    "field lag, filter, bias, continuous": (
+        ObserverStructure(damper_lag="field", filter_cutoff=200.0, bias_states=True), 0.0, 1),
+    "paper structure, discrete 5 ms": (ObserverStructure(), 5e-3, 1),
+    "field lag, filter, bias, discrete 5 ms": (
+        ObserverStructure(damper_lag="field", filter_cutoff=200.0, bias_states=True), 5e-3, 1),
+    "bias, discrete 1 ms, held (Jacobi)": (ObserverStructure(bias_states=True), 1e-3, 0),
+    "field lag, discrete 5 ms": (ObserverStructure(damper_lag="field"), 5e-3, 1),
+}
+
+
+@pytest.mark.parametrize("case", list(OBSERVER_CASES))
+def test_structured_observer_matches_reference(fmus: dict[str, Path], tmp_path: Path,
+                                               case: str) -> None:
+    structure, design_step, hold = OBSERVER_CASES[case]
+    p = load_parameters()
+    L = _stable_gain(structure, design_step)
+    names = gain_names(structure)
+    n = 400
+    h = design_step or 1e-3
+    times = h * np.arange(n + 1)
+    rng = np.random.default_rng(1)
+    acc_s = 2.0 * np.sin(2 * np.pi * 3 * times) + rng.normal(0, 0.1, n + 1) + 0.05
+    acc_us = 15.0 * np.sin(2 * np.pi * 20 * times) + rng.normal(0, 0.1, n + 1)
+    u = np.clip(0.2 + 0.15 * np.sign(np.sin(2 * np.pi * 2 * times)), 0, 1)
+    x0 = [0.001, 0.02, 0.0, 0.0, 1.0]
+    reals = {**dict(zip(names, L.ravel(), strict=True)), "design_step": design_step,
+             **{k: v for k, v in structure.fmu_parameters().items()
+                if k in ("force_lag", "filter_cutoff", "filter_damping")},
+             **{f"xhat0_{k}": v for k, v in zip(("z_def", "dz_s", "t_def", "dz_us", "F_ER"),
+                                                 x0, strict=True)},
+             "acc_s": acc_s[0], "acc_us": acc_us[0], "u": u[0]}
+    ints = {k: v for k, v in structure.fmu_parameters().items()
+            if k in ("damper_lag", "sensor_filter", "bias_states")}
+    ints["input_hold"] = hold
+    out = ["F_D_hat", "bias_s_hat", "bias_us_hat"]
+    rows = []
+    with slave(fmus["observer"], tmp_path) as (s, vr):
+        _init(s, vr, reals, ints)
+        rows.append(s.getReal([vr[k] for k in out]))
+        for k in range(n):
+            j = k + 1 if hold == 1 else k
+            s.setReal([vr["acc_s"], vr["acc_us"], vr["u"]], [acc_s[j], acc_us[j], u[j]])
+            s.doStep(times[k], h)
+            rows.append(s.getReal([vr[k] for k in out]))
+    got = np.array(rows)
+    want = rref.run_structured_observer(p, structure, L, design_step, times, acc_s, acc_us, u,
+                                        x0, input_hold=hold)
+    for j, k in enumerate(out):
+        if not structure.bias_states and k != "F_D_hat":
+            assert np.all(got[:, j] == 0.0)
+            continue
+        err = _rel(got[:, j], want[k])
+        print(f"{case} {k}: relative error {err:.2e}")
+        assert err < 1e-9, (k, err)
+
+
+def test_observer_rejects_an_unstable_discrete_gain(fmus: dict[str, Path],
+                                                    tmp_path: Path) -> None:
+    with slave(fmus["observer"], tmp_path) as (s, vr):
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.setReal([vr["design_step"], vr["L_51"]], [1e-3, 1e6])
+        with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
+            s.exitInitializationMode()
