@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 
 from cosim import __version__
 from cosim.errors import CosimUserError
-from cosim.vehicle.params import FORMULATIONS, PERFORMANCES
+from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES
 
 EXIT_USER_ERROR = 2
 

@@ -12,6 +12,11 @@ Disturbance channels (decision 7): ``paper`` is the lumped scalar w of eq (19), 
 noise of each sensor). Performance output (decision 8): ``force`` weights the damper-force
 error, z = [k_0, c_0, 0, -c_0, 1] e; ``states`` weights the whole error (the I_n of eq 13).
 
+The observer's model may carry a structure beyond eq (7) (field lag, anti-alias filters, sensor
+offsets: :mod:`cosim.vehicle.observer_model`); ``separate`` then also has a channel for the
+F_ER model error (weight sqrt(model_error_weight / road_weight) against the road velocity's 1)
+and, with offsets, for their random walks.
+
 The LMIs are solved in balanced coordinates x = T x_s (T diagonal, from scipy's matrix_balance),
 which leaves every norm and eigenvalue unchanged but conditions the problem for the solver.
 A solution is returned only after it passes checks independent of the solver: the eigenvalues
@@ -20,12 +25,10 @@ of A - L C, and the H-infinity norm of the error system computed with python-con
 
 from __future__ import annotations
 
-import json
 import math
 import time
 import warnings
-from dataclasses import dataclass, field, replace
-from pathlib import Path
+from dataclasses import replace
 from typing import Any
 
 import control
@@ -33,9 +36,11 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import matrix_balance
 
+from cosim.design.record import ObserverDesign
 from cosim.errors import DesignError
-from cosim.vehicle.model import StateSpace, force_row, state_space
-from cosim.vehicle.params import FORMULATIONS, PERFORMANCES, Parameters
+from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES, DesignSettings
+from cosim.vehicle.observer_model import ObserverModel, observer_model
+from cosim.vehicle.params import Parameters
 
 #: Default decay rate, 1/s: the paper's alpha = 10 (section 4.3).
 DEFAULT_ALPHA = 10.0
@@ -51,101 +56,6 @@ MARGIN = 1e-7
 VERIFY_RTOL = 1e-6
 #: Relative tolerance asked of slycot's ab13dd for the H-infinity norm.
 HINF_TOL = 1e-12
-_RECORD_VERSION = 1
-
-
-@dataclass(frozen=True)
-class ObserverDesign:
-    """A verified observer design. Arrays are read-only; build new designs, never edit one."""
-
-    L: np.ndarray  # 5x2 observer gain of eq (8), (1/s, s) per column
-    P: np.ndarray  # 5x5 Lyapunov matrix of LMI (19), physical coordinates
-    gamma: float  # bound of LMI (19) returned by the solver
-    alpha: float  # 1/s, decay rate: Re(lambda) <= -alpha (eq 17)
-    radius: float  # rad/s, disk |lambda| <= radius
-    formulation: str  # "separate" or "paper"
-    performance: str  # "force" or "states"
-    poles: np.ndarray  # eigenvalues of A - L C (complex)
-    hinf_norm: float  # H-infinity norm from w to the design's own performance output
-    hinf_force: float  # H-infinity norm from w to the damper-force error F_D_hat - F_D
-    solver: str  # solver name
-    solver_status: str  # cvxpy status
-    solve_time: float  # s, wall time of the solve (compile included)
-    params: Parameters  # parameter set the design was made for
-    verified: bool = field(default=True)  # always True: unverified designs are never returned
-
-    def __post_init__(self) -> None:
-        for name in ("L", "P", "poles"):
-            arr = np.array(getattr(self, name), copy=True)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "version": _RECORD_VERSION,
-            "L": self.L.tolist(),
-            "P": self.P.tolist(),
-            "gamma": self.gamma,
-            "alpha": self.alpha,
-            "radius": self.radius,
-            "formulation": self.formulation,
-            "performance": self.performance,
-            "poles": [[float(z.real), float(z.imag)] for z in self.poles],
-            "hinf_norm": self.hinf_norm,
-            "hinf_force": self.hinf_force,
-            "solver": self.solver,
-            "solver_status": self.solver_status,
-            "solve_time": self.solve_time,
-            "params": self.params.to_dict(),
-            "verified": self.verified,
-        }
-
-    def to_json(self, path: str | Path | None = None) -> str:
-        """Serialise to JSON (floats written with full precision: the round trip is exact)."""
-        text = json.dumps(self.to_dict(), indent=2)
-        if path is not None:
-            Path(path).write_text(text + "\n", encoding="utf-8")
-        return text
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> ObserverDesign:
-        """Rebuild a design record and re-verify it (a record that fails is refused)."""
-        try:
-            if data.get("version") != _RECORD_VERSION:
-                raise DesignError(f"{source}: unsupported design record version "
-                                  f"{data.get('version')!r}")
-            design = cls(
-                L=_matrix(data["L"], (5, 2), source, "L"),
-                P=_matrix(data["P"], (5, 5), source, "P"),
-                gamma=float(data["gamma"]),
-                alpha=float(data["alpha"]),
-                radius=float(data["radius"]),
-                formulation=str(data["formulation"]),
-                performance=str(data["performance"]),
-                poles=np.array([complex(re, im) for re, im in data["poles"]]),
-                hinf_norm=float(data["hinf_norm"]),
-                hinf_force=float(data["hinf_force"]),
-                solver=str(data["solver"]),
-                solver_status=str(data["solver_status"]),
-                solve_time=float(data["solve_time"]),
-                params=Parameters.from_dict(data["params"], source),
-                verified=bool(data["verified"]),
-            )
-            verify(design)
-            return design
-        except KeyError as exc:
-            raise DesignError(f"{source}: design record has no field {exc}") from None
-        except (TypeError, ValueError) as exc:
-            raise DesignError(f"{source}: malformed design record ({exc})") from None
-
-    @classmethod
-    def from_json(cls, path: str | Path) -> ObserverDesign:
-        """Read a design record written by :meth:`to_json` (re-verified)."""
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise DesignError(f"{path}: cannot read design record ({exc})") from None
-        return cls.from_dict(data, str(path))
 
 
 def design_observer(
@@ -157,18 +67,32 @@ def design_observer(
     performance: str = "force",
     solver: str = "CLARABEL",
 ) -> ObserverDesign:
+    """The continuous design of eq (7) (the paper's structure) for the given settings."""
+    return design_continuous(params, DesignSettings(alpha=alpha, radius=radius,
+                                                    formulation=formulation,
+                                                    performance=performance), solver)
+
+
+def design_continuous(params: Parameters, settings: DesignSettings,
+                      solver: str = "CLARABEL") -> ObserverDesign:
     """Solve LMI (19) with the disk region, minimising gamma, and verify the result.
 
     Raises :class:`DesignError` with a one-line reason when the request is invalid or
     infeasible, the solver fails, or the solution fails verification.
     """
-    _check_request(alpha, radius, formulation, performance)
-    problem, P, Y, gamma, T = _build_problem(params, alpha, radius, formulation, performance)
+    s = replace(settings, time="continuous")
+    alpha, radius = s.alpha, s.radius
+    _check_request(alpha, radius, s.formulation, s.performance)
+    if s.formulation == "paper" and not s.structure.is_paper:
+        raise DesignError("formulation 'paper' (the lumped w of eq 19) is for the paper's "
+                          "model only: use 'separate' with a field lag, filter or offsets")
+    model = observer_model(params, s.structure)
+    problem, P, Y, gamma, T = _build_problem(params, model, s)
     start = time.perf_counter()
     status = _solve(problem, solver)
     solve_time = time.perf_counter() - start
     if status in ("solver_error", cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
-        region = _region_status(params, alpha, radius, solver)
+        region = _region_status(model, alpha, radius, solver)
         where = f"alpha={alpha:g} 1/s, radius={radius:g} rad/s"
         if region in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or status != "solver_error":
             raise DesignError(
@@ -179,7 +103,6 @@ def design_observer(
                           "the LMIs are badly conditioned there (try a smaller alpha)")
     if P.value is None or Y.value is None or gamma.value is None:
         raise DesignError(f"solver {solver} returned no solution (status {status})")
-    ss = state_space(params)
     P_s = 0.5 * (P.value + P.value.T)
     L = T @ (-np.linalg.solve(P_s, Y.value))  # eq (15), back to physical coordinates
     Ti = np.linalg.inv(T)
@@ -187,19 +110,16 @@ def design_observer(
         L=L,
         P=Ti.T @ P_s @ Ti,
         gamma=float(gamma.value),
-        alpha=float(alpha),
-        radius=float(radius),
-        formulation=formulation,
-        performance=performance,
-        poles=np.linalg.eigvals(ss.A - L @ ss.C),
+        poles=np.linalg.eigvals(model.A - L @ model.C),
         hinf_norm=math.nan,
         hinf_force=math.nan,
         solver=solver,
         solver_status=status,
         solve_time=solve_time,
         params=params,
+        settings=s,
     )
-    hinf, hinf_f = verify(design)
+    hinf, hinf_f = verify_continuous(design)
     return replace(design, hinf_norm=hinf, hinf_force=hinf_f)
 
 
@@ -217,7 +137,9 @@ def solve_gamma(
     Nothing is verified here: use :func:`design_observer` for a design.
     """
     _check_request(alpha, radius, formulation, performance)
-    problem, _, _, gamma, _ = _build_problem(params, alpha, radius, formulation, performance)
+    s = DesignSettings(alpha=alpha, radius=radius, formulation=formulation,
+                       performance=performance)
+    problem, _, _, gamma, _ = _build_problem(params, observer_model(params), s)
     status = _solve(problem, solver)
     value = gamma.value if gamma.value is not None else math.nan
     return float(value), status
@@ -228,26 +150,26 @@ def error_system(design: ObserverDesign, output: str | None = None) -> control.S
 
     ``output`` defaults to the design's own performance output.
     """
-    ss = state_space(design.params)
+    model = observer_model(design.params, design.settings.structure)
     L = np.asarray(design.L)
-    N = ss.A - L @ ss.C
-    Bw = _disturbance_matrix(ss.dB, ss.dC, L, design.formulation)
-    Cz = _performance_matrix(design.params, output or design.performance)
+    N = model.A - L @ model.C
+    Bw = _disturbance_matrix(model, design.params, L, design.settings)
+    Cz = _performance_matrix(model, output or design.performance)
     return control.ss(N, Bw, Cz, np.zeros((Cz.shape[0], Bw.shape[1])))
 
 
-def verify(design: ObserverDesign) -> tuple[float, float]:
-    """Check a design independently of the solver; return (hinf_norm, hinf_force).
+def verify_continuous(design: ObserverDesign) -> tuple[float, float]:
+    """Check a continuous design independently of the solver; return (hinf_norm, hinf_force).
 
     Every eigenvalue of A - L C must satisfy Re <= -alpha and |lambda| <= radius, and the
     H-infinity norm to the performance output must not exceed gamma (relative tolerance
     VERIFY_RTOL). Raises :class:`DesignError` otherwise.
     """
-    ss = state_space(design.params)
+    model = observer_model(design.params, design.settings.structure)
     L = np.asarray(design.L, dtype=float)
-    if L.shape != (5, 2) or not np.all(np.isfinite(L)):
-        raise DesignError("design verification failed: L is not a finite 5x2 matrix")
-    poles = np.linalg.eigvals(ss.A - L @ ss.C)
+    if L.shape != (model.n, 2) or not np.all(np.isfinite(L)):
+        raise DesignError(f"design verification failed: L is not a finite {model.n}x2 matrix")
+    poles = np.linalg.eigvals(model.A - L @ model.C)
     worst_re = float(poles.real.max())
     if worst_re > -design.alpha * (1.0 - VERIFY_RTOL):
         raise DesignError(
@@ -297,19 +219,23 @@ def _check_request(alpha: float, radius: float, formulation: str, performance: s
 
 
 def _build_problem(
-    params: Parameters, alpha: float, radius: float, formulation: str, performance: str
+    params: Parameters, model: ObserverModel, s: DesignSettings
 ) -> tuple[cp.Problem, cp.Variable, cp.Variable, cp.Variable, np.ndarray]:
-    ss, T, A, C, dB = _balanced(params)
-    Cz = _performance_matrix(params, performance) @ T
+    T, A, C = _balanced(model)
+    Ti = np.linalg.inv(T)
+    Cz = _performance_matrix(model, s.performance) @ T
     n, nz = A.shape[0], Cz.shape[0]
     P = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((n, C.shape[0]))
     gamma = cp.Variable()
     PA = P @ A + Y @ C
-    if formulation == "paper":
-        PBw = P @ dB + Y @ ss.dC  # eq (19): P dB + Y dC
+    dC = np.array(params.dC).reshape(2, 1)
+    Gw = Ti @ _process_inputs(model, s)
+    if s.formulation == "paper":
+        PBw = P @ Gw + Y @ dC  # eq (19): P dB + Y dC
     else:
-        PBw = cp.hstack([P @ dB, Y @ np.diag(ss.dC.ravel())])
+        PBw = cp.hstack([P @ Gw, Y @ np.diag(dC.ravel())])
+    alpha, radius = s.alpha, s.radius
     nw = PBw.shape[1]
     brl = cp.bmat([
         [PA + PA.T + 2.0 * alpha * P, PBw, Cz.T],
@@ -324,6 +250,18 @@ def _build_problem(
     return cp.Problem(cp.Minimize(gamma), constraints), P, Y, gamma, T
 
 
+def _process_inputs(model: ObserverModel, s: DesignSettings) -> np.ndarray:
+    """The weighted process disturbance inputs: the road velocity (weight 1, eq 7's dB), and
+    where weighted, the F_ER model error and the offsets' random walks (weights relative to
+    the road's: sqrt(weight / road_weight))."""
+    cols = [model.G[:, [0]]]
+    if s.model_error_weight > 0.0:
+        cols.append(model.G[:, [1]] * math.sqrt(s.model_error_weight / s.road_weight))
+    if s.bias_states:
+        cols.append(model.G[:, 2:] * math.sqrt(s.bias_weight / s.road_weight))
+    return np.hstack(cols)
+
+
 def _solve(problem: cp.Problem, solver: str) -> str:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the status carries the same information
@@ -334,27 +272,26 @@ def _solve(problem: cp.Problem, solver: str) -> str:
     return str(problem.status)
 
 
-def _region_status(params: Parameters, alpha: float, radius: float, solver: str) -> str:
+def _region_status(model: ObserverModel, alpha: float, radius: float, solver: str) -> str:
     """Status of the pole-region LMIs alone (no H-infinity bound): tells infeasible apart."""
-    _, _, A, C, _ = _balanced(params)
-    P = cp.Variable((5, 5), symmetric=True)
-    Y = cp.Variable((5, C.shape[0]))
+    _, A, C = _balanced(model)
+    n = A.shape[0]
+    P = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, C.shape[0]))
     PA = P @ A + Y @ C
     constraints = [
-        P >> np.eye(5),
+        P >> np.eye(n),
         _sym(PA + PA.T + 2.0 * alpha * P) << 0,
         _disk(P, PA, radius) << 0,
     ]
     return _solve(cp.Problem(cp.Minimize(0), constraints), solver)
 
 
-def _balanced(params: Parameters
-              ) -> tuple[StateSpace, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(eq 7 matrices, T, A, C, dB in the balanced coordinates x = T x_s)."""
-    ss = state_space(params)
-    _, (scale, _) = matrix_balance(ss.A, permute=False, separate=True)
+def _balanced(model: ObserverModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(T, A, C) in the balanced coordinates x = T x_s."""
+    _, (scale, _) = matrix_balance(model.A, permute=False, separate=True)
     T, Ti = np.diag(scale), np.diag(1.0 / scale)
-    return ss, T, Ti @ ss.A @ T, ss.C @ T, Ti @ ss.dB
+    return T, Ti @ model.A @ T, model.C @ T
 
 
 def _disk(P: cp.Variable, PA: cp.Expression, radius: float) -> cp.Expression:
@@ -372,19 +309,16 @@ def _solver_options(solver: str) -> dict[str, Any]:
     return {}
 
 
-def _disturbance_matrix(dB: np.ndarray, dC: np.ndarray, L: np.ndarray, formulation: str
-                        ) -> np.ndarray:
-    if formulation == "paper":
-        return dB - L @ dC
-    return np.hstack([dB, -L @ np.diag(dC.ravel())])
+def _disturbance_matrix(model: ObserverModel, params: Parameters, L: np.ndarray,
+                        s: DesignSettings) -> np.ndarray:
+    dC = np.array(params.dC).reshape(2, 1)
+    G = _process_inputs(model, s)
+    if s.formulation == "paper":
+        return G - L @ dC
+    return np.hstack([G, -L @ np.diag(dC.ravel())])
 
 
-def _performance_matrix(params: Parameters, performance: str) -> np.ndarray:
-    return force_row(params) if performance == "force" else np.eye(5)
-
-
-def _matrix(value: Any, shape: tuple[int, int], source: str, name: str) -> np.ndarray:
-    arr = np.array(value, dtype=float)
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
-        raise DesignError(f"{source}: field {name} must be a finite {shape[0]}x{shape[1]} matrix")
-    return arr
+def _performance_matrix(model: ObserverModel, performance: str) -> np.ndarray:
+    if performance == "force":
+        return model.cF
+    return np.eye(model.n)[:5]  # the I_n of eq (13) on the states of eq (7)

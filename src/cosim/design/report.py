@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.design.lmi import VERIFY_RTOL, ObserverDesign
+from cosim.design.lmi import VERIFY_RTOL
+from cosim.design.record import ObserverDesign
 from cosim.vehicle.model import STATE_NAMES
 
 

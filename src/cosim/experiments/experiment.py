@@ -18,7 +18,8 @@ from cosim.experiments.scenario import Scenario
 from cosim.fmu import IDENTIFIERS, build_fmus, gain_starts
 from cosim.master import Component, CoSimulation, System
 from cosim.master.results import SimulationResult
-from cosim.vehicle.params import DesignSettings, Parameters, load_parameter_file
+from cosim.vehicle.design_settings import DesignSettings
+from cosim.vehicle.params import Parameters, load_parameter_file
 
 #: How the four instances are wired (DESIGN.md architecture). The plant integrates its road
 #: from the road velocity (QoVPlant road_input = 1): a held displacement would be a staircase.

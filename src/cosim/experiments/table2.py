@@ -19,7 +19,7 @@ from cosim.errors import CosimUserError, DesignError
 from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
 from cosim.experiments.plots import run_figures
 from cosim.experiments.scenario import Scenario, load_scenario, shipped_scenarios
-from cosim.vehicle.params import DesignSettings
+from cosim.vehicle.design_settings import DesignSettings
 
 PAPER_TABLE2 = paper_table2_file()
 DESIGNS = ("default", "paper")

@@ -58,7 +58,8 @@ from cosim.data import sweep_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
 from cosim.experiments.scenario import ISO_CLASSES, Scenario, load_scenario
-from cosim.vehicle.params import FORMULATIONS, MODEL_PARAMETERS, PERFORMANCES
+from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES
+from cosim.vehicle.params import MODEL_PARAMETERS
 
 Value = float | int | str
 GROUPS = ("plant", "road", "pwm", "observer", "design", "model")

@@ -10,10 +10,12 @@ Outputs y = [acc_s, acc_us] = C x + dC w2.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cosim.vehicle.params import Parameters
+if TYPE_CHECKING:  # annotations only: params reads the design settings, which need this module
+    from cosim.vehicle.params import Parameters
 
 STATE_NAMES = ("z_def", "dz_s", "t_def", "dz_us", "F_ER")
 STATE_UNITS = ("m", "m/s", "m", "m/s", "N")

@@ -15,12 +15,11 @@ from typing import Any
 from cosim.data import params_file
 from cosim.data.tomlfile import read_toml
 from cosim.errors import ParameterError
+from cosim.vehicle.design_settings import FIELDS, DesignSettings, settings_from
 
 #: The parameter set shipped with the package (Table 1 of the paper).
 DEFAULT_PARAMS_FILE = params_file()
 
-FORMULATIONS = ("separate", "paper")
-PERFORMANCES = ("force", "states")
 
 # (section, name, unit, positive?) for every numeric physical field.
 _PHYSICAL: tuple[tuple[str, str, str, bool], ...] = (
@@ -84,16 +83,6 @@ class Parameters:
 
 
 @dataclass(frozen=True)
-class DesignSettings:
-    """Default observer design settings (DESIGN.md decisions 6-8)."""
-
-    alpha: float  # 1/s, decay rate of eq 17-19; 10 from the paper, section 4.3
-    radius: float  # rad/s, Chilali-Gahinet disk bounding the observer poles
-    formulation: str  # "separate" or "paper" (decision 7)
-    performance: str  # "force" or "states" (decision 8)
-
-
-@dataclass(frozen=True)
 class ParameterFile:
     """A loaded parameter file: the physical parameters and the design defaults."""
 
@@ -114,15 +103,31 @@ def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
     _check_duty(values["u"], src, "damper.u")
     values["dC"] = _noise_pair(_entry(raw, src, "sensors", "dC", "m/s2"), src, "sensors.dC")
     params = Parameters(**values)
-    design = DesignSettings(
-        alpha=_number(_entry(raw, src, "design", "alpha", "1/s"), src, "design.alpha", True),
-        radius=_number(_entry(raw, src, "design", "radius", "rad/s"), src, "design.radius", True),
-        formulation=_choice(_entry(raw, src, "design", "formulation", ""), src,
-                            "design.formulation", FORMULATIONS),
-        performance=_choice(_entry(raw, src, "design", "performance", ""), src,
-                            "design.performance", PERFORMANCES),
-    )
+    design = _design(raw, src)
     return ParameterFile(path=path, params=params, design=design)
+
+
+#: [design] settings every parameter file must give; the others default (DesignSettings).
+_REQUIRED_DESIGN = ("alpha", "radius", "formulation", "performance")
+
+
+def _design(raw: dict[str, Any], src: str) -> DesignSettings:
+    table = raw.get("design")
+    if not isinstance(table, dict):
+        raise ParameterError(f"{src}: section [design] is missing")
+    values = {}
+    for name in table:
+        if name not in FIELDS:
+            raise ParameterError(f"{src}: field design.{name} is unknown; known: "
+                                 f"{sorted(FIELDS)}")
+    for name, f in FIELDS.items():
+        if name in table or name in _REQUIRED_DESIGN:
+            values[name] = _entry(raw, src, "design", name, f.unit)
+
+    def fail(name: str, expected: str, got: Any) -> None:
+        raise ParameterError(f"{src}: field design.{name} must be {expected}, got {got!r}")
+
+    return settings_from(values, fail=fail)
 
 
 def load_parameters(path: str | Path | None = None) -> Parameters:
@@ -174,9 +179,3 @@ def _noise_pair(value: Any, src: str, field: str) -> tuple[float, float]:
         raise ParameterError(f"{src}: field {field} must be a list of 2 numbers, got {value!r}")
     a, b = (_number(v, src, field, True) for v in value)
     return (a, b)
-
-
-def _choice(value: Any, src: str, field: str, allowed: tuple[str, ...]) -> str:
-    if value not in allowed:
-        raise ParameterError(f"{src}: field {field} must be one of {list(allowed)}, got {value!r}")
-    return str(value)

@@ -1,0 +1,276 @@
+"""Discrete-time a posteriori observer design at the sample time, by LMIs.
+
+A rig samples its sensors every Ts (5 ms on the INOVE rig) and wants the force at the sample
+it has just read. The filter of :mod:`cosim.design.record`'s discrete designs is
+
+    x^-_k = Ad x^_(k-1) + Bd F_NL(x^_(k-1)) u',   x^_k = x^-_k + K (y_k - C x^-_k),
+
+with Ad = e^(A Ts), Bd = int_0^Ts e^(A s) ds B, on the observer's model (eq 7 or a structure
+of :mod:`cosim.vehicle.observer_model`). Its error e_k = x_k - x^_k obeys
+
+    e_(k+1) = (I - K C) Ad e_k + (I - K C) Bw w_k - K Dv v_(k+1),   z_k = c_F e_k,
+
+where Bw Bw^T is the covariance of the process disturbances over one sample (road velocity,
+F_ER model error, sensor offsets as white noise of the given intensities, integrated exactly:
+Van Loan 1978) and Dv = diag(dC) the sensor noise. With Y = P K every condition is an LMI
+in (P, Y): the discrete bounded-real lemma for the H-infinity norm of w -> z, the
+observability-Gramian bound for its H2 norm (the RMS force error: what ESR measures), and
+the disk |lambda| < e^(-alpha Ts) for the decay. ``method`` "h2" minimises the H2 norm (for
+these weights that is the steady-state Kalman gain), "hinf" the H-infinity norm, "mixed" the H2
+norm under an H-infinity bound of ``mixed_bound`` times the best one (common P, Scherer's
+conservative mixed design).
+
+``robust_duty`` > 0 also asks for the decay at the vertex where the damper's slope is largest:
+the error dynamics carry F_NL(x) u' - F_NL(x^) u' = rho J e with rho between 0 and f_c u'
+(the tanh's slope times the duty), so one P on both vertices makes the error decay whatever the
+slope (quadratic stability of the linearised, slope-varying error dynamics).
+
+The LMIs are solved in coordinates scaled by the Kalman filter's prior covariance (a diagonal
+similarity that changes no norm or eigenvalue). A solution is returned only after checks
+independent of the solver: the eigenvalues of (I - K C) e^(A_v Ts) at every vertex, the
+H-infinity norm of the error system with python-control (discrete, slycot), and its H2 norm
+from a discrete Lyapunov equation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import replace
+
+import control
+import cvxpy as cp
+import numpy as np
+from scipy.linalg import expm, matrix_balance, solve_discrete_are, solve_discrete_lyapunov
+
+from cosim.design.record import ObserverDesign
+from cosim.errors import DesignError
+from cosim.vehicle.design_settings import DesignSettings
+from cosim.vehicle.observer_model import ObserverModel, observer_model
+from cosim.vehicle.params import Parameters
+
+#: Strict LMI margin (scaled coordinates).
+MARGIN = 1e-8
+#: Relative tolerance of the verification.
+VERIFY_RTOL = 1e-6
+#: Largest sample time a design accepts, s.
+MAX_SAMPLE_TIME = 0.1
+
+
+def design_discrete(params: Parameters, settings: DesignSettings,
+                    solver: str = "CLARABEL") -> ObserverDesign:
+    """The discrete a posteriori design of ``settings`` (time = "discrete"), verified.
+
+    Raises :class:`DesignError` with a one-line reason when the request is invalid or
+    infeasible, the solver fails, or the solution fails verification.
+    """
+    s = replace(settings, time="discrete")
+    ts = s.sample_time
+    if not (0.0 < ts <= MAX_SAMPLE_TIME):
+        raise DesignError(f"sample_time must be in (0, {MAX_SAMPLE_TIME:g}] s for a discrete "
+                          f"design, got {ts!r}")
+    model = observer_model(params, s.structure)
+    plant = _DiscretePlant(model, params, s)
+    start = time.perf_counter()
+    gamma_best = math.nan
+    if s.method == "mixed":
+        gamma_best, _, _ = _solve(plant, "hinf", None, solver)
+    gamma_bound = s.mixed_bound * gamma_best if s.method == "mixed" else None
+    value, (P, Y), status = _solve(plant, s.method, gamma_bound, solver)
+    solve_time = time.perf_counter() - start
+    K = plant.T @ np.linalg.solve(P, Y)
+    Ti = np.linalg.inv(plant.T)
+    design = ObserverDesign(
+        L=K / ts,
+        P=Ti.T @ P @ Ti,
+        gamma=float(value if s.method == "hinf" else (gamma_bound or math.nan)),
+        poles=np.linalg.eigvals(closed_loop(model, K, ts)),
+        hinf_norm=math.nan,
+        hinf_force=math.nan,
+        solver=solver,
+        solver_status=status,
+        solve_time=solve_time,
+        params=params,
+        settings=s,
+    )
+    hinf, h2 = verify_discrete(design)
+    return replace(design, hinf_norm=hinf, hinf_force=hinf, h2_force=h2)
+
+
+def closed_loop(model: ObserverModel, K: np.ndarray, ts: float,
+                A: np.ndarray | None = None) -> np.ndarray:
+    """(I - K C) e^(A Ts): the error dynamics of the a posteriori filter."""
+    return (np.eye(model.n) - K @ model.C) @ _expm(model.A if A is None else A, ts)
+
+
+def error_system(design: ObserverDesign) -> control.StateSpace:
+    """The discrete error system w -> F_D_hat - F_D, inputs [process (scaled), sensor noise]."""
+    model = observer_model(design.params, design.settings.structure)
+    ts = design.sample_time
+    K = ts * np.asarray(design.L)
+    Bw = process_input(model, design.settings, ts)
+    ImKC = np.eye(model.n) - K @ model.C
+    Dv = np.diag(design.params.dC)
+    B = np.hstack([ImKC @ Bw, -K @ Dv])
+    return control.ss(closed_loop(model, K, ts), B, model.cF, np.zeros((1, B.shape[1])), ts)
+
+
+def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
+    """Check a discrete design independently of the solver; return (hinf_force, h2_force).
+
+    Every eigenvalue of (I - K C) e^(A Ts), at the nominal model and at the slope vertex of
+    ``robust_duty``, must lie in |z| <= e^(-alpha Ts); for "hinf" and "mixed" the H-infinity
+    norm must not exceed gamma (relative tolerance VERIFY_RTOL).
+    """
+    s = design.settings
+    ts = design.sample_time
+    model = observer_model(design.params, s.structure)
+    L = np.asarray(design.L, dtype=float)
+    if L.shape != (model.n, 2) or not np.all(np.isfinite(L)):
+        raise DesignError(f"design verification failed: L is not a finite {model.n}x2 matrix")
+    if not ts > 0.0:
+        raise DesignError("design verification failed: a discrete design needs sample_time > 0")
+    r = math.exp(-s.alpha * ts)
+    for A in _vertices(model, design.params, s):
+        worst = float(np.abs(np.linalg.eigvals(closed_loop(model, ts * L, ts, A))).max())
+        if worst > r * (1.0 + VERIFY_RTOL):
+            raise DesignError(
+                f"design verification failed: eigenvalue with |z| = {worst:.6g} > "
+                f"e^(-alpha Ts) = {r:.6g} (solver status {design.solver_status})")
+    sys_ = error_system(design)
+    hinf = _hinf(sys_)
+    Wo = solve_discrete_lyapunov(sys_.A.T, sys_.C.T @ sys_.C)
+    h2 = float(math.sqrt(max(float(np.trace(sys_.B.T @ Wo @ sys_.B)), 0.0)))
+    if s.method in ("hinf", "mixed") and not hinf <= design.gamma * (1.0 + VERIFY_RTOL) + 1e-12:
+        raise DesignError(
+            f"design verification failed: H-infinity norm {hinf:.6g} > gamma = "
+            f"{design.gamma:.6g} (solver status {design.solver_status})")
+    return hinf, h2
+
+
+def process_input(model: ObserverModel, s: DesignSettings, ts: float) -> np.ndarray:
+    """Bw with Bw Bw^T the covariance over one sample of the white process disturbances of
+    intensities road_weight, model_error_weight and bias_weight (Van Loan 1978)."""
+    q = [s.road_weight, s.model_error_weight] + [s.bias_weight] * (model.G.shape[1] - 2)
+    n = model.n
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -model.A * ts
+    M[:n, n:] = model.G @ np.diag(q) @ model.G.T * ts
+    M[n:, n:] = model.A.T * ts
+    E = expm(M)
+    Qd = E[n:, n:].T @ E[:n, n:]
+    Qd = 0.5 * (Qd + Qd.T)
+    w, V = np.linalg.eigh(Qd)
+    keep = w > max(float(w.max()), 0.0) * 1e-13
+    return V[:, keep] * np.sqrt(w[keep])
+
+
+class _DiscretePlant:
+    """The design's matrices in the scaled coordinates x = T x_s."""
+
+    def __init__(self, model: ObserverModel, params: Parameters, s: DesignSettings) -> None:
+        ts = s.sample_time
+        Ad = [_expm(A, ts) for A in _vertices(model, params, s)]
+        Bw = process_input(model, s, ts)
+        Dv = np.diag(params.dC)
+        C = model.C
+        Pm = _prior_covariance(Ad[0], C, Bw, Dv)
+        scale = np.sqrt(np.maximum(np.diag(Pm), 1e-300))
+        self.T = np.diag(scale)
+        Ti = np.diag(1.0 / scale)
+        self.Ad = [Ti @ a @ self.T for a in Ad]
+        self.C = C @ self.T
+        self.cF = model.cF @ self.T
+        self.Bw = Ti @ Bw
+        self.Dv = Dv
+        self.r = math.exp(-s.alpha * ts)
+        self.n = model.n
+
+
+def _prior_covariance(Ad: np.ndarray, C: np.ndarray, Bw: np.ndarray, Dv: np.ndarray
+                      ) -> np.ndarray:
+    """The Kalman filter's steady prior covariance (used only to scale the LMIs)."""
+    n = Ad.shape[0]
+    try:
+        return solve_discrete_are(Ad.T, C.T, Bw @ Bw.T + 1e-18 * np.eye(n), Dv @ Dv)
+    except (np.linalg.LinAlgError, ValueError):
+        return np.eye(n)
+
+
+def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver: str
+           ) -> tuple[float, tuple[np.ndarray, np.ndarray], str]:
+    n = plant.n
+    P = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, 2))
+    nb = plant.Bw.shape[1] + 2
+    cons = [P >> MARGIN * np.eye(n)]
+    g = cp.Variable() if method in ("hinf", "mixed") else None
+    Z = cp.Variable((nb, nb), symmetric=True) if method in ("h2", "mixed") else None
+    for k, Ad in enumerate(plant.Ad):
+        PA = P @ Ad - Y @ plant.C @ Ad  # P (I - K C) Ad
+        cons.append(_sym(cp.bmat([[plant.r * P, PA.T], [PA, plant.r * P]]))
+                    >> MARGIN * np.eye(2 * n))
+        if k > 0:  # the slope vertex: decay only
+            continue
+        PB = cp.hstack([P @ plant.Bw - Y @ plant.C @ plant.Bw, -Y @ plant.Dv])
+        if g is not None:  # discrete bounded-real lemma, P on the left
+            M = cp.bmat([
+                [P, PA, PB, np.zeros((n, 1))],
+                [PA.T, P, np.zeros((n, nb)), plant.cF.T],
+                [PB.T, np.zeros((nb, n)), g * np.eye(nb), np.zeros((nb, 1))],
+                [np.zeros((1, n)), plant.cF, np.zeros((1, nb)), g * np.eye(1)],
+            ])
+            cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
+        if Z is not None:  # H2: P >= observability Gramian, Z >= Bcl^T P Bcl
+            cons.append(_sym(cp.bmat([[P - plant.cF.T @ plant.cF, PA.T], [PA, P]]))
+                        >> MARGIN * np.eye(2 * n))
+            cons.append(_sym(cp.bmat([[Z, PB.T], [PB, P]])) >> 0)
+    if method == "mixed":
+        cons.append(g <= gamma_bound)
+    objective = g if method == "hinf" else cp.trace(Z)
+    problem = cp.Problem(cp.Minimize(objective), cons)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            problem.solve(solver=solver)
+        except cp.error.SolverError:
+            raise DesignError(f"solver {solver} failed (numerical trouble) on the discrete "
+                              f"{method} LMIs") from None
+    status = str(problem.status)
+    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or P.value is None:
+        raise DesignError(
+            f"discrete {method} LMIs infeasible (status {status}): no gain makes the error "
+            f"decay by e^(-alpha Ts) per sample" + (" at both slope vertices (lower "
+                                                    "robust_duty or alpha)" if len(plant.Ad) > 1
+                                                    else " (lower alpha)"))
+    value = float(problem.value)
+    if method == "hinf":
+        value = float(g.value)
+    return value, (0.5 * (P.value + P.value.T), np.asarray(Y.value)), status
+
+
+def _vertices(model: ObserverModel, params: Parameters, s: DesignSettings) -> list[np.ndarray]:
+    verts = [model.A]
+    if s.robust_duty > 0.0:
+        verts.append(model.slope_vertex(s.robust_duty * params.f_c))
+    return verts
+
+
+def _hinf(system: control.StateSpace) -> float:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            return float(control.system_norm(system, p="inf", tol=1e-12))
+        except ArithmeticError:
+            return float(control.system_norm(system, p="inf"))
+
+
+def _expm(A: np.ndarray, ts: float) -> np.ndarray:
+    """e^(A ts) on the balanced matrix (as the FMU computes it)."""
+    b, (scale, _) = matrix_balance(A * ts, permute=False, separate=True)
+    return expm(b) * scale[:, None] / scale[None, :]
+
+
+def _sym(expr: cp.Expression) -> cp.Expression:
+    return 0.5 * (expr + expr.T)

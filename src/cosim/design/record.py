@@ -1,0 +1,177 @@
+"""The verified observer design record and its exact JSON round trip.
+
+A design is made by :mod:`cosim.design.lmi` (continuous time) or :mod:`cosim.design.discrete`
+(a discrete-time a posteriori gain at a sample time). Either way the record holds the gain
+``L`` as the HinfObserver FMU takes it (its ``L_*`` parameters): the continuous gain, or the
+discrete gain K divided by the sample time (K = Ts L), so that L keeps the units of a
+continuous gain. A record read back is verified again; one that fails is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.errors import DesignError
+from cosim.vehicle.design_settings import DesignSettings, settings_from
+from cosim.vehicle.observer_model import all_gain_names, gain_names
+from cosim.vehicle.params import Parameters
+
+RECORD_VERSION = 2
+
+
+@dataclass(frozen=True)
+class ObserverDesign:
+    """A verified observer design. Arrays are read-only; build new designs, never edit one."""
+
+    L: np.ndarray  # n x 2 gain (FMU convention: continuous L, or K / sample_time)
+    P: np.ndarray  # n x n Lyapunov matrix of the LMIs, physical coordinates
+    gamma: float  # H-infinity bound of the LMIs (nan when the method bounds none)
+    poles: np.ndarray  # eigenvalues of A - L C (continuous) or (I - K C) e^(A Ts) (discrete)
+    hinf_norm: float  # H-infinity norm from w to the design's own performance output
+    hinf_force: float  # H-infinity norm from w to the damper-force error F_D_hat - F_D
+    solver: str  # solver name
+    solver_status: str  # cvxpy status
+    solve_time: float  # s, wall time of the solve (compile included)
+    params: Parameters  # parameter set the design was made for
+    settings: DesignSettings = field(default_factory=DesignSettings)  # sample_time resolved
+    h2_force: float = math.nan  # N, RMS force error for the design's noise model (discrete)
+    verified: bool = field(default=True)  # always True: unverified designs are never returned
+
+    def __post_init__(self) -> None:
+        for name in ("L", "P", "poles"):
+            arr = np.array(getattr(self, name), copy=True)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    # the settings most reports name
+    @property
+    def alpha(self) -> float:
+        return self.settings.alpha
+
+    @property
+    def radius(self) -> float:
+        return self.settings.radius
+
+    @property
+    def formulation(self) -> str:
+        return self.settings.formulation
+
+    @property
+    def performance(self) -> str:
+        return self.settings.performance
+
+    @property
+    def discrete(self) -> bool:
+        return self.settings.time == "discrete"
+
+    @property
+    def sample_time(self) -> float:
+        """s, the sample time of a discrete design; 0 for a continuous one."""
+        return self.settings.sample_time if self.discrete else 0.0
+
+    def label(self) -> str:
+        """A short name: e.g. 'continuous hinf separate/force' or 'discrete mixed 5 ms'."""
+        s = self.settings
+        if not self.discrete:
+            return f"continuous hinf {s.formulation}/{s.performance}"
+        return f"discrete {s.method} {1e3 * s.sample_time:g} ms"
+
+    def fmu_parameters(self) -> dict[str, float | int]:
+        """The HinfObserver parameters of this design: every gain (absent rows 0), the
+        structure and the design step (without the Table 1 values and initial states)."""
+        gains = dict.fromkeys(all_gain_names(), 0.0)
+        gains.update(zip(gain_names(self.settings.structure), self.L.ravel().tolist(),
+                         strict=True))
+        return {**gains, **self.settings.structure.fmu_parameters(),
+                "design_step": float(self.sample_time)}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "version": RECORD_VERSION,
+            "L": self.L.tolist(),
+            "P": self.P.tolist(),
+            "gamma": self.gamma,
+            "poles": [[float(z.real), float(z.imag)] for z in self.poles],
+            "hinf_norm": self.hinf_norm,
+            "hinf_force": self.hinf_force,
+            "h2_force": self.h2_force,
+            "solver": self.solver,
+            "solver_status": self.solver_status,
+            "solve_time": self.solve_time,
+            "settings": self.settings.to_dict(),
+            "params": self.params.to_dict(),
+            "verified": self.verified,
+        }
+
+    def to_json(self, path: str | Path | None = None) -> str:
+        """Serialise to JSON (floats written with full precision: the round trip is exact)."""
+        text = json.dumps(self.to_dict(), indent=2)
+        if path is not None:
+            Path(path).write_text(text + "\n", encoding="utf-8")
+        return text
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> ObserverDesign:
+        """Rebuild a design record (versions 1 and 2) and re-verify it."""
+        from cosim.design.verify import verify
+
+        design = _parse(data, source)
+        verify(design)
+        return design
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> ObserverDesign:
+        """Read a design record written by :meth:`to_json` (re-verified)."""
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise DesignError(f"{path}: cannot read design record ({exc})") from None
+        if not isinstance(data, dict):
+            raise DesignError(f"{path}: not a design record (a JSON object is expected, got "
+                              f"{type(data).__name__})")
+        return cls.from_dict(data, str(path))
+
+
+def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
+    try:
+        version = data.get("version")
+        if version not in (1, RECORD_VERSION):
+            raise DesignError(f"{source}: unsupported design record version {version!r}")
+        if version == 1:  # a continuous paper-structure design of cosim 0.1
+            settings = settings_from({k: data[k] for k in ("alpha", "radius", "formulation",
+                                                            "performance")})
+        else:
+            settings = settings_from(dict(data["settings"]))
+        n = len(settings.structure.state_names())
+        return ObserverDesign(
+            L=_matrix(data["L"], (n, 2), source, "L"),
+            P=_matrix(data["P"], (n, n), source, "P"),
+            gamma=float(data["gamma"]),
+            poles=np.array([complex(re, im) for re, im in data["poles"]]),
+            hinf_norm=float(data["hinf_norm"]),
+            hinf_force=float(data["hinf_force"]),
+            h2_force=float(data.get("h2_force", math.nan)),
+            solver=str(data["solver"]),
+            solver_status=str(data["solver_status"]),
+            solve_time=float(data["solve_time"]),
+            settings=settings,
+            params=Parameters.from_dict(data["params"], source),
+            verified=bool(data["verified"]),
+        )
+    except KeyError as exc:
+        raise DesignError(f"{source}: design record has no field {exc}") from None
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise DesignError(f"{source}: malformed design record ({exc})") from None
+
+
+def _matrix(value: Any, shape: tuple[int, int], source: str, name: str) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise DesignError(f"{source}: field {name} must be a finite {shape[0]}x{shape[1]} matrix")
+    return arr

@@ -1,0 +1,155 @@
+"""The observer design settings a parameter file or a scenario carries (its ``[design]``).
+
+One table (:data:`FIELDS`) declares every setting once: its unit, its rule and its default.
+The parameter file gives each as ``{ value, unit, description }`` (the unit is checked); a
+scenario's ``[design]`` gives plain values that override the parameter file's.
+
+- ``time = "continuous"``: LMI (19) with the decay rate ``alpha`` and the pole disk
+  ``radius``, disturbance channels ``formulation``, performance output ``performance``
+  (the paper's design, with the corrections of :mod:`cosim.design.lmi`);
+- ``time = "discrete"``: a discrete-time a posteriori design at ``sample_time`` (0: the
+  scenario's step), ``method`` ``hinf`` / ``h2`` / ``mixed`` (H2 under an H-infinity bound
+  ``mixed_bound`` times the best one), disturbance intensities ``road_weight``,
+  ``model_error_weight`` and ``bias_weight``, decay rate ``alpha``, and a common Lyapunov
+  matrix over the damper's slope up to ``robust_duty`` (0: none);
+- the observer's model, for both: ``damper_lag``, ``force_lag``, ``filter_cutoff``,
+  ``filter_damping``, ``bias_states`` (:class:`~cosim.vehicle.structure.ObserverStructure`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from cosim.vehicle.structure import (
+    BUTTERWORTH,
+    DAMPER_LAGS,
+    DEFAULT_FORCE_LAG,
+    ObserverStructure,
+)
+
+FORMULATIONS = ("separate", "paper")
+PERFORMANCES = ("force", "states")
+TIMES = ("continuous", "discrete")
+METHODS = ("hinf", "h2", "mixed")
+
+
+@dataclass(frozen=True)
+class Field:
+    """One design setting: its unit in parameter files and the rule its value must meet."""
+
+    unit: str
+    rule: str  # "pos", "nonneg", "bool", or "choice"
+    choices: tuple[str, ...] = ()
+
+
+#: Every design setting, in the order of DesignSettings.
+FIELDS: dict[str, Field] = {
+    "alpha": Field("1/s", "pos"),
+    "radius": Field("rad/s", "pos"),
+    "formulation": Field("", "choice", FORMULATIONS),
+    "performance": Field("", "choice", PERFORMANCES),
+    "time": Field("", "choice", TIMES),
+    "sample_time": Field("s", "nonneg"),
+    "method": Field("", "choice", METHODS),
+    "mixed_bound": Field("1", "pos"),
+    "road_weight": Field("m2/s", "pos"),
+    "model_error_weight": Field("N2/s", "nonneg"),
+    "bias_weight": Field("m2/s5", "pos"),
+    "robust_duty": Field("1", "nonneg"),
+    "damper_lag": Field("", "choice", DAMPER_LAGS),
+    "force_lag": Field("s", "pos"),
+    "filter_cutoff": Field("Hz", "nonneg"),
+    "filter_damping": Field("1", "pos"),
+    "bias_states": Field("", "bool"),
+}
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """The settings of one observer design; the defaults reproduce the paper-style design."""
+
+    alpha: float = 10.0  # 1/s, decay rate of eqs 17-19 (the paper's 10, section 4.3)
+    radius: float = 300.0  # rad/s, pole disk of continuous designs (cosim.design.lmi)
+    formulation: str = "separate"  # continuous: road and sensor noise as separate channels
+    performance: str = "force"  # continuous: weight the error of F_D_hat
+    time: str = "continuous"  # "continuous" or "discrete"
+    sample_time: float = 0.0  # s, discrete designs; 0: the scenario's communication step
+    method: str = "hinf"  # discrete: "hinf", "h2" or "mixed"
+    mixed_bound: float = 1.5  # mixed: H-inf bound as a multiple of the best H-inf norm
+    road_weight: float = 2e-4  # m^2/s, intensity of the road velocity (white)
+    model_error_weight: float = 0.0  # N^2/s, intensity of the F_ER model error (white)
+    bias_weight: float = 1e-4  # m^2/s^5, intensity of each sensor offset's random walk
+    robust_duty: float = 0.0  # 1, common Lyapunov matrix over the damper slope up to it
+    damper_lag: str = "force"  # observer model: "force" (eq 4) or "field"
+    force_lag: float = DEFAULT_FORCE_LAG  # s, F_ER lag with damper_lag = "field"
+    filter_cutoff: float = 0.0  # Hz, modelled anti-alias filter; 0: none
+    filter_damping: float = BUTTERWORTH  # 1, its damping ratio
+    bias_states: bool = False  # one offset state per accelerometer
+
+    @property
+    def structure(self) -> ObserverStructure:
+        """The observer's model these settings ask for."""
+        return ObserverStructure(damper_lag=self.damper_lag, force_lag=self.force_lag,
+                                 filter_cutoff=self.filter_cutoff,
+                                 filter_damping=self.filter_damping,
+                                 bias_states=self.bias_states)
+
+    def for_step(self, step: float) -> DesignSettings:
+        """The settings with a discrete sample_time of 0 resolved to the given step."""
+        if self.time == "discrete" and self.sample_time == 0.0:
+            return replace(self, sample_time=float(step))
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def check_value(name: str, value: Any, fail: Callable[[str, Any], None]) -> Any:
+    """``value`` of setting ``name`` as its type, or ``fail(expected, value)``."""
+    f = FIELDS[name]
+    if f.rule == "choice":
+        if value not in f.choices:
+            fail(f"one of {list(f.choices)}", value)
+        return str(value)
+    if f.rule == "bool":
+        if not isinstance(value, bool):
+            fail("true or false", value)
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        fail("a finite number", value)
+    if f.rule == "pos" and value <= 0.0:
+        fail("a number > 0", value)
+    if f.rule == "nonneg" and value < 0.0:
+        fail("a number >= 0", value)
+    return float(value)
+
+
+def settings_from(values: dict[str, Any], base: DesignSettings | None = None,
+                  fail: Callable[[str, str, Any], None] | None = None) -> DesignSettings:
+    """DesignSettings from checked ``values`` over ``base`` (default: the defaults).
+
+    ``fail(name, expected, got)`` raises the caller's error; the default raises ValueError.
+    """
+    def _fail(name: str) -> Callable[[str, Any], None]:
+        def inner(expected: str, got: Any) -> None:
+            if fail is not None:
+                fail(name, expected, got)
+            raise ValueError(f"design setting {name}: expected {expected}, got {got!r}")
+        return inner
+
+    out = dict(asdict(base or DesignSettings()))
+    for name, value in values.items():
+        if name not in FIELDS:
+            _fail(name)(f"one of the known settings {sorted(FIELDS)}", name)
+        out[name] = check_value(name, value, _fail(name))
+    settings = DesignSettings(**out)
+    if settings.time == "discrete" and settings.formulation == "paper":
+        _fail("formulation")("'separate' with time = 'discrete' (the lumped w of eq 19 is a "
+                             "continuous-time form)", settings.formulation)
+    return settings
+
+
+assert tuple(FIELDS) == tuple(f.name for f in fields(DesignSettings))
