@@ -23,3 +23,8 @@ def test_the_master_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     assert result.complete and len(result["plant.F_D"]) == 2001
     assert (tmp_path / "run.csv").is_file()
 
+
+def test_the_python_api_example_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    exec(_block("## From Python"), {})  # the README's own code
+    out = capsys.readouterr().out
+    assert re.fullmatch(r"ESR 0\.00\d\d, NRMSE 0\.\d\d%\n", out), out

@@ -1,8 +1,64 @@
 """cosim: an H-infinity observer for the force of a semi-active ER damper, as FMI 2.0 FMUs.
 
-Data flows one way: parameters -> design -> FMU build -> master -> results -> metrics/plots.
+Data flows one way, one package per step: parameters (:mod:`cosim.vehicle`) -> observer
+design (:mod:`cosim.design`) -> FMU build (:mod:`cosim.fmu`) -> co-simulation master
+(:mod:`cosim.master`) -> experiments, results and metrics (:mod:`cosim.experiments`); the
+rig bridge, replay and real-time pacing (:mod:`cosim.hil`) and sweeps (:mod:`cosim.sweep`)
+build on them. The shipped data is found by :mod:`cosim.data`.
+
+The main entry points are importable from here::
+
+    import cosim
+    design = cosim.design_observer(cosim.load_parameters())   # verified, or DesignError
+    fmus = cosim.build_fmus()                                  # cached per user
+    run = cosim.run_experiment(cosim.load_scenario("test2"), design=design, fmus=fmus)
+    run.esr, run.nrmse                                         # eqs (20), (21)
+
+They are loaded on first use, so ``import cosim`` stays cheap: it imports neither cvxpy,
+python-control, matplotlib nor fmpy.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
 #: The distribution name on the package index (the import name is ``cosim``).
 DISTRIBUTION = "cosim-er-observer"
+
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "CosimUserError": "cosim.errors",
+    "DesignError": "cosim.errors",
+    "ParameterError": "cosim.errors",
+    "Parameters": "cosim.vehicle.params",
+    "load_parameter_file": "cosim.vehicle.params",
+    "load_parameters": "cosim.vehicle.params",
+    "ObserverDesign": "cosim.design",
+    "design_observer": "cosim.design",
+    "build_fmus": "cosim.fmu",
+    "Scenario": "cosim.experiments.scenario",
+    "load_scenario": "cosim.experiments.scenario",
+    "ExperimentResult": "cosim.experiments.experiment",
+    "default_design": "cosim.experiments.experiment",
+    "design_for": "cosim.experiments.experiment",
+    "run_experiment": "cosim.experiments.experiment",
+    "esr": "cosim.experiments.metrics",
+    "nrmse": "cosim.experiments.metrics",
+}
+
+__all__ = ["DISTRIBUTION", "__version__", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cosim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

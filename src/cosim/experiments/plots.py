@@ -1,24 +1,27 @@
-"""PNG figures of a run: damper force (Figs 6, 7, 10, 11) and accelerations (Fig. 9)."""
+"""Figures of a run: damper force (Figs 6, 7, 10, 11) and accelerations (Fig. 9).
+
+The helpers build :class:`matplotlib.figure.Figure` objects and return them; they use no
+pyplot state and never choose a backend, so importing this module changes nothing in the
+caller's matplotlib session (a notebook keeps its inline backend). :func:`save_figure` writes
+a figure as PNG with matplotlib's Agg renderer; :func:`run_figures` writes both of a run.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only, no display needed
-
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from cosim.errors import CosimUserError
 
 
-def force_figure(data: np.ndarray, path: str | Path, *, title: str, metric_start: float,
-                 esr: float | None = None, nrmse: float | None = None) -> Path:
+def force_figure(data: np.ndarray, *, title: str, metric_start: float,
+                 esr: float | None = None, nrmse: float | None = None) -> Figure:
     """True vs estimated damper force; the excluded transient is shaded."""
     t = data["time"]
-    fig, ax = plt.subplots(figsize=(9, 3.6), layout="constrained")
+    fig = Figure(figsize=(9, 3.6), layout="constrained")
+    ax = fig.subplots()
     ax.plot(t, data["plant.F_D"], lw=1.0, color="k", label="$F_D$ (plant)")
     ax.plot(t, data["observer.F_D_hat"], lw=0.9, color="tab:red", alpha=0.85,
             label=r"$\hat F_D$ (H$_\infty$ observer)")
@@ -34,13 +37,14 @@ def force_figure(data: np.ndarray, path: str | Path, *, title: str, metric_start
     ax.set_xlim(t[0], t[-1])
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
-    return save_figure(fig, path)
+    return fig
 
 
-def acceleration_figure(data: np.ndarray, path: str | Path, *, title: str) -> Path:
+def acceleration_figure(data: np.ndarray, *, title: str) -> Figure:
     """Measured (noisy) vs estimated sprung and unsprung accelerations."""
     t = data["time"]
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5), sharex=True, layout="constrained")
+    fig = Figure(figsize=(9, 5), layout="constrained")
+    axes = fig.subplots(2, 1, sharex=True)
     for ax, key, label in ((axes[0], "acc_s", r"$\ddot z_s$"),
                            (axes[1], "acc_us", r"$\ddot z_{us}$")):
         ax.plot(t, data[f"plant.{key}"], lw=0.6, color="0.55", label=f"{label} measured")
@@ -52,26 +56,28 @@ def acceleration_figure(data: np.ndarray, path: str | Path, *, title: str) -> Pa
     axes[0].set_title(title, fontsize=10)
     axes[1].set_xlabel("time [s]")
     axes[1].set_xlim(t[0], t[-1])
-    return save_figure(fig, path)
+    return fig
 
 
 def run_figures(data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
                 metric_start: float, esr: float, nrmse: float) -> tuple[Path, Path]:
-    """NAME_force.png and NAME_accelerations.png of one experiment run in ``out_dir``."""
+    """Write NAME_force.png and NAME_accelerations.png of one experiment run in ``out_dir``."""
     out = Path(out_dir)
-    return (force_figure(data, out / f"{name}_force.png", title=title,
-                         metric_start=metric_start, esr=esr, nrmse=nrmse),
-            acceleration_figure(data, out / f"{name}_accelerations.png", title=title))
+    return (save_figure(force_figure(data, title=title, metric_start=metric_start, esr=esr,
+                                     nrmse=nrmse), out / f"{name}_force.png"),
+            save_figure(acceleration_figure(data, title=title),
+                        out / f"{name}_accelerations.png"))
 
 
-def save_figure(fig: plt.Figure, path: str | Path) -> Path:
-    """Write ``fig`` as PNG at ``path`` (folders created) and close it."""
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Write ``fig`` as PNG at ``path`` (folders created), with the Agg renderer."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     path = Path(path)
+    FigureCanvasAgg(fig)  # attaches itself to fig: no pyplot, no global backend
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=110)
     except OSError as exc:
         raise CosimUserError(f"{path}: cannot write figure ({exc})") from None
-    finally:
-        plt.close(fig)
     return path

@@ -423,7 +423,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_replay(args: argparse.Namespace) -> int:
-    from cosim.experiments.plots import force_figure
+    from cosim.experiments.plots import force_figure, save_figure
     from cosim.master.results import write_csv
 
     rec = load_recording(args.data, parse_columns(args.columns),
@@ -434,10 +434,9 @@ def _run_replay(args: argparse.Namespace) -> int:
     written = [write_csv(res.data, out / f"{rec.path.stem}_estimate.csv")]
     _print_replay(res)
     if res.esr is not None:
-        written.append(force_figure(figure_data(res.data), out / f"{rec.path.stem}_force.png",
-                                    title=f"replay of {rec.path.name}",
-                                    metric_start=res.metric_start, esr=res.esr,
-                                    nrmse=res.nrmse))
+        fig = force_figure(figure_data(res.data), title=f"replay of {rec.path.name}",
+                           metric_start=res.metric_start, esr=res.esr, nrmse=res.nrmse)
+        written.append(save_figure(fig, out / f"{rec.path.stem}_force.png"))
     for p in written:
         print(f"  wrote       {p}")
     return 0

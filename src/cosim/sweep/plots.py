@@ -1,4 +1,8 @@
-"""Sweep figures: ESR against each varied parameter, and a heat map for a 2-D grid."""
+"""Sweep figures: ESR against each varied parameter, and a heat map for a 2-D grid.
+
+:func:`esr_figure` and :func:`heatmap` return :class:`matplotlib.figure.Figure` objects (no
+pyplot state, no backend chosen); :func:`sweep_figures` writes them as PNG.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +12,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")  # files only, no display needed
-
-import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
 
 from cosim.experiments.plots import save_figure
 from cosim.sweep.spec import Axis, SweepSpec
@@ -24,20 +24,21 @@ Record = dict[str, Any]
 
 def sweep_figures(spec: SweepSpec, rows: Sequence[Record], out_dir: Path) -> list[Path]:
     """Write ``esr_vs_<param>.png`` per varied parameter and ``esr_heatmap.png`` (2-D grid)."""
-    paths = [esr_figure(spec, rows, a, out_dir / f"esr_vs_{_slug(a.name)}.png")
+    paths = [save_figure(esr_figure(spec, rows, a), out_dir / f"esr_vs_{_slug(a.name)}.png")
              for a in spec.axes]
     if len(spec.grid) == 2:
-        paths.append(heatmap(spec, rows, out_dir / "esr_heatmap.png"))
+        paths.append(save_figure(heatmap(spec, rows), out_dir / "esr_heatmap.png"))
     return paths
 
 
-def esr_figure(spec: SweepSpec, rows: Sequence[Record], axis: Axis, path: Path) -> Path:
+def esr_figure(spec: SweepSpec, rows: Sequence[Record], axis: Axis) -> Figure:
     """ESR against one parameter, one colour per scenario.
 
     A grid parameter is drawn as the median over the other parameters with a min-max band;
     a random parameter as a scatter. Failed runs are counted in the legend.
     """
-    fig, ax = plt.subplots(figsize=(7.5, 4.2), layout="constrained")
+    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    ax = fig.subplots()
     categorical = axis.kind == "str"
     order = list(axis.values) if axis.values else []
     for sc in spec.scenarios:
@@ -58,7 +59,7 @@ def esr_figure(spec: SweepSpec, rows: Sequence[Record], axis: Axis, path: Path) 
     ax.set_title(f"{spec.name}: ESR vs {axis.name}", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    return save_figure(fig, path)
+    return fig
 
 
 def _grid_line(ax: Any, ok: Sequence[Record], axis: Axis, order: list[Any], categorical: bool,
@@ -76,14 +77,14 @@ def _grid_line(ax: Any, ok: Sequence[Record], axis: Axis, order: list[Any], cate
         ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
 
 
-def heatmap(spec: SweepSpec, rows: Sequence[Record], path: Path) -> Path:
+def heatmap(spec: SweepSpec, rows: Sequence[Record]) -> Figure:
     """Median ESR over the 2-D grid, one panel per scenario (grey: every run failed)."""
     ax_y, ax_x = spec.grid
     n = len(spec.scenarios)
     ncol = min(n, 3)
     nrow = math.ceil(n / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.6 * nrow), squeeze=False,
-                             layout="constrained")
+    fig = Figure(figsize=(4.2 * ncol, 3.6 * nrow), layout="constrained")
+    axes = fig.subplots(nrow, ncol, squeeze=False)
     grids = [_esr_grid(rows, sc.name, ax_y, ax_x) for sc in spec.scenarios]
     finite = np.concatenate([g[np.isfinite(g)] for g in grids] + [np.array([])])
     norm = LogNorm(vmin=finite.min(), vmax=finite.max()) if finite.size else None
@@ -106,7 +107,7 @@ def heatmap(spec: SweepSpec, rows: Sequence[Record], path: Path) -> Path:
     if image is not None and norm is not None:
         fig.colorbar(image, ax=axes, label="median ESR")
     fig.suptitle(f"{spec.name}: ESR over {ax_y.name} x {ax_x.name}", fontsize=10)
-    return save_figure(fig, path)
+    return fig
 
 
 def _esr_grid(rows: Sequence[Record], scenario: str, ax_y: Axis, ax_x: Axis) -> np.ndarray:
