@@ -29,4 +29,4 @@ bench: $(STAMP)
 	for b in benchmarks/[a-z]*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) build results
+	rm -rf $(VENV) build dist results

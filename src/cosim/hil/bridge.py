@@ -241,7 +241,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the HinfObserver.fmu in this folder as is (default: the build)")
+                   help="use the HinfObserver.fmu in this folder as is "
+                   "(default: the build in the FMU cache)")
     p.set_defaults(handler=_run_hil)
 
 

@@ -270,7 +270,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", metavar="OUT", default=None,
                    help="also write the results to this JSON file (full precision)")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the FMUs in this folder as they are (default: the build)")
+                   help="use the FMUs in this folder as they are "
+                   "(default: the build in the FMU cache)")
     p.set_defaults(handler=_run_emulator)
 
 
