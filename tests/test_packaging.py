@@ -79,6 +79,7 @@ def test_distribution_name_and_version_are_one(dists: dict[str, Path]) -> None:
     assert f"\nName: {cosim.DISTRIBUTION}\n" in meta
     assert f"\nVersion: {cosim.__version__}\n" in meta
     assert "\nLicense-Expression: BSD-3-Clause\n" in meta
+    assert "\nProvides-Extra: dask\n" in meta
 
 
 def test_citation_cites_the_software_and_the_paper() -> None:

@@ -14,11 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from matplotlib.figure import Figure
 
 import cosim
 from cosim.cli import main
 from cosim.sweep import executors as sweep_exec
 from cosim.sweep import run_sweep
+from cosim.sweep.plots import esr_figure, heatmap
 from cosim.sweep.spec import SweepSpecError, expand, load_spec
 
 SRC = Path(__file__).resolve().parents[1] / "src"
@@ -151,6 +153,8 @@ def test_serial_sweep_records_failures_and_goes_on(small: Any) -> None:
     out = res.out_dir
     assert (out / "results.parquet").exists() and (out / "summary.md").exists()
     assert json.loads((out / "sweep.json").read_text())["cosim"] == cosim.__version__
+    assert isinstance(esr_figure(res.spec, rows, res.spec.axes[0]), Figure)
+    assert isinstance(heatmap(res.spec, rows), Figure)
     assert (out / "esr_heatmap.png").stat().st_size > 5_000
     assert (out / "esr_vs_plant_tau.png").exists()
     with (out / "results.csv").open() as fh:
