@@ -7,6 +7,8 @@ import zipfile
 from importlib.resources import files
 from pathlib import Path
 
+import pytest
+
 import cosim.data as data
 from cosim.experiments.scenario import SCENARIO_DIR, load_scenario
 from cosim.fmu import FMU_SRC, MODELS
@@ -60,3 +62,11 @@ def test_no_module_finds_files_relative_to_its_source() -> None:
              if any(isinstance(n, ast.Name) and n.id == "__file__"
                     for n in ast.walk(ast.parse(p.read_text(encoding="utf-8"))))]
     assert users == []
+
+
+def test_an_editable_install_reads_the_checkout_in_place() -> None:
+    root = Path(__file__).resolve().parents[1]
+    if not Path(str(files("cosim"))).is_relative_to(root / "src"):
+        pytest.skip("cosim is not installed from this checkout in editable mode")
+    assert data.models_dir() == root / "models"
+    assert data.fmu_src_dir() == root / "fmu_src"
