@@ -418,12 +418,13 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/replay/<DATA name>)")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the HinfObserver.fmu in this folder as is (default: the build)")
+                   help="use the HinfObserver.fmu in this folder as is "
+                   "(default: the build in the FMU cache)")
     p.set_defaults(handler=_run_replay)
 
 
 def _run_replay(args: argparse.Namespace) -> int:
-    from cosim.experiments.plots import force_figure
+    from cosim.experiments.plots import force_figure, save_figure
     from cosim.master.results import write_csv
 
     rec = load_recording(args.data, parse_columns(args.columns),
@@ -434,10 +435,9 @@ def _run_replay(args: argparse.Namespace) -> int:
     written = [write_csv(res.data, out / f"{rec.path.stem}_estimate.csv")]
     _print_replay(res)
     if res.esr is not None:
-        written.append(force_figure(figure_data(res.data), out / f"{rec.path.stem}_force.png",
-                                    title=f"replay of {rec.path.name}",
-                                    metric_start=res.metric_start, esr=res.esr,
-                                    nrmse=res.nrmse))
+        fig = force_figure(figure_data(res.data), title=f"replay of {rec.path.name}",
+                           metric_start=res.metric_start, esr=res.esr, nrmse=res.nrmse)
+        written.append(save_figure(fig, out / f"{rec.path.stem}_force.png"))
     for p in written:
         print(f"  wrote       {p}")
     return 0
