@@ -115,7 +115,7 @@ def test_verification_rejects_a_tampered_design(default_design: ObserverDesign) 
     loose = replace(default_design, gamma=default_design.hinf_norm * 0.5)
     with pytest.raises(DesignError, match="H-infinity norm"):
         verify(loose)
-    fast = replace(default_design, radius=50.0)
+    fast = replace(default_design, settings=replace(default_design.settings, radius=50.0))
     with pytest.raises(DesignError, match="radius"):
         verify(fast)
 

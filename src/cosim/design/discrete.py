@@ -12,21 +12,24 @@ of :mod:`cosim.vehicle.observer_model`). Its error e_k = x_k - x^_k obeys
 
 where Bw Bw^T is the covariance of the process disturbances over one sample (road velocity,
 F_ER model error, sensor offsets as white noise of the given intensities, integrated exactly:
-Van Loan 1978) and Dv = diag(dC) the sensor noise. With Y = P K every condition is an LMI
-in (P, Y): the discrete bounded-real lemma for the H-infinity norm of w -> z, the
-observability-Gramian bound for its H2 norm (the RMS force error: what ESR measures), and
-the disk |lambda| < e^(-alpha Ts) for the decay. ``method`` "h2" minimises the H2 norm (for
-these weights that is the steady-state Kalman gain), "hinf" the H-infinity norm, "mixed" the H2
-norm under an H-infinity bound of ``mixed_bound`` times the best one (common P, Scherer's
-conservative mixed design).
+Van Loan 1978) and Dv = diag(dC) the sensor noise. With a slack G and Y = G K every
+condition is an LMI (the extended conditions of de Oliveira, Bernussou and Geromel 1999, each
+with a Lyapunov matrix of its own): the discrete bounded-real lemma for the H-infinity norm
+of w -> z, the observability-Gramian bound for its H2 norm (the RMS force error: what ESR
+measures), and the disk |lambda| < e^(-alpha Ts) for the decay (alpha = 0: stability only,
+which the H2 and H-infinity conditions already imply at the nominal model). ``method`` "h2"
+minimises the H2 norm (for these weights that is the steady-state Kalman gain), "hinf" the
+H-infinity norm, "mixed" the H2 norm under an H-infinity bound of ``mixed_bound`` times the
+best one (when the H2 optimum meets the bound, it is the mixed optimum).
 
 ``robust_duty`` > 0 also asks for the decay at the vertex where the damper's slope is largest:
 the error dynamics carry F_NL(x) u' - F_NL(x^) u' = rho J e with rho between 0 and f_c u'
-(the tanh's slope times the duty), so one P on both vertices makes the error decay whatever the
-slope (quadratic stability of the linearised, slope-varying error dynamics).
+(the tanh's slope times the duty), so the same gain makes the error decay at both ends of the
+slope's range.
 
-The LMIs are solved in coordinates scaled by the Kalman filter's prior covariance (a diagonal
-similarity that changes no norm or eigenvalue). A solution is returned only after checks
+The LMIs are solved in coordinates where the Kalman filter's prior covariance is the identity
+(a similarity by its Cholesky factor, which changes no norm or eigenvalue). A solution is
+returned only after checks
 independent of the solver: the eigenvalues of (I - K C) e^(A_v Ts) at every vertex, the
 H-infinity norm of the error system with python-control (discrete, slycot), and its H2 norm
 from a discrete Lyapunov equation.
@@ -73,14 +76,20 @@ def design_discrete(params: Parameters, settings: DesignSettings,
     model = observer_model(params, s.structure)
     plant = _DiscretePlant(model, params, s)
     start = time.perf_counter()
-    gamma_best = math.nan
+    gamma_bound = None
     if s.method == "mixed":
         gamma_best, _, _ = _solve(plant, "hinf", None, solver)
-    gamma_bound = s.mixed_bound * gamma_best if s.method == "mixed" else None
-    value, (P, Y), status = _solve(plant, s.method, gamma_bound, solver)
+        gamma_bound = s.mixed_bound * gamma_best
+        value, (Gs, Y), status = _solve(plant, "h2", None, solver)
+        if _hinf(_error_system(model, plant.T @ np.linalg.solve(Gs, Y), s, params)) > (
+                gamma_bound * (1.0 - VERIFY_RTOL)):  # the H2 optimum breaks the bound
+            value, (Gs, Y), status = _solve(plant, "mixed", gamma_bound, solver)
+    else:
+        value, (Gs, Y), status = _solve(plant, s.method, None, solver)
     solve_time = time.perf_counter() - start
-    K = plant.T @ np.linalg.solve(P, Y)
+    K = plant.T @ np.linalg.solve(Gs, Y)
     Ti = np.linalg.inv(plant.T)
+    P = 0.5 * (Gs + Gs.T)  # the slack G in place of the Lyapunov matrix of the record
     design = ObserverDesign(
         L=K / ts,
         P=Ti.T @ P @ Ti,
@@ -107,11 +116,16 @@ def closed_loop(model: ObserverModel, K: np.ndarray, ts: float,
 def error_system(design: ObserverDesign) -> control.StateSpace:
     """The discrete error system w -> F_D_hat - F_D, inputs [process (scaled), sensor noise]."""
     model = observer_model(design.params, design.settings.structure)
-    ts = design.sample_time
-    K = ts * np.asarray(design.L)
-    Bw = process_input(model, design.settings, ts)
+    return _error_system(model, design.sample_time * np.asarray(design.L), design.settings,
+                         design.params)
+
+
+def _error_system(model: ObserverModel, K: np.ndarray, s: DesignSettings, params: Parameters
+                  ) -> control.StateSpace:
+    ts = s.sample_time
+    Bw = process_input(model, s, ts)
     ImKC = np.eye(model.n) - K @ model.C
-    Dv = np.diag(design.params.dC)
+    Dv = np.diag(params.dC)
     B = np.hstack([ImKC @ Bw, -K @ Dv])
     return control.ss(closed_loop(model, K, ts), B, model.cF, np.zeros((1, B.shape[1])), ts)
 
@@ -161,9 +175,14 @@ def process_input(model: ObserverModel, s: DesignSettings, ts: float) -> np.ndar
     E = expm(M)
     Qd = E[n:, n:].T @ E[:n, n:]
     Qd = 0.5 * (Qd + Qd.T)
-    w, V = np.linalg.eigh(Qd)
+    # factor the equilibrated D^-1 Qd D^-1: the states' scales differ by ten decades (a
+    # filter rate in m/s^3 beside an offset in m/s^2), so a threshold on the raw eigenvalues
+    # would drop the small ones
+    d = np.sqrt(np.diag(Qd))
+    d = np.where(d > 0.0, d, 1.0)
+    w, V = np.linalg.eigh(Qd / np.outer(d, d))
     keep = w > max(float(w.max()), 0.0) * 1e-13
-    return V[:, keep] * np.sqrt(w[keep])
+    return (V[:, keep] * np.sqrt(w[keep])) * d[:, None]
 
 
 class _DiscretePlant:
@@ -176,9 +195,12 @@ class _DiscretePlant:
         Dv = np.diag(params.dC)
         C = model.C
         Pm = _prior_covariance(Ad[0], C, Bw, Dv)
-        scale = np.sqrt(np.maximum(np.diag(Pm), 1e-300))
-        self.T = np.diag(scale)
-        Ti = np.diag(1.0 / scale)
+        # x = T x_s with T T^T = Pm: the Kalman filter's prior covariance is I in x_s
+        try:
+            self.T = np.linalg.cholesky(0.5 * (Pm + Pm.T))
+        except np.linalg.LinAlgError:
+            self.T = np.diag(np.sqrt(np.maximum(np.diag(Pm), 1e-300)))
+        Ti = np.linalg.inv(self.T)
         self.Ad = [Ti @ a @ self.T for a in Ad]
         self.C = C @ self.T
         self.cF = model.cF @ self.T
@@ -200,32 +222,46 @@ def _prior_covariance(Ad: np.ndarray, C: np.ndarray, Bw: np.ndarray, Dv: np.ndar
 
 def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver: str
            ) -> tuple[float, tuple[np.ndarray, np.ndarray], str]:
+    """Solve the extended LMIs (de Oliveira, Bernussou and Geromel 1999): a common slack G
+    with Y = G K, and a Lyapunov matrix of its own per condition. With G = P they are the
+    classical conditions; each P of its own makes the mixed design far less conservative."""
     n = plant.n
-    P = cp.Variable((n, n), symmetric=True)
+    G = cp.Variable((n, n))
     Y = cp.Variable((n, 2))
     nb = plant.Bw.shape[1] + 2
-    cons = [P >> MARGIN * np.eye(n)]
+    cons = []
     g = cp.Variable() if method in ("hinf", "mixed") else None
     Z = cp.Variable((nb, nb), symmetric=True) if method in ("h2", "mixed") else None
+    S = G + G.T
+
+    def lyap() -> cp.Variable:
+        P = cp.Variable((n, n), symmetric=True)
+        cons.append(P >> MARGIN * np.eye(n))
+        return P
+
     for k, Ad in enumerate(plant.Ad):
-        PA = P @ Ad - Y @ plant.C @ Ad  # P (I - K C) Ad
-        cons.append(_sym(cp.bmat([[plant.r * P, PA.T], [PA, plant.r * P]]))
-                    >> MARGIN * np.eye(2 * n))
+        GA = G @ Ad - Y @ plant.C @ Ad  # G (I - K C) Ad
+        if k > 0 or plant.r < 1.0:  # decay: (GA)^T (G + G^T - P)^-1 GA < r^2 P
+            Pd = lyap()
+            cons.append(_sym(cp.bmat([[plant.r**2 * Pd, GA.T], [GA, S - Pd]]))
+                        >> MARGIN * np.eye(2 * n))
         if k > 0:  # the slope vertex: decay only
             continue
-        PB = cp.hstack([P @ plant.Bw - Y @ plant.C @ plant.Bw, -Y @ plant.Dv])
-        if g is not None:  # discrete bounded-real lemma, P on the left
+        GB = cp.hstack([G @ plant.Bw - Y @ plant.C @ plant.Bw, -Y @ plant.Dv])
+        if g is not None:  # discrete bounded-real lemma
+            Pi = lyap()
             M = cp.bmat([
-                [P, PA, PB, np.zeros((n, 1))],
-                [PA.T, P, np.zeros((n, nb)), plant.cF.T],
-                [PB.T, np.zeros((nb, n)), g * np.eye(nb), np.zeros((nb, 1))],
+                [S - Pi, GA, GB, np.zeros((n, 1))],
+                [GA.T, Pi, np.zeros((n, nb)), plant.cF.T],
+                [GB.T, np.zeros((nb, n)), g * np.eye(nb), np.zeros((nb, 1))],
                 [np.zeros((1, n)), plant.cF, np.zeros((1, nb)), g * np.eye(1)],
             ])
             cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
         if Z is not None:  # H2: P >= observability Gramian, Z >= Bcl^T P Bcl
-            cons.append(_sym(cp.bmat([[P - plant.cF.T @ plant.cF, PA.T], [PA, P]]))
+            P2 = lyap()
+            cons.append(_sym(cp.bmat([[P2 - plant.cF.T @ plant.cF, GA.T], [GA, S - P2]]))
                         >> MARGIN * np.eye(2 * n))
-            cons.append(_sym(cp.bmat([[Z, PB.T], [PB, P]])) >> 0)
+            cons.append(_sym(cp.bmat([[Z, GB.T], [GB, S - P2]])) >> 0)
     if method == "mixed":
         cons.append(g <= gamma_bound)
     objective = g if method == "hinf" else cp.trace(Z)
@@ -238,16 +274,14 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
             raise DesignError(f"solver {solver} failed (numerical trouble) on the discrete "
                               f"{method} LMIs") from None
     status = str(problem.status)
-    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or P.value is None:
+    if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or G.value is None:
         raise DesignError(
             f"discrete {method} LMIs infeasible (status {status}): no gain makes the error "
             f"decay by e^(-alpha Ts) per sample" + (" at both slope vertices (lower "
                                                     "robust_duty or alpha)" if len(plant.Ad) > 1
                                                     else " (lower alpha)"))
-    value = float(problem.value)
-    if method == "hinf":
-        value = float(g.value)
-    return value, (0.5 * (P.value + P.value.T), np.asarray(Y.value)), status
+    value = float(g.value) if method == "hinf" else float(problem.value)
+    return value, (np.asarray(G.value), np.asarray(Y.value)), status
 
 
 def _vertices(model: ObserverModel, params: Parameters, s: DesignSettings) -> list[np.ndarray]:

@@ -96,11 +96,11 @@ class ObserverDesign:
             "version": RECORD_VERSION,
             "L": self.L.tolist(),
             "P": self.P.tolist(),
-            "gamma": self.gamma,
+            "gamma": _number_or_none(self.gamma),
             "poles": [[float(z.real), float(z.imag)] for z in self.poles],
             "hinf_norm": self.hinf_norm,
             "hinf_force": self.hinf_force,
-            "h2_force": self.h2_force,
+            "h2_force": _number_or_none(self.h2_force),
             "solver": self.solver,
             "solver_status": self.solver_status,
             "solve_time": self.solve_time,
@@ -152,11 +152,11 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
         return ObserverDesign(
             L=_matrix(data["L"], (n, 2), source, "L"),
             P=_matrix(data["P"], (n, n), source, "P"),
-            gamma=float(data["gamma"]),
+            gamma=_float_or_nan(data["gamma"]),
             poles=np.array([complex(re, im) for re, im in data["poles"]]),
             hinf_norm=float(data["hinf_norm"]),
             hinf_force=float(data["hinf_force"]),
-            h2_force=float(data.get("h2_force", math.nan)),
+            h2_force=_float_or_nan(data.get("h2_force")),
             solver=str(data["solver"]),
             solver_status=str(data["solver_status"]),
             solve_time=float(data["solve_time"]),
@@ -168,6 +168,15 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
         raise DesignError(f"{source}: design record has no field {exc}") from None
     except (TypeError, ValueError, AttributeError) as exc:
         raise DesignError(f"{source}: malformed design record ({exc})") from None
+
+
+def _number_or_none(x: float) -> float | None:
+    """JSON has no NaN: a quantity a design does not have is written as null."""
+    return None if math.isnan(x) else x
+
+
+def _float_or_nan(x: Any) -> float:
+    return math.nan if x is None else float(x)
 
 
 def _matrix(value: Any, shape: tuple[int, int], source: str, name: str) -> np.ndarray:

@@ -47,7 +47,7 @@ class Field:
 
 #: Every design setting, in the order of DesignSettings.
 FIELDS: dict[str, Field] = {
-    "alpha": Field("1/s", "pos"),
+    "alpha": Field("1/s", "nonneg"),
     "radius": Field("rad/s", "pos"),
     "formulation": Field("", "choice", FORMULATIONS),
     "performance": Field("", "choice", PERFORMANCES),
