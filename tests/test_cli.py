@@ -24,7 +24,7 @@ def test_design_prints_verified_paper_alpha(tmp_path: Path) -> None:
     assert "PASSED" in text and "gamma" in text and "Poles of A - L C" in text
     assert "alpha         10" in text
     record = json.loads(out.read_text())
-    assert record["alpha"] == 10.0 and len(record["L"]) == 5
+    assert record["settings"]["alpha"] == 10.0 and len(record["L"]) == 5
 
 
 def test_refused_design_exits_2_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:

@@ -158,7 +158,7 @@ def test_declaration_errors_name_the_variable(tmp_path: Path) -> None:
     (bad / "variables.toml").write_text(src.replace("vr = 7", "vr = 6"))
     with pytest.raises(DeclarationError, match=r"duplicate Real value reference 6"):
         load_declaration(bad)
-    with pytest.raises(DeclarationError, match="not a Real parameter"):
+    with pytest.raises(DeclarationError, match="not a Real or Integer parameter"):
         load_declaration("observer", starts={"nonsense": 1.0})
     with pytest.raises(DeclarationError, match="not finite"):
         load_declaration("observer", starts={"L_11": float("nan")})

@@ -132,11 +132,11 @@ def _run_build(args: argparse.Namespace) -> int:
 
     from cosim.design import ObserverDesign
     from cosim.experiments.experiment import default_design
-    from cosim.fmu import build_fmus, gain_starts
+    from cosim.fmu import build_fmus
 
     design = ObserverDesign.from_json(args.design) if args.design else default_design()
     fmus = build_fmus(Path(args.out) if args.out else None,
-                      observer_starts=gain_starts(design.L), force=args.force)
+                      observer_starts=design.fmu_parameters(), force=args.force)
     for name, path in fmus.items():
         print(f"{name:<9} {path}")
     return 0
@@ -170,7 +170,7 @@ def _run_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import design_for, ensure_fmus, run_experiment
+    from cosim.experiments.experiment import ensure_fmus, run_experiment, scenario_design
     from cosim.experiments.plots import run_figures
     from cosim.experiments.scenario import load_scenario
     from cosim.master import CosimError
@@ -182,7 +182,7 @@ def _run_run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("results") / sc.name
     design = (ObserverDesign.from_json(args.design) if args.design
-              else design_for(sc.params, sc.design))
+              else scenario_design(sc))
     fmus = ensure_fmus()
     pacer = None
     try:

@@ -3,6 +3,12 @@
 This module is where the suspension meets the generic master: it builds (or reuses) the
 FMUs, designs the observer for the scenario's settings, maps everything to FMU parameters,
 runs the master and computes ESR (eq 20) and NRMSE (eq 21) over the metric window.
+
+A rig-like scenario puts a SensorChain on each accelerometer (the plant's clean accelerations
+in, the measured samples out). When its observer samples more slowly than the simulation
+steps (``scenario.sample_time``), the run has two stages, as a rig has: the physics (road,
+PWM, plant, sensors) at the simulation step, then the observer FMU on every sample_time-th
+sample (:mod:`cosim.experiments.sampled`); the result holds the samples.
 """
 
 from __future__ import annotations
@@ -11,34 +17,58 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim.design import ObserverDesign, design_observer
+import numpy as np
+
+from cosim.design import ObserverDesign, design
 from cosim.errors import CosimUserError
 from cosim.experiments.metrics import esr, nrmse, window
+from cosim.experiments.sampled import XHAT0, ObserverStepper, estimate, observer_parameters
 from cosim.experiments.scenario import Scenario
-from cosim.fmu import IDENTIFIERS, build_fmus, gain_starts
+from cosim.fmu import IDENTIFIERS, build_fmus
 from cosim.master import Component, CoSimulation, System
 from cosim.master.results import SimulationResult
 from cosim.vehicle.design_settings import DesignSettings
 from cosim.vehicle.params import Parameters, load_parameter_file
 
-#: How the four instances are wired (DESIGN.md architecture). The plant integrates its road
-#: from the road velocity (QoVPlant road_input = 1): a held displacement would be a staircase.
-CONNECTIONS = (
+#: How the physics is wired. The plant integrates its road from the road velocity (QoVPlant
+#: road_input = 1): a held displacement would be a staircase.
+PHYSICS = (
     "road.z_r -> plant.z_r",
     "road.dz_r -> plant.dz_r",
     "pwm.u -> plant.u",
-    "pwm.u -> observer.u",
+)
+#: The sensor chains of a rig-like scenario read the plant's clean accelerations.
+SENSOR_WIRES = (
+    "plant.acc_s_clean -> sensor_s.a",
+    "plant.acc_us_clean -> sensor_us.a",
+)
+#: The observer reads the duty and the measured accelerations (the plant's noisy outputs, or
+#: the sensor chains').
+OBSERVER_WIRES = ("pwm.u -> observer.u",)
+#: Every experiment of the paper's kind wired together (the default four instances).
+CONNECTIONS = PHYSICS + OBSERVER_WIRES + (
     "plant.acc_s -> observer.acc_s",
     "plant.acc_us -> observer.acc_us",
 )
-#: Recorded columns of every experiment.
-RECORD = (
+#: Recorded physics columns of every experiment.
+PHYSICS_RECORD = (
     "road.z_r", "road.dz_r", "pwm.u",
     "plant.F_D", "plant.F_ER", "plant.z_def", "plant.dz_def",
     "plant.acc_s", "plant.acc_us", "plant.acc_s_clean", "plant.acc_us_clean",
-    "observer.F_D_hat", "observer.xhat_F_ER", "observer.acc_s_hat", "observer.acc_us_hat",
 )
+OBSERVER_RECORD = ("observer.F_D_hat", "observer.xhat_F_ER", "observer.acc_s_hat",
+                   "observer.acc_us_hat")
+#: Recorded columns of every experiment.
+RECORD = PHYSICS_RECORD + OBSERVER_RECORD
 FORCE, FORCE_HAT = "plant.F_D", "observer.F_D_hat"
+#: The measured accelerations the observer reads: the plant's noisy outputs (a scenario
+#: without [sensors]) or the sensor chains' samples. ``measured(scenario)`` picks them.
+MEASURED = {False: ("plant.acc_s", "plant.acc_us"), True: ("sensor_s.y", "sensor_us.y")}
+
+
+def measured(scenario: Scenario) -> tuple[str, str]:
+    """The recorded columns the observer reads as (acc_s, acc_us)."""
+    return MEASURED[scenario.sensors is not None]
 
 
 @dataclass(frozen=True)
@@ -58,17 +88,52 @@ def default_design(params_file: str | Path | None = None) -> ObserverDesign:
     return design_for(pf.params, pf.design)
 
 
-def design_for(params: Parameters, settings: DesignSettings) -> ObserverDesign:
-    """Design the observer for a parameter set and design settings (verified)."""
-    return design_observer(params, alpha=settings.alpha, radius=settings.radius,
-                           formulation=settings.formulation, performance=settings.performance)
+#: The sample time a discrete design with sample_time 0 gets outside a scenario, s (the
+#: default communication step of the shipped scenarios).
+DEFAULT_SAMPLE_TIME = 0.001
+
+
+def design_for(params: Parameters, settings: DesignSettings,
+               step: float = DEFAULT_SAMPLE_TIME) -> ObserverDesign:
+    """Design the observer for a parameter set and design settings (verified); a discrete
+    design with sample_time 0 is made for ``step``."""
+    return design(params, settings.for_step(step))
 
 
 def ensure_fmus(out_dir: str | Path | None = None,
                 design: ObserverDesign | None = None) -> dict[str, Path]:
-    """Build whatever is stale; the observer's gain start values come from ``design``."""
+    """Build whatever is stale; the observer's start values (gain, structure, design step)
+    come from ``design``."""
     d = design if design is not None else default_design()
-    return build_fmus(Path(out_dir) if out_dir else None, observer_starts=gain_starts(d.L))
+    return build_fmus(Path(out_dir) if out_dir else None, observer_starts=d.fmu_parameters())
+
+
+def scenario_design(scenario: Scenario) -> ObserverDesign:
+    """The observer design of a scenario's settings (a discrete one at its sample time)."""
+    return design_for(scenario.params, scenario.design, scenario.sample_time)
+
+
+def physics_system(scenario: Scenario, fmus: dict[str, Path]) -> System:
+    """Road, PWM, plant and (a rig-like scenario) the two sensor chains, without observer."""
+    comps, wires, record = _physics(scenario, fmus)
+    return System.build(comps, wires, record, start=0.0, stop=scenario.duration,
+                        step=scenario.step)
+
+
+def _physics(scenario: Scenario, fmus: dict[str, Path]
+             ) -> tuple[list[Component], tuple[str, ...], tuple[str, ...]]:
+    comps = [
+        Component("road", fmus["road"], scenario.road),
+        Component("pwm", fmus["pwm"], scenario.pwm),
+        Component("plant", fmus["qov"], scenario.plant),
+    ]
+    wires, record = PHYSICS, PHYSICS_RECORD
+    if scenario.sensors is not None:  # a rig-like scenario: its sensors and tyre force too
+        comps += [Component(name, fmus["sensor"], params)
+                  for name, params in scenario.sensors.items()]
+        wires += SENSOR_WIRES
+        record += (*MEASURED[True], "plant.F_tyre", "plant.u_eff")
+    return comps, wires, record
 
 
 def scenario_system(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
@@ -77,28 +142,23 @@ def scenario_system(scenario: Scenario, design: ObserverDesign, fmus: dict[str, 
 
     Under Gauss-Seidel the observer steps after the plant, so it gets the sample at the end
     of each step and interpolates between samples (HinfObserver input_hold = 1); under
-    Jacobi it gets the sample at the start and holds it (input_hold = 0).
+    Jacobi it gets the sample at the start and holds it (input_hold = 0). A scenario whose
+    observer samples more slowly than the step has no single co-simulation: see
+    :func:`run_experiment`.
     """
+    if scenario.sampled:
+        raise CosimUserError(
+            f"{scenario.path}: the observer samples every {scenario.sample_time:g} s on a "
+            f"{scenario.step:g} s simulation; this needs the two-stage run of `cosim run` "
+            "(one co-simulation, as the SSP export and real-time runs build, needs "
+            "scenario.sample_time = scenario.step)")
+    comps, wires, record = _physics(scenario, fmus)
     observer = {**observer_parameters(design, algorithm), **scenario.observer}
-    return System.build(
-        [
-            Component("road", fmus["road"], scenario.road),
-            Component("pwm", fmus["pwm"], scenario.pwm),
-            Component("plant", fmus["qov"], scenario.plant),
-            Component("observer", fmus["observer"], observer),
-        ],
-        CONNECTIONS, RECORD, start=0.0, stop=scenario.duration, step=scenario.step)
-
-
-def observer_parameters(design: ObserverDesign, algorithm: str = "gauss-seidel"
-                        ) -> dict[str, float | int]:
-    """HinfObserver parameters of a design: its model (Table 1), its gain and the input hold.
-
-    ``algorithm`` "gauss-seidel" (or a rig: each sample arrives before its step) takes the
-    first-order hold (input_hold = 1); "jacobi" holds each sample over its step (0).
-    """
-    return {**design.params.model_values(), **gain_starts(design.L),
-            "input_hold": 1 if algorithm == "gauss-seidel" else 0}
+    acc_s, acc_us = measured(scenario)
+    wires += (*OBSERVER_WIRES, f"{acc_s} -> observer.acc_s", f"{acc_us} -> observer.acc_us")
+    return System.build([*comps, Component("observer", fmus["observer"], observer)], wires,
+                        record + OBSERVER_RECORD, start=0.0, stop=scenario.duration,
+                        step=scenario.step)
 
 
 def fmus_in(fmu_dir: str | Path | None, models: Iterable[str] = tuple(IDENTIFIERS)
@@ -120,11 +180,58 @@ def run_experiment(scenario: Scenario, *, design: ObserverDesign | None = None,
                    fmus: dict[str, Path] | None = None, algorithm: str = "gauss-seidel",
                    progress: bool | None = None) -> ExperimentResult:
     """Run one scenario (designing the observer from its settings unless ``design``)."""
-    d = design if design is not None else design_for(scenario.params, scenario.design)
+    d = design if design is not None else scenario_design(scenario)
     paths = fmus if fmus is not None else ensure_fmus()
+    if scenario.sampled:
+        return score(scenario, d, run_sampled(scenario, d, paths, algorithm, progress))
     with CoSimulation(scenario_system(scenario, d, paths, algorithm), algorithm) as cosim:
         result = cosim.run(progress=progress)
     return score(scenario, d, result)
+
+
+def run_physics(scenario: Scenario, fmus: dict[str, Path], algorithm: str = "gauss-seidel",
+                progress: bool | None = None) -> SimulationResult:
+    """The physics of a scenario (no observer) at its simulation step."""
+    with CoSimulation(physics_system(scenario, fmus), algorithm) as cosim:
+        return cosim.run(progress=progress)
+
+
+def samples(scenario: Scenario, physics: SimulationResult) -> np.ndarray:
+    """The rows of a physics run at the observer's sample instants (every k-th step)."""
+    k = round(scenario.sample_time / scenario.step)
+    return physics.data[::k]
+
+
+def run_sampled(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
+                algorithm: str = "gauss-seidel", progress: bool | None = None
+                ) -> SimulationResult:
+    """The two-stage run: the physics, then the observer FMU on its samples."""
+    physics = run_physics(scenario, fmus, algorithm, progress)
+    rows = samples(scenario, physics)
+    est = observe(scenario, design, fmus, rows)
+    return SimulationResult(data=append_columns(rows, {FORCE_HAT: est}),
+                            algorithm=algorithm, wall_time=physics.wall_time,
+                            complete=physics.complete, steps=physics.steps)
+
+
+def observe(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
+            rows: np.ndarray) -> np.ndarray:
+    """F_D_hat of the observer FMU with ``design`` stepped through the sampled ``rows``."""
+    acc_s, acc_us = measured(scenario)
+    xhat0 = tuple(scenario.observer[k] for k in XHAT0)
+    with ObserverStepper(fmus["observer"], design, xhat0) as stepper:
+        return estimate(stepper, rows["time"], rows[acc_s], rows[acc_us], rows["pwm.u"])
+
+
+def append_columns(data: np.ndarray, columns: dict[str, np.ndarray]) -> np.ndarray:
+    """A structured array with ``columns`` (float) added after those of ``data``."""
+    dtype = list(data.dtype.descr) + [(name, np.float64) for name in columns]
+    out = np.empty(len(data), dtype=dtype)
+    for name in data.dtype.names:
+        out[name] = data[name]
+    for name, values in columns.items():
+        out[name] = values
+    return out
 
 
 def score(scenario: Scenario, design: ObserverDesign, result: SimulationResult

@@ -21,9 +21,9 @@ def export_scenario(scenario: Scenario, out: str | Path) -> Path:
     the source's output at its start, so the system is wired for Jacobi (the observer holds
     its samples, HinfObserver input_hold = 0).
     """
-    from cosim.experiments.experiment import design_for, ensure_fmus, scenario_system
+    from cosim.experiments.experiment import ensure_fmus, scenario_design, scenario_system
 
-    design = design_for(scenario.params, scenario.design)
+    design = scenario_design(scenario)
     system = scenario_system(scenario, design, ensure_fmus(), algorithm="jacobi")
     return export_ssp(system, out, name=scenario.name, description=scenario.description)
 

@@ -2,8 +2,11 @@
 
 A scenario holds the road profile and its parameters, the PWM mode, the duration and step,
 sensor noise and seeds, the plant's and the observer's initial states, optional plant
-parameter deviations, the design settings and the metric window. Every field is checked;
-an error names the file, the field and what was expected.
+parameter deviations, the design settings and the metric window. A rig-like scenario adds
+the plant's realism (``[plant]`` damper model, where its lag acts, tyre lift-off), a sensor
+chain per accelerometer (``[sensors]``: anti-alias filter, delay, bias, noise, ADC) and an
+observer sample time longer than the simulation step (``scenario.sample_time``). Every field
+is checked; an error names the file, the field and what was expected.
 """
 
 from __future__ import annotations
@@ -16,20 +19,22 @@ from typing import Any
 from cosim.data import scenario_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
+from cosim.vehicle.dampers import plant_defaults
+from cosim.vehicle.design_settings import DesignSettings, settings_from
 from cosim.vehicle.params import (
     DEFAULT_PARAMS_FILE,
-    FORMULATIONS,
     MODEL_PARAMETERS,
-    PERFORMANCES,
-    DesignSettings,
     Parameters,
     load_parameter_file,
 )
+from cosim.vehicle.structure import BUTTERWORTH
 
 #: Folder of the shipped scenarios.
 SCENARIO_DIR = scenario_dir()
 
-ROAD_PROFILES = {"bumps": 1, "iso": 2, "chirp": 3}
+ROAD_PROFILES = {"bumps": 1, "iso": 2, "chirp": 3, "potholes": 1}
+DAMPER_MODELS = {"tanh": 0, "bouc-wen": 1, "spencer": 2}
+DAMPER_LAGS = {"force": 0, "field": 1}
 ISO_CLASSES = "ABCDEFGH"
 PWM_MODES = {"fixed": 0, "random": 1}
 
@@ -51,6 +56,13 @@ _ROAD_FIELDS: dict[str, dict[str, tuple[str, float | None, bool]]] = {
         "n_max": ("float", 0.0, True),
         "iso_count": ("int", 1, False),
     },
+    "potholes": {  # one-sided dips: RoadProfile bumps of negative height
+        "pothole_depth": ("float", 0.0, True),
+        "bump_length": ("float", 0.0, True),
+        "bump_count": ("int", 1, False),
+        "bump_spacing": ("float", 0.0, True),
+        "bump_start": ("float", 0.0, False),
+    },
     "chirp": {
         "chirp_f0": ("float", 0.0, True),
         "chirp_f1": ("float", 0.0, True),
@@ -59,6 +71,15 @@ _ROAD_FIELDS: dict[str, dict[str, tuple[str, float | None, bool]]] = {
         "chirp_start": ("float", 0.0, False),
     },
 }
+#: The [sensors] fields, their defaults, and whether they are per channel [acc_s, acc_us].
+_SENSOR_FIELDS: dict[str, tuple[Any, bool]] = {
+    "filter": (True, False), "cutoff": (200.0, False), "damping": (BUTTERWORTH, False),
+    "delay": (0.0, False), "bias": ([0.0, 0.0], True), "noise_std": ([0.0, 0.0], True),
+    "noise_seed": (1, False), "adc": (False, False), "adc_bits": (16, False),
+    "adc_range": ([20.0, 200.0], True),
+}
+#: The sensor chain instances, in channel order.
+SENSORS = ("sensor_s", "sensor_us")
 # Section 4.1 bounds of the random PWM sequence (defaults when a file omits them).
 _PWM_RANDOM_DEFAULTS = {"rand_low": 0.05, "rand_high": 0.40, "sat_low": 0.10, "sat_high": 0.35}
 
@@ -86,6 +107,14 @@ class Scenario:
     params: Parameters  # nominal parameter set (the observer's model)
     params_file: Path
     plant_params: Parameters  # the plant's parameters: nominal plus the scenario's deviations
+    sample_time: float = 0.0  # s, the observer's sample period (a multiple of step)
+    sensors: dict[str, dict[str, float | int]] | None = None  # SensorChain parameters per
+    # instance (SENSORS), or None: the observer reads the plant's noisy accelerations
+
+    @property
+    def sampled(self) -> bool:
+        """True when the observer samples more slowly than the simulation steps."""
+        return self.sample_time > self.step * (1.0 + 1e-9)
 
     @property
     def road_profile(self) -> str:
@@ -125,7 +154,7 @@ class _Reader:
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
         self.path = path
         self.raw = raw
-        known = {"scenario", "road", "pwm", "plant", "observer", "design"}
+        known = {"scenario", "road", "pwm", "plant", "observer", "design", "sensors"}
         for key in raw:
             if key not in known:
                 self.fail(key, f"a known section ({', '.join(sorted(known))})")
@@ -187,7 +216,7 @@ class _Reader:
     def scenario(self) -> Scenario:
         sc = self.section("scenario")
         self.unknown(sc, "scenario", {"description", "test", "duration", "step",
-                                      "metric_start", "params"})
+                                      "metric_start", "params", "sample_time"})
         desc = sc.get("description")
         if not isinstance(desc, str) or not desc.strip():
             self.fail("scenario.description", "a non-empty string", desc)
@@ -203,14 +232,28 @@ class _Reader:
             self.fail("scenario.metric_start", f"a time well before the end ({duration:g} s)",
                       metric_start)
         test = self.number(sc, "scenario", "test", minimum=0, default=0, integer=True)
+        sample_time = self.sample_time(sc, step, duration)
         pfile = self._params_file(sc)
         pf = load_parameter_file(pfile)
-        plant, plant_params = self.plant(pf.params, step)
+        sensors = self.sensors(step)
+        plant, plant_params = self.plant(pf.params, step, sensors is not None)
         return Scenario(
             name=self.path.stem, path=self.path, description=desc.strip(), test=test,
             duration=duration, step=step, metric_start=metric_start, road=self.road(),
-            pwm=self.pwm(), plant=plant, observer=self.observer(), design=self.design(pf.design),
-            params=pf.params, params_file=pf.path, plant_params=plant_params)
+            pwm=self.pwm(), plant=plant, observer=self.observer(),
+            design=self.design(pf.design).for_step(sample_time), params=pf.params,
+            params_file=pf.path, plant_params=plant_params, sample_time=sample_time,
+            sensors=sensors)
+
+    def sample_time(self, sc: dict[str, Any], step: float, duration: float) -> float:
+        ts = self.number(sc, "scenario", "sample_time", minimum=0.0, strict=True, default=step)
+        k = ts / step
+        if abs(k - round(k)) > 1e-9 * k or round(k) < 1 or ts > 0.01 + 1e-15:
+            self.fail("scenario.sample_time", f"a whole multiple of the step {step:g} s, at "
+                      "most 0.01 s", ts)
+        if duration / ts < 100:
+            self.fail("scenario.sample_time", f"at least 100 samples in {duration:g} s", ts)
+        return ts
 
     def _params_file(self, sc: dict[str, Any]) -> Path:
         if "params" not in sc:
@@ -240,6 +283,8 @@ class _Reader:
         if profile == "chirp" and out["chirp_f1"] <= out["chirp_f0"]:
             self.fail("road.chirp_f1", f"a value > road.chirp_f0 = {out['chirp_f0']:g}",
                       out["chirp_f1"])
+        if profile == "potholes":
+            out["bump_height"] = -out.pop("pothole_depth")
         return out
 
     def pwm(self) -> dict[str, float | int]:
@@ -263,21 +308,38 @@ class _Reader:
             self.fail("pwm", "rand_low < rand_high and sat_low <= sat_high")
         return out
 
-    def plant(self, nominal: Parameters, step: float) -> tuple[dict[str, float | int],
-                                                               Parameters]:
+    def plant(self, nominal: Parameters, step: float, sensors: bool
+              ) -> tuple[dict[str, float | int], Parameters]:
         sec = self.section("plant")
         self.unknown(sec, "plant", {"x0", "noise_std_s", "noise_std_us", "noise_seed",
-                                    "n_substeps", "params"})
+                                    "n_substeps", "params", "damper", "damper_lag",
+                                    "tyre_liftoff", "max_substep"})
         out: dict[str, float | int] = {}
         names = ("x0_z_def", "x0_dz_s", "x0_t_def", "x0_dz_us", "x0_F_ER")
         out.update(zip(names, self.vector(sec, "plant", "x0"), strict=True))
-        out["noise_std_s"] = self.number(sec, "plant", "noise_std_s", minimum=0.0)
-        out["noise_std_us"] = self.number(sec, "plant", "noise_std_us", minimum=0.0)
-        out["noise_seed"] = self.number(sec, "plant", "noise_seed", minimum=0, integer=True)
+        noise = {} if not sensors else {"default": 0.0}
+        for key in ("noise_std_s", "noise_std_us"):
+            out[key] = self.number(sec, "plant", key, minimum=0.0, **noise)
+            if sensors and out[key] != 0.0:
+                self.fail(f"plant.{key}", "0 with a [sensors] section (the sensor chains add "
+                          "the noise: sensors.noise_std)", out[key])
+        out["noise_seed"] = self.number(sec, "plant", "noise_seed", minimum=0, integer=True,
+                                        **({} if not sensors else {"default": 1}))
         out["noise_dt"] = step  # white noise at the sample rate (decision 5)
         out["n_substeps"] = self.number(sec, "plant", "n_substeps", minimum=1, default=1,
                                         integer=True)  # minimum; QoVPlant's max_substep decides
+        if "max_substep" in sec:
+            out["max_substep"] = self.number(sec, "plant", "max_substep", minimum=0.0,
+                                             strict=True)
         out["road_input"] = 1  # continuous road integrated from road.dz_r (see QoVPlant)
+        damper = self.choice(sec, "plant", "damper", DAMPER_MODELS, default="tanh")
+        out["damper_model"] = DAMPER_MODELS[damper]
+        out["damper_lag"] = DAMPER_LAGS[self.choice(sec, "plant", "damper_lag", DAMPER_LAGS,
+                                                    default="force")]
+        if damper == "spencer" and out["damper_lag"] != 1:
+            self.fail("plant.damper_lag", "'field' with damper = 'spencer' (Spencer's model "
+                      "lags the field)", "force")
+        out["tyre_liftoff"] = int(self.boolean(sec, "plant", "tyre_liftoff", False))
         overrides = sec.get("params", {})
         if not isinstance(overrides, dict):
             self.fail("plant.params", "a table of Table 1 parameter values", overrides)
@@ -290,7 +352,49 @@ class _Reader:
                                       strict=positive)
         plant_params = replace(nominal, **values)
         out.update(plant_params.model_values())
+        if damper != "tanh":  # Spencer's Table 1 rescaled to the plant's damper
+            out.update(plant_defaults(plant_params))
         return out, plant_params
+
+    def boolean(self, sec: dict[str, Any], where: str, key: str, default: bool) -> bool:
+        v = sec.get(key, default)
+        if not isinstance(v, bool):
+            self.fail(f"{where}.{key}", "true or false", v)
+        return v
+
+    def sensors(self, step: float) -> dict[str, dict[str, float | int]] | None:
+        """SensorChain parameters of the two channels, or None without a [sensors] section."""
+        sec = self.section("sensors", required=False)
+        if not sec:
+            return None
+        self.unknown(sec, "sensors", set(_SENSOR_FIELDS))
+        chans: list[dict[str, float | int]] = [{}, {}]
+        for key, (default, per_channel) in _SENSOR_FIELDS.items():
+            fld = f"sensors.{key}"
+            v = sec.get(key, default)
+            if per_channel:
+                if not isinstance(v, list) or len(v) != 2:
+                    self.fail(fld, "a list of 2 numbers [acc_s, acc_us]", v)
+                vals = [self.number({key: x}, "sensors", key,
+                                    minimum=None if key == "bias" else 0.0,
+                                    strict=key == "adc_range") for x in v]
+            elif isinstance(default, bool):
+                vals = [int(self.boolean(sec, "sensors", key, default))] * 2
+            elif isinstance(default, int):
+                vals = [self.number(sec, "sensors", key, minimum=1 if key == "adc_bits" else 0,
+                                    default=default, integer=True)] * 2
+                if key == "adc_bits" and vals[0] > 32:
+                    self.fail(fld, "an ADC resolution of 1 to 32 bits", vals[0])
+            else:
+                vals = [self.number(sec, "sensors", key, minimum=0.0,
+                                    strict=key != "delay", default=default)] * 2
+            for ch, value in zip(chans, vals, strict=True):
+                ch[key] = value
+        for k, ch in enumerate(chans):
+            ch["noise_dt"] = step
+            ch["input_hold"] = 1  # the chain steps after the plant: the sample at t+h
+            ch["noise_seed"] = int(ch["noise_seed"]) * 2 + k  # independent channels
+        return dict(zip(SENSORS, chans, strict=True))
 
     def observer(self) -> dict[str, float]:
         sec = self.section("observer")
@@ -300,14 +404,8 @@ class _Reader:
 
     def design(self, defaults: DesignSettings) -> DesignSettings:
         sec = self.section("design", required=False)
-        self.unknown(sec, "design", {"alpha", "radius", "formulation", "performance"})
-        return DesignSettings(
-            alpha=self.number(sec, "design", "alpha", minimum=0.0, strict=True,
-                              default=defaults.alpha),
-            radius=self.number(sec, "design", "radius", minimum=0.0, strict=True,
-                               default=defaults.radius),
-            formulation=self.choice(sec, "design", "formulation", FORMULATIONS,
-                                    default=defaults.formulation),
-            performance=self.choice(sec, "design", "performance", PERFORMANCES,
-                                    default=defaults.performance),
-        )
+
+        def fail(name: str, expected: str, got: Any) -> None:
+            self.fail(f"design.{name}", expected, got)
+
+        return settings_from(dict(sec), base=defaults, fail=fail)

@@ -166,7 +166,7 @@ def load_declaration(
 
     ``params`` supplies the Table 1 start values referenced with ``param = ...`` (default:
     :func:`cosim.vehicle.params.load_parameters`). ``starts`` overrides start values of Real
-    parameters by name. Raises :class:`DeclarationError` naming the file and variable.
+    and Integer parameters by name. Raises :class:`DeclarationError` naming the file and variable.
     """
     folder = Path(model) if isinstance(model, Path) else FMU_SRC / model
     path = folder / "variables.toml"
@@ -273,15 +273,23 @@ def _override(
     names = {v.name: v for v in variables}
     for key, value in starts.items():
         v = names.get(key)
-        if v is None or v.causality != "parameter" or v.type != "Real":
-            raise DeclarationError(f"{src}: start override {key!r} is not a Real parameter")
+        if v is None or v.causality != "parameter" or v.type not in ("Real", "Integer"):
+            raise DeclarationError(f"{src}: start override {key!r} is not a Real or Integer "
+                                   "parameter")
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
             float(value)
         ):
             raise DeclarationError(f"{src}: start override {key} = {value!r} is not finite")
+        if v.type == "Integer" and (float(value) != int(value) or not -(2**31) <= value < 2**31):
+            raise DeclarationError(f"{src}: start override {key} = {value!r} is not a 32-bit "
+                                   "integer")
+
+    def start(v: Variable) -> float | int:
+        value = starts[v.name]
+        return int(value) if v.type == "Integer" else float(value)
+
     return tuple(
-        replace(v, start=float(starts[v.name]), param=None) if v.name in starts else v
-        for v in variables
+        replace(v, start=start(v), param=None) if v.name in starts else v for v in variables
     )
 
 

@@ -146,6 +146,9 @@ def settings_from(values: dict[str, Any], base: DesignSettings | None = None,
             _fail(name)(f"one of the known settings {sorted(FIELDS)}", name)
         out[name] = check_value(name, value, _fail(name))
     settings = DesignSettings(**out)
+    if settings.time == "continuous" and settings.alpha <= 0.0:
+        _fail("alpha")("a number > 0 for a continuous design (the decay rate of eq 17; a "
+                       "discrete design takes 0: stability only)", settings.alpha)
     if settings.time == "discrete" and settings.formulation == "paper":
         _fail("formulation")("'separate' with time = 'discrete' (the lumped w of eq 19 is a "
                              "continuous-time form)", settings.formulation)

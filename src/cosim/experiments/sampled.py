@@ -1,0 +1,142 @@
+"""The observer FMU alone on sampled measurements, stepped sample by sample.
+
+:class:`ObserverStepper` runs the HinfObserver FMU through fmpy, stepping from one sample's
+time to the next (variable communication step). Each sample's measurements are given before
+the step that ends at its time, as a rig delivers them (``input_hold`` 1: first-order hold
+between samples for a continuous gain; the a posteriori correction with the sample of t+h for
+a discrete one), what the offline Gauss-Seidel master does. The UDP bridge, ``cosim replay``
+and the sampled experiments (an observer sample time longer than the simulation step) use it.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cosim.errors import CosimUserError
+
+if TYPE_CHECKING:
+    from cosim.design import ObserverDesign
+
+#: The observer's initial-state parameters, in state order.
+XHAT0 = ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def", "xhat0_dz_us", "xhat0_F_ER")
+
+class ObserverStepper:
+    """The observer FMU stepped sample by sample: ``start`` at the first, ``step`` after."""
+
+    def __init__(self, fmu: str | Path, design: ObserverDesign,
+                 xhat0: tuple[float, ...] | None = None) -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import FMU2Slave
+
+        self.path = Path(fmu)
+        try:
+            self.md = read_model_description(str(self.path), validate=False)
+            self._dir = extract(str(self.path))
+        except Exception as exc:  # fmpy raises bare Exceptions for bad archives
+            raise CosimUserError(f"{self.path}: cannot read the observer FMU ({exc})") from None
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        missing = [n for n in ("acc_s", "acc_us", "u", "F_D_hat") if n not in self.vars]
+        if missing:
+            raise CosimUserError(f"{self.path}: not the observer FMU (no variable {missing[0]})")
+        self.params = _observer_parameters(design, xhat0)
+        self._in = [self.vars[n].valueReference for n in ("acc_s", "acc_us", "u")]
+        self._out = [self.vars["F_D_hat"].valueReference]
+        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                              modelIdentifier=self.md.coSimulation.modelIdentifier,
+                              instanceName="observer")
+        self._fmi_error = FMICallException  # imported once: _call is on the per-sample path
+        self._call("fmi2Instantiate", self._fmu.instantiate)
+        self.t = math.nan
+        self._started = False
+
+    def start(self, t0: float, acc_s: float, acc_us: float, u: float) -> float:
+        """(Re)initialise at the first sample's time with its inputs; return F_D_hat(t0)."""
+        fmu = self._fmu
+        if self._started:
+            self._call("fmi2Reset", fmu.reset)
+        self._call("fmi2SetupExperiment", fmu.setupExperiment, None, t0)
+        for name, value in self.params.items():
+            self._set(name, value)
+        self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode)
+        self._call("fmi2SetReal", fmu.setReal, self._in, [acc_s, acc_us, u])
+        self._call("fmi2ExitInitializationMode", fmu.exitInitializationMode)
+        self._started = True
+        self.t = t0
+        return self._call("fmi2GetReal", fmu.getReal, self._out)[0]
+
+    def step(self, t: float, acc_s: float, acc_us: float, u: float) -> float:
+        """Step from the previous sample's time to ``t`` with this sample; return F_D_hat(t)."""
+        fmu = self._fmu
+        self._call("fmi2SetReal", fmu.setReal, self._in, [acc_s, acc_us, u])
+        self._call("fmi2DoStep", fmu.doStep, self.t, t - self.t, True)
+        self.t = t
+        return self._call("fmi2GetReal", fmu.getReal, self._out)[0]
+
+    def close(self) -> None:
+        """Terminate and free the instance, remove the extracted files (safe twice)."""
+        if self._fmu is None:
+            return
+        try:
+            if self._started:
+                self._fmu.terminate()
+        except Exception:
+            pass
+        self._fmu.freeInstance()
+        self._fmu = None
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def __enter__(self) -> ObserverStepper:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _set(self, name: str, value: float) -> None:
+        v = self.vars[name]
+        setter = self._fmu.setInteger if v.type in ("Integer", "Enumeration") else self._fmu.setReal
+        cast = int if v.type in ("Integer", "Enumeration") else float
+        self._call("fmi2Set" + v.type, setter, [v.valueReference], [cast(value)])
+
+    def _call(self, what: str, fn: Any, *args: Any) -> Any:
+        try:
+            return fn(*args)
+        except self._fmi_error as exc:
+            raise CosimUserError(f"{self.path.name}: {what} failed at t = {self.t:.6g} s "
+                                 f"({exc})") from None
+
+
+def observer_parameters(design: ObserverDesign, algorithm: str = "gauss-seidel"
+                        ) -> dict[str, float | int]:
+    """HinfObserver parameters of a design: its model (Table 1), gain, structure and design
+    step, and the input hold.
+
+    ``algorithm`` "gauss-seidel" (or a rig: each sample arrives before its step) takes the
+    first-order hold (input_hold = 1); "jacobi" holds each sample over its step (0).
+    """
+    return {**design.params.model_values(), **design.fmu_parameters(),
+            "input_hold": 1 if algorithm == "gauss-seidel" else 0}
+
+
+def _observer_parameters(design: ObserverDesign, xhat0: tuple[float, ...] | None
+                         ) -> dict[str, float | int]:
+    # samples arrive at the end of each step, as under Gauss-Seidel: first-order hold
+    out = observer_parameters(design, "gauss-seidel")
+    if xhat0 is not None:
+        out.update(zip(XHAT0, (float(x) for x in xhat0), strict=True))
+    return out
+
+
+def estimate(stepper: ObserverStepper, time: np.ndarray, acc_s: np.ndarray,
+             acc_us: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """F_D_hat at every sample: start at the first, then one step per sample's dt."""
+    out = np.empty(len(time))
+    out[0] = stepper.start(time[0], acc_s[0], acc_us[0], u[0])
+    for k in range(1, len(time)):
+        out[k] = stepper.step(time[k], acc_s[k], acc_us[k], u[k])
+    return out
