@@ -1,6 +1,7 @@
 """The package layout: packages by concern, and data flowing one way between them.
 
-parameters (vehicle) -> design -> FMU build -> master -> experiments -> hil, sweep -> cli.
+parameters (vehicle) -> design -> FMU build -> master -> experiments -> estimators ->
+hil, sweep, robustness -> cli.
 A module may import from its own package and from the layers before its own, never after,
 and never another module's underscore names.
 """
@@ -22,7 +23,8 @@ LAYERS = (
     ("cosim.fmu",),
     ("cosim.master",),
     ("cosim.experiments",),
-    ("cosim.hil", "cosim.sweep"),
+    ("cosim.estimators",),
+    ("cosim.hil", "cosim.sweep", "cosim.robustness"),
     ("cosim.cli",),
 )
 PACKAGES = [name for layer in LAYERS for name in layer if name not in ("cosim.errors",

@@ -84,6 +84,11 @@ def paper_table2_file() -> Path:
     return models_dir() / "paper_table2.toml"
 
 
+def robustness_dir() -> Path:
+    """The folder of the robustness suite's spec (``suite.toml``)."""
+    return models_dir() / "robustness"
+
+
 def recording_dir() -> Path:
     """The folder of the shipped recordings (``example_recording.csv``)."""
     return models_dir()

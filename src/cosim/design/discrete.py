@@ -16,7 +16,7 @@ Van Loan 1978) and Dv = diag(dC) the sensor noise. With a slack G and Y = G K ev
 condition is an LMI (the extended conditions of de Oliveira, Bernussou and Geromel 1999, each
 with a Lyapunov matrix of its own): the discrete bounded-real lemma for the H-infinity norm
 of w -> z, the observability-Gramian bound for its H2 norm (the RMS force error: what ESR
-measures), and the disk |lambda| < e^(-alpha Ts) for the decay (alpha = 0: stability only,
+measures), and the disk |lambda| < e^(-decay Ts) for the decay (decay = 0: stability only,
 which the H2 and H-infinity conditions already imply at the nominal model). ``method`` "h2"
 minimises the H2 norm (for these weights that is the steady-state Kalman gain), "hinf" the
 H-infinity norm, "mixed" the H2 norm under an H-infinity bound of ``mixed_bound`` times the
@@ -134,7 +134,7 @@ def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
     """Check a discrete design independently of the solver; return (hinf_force, h2_force).
 
     Every eigenvalue of (I - K C) e^(A Ts), at the nominal model and at the slope vertex of
-    ``robust_duty``, must lie in |z| <= e^(-alpha Ts); for "hinf" and "mixed" the H-infinity
+    ``robust_duty``, must lie in |z| <= e^(-decay Ts); for "hinf" and "mixed" the H-infinity
     norm must not exceed gamma (relative tolerance VERIFY_RTOL).
     """
     s = design.settings
@@ -145,13 +145,13 @@ def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
         raise DesignError(f"design verification failed: L is not a finite {model.n}x2 matrix")
     if not ts > 0.0:
         raise DesignError("design verification failed: a discrete design needs sample_time > 0")
-    r = math.exp(-s.alpha * ts)
+    r = math.exp(-s.decay * ts)
     for A in _vertices(model, design.params, s):
         worst = float(np.abs(np.linalg.eigvals(closed_loop(model, ts * L, ts, A))).max())
         if worst > r * (1.0 + VERIFY_RTOL):
             raise DesignError(
                 f"design verification failed: eigenvalue with |z| = {worst:.6g} > "
-                f"e^(-alpha Ts) = {r:.6g} (solver status {design.solver_status})")
+                f"e^(-decay Ts) = {r:.6g} (solver status {design.solver_status})")
     sys_ = error_system(design)
     hinf = _hinf(sys_)
     Wo = solve_discrete_lyapunov(sys_.A.T, sys_.C.T @ sys_.C)
@@ -206,7 +206,7 @@ class _DiscretePlant:
         self.cF = model.cF @ self.T
         self.Bw = Ti @ Bw
         self.Dv = Dv
-        self.r = math.exp(-s.alpha * ts)
+        self.r = math.exp(-s.decay * ts)
         self.n = model.n
 
 
@@ -277,9 +277,9 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or G.value is None:
         raise DesignError(
             f"discrete {method} LMIs infeasible (status {status}): no gain makes the error "
-            f"decay by e^(-alpha Ts) per sample" + (" at both slope vertices (lower "
-                                                    "robust_duty or alpha)" if len(plant.Ad) > 1
-                                                    else " (lower alpha)"))
+            f"decay by e^(-decay Ts) per sample" + (" at both slope vertices (lower "
+                                                    "robust_duty or decay)" if len(plant.Ad) > 1
+                                                    else " (lower decay)"))
     value = float(g.value) if method == "hinf" else float(problem.value)
     return value, (np.asarray(G.value), np.asarray(Y.value)), status
 

@@ -87,6 +87,12 @@ def design_continuous(params: Parameters, settings: DesignSettings,
         raise DesignError("formulation 'paper' (the lumped w of eq 19) is for the paper's "
                           "model only: use 'separate' with a field lag, filter or offsets")
     model = observer_model(params, s.structure)
+    w_filter = 2.0 * math.pi * s.filter_cutoff
+    if s.structure.filter and radius <= w_filter:
+        raise DesignError(
+            f"infeasible request: the modelled anti-alias filter's poles (about {w_filter:.0f} "
+            f"rad/s) lie outside the disk |s| < radius = {radius:g} rad/s; raise radius above "
+            "them or use a discrete design at the sample time (time = 'discrete')")
     problem, P, Y, gamma, T = _build_problem(params, model, s)
     start = time.perf_counter()
     status = _solve(problem, solver)

@@ -12,6 +12,7 @@ is checked; an error names the file, the field and what was expected.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -140,11 +141,24 @@ def shipped_scenarios() -> list[Path]:
     return [SCENARIO_DIR / f"test{k}.toml" for k in range(1, 7)]
 
 
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load and validate a scenario file; raises :class:`ScenarioError` naming the field."""
+def load_scenario(name_or_path: str | Path,
+                  overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """Load and validate a scenario file; raises :class:`ScenarioError` naming the field.
+
+    ``overrides`` sets fields before validation, by dotted name: ``{"plant.damper": "tanh",
+    "plant.params": {}}`` (a table value replaces the whole table).
+    """
     path = scenario_path(name_or_path)
     raw = read_toml(path, "scenario file", ScenarioError, lambda: " (shipped: " + ", ".join(
         p.stem for p in sorted(SCENARIO_DIR.glob("*.toml"))) + ")")
+    for dotted, value in (overrides or {}).items():
+        *tables, key = dotted.split(".")
+        node = raw
+        for t in tables:
+            node = node.setdefault(t, {})
+            if not isinstance(node, dict):
+                raise ScenarioError(f"{path}: override {dotted}: {t} is not a table")
+        node[key] = value
     return _Reader(path, raw).scenario()
 
 

@@ -10,8 +10,8 @@ scenario's ``[design]`` gives plain values that override the parameter file's.
 - ``time = "discrete"``: a discrete-time a posteriori design at ``sample_time`` (0: the
   scenario's step), ``method`` ``hinf`` / ``h2`` / ``mixed`` (H2 under an H-infinity bound
   ``mixed_bound`` times the best one), disturbance intensities ``road_weight``,
-  ``model_error_weight`` and ``bias_weight``, decay rate ``alpha``, and a common Lyapunov
-  matrix over the damper's slope up to ``robust_duty`` (0: none);
+  ``model_error_weight`` and ``bias_weight``, decay rate ``decay`` (0: stability only), and
+  decay at the damper's largest slope up to ``robust_duty`` too (0: not asked);
 - the observer's model, for both: ``damper_lag``, ``force_lag``, ``filter_cutoff``,
   ``filter_damping``, ``bias_states`` (:class:`~cosim.vehicle.structure.ObserverStructure`).
 """
@@ -47,7 +47,7 @@ class Field:
 
 #: Every design setting, in the order of DesignSettings.
 FIELDS: dict[str, Field] = {
-    "alpha": Field("1/s", "nonneg"),
+    "alpha": Field("1/s", "pos"),
     "radius": Field("rad/s", "pos"),
     "formulation": Field("", "choice", FORMULATIONS),
     "performance": Field("", "choice", PERFORMANCES),
@@ -55,6 +55,7 @@ FIELDS: dict[str, Field] = {
     "sample_time": Field("s", "nonneg"),
     "method": Field("", "choice", METHODS),
     "mixed_bound": Field("1", "pos"),
+    "decay": Field("1/s", "nonneg"),
     "road_weight": Field("m2/s", "pos"),
     "model_error_weight": Field("N2/s", "nonneg"),
     "bias_weight": Field("m2/s5", "pos"),
@@ -79,6 +80,7 @@ class DesignSettings:
     sample_time: float = 0.0  # s, discrete designs; 0: the scenario's communication step
     method: str = "hinf"  # discrete: "hinf", "h2" or "mixed"
     mixed_bound: float = 1.5  # mixed: H-inf bound as a multiple of the best H-inf norm
+    decay: float = 0.0  # 1/s, discrete: every error mode |z| <= e^(-decay Ts); 0: stable
     road_weight: float = 2e-4  # m^2/s, intensity of the road velocity (white)
     model_error_weight: float = 0.0  # N^2/s, intensity of the F_ER model error (white)
     bias_weight: float = 1e-4  # m^2/s^5, intensity of each sensor offset's random walk
@@ -146,9 +148,6 @@ def settings_from(values: dict[str, Any], base: DesignSettings | None = None,
             _fail(name)(f"one of the known settings {sorted(FIELDS)}", name)
         out[name] = check_value(name, value, _fail(name))
     settings = DesignSettings(**out)
-    if settings.time == "continuous" and settings.alpha <= 0.0:
-        _fail("alpha")("a number > 0 for a continuous design (the decay rate of eq 17; a "
-                       "discrete design takes 0: stability only)", settings.alpha)
     if settings.time == "discrete" and settings.formulation == "paper":
         _fail("formulation")("'separate' with time = 'discrete' (the lumped w of eq 19 is a "
                              "continuous-time form)", settings.formulation)

@@ -1,0 +1,17 @@
+"""The robustness suite: rig-like plants that are not the observer's model, every estimator
+on the same samples, and the report (``cosim robustness``).
+
+- :mod:`cosim.robustness.spec` — the suite spec: cases, one-effect-removed ablations,
+  estimators (the package's designs and the Kalman baselines, their frozen settings);
+- :mod:`cosim.robustness.run` — each case's physics once, then every estimator on its samples;
+- :mod:`cosim.robustness.report` — Markdown, CSV, the targets' tally and figures;
+- :mod:`cosim.robustness.tune` — the one-time grid search of the noise settings;
+- :mod:`cosim.robustness.command` — the ``cosim robustness`` command.
+"""
+
+from cosim.robustness.report import format_report, targets, write_report
+from cosim.robustness.run import CaseResult, run_case, run_suite
+from cosim.robustness.spec import Case, EstimatorSpec, Suite, load_suite
+
+__all__ = ["Case", "CaseResult", "EstimatorSpec", "Suite", "format_report", "load_suite",
+           "run_case", "run_suite", "targets", "write_report"]

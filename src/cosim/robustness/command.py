@@ -1,0 +1,102 @@
+"""The ``cosim robustness`` command."""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from cosim.errors import CosimUserError
+
+if TYPE_CHECKING:
+    from cosim.robustness.spec import Suite
+
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    """Add the ``robustness`` subcommand."""
+    p = sub.add_parser(
+        "robustness",
+        help="rig-like plants, every estimator on the same samples: the robustness report",
+        description="Run the robustness suite: rig-like plants that are not the observer's "
+        "model (hysteretic damper, parameter errors, tyre lift-off, sensor chains, 1 and 5 ms "
+        "sampling), each case's physics once and every estimator (the package's designs and "
+        "the Kalman baselines) on the same samples; write robustness.md, robustness.csv and "
+        "figures. --tune runs the one-time grid search of the estimators' noise settings on "
+        "the suite's tuning case instead.",
+    )
+    p.add_argument("--suite", metavar="TOML", default=None,
+                   help="a suite spec (default: the shipped one)")
+    p.add_argument("--out", metavar="DIR", default="results/robustness",
+                   help="output folder (default: results/robustness)")
+    p.add_argument("--cases", metavar="PATTERN", default=None,
+                   help="run only the cases (and ablations) whose name matches this "
+                   "shell-style pattern, e.g. 'rough*'")
+    p.add_argument("--no-ablations", action="store_true", help="skip the ablation rows")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--tune", metavar="NAME", nargs="*", default=None,
+                   help="tune the noise settings of these estimators (default: every "
+                   "estimator with noise settings) on the tuning case, print the grid")
+    p.add_argument("--fmu-dir", metavar="DIR", default=None,
+                   help="build the FMUs into this folder, or use those there if up to date "
+                   "(default: the per-user FMU cache)")
+    p.set_defaults(handler=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from cosim.experiments.experiment import ensure_fmus
+    from cosim.robustness.report import format_report, write_report
+    from cosim.robustness.run import run_suite
+    from cosim.robustness.spec import load_suite
+
+    suite = load_suite(args.suite)
+    fmus = ensure_fmus(args.fmu_dir)
+    out = Path(args.out)
+
+    def progress(msg: str) -> None:
+        print(f"  running {msg}", file=sys.stderr, flush=True)
+
+    if args.tune is not None:
+        return _tune(suite, fmus, args.tune, out, progress)
+    cases = suite.cases + (() if args.no_ablations else suite.ablations)
+    if args.cases:
+        cases = tuple(c for c in cases if fnmatch.fnmatch(c.name, args.cases))
+        if not cases:
+            raise CosimUserError(f"--cases {args.cases!r} matches no case; cases: "
+                                 f"{[c.name for c in suite.cases]}")
+    results = run_suite(suite, fmus, cases, progress)
+    written = write_report(suite, results, out, figures=not args.no_figures)
+    print(format_report(suite, results))
+    for path in written:
+        print(f"  wrote {path}")
+    return 0
+
+
+def _tune(suite: Suite, fmus: dict[str, Path], names: list[str], out: Path,
+          progress: Callable[[str], None]) -> int:
+    from cosim.robustness.tune import best, format_tuning, tune
+
+    tunable = [e.name for e in suite.estimators
+               if e.kind != "design" or e.settings.get("time") == "discrete"
+               or e.name == suite.default]
+    names = names or tunable
+    for n in names:
+        if n not in [e.name for e in suite.estimators]:
+            raise CosimUserError(f"--tune: no estimator {n!r}; estimators: "
+                                 f"{[e.name for e in suite.estimators]}")
+    points = tune(suite, fmus, names, progress=progress)
+    text = format_tuning(suite, points)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "tuning.md").write_text(text + "\n", encoding="utf-8")
+    except OSError as exc:
+        raise CosimUserError(f"{out}: cannot write tuning.md ({exc})") from None
+    print(text)
+    for n in names:
+        b = best(points, n)
+        print(f"{n}: road {b.road:g} m^2/s, model error {b.model_error:g} N^2/s "
+              f"(ESR {b.esr:.4f})")
+    print(f"  wrote {out / 'tuning.md'}")
+    return 0

@@ -1,0 +1,128 @@
+"""Run the robustness suite: every case once through the physics, every estimator on the
+same samples, ESR (eq 20) and NRMSE (eq 21) over the metric window."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cosim.design import ObserverDesign, design
+from cosim.errors import CosimUserError, DesignError
+from cosim.estimators import ExtendedKalmanFilter, FmuObserver, KalmanFilter, Samples
+from cosim.experiments.experiment import FORCE, measured, run_physics, samples
+from cosim.experiments.metrics import esr, nrmse, window
+from cosim.experiments.scenario import Scenario, load_scenario
+from cosim.robustness.spec import Case, EstimatorSpec, Suite
+from cosim.vehicle.design_settings import DesignSettings, settings_from
+
+
+@dataclass
+class CaseResult:
+    """One case: the samples' truth, each estimator's estimate and indices."""
+
+    case: Case
+    scenario: Scenario
+    time: np.ndarray  # s, the sample instants
+    force: np.ndarray  # N, the plant's F_D at the samples
+    estimates: dict[str, np.ndarray] = field(default_factory=dict)
+    esr: dict[str, float] = field(default_factory=dict)
+    nrmse: dict[str, float] = field(default_factory=dict)
+    errors: dict[str, str] = field(default_factory=dict)  # estimator -> why it has no value
+    liftoff: float = 0.0  # fraction of the physics steps with the wheel off the road
+    clipped: float = 0.0  # fraction of samples at an ADC limit
+    wall: float = 0.0  # s
+
+
+class _Designs:
+    """Designs made once per (parameter set, settings) over a suite run."""
+
+    def __init__(self) -> None:
+        self._cache: dict[tuple[object, DesignSettings], ObserverDesign | DesignError] = {}
+
+    def get(self, sc: Scenario, spec: EstimatorSpec) -> ObserverDesign:
+        settings = settings_from(spec.settings, base=sc.design).for_step(sc.sample_time)
+        key = (sc.params, settings)
+        if key not in self._cache:
+            try:
+                self._cache[key] = design(sc.params, settings)
+            except DesignError as exc:
+                self._cache[key] = exc
+        found = self._cache[key]
+        if isinstance(found, DesignError):
+            raise found
+        return found
+
+
+def run_suite(suite: Suite, fmus: dict[str, Path], cases: Iterable[Case] | None = None,
+              progress: Callable[[str], None] | None = None) -> list[CaseResult]:
+    """Run ``cases`` (default: the suite's cases and ablations) with every estimator."""
+    designs = _Designs()
+    out = []
+    for case in (cases if cases is not None else suite.cases + suite.ablations):
+        if progress:
+            progress(case.name)
+        out.append(run_case(suite, case, fmus, designs))
+    return out
+
+
+def run_case(suite: Suite, case: Case, fmus: dict[str, Path],
+             designs: _Designs | None = None,
+             estimators: Iterable[EstimatorSpec] | None = None) -> CaseResult:
+    """One case: the physics once, then every estimator on its samples."""
+    start = time.perf_counter()
+    designs = designs or _Designs()
+    sc = load_scenario(case.scenario, case.overrides)
+    physics = run_physics(sc, fmus, progress=False)
+    rows = samples(sc, physics)
+    acc_s, acc_us = measured(sc)
+    s = Samples(time=rows["time"], acc_s=rows[acc_s], acc_us=rows[acc_us], u=rows["pwm.u"])
+    res = CaseResult(case=case, scenario=sc, time=s.time, force=rows[FORCE].copy())
+    res.liftoff = _liftoff(sc, physics.data)
+    res.clipped = _clipped(sc, rows)
+    mask = window(s.time, sc.metric_start)
+    for spec in (estimators if estimators is not None else suite.estimators):
+        try:
+            est = make_estimator(spec, sc, fmus, designs).run(s)
+            res.estimates[spec.name] = est
+            res.esr[spec.name] = esr(est[mask], res.force[mask])
+            res.nrmse[spec.name] = nrmse(est[mask], res.force[mask])
+        except CosimUserError as exc:  # a refused design or a failing FMU: a hole, reasoned
+            res.errors[spec.name] = str(exc)
+    res.wall = time.perf_counter() - start
+    return res
+
+
+def make_estimator(spec: EstimatorSpec, sc: Scenario, fmus: dict[str, Path],
+                   designs: _Designs | None = None
+                   ) -> FmuObserver | KalmanFilter | ExtendedKalmanFilter:
+    """The estimator of ``spec`` for scenario ``sc`` (its sample time and initial state)."""
+    x0 = tuple(sc.observer[k] for k in ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def",
+                                         "xhat0_dz_us", "xhat0_F_ER"))
+    if spec.kind == "design":
+        d = (designs or _Designs()).get(sc, spec)
+        return FmuObserver(d, fmus["observer"], name=spec.label, x0=x0)
+    cls = KalmanFilter if spec.kind == "kalman" else ExtendedKalmanFilter
+    assert spec.noise is not None
+    return cls(sc.params, spec.noise, sc.sample_time, x0=np.array(x0))
+
+
+def _liftoff(sc: Scenario, data: np.ndarray) -> float:
+    if "plant.F_tyre" not in (data.dtype.names or ()):
+        return 0.0
+    p = sc.plant_params
+    floor = -(p.m_s + p.m_us) * float(sc.plant.get("g", 9.80665))
+    return float(np.mean(data["plant.F_tyre"] <= floor * (1.0 - 1e-9)))
+
+
+def _clipped(sc: Scenario, rows: np.ndarray) -> float:
+    if sc.sensors is None:
+        return 0.0
+    frac = []
+    for name, params in sc.sensors.items():
+        if params.get("adc"):
+            frac.append(np.mean(np.abs(rows[f"{name}.y"]) >= params["adc_range"] * (1 - 1e-4)))
+    return float(max(frac)) if frac else 0.0

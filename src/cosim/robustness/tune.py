@@ -1,0 +1,81 @@
+"""Tune an estimator's noise settings once, on the suite's tuning case, by a grid search.
+
+Every estimator that has noise settings gets the same grid and the same case: the Kalman
+baselines their process noise (road velocity, F_ER model error), the package's designs their
+disturbance weights (the same two quantities). The lowest ESR wins; the suite then freezes
+the winners (the suite spec for the baselines, the parameter file's [design] for the default).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from cosim.estimators import NoiseSettings
+from cosim.robustness.run import CaseResult, _Designs, run_case
+from cosim.robustness.spec import EstimatorSpec, Suite
+
+#: The grid: road velocity intensity (m^2/s) and F_ER model-error intensity (N^2/s). The
+#: ISO class C road at 1:5 and 10 m/s has a road-velocity intensity of about 2e-5 m^2/s.
+ROAD_GRID = (2e-5, 6e-5, 2e-4, 6e-4, 2e-3)
+MODEL_ERROR_GRID = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 1e4)
+
+
+@dataclass(frozen=True)
+class TuningPoint:
+    estimator: str
+    road: float
+    model_error: float
+    esr: float
+
+
+def with_noise(spec: EstimatorSpec, road: float, model_error: float) -> EstimatorSpec:
+    """``spec`` with the grid point's noise settings (a design: its two weights)."""
+    if spec.kind == "design":
+        return replace(spec, settings={**spec.settings, "road_weight": road,
+                                       "model_error_weight": model_error})
+    return replace(spec, noise=NoiseSettings(road=road, model_error=model_error))
+
+
+def tune(suite: Suite, fmus: dict[str, Path], names: Sequence[str],
+         roads: Sequence[float] = ROAD_GRID, model_errors: Sequence[float] = MODEL_ERROR_GRID,
+         progress: Callable[[str], None] | None = None) -> list[TuningPoint]:
+    """ESR of each estimator of ``names`` at every grid point, on the tuning case."""
+    designs = _Designs()
+    points = []
+    for road, me in itertools.product(roads, model_errors):
+        specs = [with_noise(suite.estimator(n), road, me) for n in names]
+        if progress:
+            progress(f"road {road:g} m^2/s, model error {me:g} N^2/s")
+        res: CaseResult = run_case(suite, suite.tuning_case, fmus, designs, specs)
+        points += [TuningPoint(n, road, me, res.esr.get(n, math.inf)) for n in names]
+    return points
+
+
+def best(points: Sequence[TuningPoint], name: str) -> TuningPoint:
+    """The grid point with the lowest ESR for estimator ``name``."""
+    return min((p for p in points if p.estimator == name), key=lambda p: p.esr)
+
+
+def format_tuning(suite: Suite, points: Sequence[TuningPoint]) -> str:
+    """Markdown: each estimator's ESR over the grid and its best point."""
+    names = list(dict.fromkeys(p.estimator for p in points))
+    roads = sorted({p.road for p in points})
+    mes = sorted({p.model_error for p in points})
+    lines = [f"# Tuning on {suite.tuning_case.name}", ""]
+    for n in names:
+        b = best(points, n)
+        lines += [f"## {n}: {suite.estimator(n).label}", "",
+                  f"Best: road {b.road:g} m^2/s, model error {b.model_error:g} N^2/s, "
+                  f"ESR {b.esr:.4f}.", "",
+                  "| road \\\\ model error | " + " | ".join(f"{m:g}" for m in mes) + " |",
+                  "|---|" + "---|" * len(mes)]
+        for r in roads:
+            vals = {p.model_error: p.esr for p in points if p.estimator == n and p.road == r}
+            lines.append(f"| {r:g} | " + " | ".join(
+                f"{vals[m]:.4f}" if math.isfinite(vals[m]) else "-" for m in mes) + " |")
+        lines.append("")
+    return "\n".join(lines)
