@@ -83,7 +83,14 @@ def design_discrete(params: Parameters, settings: DesignSettings,
         value, (Gs, Y), status = _solve(plant, "h2", None, solver)
         if _hinf(_error_system(model, plant.T @ np.linalg.solve(Gs, Y), s, params)) > (
                 gamma_bound * (1.0 - VERIFY_RTOL)):  # the H2 optimum breaks the bound
-            value, (Gs, Y), status = _solve(plant, "mixed", gamma_bound, solver)
+            try:
+                value, (Gs, Y), status = _solve(plant, "mixed", gamma_bound, solver)
+            except DesignError as exc:
+                raise DesignError(
+                    f"mixed H2/H-infinity design not found for an H-infinity bound of "
+                    f"{s.mixed_bound:g} x the best ({gamma_best:.4g}): the LMIs, which share "
+                    f"one slack between both norms, are conservative near the best norm "
+                    f"({exc}); raise mixed_bound or use method 'hinf' or 'h2'") from None
     else:
         value, (Gs, Y), status = _solve(plant, s.method, None, solver)
     solve_time = time.perf_counter() - start
@@ -230,7 +237,11 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
     Y = cp.Variable((n, 2))
     nb = plant.Bw.shape[1] + 2
     cons = []
-    g = cp.Variable() if method in ("hinf", "mixed") else None
+    g: cp.Variable | float | None = None
+    if method == "hinf":
+        g = cp.Variable()
+    elif method == "mixed":
+        g = float(gamma_bound)  # a fixed bound: one variable fewer, better conditioned
     Z = cp.Variable((nb, nb), symmetric=True) if method in ("h2", "mixed") else None
     S = G + G.T
 
@@ -248,7 +259,7 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
         if k > 0:  # the slope vertex: decay only
             continue
         GB = cp.hstack([G @ plant.Bw - Y @ plant.C @ plant.Bw, -Y @ plant.Dv])
-        if g is not None:  # discrete bounded-real lemma
+        if isinstance(g, cp.Variable):  # discrete bounded-real lemma, gamma free
             Pi = lyap()
             M = cp.bmat([
                 [S - Pi, GA, GB, np.zeros((n, 1))],
@@ -257,13 +268,21 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
                 [np.zeros((1, n)), plant.cF, np.zeros((1, nb)), g * np.eye(1)],
             ])
             cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
+        elif g is not None:  # the same for a given gamma, normalised: ||T / gamma|| < 1
+            Pi = lyap()
+            r = 1.0 / math.sqrt(g)
+            M = cp.bmat([
+                [S - Pi, GA, r * GB, np.zeros((n, 1))],
+                [GA.T, Pi, np.zeros((n, nb)), r * plant.cF.T],
+                [r * GB.T, np.zeros((nb, n)), np.eye(nb), np.zeros((nb, 1))],
+                [np.zeros((1, n)), r * plant.cF, np.zeros((1, nb)), np.eye(1)],
+            ])
+            cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
         if Z is not None:  # H2: P >= observability Gramian, Z >= Bcl^T P Bcl
             P2 = lyap()
             cons.append(_sym(cp.bmat([[P2 - plant.cF.T @ plant.cF, GA.T], [GA, S - P2]]))
                         >> MARGIN * np.eye(2 * n))
             cons.append(_sym(cp.bmat([[Z, GB.T], [GB, S - P2]])) >> 0)
-    if method == "mixed":
-        cons.append(g <= gamma_bound)
     objective = g if method == "hinf" else cp.trace(Z)
     problem = cp.Problem(cp.Minimize(objective), cons)
     with warnings.catch_warnings():
@@ -280,7 +299,7 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
             f"decay by e^(-decay Ts) per sample" + (" at both slope vertices (lower "
                                                     "robust_duty or decay)" if len(plant.Ad) > 1
                                                     else " (lower decay)"))
-    value = float(g.value) if method == "hinf" else float(problem.value)
+    value = float(g.value) if isinstance(g, cp.Variable) else float(problem.value)
     return value, (np.asarray(G.value), np.asarray(Y.value)), status
 
 

@@ -1,0 +1,97 @@
+"""Discrete-time designs at the sample time: checked against independent computations."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from cosim.design import ObserverDesign, design, verify
+from cosim.design.discrete import closed_loop, process_input, verify_discrete
+from cosim.errors import DesignError
+from cosim.vehicle.design_settings import DesignSettings
+from cosim.vehicle.observer_model import observer_model
+from cosim.vehicle.params import load_parameters
+
+P = load_parameters()
+RIG = dict(damper_lag="field", filter_cutoff=200.0, bias_states=True)
+
+
+def _settings(**kw: object) -> DesignSettings:
+    base = dict(time="discrete", sample_time=0.005, method="h2", road_weight=2e-4,
+                model_error_weight=300.0, bias_weight=1e-4)
+    return DesignSettings(**{**base, **kw})
+
+
+@pytest.mark.parametrize("structure", [{}, {"bias_states": True}, RIG])
+def test_h2_design_is_the_steady_state_kalman_gain(structure: dict) -> None:
+    """For the same weights the H2-optimal a posteriori gain is Kalman's (Riccati, scipy)."""
+    s = _settings(**structure)
+    d = design(P, s)
+    m = observer_model(P, s.structure)
+    from cosim.design.discrete import _expm
+
+    Ad = _expm(m.A, s.sample_time)
+    Bw = process_input(m, s, s.sample_time)
+    R = np.diag(np.square(P.dC))
+    Pm = solve_discrete_are(Ad.T, m.C.T, Bw @ Bw.T + 1e-18 * np.eye(m.n), R)
+    K = Pm @ m.C.T @ np.linalg.inv(m.C @ Pm @ m.C.T + R)
+    got = s.sample_time * np.asarray(d.L)
+    # the same optimum: the Kalman gain's H2 norm (the RMS force error), and the same error
+    # dynamics (the gain itself is ill-defined along weakly observable directions)
+    kf = replace(d, L=K / s.sample_time)
+    assert d.h2_force == pytest.approx(verify_discrete(kf)[1], rel=1e-4)
+    ev_got = np.sort(np.abs(np.linalg.eigvals(closed_loop(m, got, s.sample_time))))
+    ev_kf = np.sort(np.abs(np.linalg.eigvals(closed_loop(m, K, s.sample_time))))
+    np.testing.assert_allclose(ev_got, ev_kf, atol=1e-3)
+
+
+def test_methods_trade_h2_against_hinf() -> None:
+    h2, hinf, mixed = (design(P, _settings(method=k, mixed_bound=1.1, **RIG))
+                       for k in ("h2", "hinf", "mixed"))
+    assert h2.h2_force <= mixed.h2_force * (1 + 1e-3) <= hinf.h2_force * (1 + 1e-3)
+    assert hinf.hinf_force <= mixed.hinf_force * (1 + 1e-3)
+    assert mixed.hinf_force <= mixed.gamma * (1 + 1e-6)
+    assert mixed.gamma == pytest.approx(1.1 * hinf.gamma, rel=1e-3)
+
+
+def test_robust_duty_makes_the_slope_vertex_decay() -> None:
+    s = _settings(robust_duty=0.35, decay=0.5, **RIG)
+    d = design(P, s)
+    m = observer_model(P, s.structure)
+    K = s.sample_time * np.asarray(d.L)
+    for rho in (0.0, 0.35 * P.f_c):
+        A = m.slope_vertex(rho)
+        assert np.abs(np.linalg.eigvals(closed_loop(m, K, s.sample_time, A))).max() <= (
+            np.exp(-0.5 * s.sample_time) * (1 + 1e-6))
+
+
+def test_discrete_record_round_trip_and_recheck(tmp_path: Path) -> None:
+    d = design(P, _settings(method="mixed", robust_duty=0.35, **RIG))
+    path = tmp_path / "d.json"
+    d.to_json(path)
+    back = ObserverDesign.from_json(path)
+    np.testing.assert_array_equal(back.L, d.L)
+    assert back.to_dict() == d.to_dict() and back.settings == d.settings
+    assert back.fmu_parameters() == d.fmu_parameters()
+    assert back.fmu_parameters()["design_step"] == 0.005
+    data = json.loads(path.read_text())
+    data["L"][4][0] *= 1e4  # an F_ER gain that destabilises the filter
+    with pytest.raises(DesignError, match="verification failed"):
+        ObserverDesign.from_dict(data, "tampered")
+    with pytest.raises(DesignError, match="verification failed"):
+        verify(replace(d, gamma=d.hinf_force * 0.5))
+
+
+def test_bad_discrete_requests_fail_with_a_reason() -> None:
+    with pytest.raises(DesignError, match="sample_time must be in"):
+        design(P, _settings(sample_time=0.0))
+    with pytest.raises(DesignError, match="infeasible"):
+        design(P, _settings(decay=2000.0))  # faster than any sample can correct
+    cont = replace(_settings(**RIG), time="continuous")
+    with pytest.raises(DesignError, match="anti-alias filter's poles"):
+        design(P, cont)
