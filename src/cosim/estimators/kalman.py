@@ -115,15 +115,16 @@ class KalmanFilter:
         self.x0 = np.zeros(5) if x0 is None else np.asarray(x0, dtype=float)
 
     def run(self, s: Samples) -> np.ndarray:
-        """F_D_hat at every sample (index 0: the initial estimate, corrected by sample 0)."""
+        """F_D_hat at every sample (index 0: the initial estimate; then predict over each
+        interval with the duty of its end, correct with the sample of its end)."""
         m, K, Ad, Bd = self.m, self.K, self.Ad, self.Bd
         y = np.column_stack([s.acc_s, s.acc_us])
         u = np.clip(s.u, 0.0, 1.0)
         x = self.x0.copy()
         out = np.empty(len(s.time))
-        for k in range(len(s.time)):
-            if k:
-                x = Ad @ x + Bd * (m.f_nl(x) * u[k])
+        out[0] = m.cF @ x
+        for k in range(1, len(s.time)):
+            x = Ad @ x + Bd * (m.f_nl(x) * u[k])
             x = x + K @ (y[k] - m.C @ x)
             out[k] = m.cF @ x
         return out
@@ -156,18 +157,19 @@ class ExtendedKalmanFilter:
         return x
 
     def run(self, s: Samples) -> np.ndarray:
-        """F_D_hat at every sample (index 0: the initial estimate, corrected by sample 0)."""
+        """F_D_hat at every sample (index 0: the initial estimate; then predict over each
+        interval with the duty of its end, correct with the sample of its end)."""
         m = self.m
         y = np.column_stack([s.acc_s, s.acc_us])
         u = np.clip(s.u, 0.0, 1.0)
         x, P = self.x0.copy(), self.P0.copy()
         eye = np.eye(5)
         out = np.empty(len(s.time))
-        for k in range(len(s.time)):
-            if k:
-                F = expm(m.jacobian(x, u[k]) * self.h)
-                x = self._propagate(x, u[k])
-                P = F @ P @ F.T + self.Qd
+        out[0] = m.cF @ x
+        for k in range(1, len(s.time)):
+            F = expm(m.jacobian(x, u[k]) * self.h)
+            x = self._propagate(x, u[k])
+            P = F @ P @ F.T + self.Qd
             S = m.C @ P @ m.C.T + m.R
             K = np.linalg.solve(S, m.C @ P).T
             x = x + K @ (y[k] - m.C @ x)

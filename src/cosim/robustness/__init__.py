@@ -10,8 +10,8 @@ on the same samples, and the report (``cosim robustness``).
 """
 
 from cosim.robustness.report import format_report, targets, write_report
-from cosim.robustness.run import CaseResult, run_case, run_suite
+from cosim.robustness.run import CaseResult, evaluate, prepare, run_case, run_suite
 from cosim.robustness.spec import Case, EstimatorSpec, Suite, load_suite
 
-__all__ = ["Case", "CaseResult", "EstimatorSpec", "Suite", "format_report", "load_suite",
-           "run_case", "run_suite", "targets", "write_report"]
+__all__ = ["Case", "CaseResult", "EstimatorSpec", "Suite", "evaluate", "format_report",
+           "load_suite", "prepare", "run_case", "run_suite", "targets", "write_report"]

@@ -69,31 +69,59 @@ def run_suite(suite: Suite, fmus: dict[str, Path], cases: Iterable[Case] | None 
     return out
 
 
-def run_case(suite: Suite, case: Case, fmus: dict[str, Path],
-             designs: _Designs | None = None,
-             estimators: Iterable[EstimatorSpec] | None = None) -> CaseResult:
-    """One case: the physics once, then every estimator on its samples."""
+@dataclass
+class Prepared:
+    """A case's physics, run once: the samples every estimator gets, and the truth."""
+
+    case: Case
+    scenario: Scenario
+    samples: Samples
+    force: np.ndarray  # N, the plant's F_D at the samples
+    liftoff: float
+    clipped: float
+    wall: float  # s
+
+
+def prepare(case: Case, fmus: dict[str, Path]) -> Prepared:
+    """Run a case's physics (road, PWM, plant, sensor chains) and take its samples."""
     start = time.perf_counter()
-    designs = designs or _Designs()
     sc = load_scenario(case.scenario, case.overrides)
     physics = run_physics(sc, fmus, progress=False)
     rows = samples(sc, physics)
     acc_s, acc_us = measured(sc)
     s = Samples(time=rows["time"], acc_s=rows[acc_s], acc_us=rows[acc_us], u=rows["pwm.u"])
-    res = CaseResult(case=case, scenario=sc, time=s.time, force=rows[FORCE].copy())
-    res.liftoff = _liftoff(sc, physics.data)
-    res.clipped = _clipped(sc, rows)
+    return Prepared(case=case, scenario=sc, samples=s, force=rows[FORCE].copy(),
+                    liftoff=_liftoff(sc, physics.data), clipped=_clipped(sc, rows),
+                    wall=time.perf_counter() - start)
+
+
+def evaluate(prep: Prepared, estimators: Iterable[EstimatorSpec], fmus: dict[str, Path],
+             designs: _Designs | None = None) -> CaseResult:
+    """Every estimator on a prepared case's samples; ESR and NRMSE over its metric window."""
+    start = time.perf_counter()
+    designs = designs or _Designs()
+    sc, s = prep.scenario, prep.samples
+    res = CaseResult(case=prep.case, scenario=sc, time=s.time, force=prep.force,
+                     liftoff=prep.liftoff, clipped=prep.clipped)
     mask = window(s.time, sc.metric_start)
-    for spec in (estimators if estimators is not None else suite.estimators):
+    for spec in estimators:
         try:
             est = make_estimator(spec, sc, fmus, designs).run(s)
             res.estimates[spec.name] = est
-            res.esr[spec.name] = esr(est[mask], res.force[mask])
-            res.nrmse[spec.name] = nrmse(est[mask], res.force[mask])
+            res.esr[spec.name] = esr(est[mask], prep.force[mask])
+            res.nrmse[spec.name] = nrmse(est[mask], prep.force[mask])
         except CosimUserError as exc:  # a refused design or a failing FMU: a hole, reasoned
             res.errors[spec.name] = str(exc)
-    res.wall = time.perf_counter() - start
+    res.wall = prep.wall + time.perf_counter() - start
     return res
+
+
+def run_case(suite: Suite, case: Case, fmus: dict[str, Path],
+             designs: _Designs | None = None,
+             estimators: Iterable[EstimatorSpec] | None = None) -> CaseResult:
+    """One case: the physics once, then every estimator on its samples."""
+    return evaluate(prepare(case, fmus),
+                    estimators if estimators is not None else suite.estimators, fmus, designs)
 
 
 def make_estimator(spec: EstimatorSpec, sc: Scenario, fmus: dict[str, Path],

@@ -2,8 +2,9 @@
 
 Every estimator that has noise settings gets the same grid and the same case: the Kalman
 baselines their process noise (road velocity, F_ER model error), the package's designs their
-disturbance weights (the same two quantities). The lowest ESR wins; the suite then freezes
-the winners (the suite spec for the baselines, the parameter file's [design] for the default).
+disturbance weights (the same two quantities). The lowest worst-case ESR over the sample times
+wins; the suite then freezes the winners (the suite spec for the baselines, the parameter
+file's [design] for the default).
 """
 
 from __future__ import annotations
@@ -15,13 +16,16 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from cosim.estimators import NoiseSettings
-from cosim.robustness.run import CaseResult, _Designs, run_case
+from cosim.robustness.run import _Designs, evaluate, prepare
 from cosim.robustness.spec import EstimatorSpec, Suite
 
 #: The grid: road velocity intensity (m^2/s) and F_ER model-error intensity (N^2/s). The
 #: ISO class C road at 1:5 and 10 m/s has a road-velocity intensity of about 2e-5 m^2/s.
 ROAD_GRID = (2e-5, 6e-5, 2e-4, 6e-4, 2e-3)
 MODEL_ERROR_GRID = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 1e4)
+#: The tuning case is run at both sample times of the suite; the worst ESR is the score, so a
+#: setting has to work at 1 ms and at 5 ms.
+SAMPLE_TIMES = (0.001, 0.005)
 
 
 @dataclass(frozen=True)
@@ -42,16 +46,25 @@ def with_noise(spec: EstimatorSpec, road: float, model_error: float) -> Estimato
 
 def tune(suite: Suite, fmus: dict[str, Path], names: Sequence[str],
          roads: Sequence[float] = ROAD_GRID, model_errors: Sequence[float] = MODEL_ERROR_GRID,
+         sample_times: Sequence[float] = SAMPLE_TIMES,
          progress: Callable[[str], None] | None = None) -> list[TuningPoint]:
-    """ESR of each estimator of ``names`` at every grid point, on the tuning case."""
+    """The worst ESR over ``sample_times`` of each estimator of ``names`` at every grid point,
+    on the tuning case (its physics run once per sample time)."""
     designs = _Designs()
+    base = suite.tuning_case
+    preps = [prepare(replace(base, overrides={**base.overrides, "scenario.sample_time": ts}),
+                     fmus) for ts in sample_times]
     points = []
     for road, me in itertools.product(roads, model_errors):
-        specs = [with_noise(suite.estimator(n), road, me) for n in names]
         if progress:
             progress(f"road {road:g} m^2/s, model error {me:g} N^2/s")
-        res: CaseResult = run_case(suite, suite.tuning_case, fmus, designs, specs)
-        points += [TuningPoint(n, road, me, res.esr.get(n, math.inf)) for n in names]
+        specs = [with_noise(suite.estimator(n), road, me) for n in names]
+        worst = dict.fromkeys(names, 0.0)
+        for prep in preps:
+            res = evaluate(prep, specs, fmus, designs)
+            for n in names:
+                worst[n] = max(worst[n], res.esr.get(n, math.inf))
+        points += [TuningPoint(n, road, me, worst[n]) for n in names]
     return points
 
 
@@ -65,7 +78,7 @@ def format_tuning(suite: Suite, points: Sequence[TuningPoint]) -> str:
     names = list(dict.fromkeys(p.estimator for p in points))
     roads = sorted({p.road for p in points})
     mes = sorted({p.model_error for p in points})
-    lines = [f"# Tuning on {suite.tuning_case.name}", ""]
+    lines = [f"# Tuning on {suite.tuning_case.scenario} (the worst ESR at 1 and 5 ms)", ""]
     for n in names:
         b = best(points, n)
         lines += [f"## {n}: {suite.estimator(n).label}", "",

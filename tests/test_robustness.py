@@ -1,0 +1,115 @@
+"""The robustness suite: rig scenarios, the spec, one short case end to end, the report."""
+
+from __future__ import annotations
+
+import csv
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.design import design
+from cosim.experiments.experiment import run_experiment
+from cosim.experiments.scenario import ScenarioError, load_scenario
+from cosim.robustness import evaluate, format_report, load_suite, prepare, targets, write_report
+from cosim.robustness.run import CaseResult
+from cosim.robustness.spec import SuiteError
+from cosim.vehicle.design_settings import settings_from
+
+SHORT = {"scenario.duration": 3.0}  # s: a short run of a shipped case, for the suite's tests
+
+
+def test_shipped_suite_loads() -> None:
+    suite = load_suite()
+    assert len(suite.cases) == 16 and suite.ablations
+    assert {e.name for e in suite.baselines} == {"kalman", "ekf"}
+    names = [c.name for c in suite.cases]
+    assert "rough, random PWM, 5 ms" in names and "wheelhop, fixed PWM, 1 ms" in names
+    for case in suite.cases + suite.ablations + (suite.tuning_case,):
+        sc = load_scenario(case.scenario, case.overrides)  # every case is a valid scenario
+        assert sc.sensors is not None and sc.plant["tyre_liftoff"] in (0, 1)
+
+
+@pytest.mark.parametrize("old, new, field", [
+    ('default = "default"', 'default = "nope"', "suite.default"),
+    ('kind = "kalman"', 'kind = "ukf"', ".kind"),
+    ('target_esr = 0.10', 'target_esr = -1', "suite.target_esr"),
+    ("[[case]]", "[[case]]\nbogus = 1", "case[0].bogus"),
+    ('"the ADC" = { "sensors.adc" = false }', '"the ADC" = 3', "remove.the ADC"),
+])
+def test_bad_suite_fields_are_named(tmp_path: Path, old: str, new: str, field: str) -> None:
+    text = (Path(load_suite().path)).read_text(encoding="utf-8")
+    assert old in text
+    path = tmp_path / "suite.toml"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    with pytest.raises(SuiteError, match=re.escape(field)):
+        load_suite(path)
+
+
+@pytest.mark.parametrize("dotted, value, field", [
+    ("sensors.cutoff", 0.0, "sensors.cutoff"),
+    ("sensors.adc_bits", 0, "sensors.adc_bits"),
+    ("sensors.adc_range", [20.0, 0.0], "sensors.adc_range"),
+    ("sensors.delay", -0.001, "sensors.delay"),
+    ("plant.damper", "magic", "plant.damper"),
+    ("plant.damper_lag", "force", "plant.damper_lag"),  # Spencer lags the field
+    ("plant.noise_std_s", 0.1, "plant.noise_std_s"),  # the sensors add the noise
+    ("scenario.sample_time", 0.0025, "scenario.sample_time"),
+    ("design.method", "lqg", "design.method"),
+])
+def test_bad_rig_fields_are_named(dotted: str, value: object, field: str) -> None:
+    with pytest.raises(ScenarioError, match=re.escape(field)):
+        load_scenario("rig_rough", {dotted: value})
+
+
+def test_sampled_run_is_the_observer_on_every_kth_sample(fmus: dict[str, Path]) -> None:
+    """cosim run's two stages and the suite's path give the same estimate."""
+    suite = load_suite()
+    case = replace(suite.cases[3], overrides={**suite.cases[3].overrides, **SHORT})
+    sc = load_scenario(case.scenario, case.overrides)
+    assert sc.sampled and sc.sample_time == 0.005
+    spec = suite.estimator(suite.default)
+    d = design(sc.params, settings_from(spec.settings, base=sc.design).for_step(0.005))
+    run = run_experiment(sc, design=d, fmus=fmus, progress=False)
+    prep = prepare(case, fmus)
+    res = evaluate(prep, [spec], fmus)
+    np.testing.assert_array_equal(res.estimates[spec.name], run.result["observer.F_D_hat"])
+    assert res.esr[spec.name] == run.esr
+    # the observer never saw the truth: its inputs are the sensor chains'
+    assert not np.allclose(prep.samples.acc_s, run.result["plant.acc_s_clean"])
+    assert d.sample_time == 0.005
+
+
+def test_suite_case_report_and_targets(fmus: dict[str, Path], tmp_path: Path) -> None:
+    suite = load_suite()
+    case = replace(suite.cases[1], overrides={**suite.cases[1].overrides, **SHORT})
+    specs = [suite.estimator("default"), suite.estimator("kalman")]
+    res = evaluate(prepare(case, fmus), specs, fmus)
+    assert set(res.esr) == {"default", "kalman"} and not res.errors
+    assert all(0.0 < v < 1.0 for v in res.esr.values())
+    written = write_report(suite, [res], tmp_path, figures=True)
+    assert {p.name for p in written} >= {"robustness.md", "robustness.csv",
+                                         "robustness_esr.png"}
+    md = (tmp_path / "robustness.md").read_text(encoding="utf-8")
+    assert case.name in md and "| case | default |" in md
+    rows = list(csv.DictReader((tmp_path / "robustness.csv").open(encoding="utf-8")))
+    assert {r["estimator"] for r in rows} == {e.name for e in suite.estimators}
+    assert float(next(r for r in rows if r["estimator"] == "kalman")["esr"]) == res.esr["kalman"]
+
+
+def test_targets_tally() -> None:
+    suite = load_suite()
+
+    def result(name: str, esr: dict[str, float]) -> CaseResult:
+        c = replace(suite.cases[0], name=name)
+        return CaseResult(case=c, scenario=None, time=np.zeros(2),  # type: ignore[arg-type]
+                          force=np.zeros(2), esr=esr)
+
+    results = [result("a", {"default": 0.04, "kalman": 0.1, "ekf": 0.2}),
+               result("b", {"default": 0.12, "kalman": 0.11, "ekf": 0.3})]
+    t = targets(suite, results)
+    assert t == {"cases": 2, "target": 1, "stretch": 1, "beats_baselines": 1,
+                 "worst": 0.12, "worst_case": "b"}
+    assert "in 1 of 2 cases" in format_report(suite, results)
