@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 
 from cosim import __version__
 from cosim.errors import CosimUserError
-from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES
+from cosim.vehicle.design_settings import FIELDS
 
 EXIT_USER_ERROR = 2
 
@@ -61,48 +61,53 @@ FEATURE_MODULES = ("cosim.experiments.export", "cosim.hil.bridge", "cosim.hil.ri
 def _add_design(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "design",
-        help="design and verify the H-infinity observer gain L (LMI 19 + pole disk)",
-        description="Solve LMI (19) with the decay rate alpha and the disk |s| < radius, "
-        "minimising gamma; verify the poles of A - L C and the H-infinity norm independently "
-        "of the solver; print L, gamma, the poles, the norms and the verdict. Options not "
-        "given take the [design] defaults of the parameter file.",
+        help="design and verify the observer gain (continuous LMI 19, or discrete at a sample "
+        "time)",
+        description="Design the observer gain by LMIs and verify it independently of the "
+        "solver; print the gain, the norms, the poles and the verdict. A continuous design "
+        "solves LMI (19) with the decay rate alpha and the disk |s| < radius; a discrete "
+        "design (--time discrete) is an a posteriori filter at --sample-time minimising the "
+        "H2 norm, the H-infinity norm or H2 under an H-infinity bound (--method). Options "
+        "not given take the [design] defaults of the parameter file.",
     )
     p.add_argument("--params", metavar="FILE", default=None,
                    help="parameter TOML file (default: the shipped Table 1 file, "
                    "inove_1to5.toml)")
-    p.add_argument("--alpha", type=float, default=None, metavar="A",
-                   help="decay rate in 1/s: every pole has Re < -A (paper: 10)")
-    p.add_argument("--radius", type=float, default=None, metavar="R",
-                   help="disk radius in rad/s: every pole has |s| < R (default 300)")
-    p.add_argument("--formulation", choices=FORMULATIONS, default=None,
-                   help="disturbance channels: 'separate' road velocity and sensor noise "
-                   "(default), or 'paper', the lumped scalar w of eq 19")
-    p.add_argument("--performance", choices=PERFORMANCES, default=None,
-                   help="performance output: 'force', the damper-force error (default), or "
-                   "'states', the whole error vector (the I_n of eq 13)")
+    for name, f in FIELDS.items():
+        flag = "--" + name.replace("_", "-")
+        unit = f" [{f.unit}]" if f.unit and f.unit != "1" else ""
+        if f.rule == "bool":
+            p.add_argument(flag, dest=name, action=argparse.BooleanOptionalAction,
+                           default=None, help=f.help)
+        elif f.rule == "choice":
+            p.add_argument(flag, dest=name, choices=f.choices, default=None, help=f.help)
+        else:
+            p.add_argument(flag, dest=name, type=float, default=None,
+                           metavar=name.upper(), help=f.help + unit)
     p.add_argument("--json", metavar="OUT", default=None,
                    help="write the verified design record to this JSON file")
     p.set_defaults(handler=_run_design)
 
 
 def _run_design(args: argparse.Namespace) -> int:
-    from cosim.design import design_observer
+    from cosim.design import design
     from cosim.design.report import format_design
+    from cosim.experiments.experiment import DEFAULT_SAMPLE_TIME
+    from cosim.vehicle.design_settings import settings_from
     from cosim.vehicle.params import load_parameter_file
 
     pfile = load_parameter_file(args.params)
-    d = pfile.design
-    design = design_observer(
-        pfile.params,
-        alpha=d.alpha if args.alpha is None else args.alpha,
-        radius=d.radius if args.radius is None else args.radius,
-        formulation=args.formulation or d.formulation,
-        performance=args.performance or d.performance,
-    )
-    print(format_design(design, source=str(pfile.path)))
+    given = {k: getattr(args, k) for k in FIELDS if getattr(args, k) is not None}
+
+    def fail(name: str, expected: str, got: object) -> None:
+        raise CosimUserError(f"--{name.replace('_', '-')}: expected {expected}, got {got!r}")
+
+    settings = settings_from(given, base=pfile.design, fail=fail)
+    result = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
+    print(format_design(result, source=str(pfile.path)))
     if args.json:
         try:
-            design.to_json(args.json)
+            result.to_json(args.json)
         except OSError as exc:
             raise CosimUserError(f"{args.json}: cannot write design record ({exc})") from None
         print(f"design record written to {args.json}")

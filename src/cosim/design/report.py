@@ -2,43 +2,95 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from cosim.design.lmi import VERIFY_RTOL
 from cosim.design.record import ObserverDesign
-from cosim.vehicle.model import STATE_NAMES
 
 
 def format_design(design: ObserverDesign, source: str = "") -> str:
-    """Readable table of a verified design: settings, L, gamma, norms, poles, verdict."""
-    lines = [
-        "H-infinity observer design" + (f"  (parameters: {source})" if source else ""),
-        f"  formulation   {design.formulation:<10} performance output  {design.performance}",
-        f"  alpha         {design.alpha:<10g} 1/s   radius  {design.radius:g} rad/s",
+    """Readable table of a verified design: settings, gain, norms, poles, verdict."""
+    s = design.settings
+    st = s.structure
+    model = (["damper lag on the field (force lag " f"{1e3 * st.force_lag:g} ms)"]
+             if st.damper_lag == "field" else ["damper lag on the force (eq 4)"])
+    if st.filter:
+        model.append(f"anti-alias filter {st.filter_cutoff:g} Hz (damping "
+                     f"{st.filter_damping:.4g})")
+    if st.bias_states:
+        model.append("sensor offsets")
+    lines = ["H-infinity observer design" + (f"  (parameters: {source})" if source else "")]
+    if design.discrete:
+        lines += [
+            f"  discrete, a posteriori at {1e3 * design.sample_time:g} ms   method "
+            f"{s.method}" + (f" (H-inf bound {s.mixed_bound:g} x the best)"
+                             if s.method == "mixed" else ""),
+            f"  weights       road {s.road_weight:g} m2/s, model error "
+            f"{s.model_error_weight:g} N2/s" + (f", offsets {s.bias_weight:g} m2/s5"
+                                                 if st.bias_states else ""),
+            f"  decay         {s.decay:g} 1/s   robust to the damper slope up to duty "
+            f"{s.robust_duty:g}",
+        ]
+    else:
+        lines += [
+            f"  continuous    formulation {s.formulation:<10} performance output "
+            f"{s.performance}",
+            f"  alpha         {s.alpha:<10g} 1/s   radius  {s.radius:g} rad/s",
+        ]
+        if s.model_error_weight > 0:
+            lines.append(f"  weights       model error {s.model_error_weight:g} N2/s against "
+                         f"road {s.road_weight:g} m2/s")
+    lines += [
+        f"  model         {', '.join(model)}",
         f"  solver        {design.solver} ({design.solver_status}, {design.solve_time:.3f} s)",
         "",
-        "  Observer gain L (eq 8)     y1 = acc_s      y2 = acc_us",
+        "  Observer gain L (eq 8)     y1 = acc_s      y2 = acc_us"
+        + ("   (FMU convention: K = Ts L)" if design.discrete else ""),
     ]
-    for name, row in zip(STATE_NAMES, np.asarray(design.L), strict=True):
+    for name, row in zip(st.state_names(), np.asarray(design.L), strict=True):
         lines.append(f"    {name:<8}              {row[0]:>14.6g}  {row[1]:>14.6g}")
-    lines += [
-        "",
-        f"  {'gamma (LMI 19 bound)':<38}{design.gamma:.6g}",
-        f"  {'H-inf norm w -> z (' + design.performance + ')':<38}{design.hinf_norm:.6g}",
-        f"  {'H-inf norm w -> F_D_hat - F_D':<38}{design.hinf_force:.6g}",
-        "",
-        "  Poles of A - L C              Re            Im          |s|",
-    ]
-    for z in sorted(design.poles, key=lambda c: (c.real, c.imag)):
-        lines.append(f"    {z.real:>26.6g}  {z.imag:>12.6g}  {abs(z):>11.6g}")
-    worst_re = max(z.real for z in design.poles)
-    worst_abs = max(abs(z) for z in design.poles)
-    lines += [
-        "",
-        "  Verification (independent of the solver, rtol "
-        f"{VERIFY_RTOL:g}): PASSED",
-        f"    max Re(pole) = {worst_re:.6g} <= -alpha = {-design.alpha:g}",
-        f"    max |pole|   = {worst_abs:.6g} <= radius = {design.radius:g}",
-        f"    H-inf norm   = {design.hinf_norm:.6g} <= gamma = {design.gamma:.6g}",
-    ]
+    lines.append("")
+    if not math.isnan(design.gamma):
+        lines.append(f"  {'gamma (H-inf bound of the LMIs)':<38}{design.gamma:.6g}")
+    lines.append(f"  {'H-inf norm w -> z (' + design.performance + ')':<38}"
+                 f"{design.hinf_norm:.6g}" if not design.discrete else
+                 f"  {'H-inf norm w -> F_D_hat - F_D':<38}{design.hinf_force:.6g}")
+    if not design.discrete:
+        lines.append(f"  {'H-inf norm w -> F_D_hat - F_D':<38}{design.hinf_force:.6g}")
+    if not math.isnan(design.h2_force):
+        lines.append(f"  {'RMS force error (H2, noise model)':<38}{design.h2_force:.6g} N")
+    lines += ["", _poles(design), "",
+              "  Verification (independent of the solver, rtol "
+              f"{VERIFY_RTOL:g}): PASSED"]
+    if design.discrete:
+        r = math.exp(-s.decay * design.sample_time)
+        lines.append(f"    max |z|      = {max(abs(z) for z in design.poles):.6g} <= "
+                     f"e^(-decay Ts) = {r:.6g}")
+    else:
+        lines += [
+            f"    max Re(pole) = {max(z.real for z in design.poles):.6g} <= -alpha = "
+            f"{-s.alpha:g}",
+            f"    max |pole|   = {max(abs(z) for z in design.poles):.6g} <= radius = "
+            f"{s.radius:g}",
+        ]
+    if not math.isnan(design.gamma):
+        norm = design.hinf_force if design.discrete else design.hinf_norm
+        lines.append(f"    H-inf norm   = {norm:.6g} <= gamma = {design.gamma:.6g}")
     return "\n".join(lines)
+
+
+def _poles(design: ObserverDesign) -> str:
+    if design.discrete:
+        head = "  Eigenvalues of (I - K C) e^(A Ts)     |z|     as s: Re        Im"
+        rows = []
+        for z in sorted(design.poles, key=lambda c: -abs(c)):
+            s = np.log(z + 0j) / design.sample_time if abs(z) > 0 else complex(-math.inf, 0)
+            rows.append(f"    {z.real:>14.6g} {z.imag:>+12.6g}j  {abs(z):>9.6g}  "
+                        f"{s.real:>11.5g} {s.imag:>10.5g}")
+        return "\n".join([head, *rows])
+    head = "  Poles of A - L C              Re            Im          |s|"
+    rows = [f"    {z.real:>26.6g}  {z.imag:>12.6g}  {abs(z):>11.6g}"
+            for z in sorted(design.poles, key=lambda c: (c.real, c.imag))]
+    return "\n".join([head, *rows])

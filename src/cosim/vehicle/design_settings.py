@@ -38,33 +38,45 @@ METHODS = ("hinf", "h2", "mixed")
 
 @dataclass(frozen=True)
 class Field:
-    """One design setting: its unit in parameter files and the rule its value must meet."""
+    """One design setting: its unit in parameter files, the rule its value must meet, and
+    what it means (the help text of ``cosim design``)."""
 
     unit: str
     rule: str  # "pos", "nonneg", "bool", or "choice"
+    help: str
     choices: tuple[str, ...] = ()
 
 
 #: Every design setting, in the order of DesignSettings.
 FIELDS: dict[str, Field] = {
-    "alpha": Field("1/s", "pos"),
-    "radius": Field("rad/s", "pos"),
-    "formulation": Field("", "choice", FORMULATIONS),
-    "performance": Field("", "choice", PERFORMANCES),
-    "time": Field("", "choice", TIMES),
-    "sample_time": Field("s", "nonneg"),
-    "method": Field("", "choice", METHODS),
-    "mixed_bound": Field("1", "pos"),
-    "decay": Field("1/s", "nonneg"),
-    "road_weight": Field("m2/s", "pos"),
-    "model_error_weight": Field("N2/s", "nonneg"),
-    "bias_weight": Field("m2/s5", "pos"),
-    "robust_duty": Field("1", "nonneg"),
-    "damper_lag": Field("", "choice", DAMPER_LAGS),
-    "force_lag": Field("s", "pos"),
-    "filter_cutoff": Field("Hz", "nonneg"),
-    "filter_damping": Field("1", "pos"),
-    "bias_states": Field("", "bool"),
+    "alpha": Field("1/s", "pos", "continuous designs: every pole has Re < -alpha (paper: 10)"),
+    "radius": Field("rad/s", "pos", "continuous designs: every pole has |s| < radius"),
+    "formulation": Field("", "choice", "continuous designs: 'separate' road and sensor noise "
+                         "channels, or 'paper', the lumped scalar w of eq 19", FORMULATIONS),
+    "performance": Field("", "choice", "continuous designs: 'force', the damper-force error, "
+                         "or 'states', the whole error (the I_n of eq 13)", PERFORMANCES),
+    "time": Field("", "choice", "'continuous' (LMI 19 with the pole disk, any step) or "
+                  "'discrete' (a posteriori at sample_time)", TIMES),
+    "sample_time": Field("s", "nonneg", "discrete designs: the sample time (0: the scenario's "
+                         "step; 1 ms outside a scenario)"),
+    "method": Field("", "choice", "discrete designs: minimise the 'h2' norm (the RMS force "
+                    "error), the 'hinf' norm, or 'mixed': H2 under an H-inf bound", METHODS),
+    "mixed_bound": Field("1", "pos", "mixed: the H-inf bound as a multiple of the best one"),
+    "decay": Field("1/s", "nonneg", "discrete designs: every error mode decays at least as "
+                   "e^(-decay t) (0: stable)"),
+    "road_weight": Field("m2/s", "pos", "intensity of the road velocity, white noise"),
+    "model_error_weight": Field("N2/s", "nonneg", "intensity of the damper-model error on the "
+                                "F_ER equation, white noise (0: none)"),
+    "bias_weight": Field("m2/s5", "pos", "intensity of each sensor offset's random walk"),
+    "robust_duty": Field("1", "nonneg", "discrete designs: also decay where the damper's "
+                         "slope is largest, for duties up to this (0: not asked)"),
+    "damper_lag": Field("", "choice", "the observer's damper: tau lags the 'force' (eq 4) or "
+                        "the 'field' (the duty)", DAMPER_LAGS),
+    "force_lag": Field("s", "pos", "the ER force's lag behind F_NL u' with the field lag"),
+    "filter_cutoff": Field("Hz", "nonneg", "the anti-alias filter the observer models "
+                           "(0: none)"),
+    "filter_damping": Field("1", "pos", "its damping ratio (0.7071: Butterworth)"),
+    "bias_states": Field("", "bool", "estimate a constant offset of each accelerometer"),
 }
 
 
