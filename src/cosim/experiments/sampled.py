@@ -26,10 +26,15 @@ if TYPE_CHECKING:
 XHAT0 = ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def", "xhat0_dz_us", "xhat0_F_ER")
 
 class ObserverStepper:
-    """The observer FMU stepped sample by sample: ``start`` at the first, ``step`` after."""
+    """The observer FMU stepped sample by sample: ``start`` at the first, ``step`` after.
+
+    ``input_hold`` 1 (the default) interpolates between the samples for a continuous gain;
+    0 holds each sample over the step that ends at it (a measured alternative for a sensor
+    chain that delays the signal; see the README's guidance for rigs).
+    """
 
     def __init__(self, fmu: str | Path, design: ObserverDesign,
-                 xhat0: tuple[float, ...] | None = None) -> None:
+                 xhat0: tuple[float, ...] | None = None, input_hold: int = 1) -> None:
         from fmpy import extract, read_model_description
         from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
@@ -44,7 +49,7 @@ class ObserverStepper:
         missing = [n for n in ("acc_s", "acc_us", "u", "F_D_hat") if n not in self.vars]
         if missing:
             raise CosimUserError(f"{self.path}: not the observer FMU (no variable {missing[0]})")
-        self.params = _observer_parameters(design, xhat0)
+        self.params = {**_observer_parameters(design, xhat0), "input_hold": input_hold}
         self._in = [self.vars[n].valueReference for n in ("acc_s", "acc_us", "u")]
         self._out = [self.vars["F_D_hat"].valueReference]
         self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,

@@ -132,7 +132,8 @@ def make_estimator(spec: EstimatorSpec, sc: Scenario, fmus: dict[str, Path],
                                          "xhat0_dz_us", "xhat0_F_ER"))
     if spec.kind == "design":
         d = (designs or _Designs()).get(sc, spec)
-        return FmuObserver(d, fmus["observer"], name=spec.label, x0=x0)
+        return FmuObserver(d, fmus["observer"], name=spec.label, x0=x0,
+                           input_hold=spec.input_hold)
     cls = KalmanFilter if spec.kind == "kalman" else ExtendedKalmanFilter
     assert spec.noise is not None
     return cls(sc.params, spec.noise, sc.sample_time, x0=np.array(x0))

@@ -51,6 +51,7 @@ class EstimatorSpec:
     settings: dict[str, Any] = field(default_factory=dict)  # design: over the scenario's
     noise: NoiseSettings | None = None  # kalman, ekf: the frozen noise settings
     baseline: bool = False  # one of the baselines the default design must beat
+    input_hold: int = 1  # design: the FMU's input_hold (1: interpolate, 0: hold the sample)
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,7 @@ class _Reader:
             where = f"estimator[{i}]"
             sec = self.table(sec, where)
             self.known(sec, where + ".", {"name", "label", "kind", "settings", "road",
-                                          "model_error", "baseline"})
+                                          "model_error", "baseline", "input_hold"})
             kind = sec.get("kind")
             if kind not in KINDS:
                 self.fail(f"{where}.kind", f"one of {list(KINDS)}", kind)
@@ -192,9 +193,13 @@ class _Reader:
             baseline = sec.get("baseline", False)
             if not isinstance(baseline, bool):
                 self.fail(f"{where}.baseline", "true or false", baseline)
+            hold = sec.get("input_hold", 1)
+            if hold not in (0, 1) or isinstance(hold, bool):
+                self.fail(f"{where}.input_hold", "0 or 1", hold)
             out.append(EstimatorSpec(name=self.text(sec, where, "name"),
                                      label=self.text(sec, where, "label"), kind=kind,
-                                     settings=dict(settings), noise=noise, baseline=baseline))
+                                     settings=dict(settings), noise=noise, baseline=baseline,
+                                     input_hold=hold))
         names = [e.name for e in out]
         if len(set(names)) != len(names):
             self.fail("estimator", "unique names", names)
