@@ -252,3 +252,33 @@ def test_observer_rejects_an_unstable_discrete_gain(fmus: dict[str, Path],
         s.setReal([vr["design_step"], vr["L_51"]], [1e-3, 1e6])
         with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
             s.exitInitializationMode()
+
+
+def test_build_bakes_a_discrete_structured_design(tmp_path: Path) -> None:
+    """cosim build --design: the FMU's start values are the design's, structure included."""
+    from cosim.design import design
+    from cosim.fmu import build_fmus
+    from cosim.vehicle.design_settings import DesignSettings
+
+    p = load_parameters()
+    s = DesignSettings(time="discrete", sample_time=5e-3, method="h2", model_error_weight=300.0,
+                       damper_lag="field", filter_cutoff=200.0, bias_states=True)
+    d = design(p, s)
+    fmu = build_fmus(tmp_path / "b", observer_starts=d.fmu_parameters(),
+                     models=["observer"])["observer"]
+    n, h = 300, 5e-3
+    times = h * np.arange(n + 1)
+    acc_s = 2.0 * np.sin(2 * np.pi * 3 * times) + 0.05
+    acc_us = 15.0 * np.sin(2 * np.pi * 20 * times)
+    u = np.full(n + 1, 0.3)
+    got = np.empty(n + 1)
+    with slave(fmu, tmp_path) as (sl, vr):
+        _init(sl, vr, {"acc_s": acc_s[0], "acc_us": acc_us[0], "u": u[0]}, {"input_hold": 1})
+        got[0] = sl.getReal([vr["F_D_hat"]])[0]
+        for k in range(n):
+            sl.setReal([vr["acc_s"], vr["acc_us"], vr["u"]],
+                       [acc_s[k + 1], acc_us[k + 1], u[k + 1]])
+            sl.doStep(times[k], h)
+            got[k + 1] = sl.getReal([vr["F_D_hat"]])[0]
+    want = rref.run_structured_observer(p, s.structure, d.L, 5e-3, times, acc_s, acc_us, u)
+    assert _rel(got, want["F_D_hat"]) < 1e-9
