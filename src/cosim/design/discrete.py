@@ -285,14 +285,7 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
             cons.append(_sym(cp.bmat([[Z, GB.T], [GB, S - P2]])) >> 0)
     objective = g if method == "hinf" else cp.trace(Z)
     problem = cp.Problem(cp.Minimize(objective), cons)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            problem.solve(solver=solver)
-        except cp.error.SolverError:
-            raise DesignError(f"solver {solver} failed (numerical trouble) on the discrete "
-                              f"{method} LMIs") from None
-    status = str(problem.status)
+    status = _solve_problem(problem, solver, method)
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or G.value is None:
         raise DesignError(
             f"discrete {method} LMIs infeasible (status {status}): no gain makes the error "
@@ -301,6 +294,33 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
                                                     else " (lower decay)"))
     value = float(g.value) if isinstance(g, cp.Variable) else float(problem.value)
     return value, (np.asarray(G.value), np.asarray(Y.value)), status
+
+
+#: Solver settings tried in turn when the defaults fail: CLARABEL's equilibration iterated
+#: longer, then a larger static regularisation (these LMIs mix scales over many decades).
+RETRIES: dict[str, tuple[dict[str, object], ...]] = {
+    "CLARABEL": ({}, {"equilibrate_max_iter": 50},
+                 {"equilibrate_max_iter": 50, "static_regularization_constant": 1e-7}),
+}
+
+
+def _solve_problem(problem: cp.Problem, solver: str, method: str) -> str:
+    """Solve, retrying with the RETRIES settings while the solver fails or is inaccurate."""
+    status = "solver_error"
+    for options in RETRIES.get(solver, ({},)):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                problem.solve(solver=solver, **options)
+            except cp.error.SolverError:
+                continue
+        status = str(problem.status)
+        if status in (cp.OPTIMAL, cp.INFEASIBLE):
+            return status
+    if status == "solver_error":
+        raise DesignError(f"solver {solver} failed (numerical trouble) on the discrete "
+                          f"{method} LMIs")
+    return status
 
 
 def _vertices(model: ObserverModel, params: Parameters, s: DesignSettings) -> list[np.ndarray]:
