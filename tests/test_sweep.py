@@ -33,6 +33,11 @@ description = "test sweep"
 scenarios = ["test2", "test4"]
 duration = 3.0
 
+[set]
+"design.time" = "continuous"  # alpha = 1000 is infeasible with the disk of radius 300
+"design.bias_states" = false  # cosim 0.1's continuous design: no offsets,
+"design.model_error_weight" = 0.0  # no model-error channel
+
 [grid]
 "plant.tau" = [0.04, 0.06, -0.01]
 design.alpha = [10.0, 1000.0]

@@ -103,7 +103,7 @@ class RowRunner:
         from cosim.experiments.experiment import scenario_system, score
 
         model, settings, overrides = split_values(task)
-        design = self._design(model, settings)
+        design = self._design(model, settings, task.scenario.sample_time)
         # The cached system may hold another row's design: this row's observer parameters
         # (model, gains, input hold) come from scenario_system, as in `cosim run`.
         system = scenario_system(task.scenario, design, self.fmus, task.algorithm)
@@ -118,14 +118,14 @@ class RowRunner:
         scored = score(task.scenario, design, result)
         return scored.esr, scored.nrmse
 
-    def _design(self, model: Any, settings: Any) -> Any:
+    def _design(self, model: Any, settings: Any, sample_time: float) -> Any:
         from cosim.errors import DesignError
         from cosim.experiments.experiment import design_for
 
-        key = (model, settings)
+        key = (model, settings, sample_time)
         if key not in self._designs:
             try:
-                self._designs[key] = design_for(model, settings)
+                self._designs[key] = design_for(model, settings, sample_time)
             except DesignError as exc:
                 self._designs[key] = exc
             if len(self._designs) > _MAX_DESIGNS:

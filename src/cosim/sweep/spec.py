@@ -29,7 +29,8 @@ A parameter is ``group.name``:
 - ``road.X`` / ``pwm.X``: a field of the base scenario's road profile or PWM signal
   (``road.iso_seed``, ``road.iso_class`` as a letter, ``pwm.seed``, ``pwm.duty`` ...).
 - ``observer.X``: the observer's initial state ``xhat0_*``.
-- ``design.X``: ``alpha``, ``radius``, ``formulation``, ``performance``.
+- ``design.X``: any design setting of ``cosim design`` (``alpha``, ``time``, ``method``,
+  ``model_error_weight``, ``bias_states``, ...).
 - ``model.X``: a Table 1 value of the *nominal* model: the observer's design and its model,
   and the plant, move together.
 
@@ -58,7 +59,7 @@ from cosim.data import sweep_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
 from cosim.experiments.scenario import ISO_CLASSES, Scenario, load_scenario
-from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES
+from cosim.vehicle.design_settings import FIELDS
 from cosim.vehicle.params import MODEL_PARAMETERS
 
 Value = float | int | str
@@ -78,7 +79,7 @@ class Axis:
     """One varied parameter: grid values, or a distribution for the random draws."""
 
     name: str  # "plant.tau"
-    kind: str  # "float", "int" or "str"
+    kind: str  # "float", "int", "str" or "bool"
     values: tuple[Value, ...] = ()  # grid values
     dist: tuple[str, float, float] | None = None  # (distribution, a, b) of the random draws
 
@@ -309,8 +310,8 @@ class _SpecReader:
     def kind(self, fld: str, name: str, scenarios: tuple[Scenario, ...]) -> str:
         group, _, pname = name.partition(".")
         if group == "design":
-            kinds = {"alpha": "float", "radius": "float", "formulation": "str",
-                     "performance": "str"}
+            kinds = {k: {"choice": "str", "bool": "bool"}.get(f.rule, "float")
+                     for k, f in FIELDS.items()}
             if pname not in kinds:
                 self.fail(fld, f"a design setting {sorted(kinds)}")
             return kinds[pname]
@@ -333,8 +334,12 @@ class _SpecReader:
         return "class" if name == "road.iso_class" else kinds.pop() if len(kinds) == 1 else "float"
 
     def value(self, fld: str, name: str, kind: str, v: Any) -> Value:
+        if kind == "bool":
+            if not isinstance(v, bool):
+                self.fail(fld, "true or false", v)
+            return v
         if kind == "str":
-            choices = FORMULATIONS if name.endswith("formulation") else PERFORMANCES
+            choices = FIELDS[name.partition(".")[2]].choices
             if v not in choices:
                 self.fail(fld, f"one of {list(choices)}", v)
             return str(v)
