@@ -51,6 +51,7 @@ from fmpy.fmi2 import (
 )
 
 from cosim.errors import CosimUserError
+from cosim.master import native
 from cosim.master.results import SimulationResult
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -152,25 +153,33 @@ class System:
 
 
 def simulate(
-    system: System, algorithm: str = "gauss-seidel", progress: bool | None = None
+    system: System, algorithm: str = "gauss-seidel", progress: bool | None = None,
+    engine: str = "auto",
 ) -> SimulationResult:
     """Load, run and free ``system``; return the recorded result.
 
     ``progress`` None shows a progress bar on stderr for runs longer than about a second
-    when stderr is a terminal.
+    when stderr is a terminal. ``engine``: see :class:`CoSimulation`.
     """
-    with CoSimulation(system, algorithm) as cosim:
+    with CoSimulation(system, algorithm, engine) as cosim:
         return cosim.run(progress=progress)
 
 
 class CoSimulation:
-    """A loaded system that can be run (and re-run after fmi2Reset) several times."""
+    """A loaded system that can be run (and re-run after fmi2Reset) several times.
 
-    def __init__(self, system: System, algorithm: str = "gauss-seidel") -> None:
+    ``engine`` "native" steps in the compiled loop (:mod:`cosim.master.native`), "python"
+    in the generated Python loop, "auto" (the default) natively when the loop can be built
+    (a C compiler is there). Both make the same FMI calls: the results are bit for bit equal.
+    """
+
+    def __init__(self, system: System, algorithm: str = "gauss-seidel",
+                 engine: str = "auto") -> None:
         if algorithm not in ALGORITHMS:
             raise SystemDefinitionError(
                 f"algorithm must be one of {list(ALGORITHMS)}, got {algorithm!r}"
             )
+        self.engine = _engine(engine)
         _check_grid(system)
         self.system = system
         self.algorithm = algorithm
@@ -251,7 +260,10 @@ class CoSimulation:
         """Steps 0 ... n - 1; ``done[0]`` is the last complete row, whatever stops the loop."""
         sysm = self.system
         n, h, start = sysm.n_steps, sysm.step, sysm.start
-        run_steps = self._plan.compile_steps(buf, start, h, done)
+        if self.engine == "native":
+            run_steps = self._plan.native_steps(buf, start, h, done)
+        else:
+            run_steps = self._plan.compile_steps(buf, start, h, done)
         bar = _progress_bar(n, progress)
         chunk = 1 if on_step is not None else _PROGRESS_EVERY
         try:
@@ -314,6 +326,10 @@ class _Slave:
         self.set_real = _untyped(fns["fmi2SetReal"])
         self.get_real = _untyped(fns["fmi2GetReal"])
         self.do_step = _untyped(fns["fmi2DoStep"])
+        self.functions = {  # the addresses, for the compiled loop
+            key: ctypes.cast(fns[name], ctypes.c_void_p).value or 0 for key, name in
+            (("set_real", "fmi2SetReal"), ("do_step", "fmi2DoStep"), ("get_real", "fmi2GetReal"))
+        }
 
     def variable(self, name: str, causalities: tuple[str, ...], what: str) -> Any:
         v = self.vars.get(name)
@@ -580,6 +596,35 @@ class _Plan:
         exec(compile(factory, "<cosim step plan>", "exec"), namespace)
         return namespace["_factory"](**env)
 
+    def native_steps(
+        self, buf: np.ndarray, start: float, h: float, done: list[int]
+    ) -> Callable[[int, int], None]:
+        """Macro steps k0 ... k1 - 1 in the compiled loop: ``run(k0, k1)``, the contract of
+        :meth:`compile_steps` (``done[0]`` and :class:`CosimError` on a failing call)."""
+        lib = native.library()
+        if lib is None:
+            raise CosimError("the compiled stepping loop cannot be built (no C compiler?)")
+        ncols = self.n_cols
+        plans = [native.InstancePlan(
+            component=st.slave.component.value or 0, **st.slave.functions,
+            in_vr=tuple(st.in_vr)[:len(st.sources)],
+            in_src=tuple(newer * ncols + col for newer, col in st.sources),
+            out_vr=tuple(st.out_vr)[:st.n_out], out_at=ncols + st.out_col,
+        ) for st in self.steps]
+        steps = native.NativeSteps(lib, plans, buf, start, h)
+        by_index = [st.slave for st in self.steps]
+
+        def run(k0: int, k1: int) -> None:
+            failure = steps(k0, k1)
+            done[0] = k1 if failure is None else failure.k
+            if failure is not None:
+                t = start + failure.k * h
+                by_index[failure.instance].check(
+                    failure.function, failure.status,
+                    t + h if failure.function == "fmi2GetReal" else t)
+
+        return run
+
     def initialise(self, system: System) -> None:
         """Setup, parameters, initialization mode with inputs propagated in order, exit."""
         t = system.start
@@ -735,6 +780,23 @@ def _check_grid(system: System) -> None:
         )
     if not s.components:
         raise SystemDefinitionError("the system has no instances")
+
+
+ENGINES = ("auto", "native", "python")
+
+
+def _engine(engine: str) -> str:
+    """The stepping engine: "native" or "python" ("auto": native when it can be built)."""
+    if engine not in ENGINES:
+        raise SystemDefinitionError(f"engine must be one of {list(ENGINES)}, got {engine!r}")
+    if engine == "python":
+        return engine
+    if native.library() is None:
+        if engine == "native":
+            raise SystemDefinitionError(
+                "engine 'native': the compiled stepping loop cannot be built (no C compiler?)")
+        return "python"
+    return "native"
 
 
 def _untyped(fn: Any) -> Any:

@@ -1,0 +1,116 @@
+/* The co-simulation master's stepping loop: macro steps k0 ... k1 - 1 of a plan, in C.
+ *
+ * cosim.master builds the plan (instance order, value references, where every input is
+ * read) in Python and hands it over as an array of cosim_instance records; one call of
+ * cosim_steps then runs many macro steps with no Python in between. Per instance and step:
+ * one fmi2SetReal (when it has inputs), one fmi2DoStep and one fmi2GetReal (when it has
+ * outputs), exactly the calls, the arguments and the order of the Python loop it replaces,
+ * so the results are bit for bit the same.
+ *
+ * The result buffer has one row per communication point (column 0 the time, then every
+ * output the plan reads, instance by instance). During step k, row k holds the values at
+ * t_k and row k + 1 receives those at t_k+1: an instance's outputs go straight into row
+ * k + 1, and each input is read at an offset from the start of row k, within row k (the
+ * Jacobi scheme, or a source stepped later) or row k + 1 (Gauss-Seidel, a source stepped
+ * earlier in this macro step). The master knows nothing about what the FMUs model.
+ *
+ * A status of fmi2Discard or worse stops the loop: the outcome names the step, the instance
+ * and the function, and the rows up to k stay complete. No globals: any number of plans,
+ * instances and threads.
+ *
+ * C99, -Wall -Wextra -Werror; built with -ffp-contract=off so that t = start + k * h is
+ * rounded exactly as Python rounds it.
+ */
+#include <stddef.h>
+
+typedef int (*cosim_set_real)(void *, const unsigned int *, size_t, const double *);
+typedef int (*cosim_do_step)(void *, double, double, int);
+typedef int (*cosim_get_real)(void *, const unsigned int *, size_t, double *);
+
+typedef struct {
+    void *component;             /* the fmi2Component */
+    cosim_set_real set_real;     /* fmi2SetReal */
+    cosim_do_step do_step;       /* fmi2DoStep */
+    cosim_get_real get_real;     /* fmi2GetReal */
+    size_t n_in;                 /* inputs set before the step */
+    const unsigned int *in_vr;   /* their value references */
+    const long *in_src;          /* per input: offset of its value from the start of row k */
+    int in_direct;               /* the inputs' values are adjacent: set them in place */
+    double *in_buf;              /* staging of n_in values otherwise */
+    size_t n_out;                /* outputs read after the step */
+    const unsigned int *out_vr;  /* their value references, in column order */
+    size_t out_at;               /* offset of the first one from the start of row k:
+                                    ncols + its column */
+} cosim_instance;
+
+enum { COSIM_SET_REAL = 0, COSIM_DO_STEP = 1, COSIM_GET_REAL = 2 };
+
+typedef struct {
+    long k;        /* the step that failed, or k1 when every step succeeded */
+    int instance;  /* the index of the failing instance, -1 when none failed */
+    int function;  /* COSIM_SET_REAL, COSIM_DO_STEP or COSIM_GET_REAL */
+    int status;    /* the fmi2Status it returned */
+} cosim_outcome;
+
+#if defined(_WIN32)
+#define COSIM_EXPORT __declspec(dllexport)
+#else
+#define COSIM_EXPORT __attribute__((visibility("default")))
+#endif
+
+static int failed(cosim_outcome *out, long k, size_t i, int function, int status)
+{
+    out->k = k;
+    out->instance = (int)i;
+    out->function = function;
+    out->status = status;
+    return 1;
+}
+
+/* One instance's macro step from t over h; 0, or the failing function + 1 (status in *st). */
+static int step_instance(const cosim_instance *s, double *rowk, double t, double h, int *st)
+{
+    if (s->n_in) {
+        const double *values = rowk + s->in_src[0];
+        if (!s->in_direct) {
+            for (size_t j = 0; j < s->n_in; j++)
+                s->in_buf[j] = rowk[s->in_src[j]];
+            values = s->in_buf;
+        }
+        *st = s->set_real(s->component, s->in_vr, s->n_in, values);
+        if (*st >= 2)
+            return COSIM_SET_REAL + 1;
+    }
+    *st = s->do_step(s->component, t, h, 1);
+    if (*st >= 2)
+        return COSIM_DO_STEP + 1;
+    if (s->n_out) {
+        *st = s->get_real(s->component, s->out_vr, s->n_out, rowk + s->out_at);
+        if (*st >= 2)
+            return COSIM_GET_REAL + 1;
+    }
+    return 0;
+}
+
+/* Macro steps k0 ... k1 - 1; returns 0 (out->k = k1), or 1 with the failure in *out. */
+COSIM_EXPORT int cosim_steps(const cosim_instance *inst, size_t n_inst, double *buf,
+                             size_t ncols, double start, double h, long k0, long k1,
+                             cosim_outcome *out)
+{
+    out->instance = -1;
+    out->function = 0;
+    out->status = 0;
+    for (long k = k0; k < k1; k++) {
+        double *rowk = buf + (size_t)k * ncols;
+        double t = start + (double)k * h;
+        for (size_t i = 0; i < n_inst; i++) {
+            int st = 0;
+            int fn = step_instance(&inst[i], rowk, t, h, &st);
+            if (fn)
+                return failed(out, k, i, fn - 1, st);
+        }
+        rowk[ncols] = start + (double)(k + 1) * h;
+    }
+    out->k = k1;
+    return 0;
+}
