@@ -128,8 +128,10 @@ def test_cli_export_and_bad_scenario(fmus: dict[str, Path], tmp_path: Path,
 # --------------------------------------------------------------------------- libcosim
 
 
-def _libcosim_series(ssp: Path, system: System, names: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Run the .ssp in libcosim; each series sampled at t_0 ... t_n (libcosim step k = t_k)."""
+def _libcosim_series(ssp: Path, system: System, names: tuple[str, ...], *,
+                     from_annotation: bool = False) -> dict[str, np.ndarray]:
+    """Run the .ssp in libcosim; each series sampled at t_0 ... t_n (libcosim step k = t_k).
+    ``from_annotation``: the step (and worker threads) from the package's OSP annotation."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -137,7 +139,8 @@ def _libcosim_series(ssp: Path, system: System, names: tuple[str, ...]) -> dict[
 
     log_output_level(CosimLogLevel.WARNING)
     n = system.n_steps
-    ex = CosimExecution.from_ssp_file(str(ssp), step_size=round(system.step * 1e9))
+    ex = (CosimExecution.from_ssp_file(str(ssp)) if from_annotation else
+          CosimExecution.from_ssp_file(str(ssp), step_size=round(system.step * 1e9)))
     obs = CosimObserver.create_time_series(buffer_size=n + 10)  # default keeps 10 000
     ex.add_observer(obs)
     index = {s.name.decode(): s.index for s in ex.slave_infos()}
@@ -251,6 +254,19 @@ def test_libcosim_takes_the_step_from_the_annotation(case: tuple[System, Path, o
     assert ex.simulate_until(10_000_000)  # 10 ms
     times, _, _ = obs.time_series_real_samples(road, vr, 1, 10)
     assert times == [round(k * system.step * 1e9) for k in range(1, 11)]
+
+
+def test_libcosim_inline_with_zero_worker_threads(case: tuple[System, Path, object],
+                                                  tmp_path: Path) -> None:
+    """numWorkerThreads="0" (libcosim steps the FMUs on the calling thread) changes nothing."""
+    system, _, ours = case
+    ssp = export_ssp(system, tmp_path / "inline.ssp", name="inline", worker_threads=0)
+    with zipfile.ZipFile(ssp) as zf:
+        fixed = ET.fromstring(zf.read(SSD_NAME)).find(".//osp:FixedStepAlgorithm", NS)
+    assert fixed is not None and fixed.get("numWorkerThreads") == "0"
+    lc = _libcosim_series(ssp, system, COMPARED, from_annotation=True)
+    for name in COMPARED:
+        assert _rel_err(lc[name], ours[name]) <= 1e-9, name
 
 
 def test_one_resource_per_fmu_file(fmus: dict[str, Path], tmp_path: Path) -> None:

@@ -56,11 +56,18 @@ class SspExportError(CosimUserError):
     """The SSP package cannot be written (bad output path, unreadable FMU, bad parameter)."""
 
 
-def export_ssp(system: System, out: str | Path, *, name: str, description: str = "") -> Path:
-    """Write ``system`` as an SSP 1.0 package at ``out``; return the path."""
+def export_ssp(system: System, out: str | Path, *, name: str, description: str = "",
+               worker_threads: int | None = None) -> Path:
+    """Write ``system`` as an SSP 1.0 package at ``out``; return the path.
+
+    ``worker_threads`` sets libcosim's ``numWorkerThreads`` (0: step the FMUs inline, on the
+    calling thread; None: libcosim's default pool). libcosim reads it only when the package
+    is loaded without an explicit step size.
+    """
     out = Path(out)
     infos = _fmu_infos(system)
-    xml = ssd_xml(system, infos, name=name, description=description)
+    xml = ssd_xml(system, infos, name=name, description=description,
+                  worker_threads=worker_threads)
     files = {info["source"]: Path(c.path) for c, info in
              ((c, infos[c.name]) for c in system.components)}  # instances may share a file
     try:
@@ -75,7 +82,7 @@ def export_ssp(system: System, out: str | Path, *, name: str, description: str =
 
 
 def ssd_xml(system: System, infos: Mapping[str, dict[str, Any]], *, name: str,
-            description: str = "") -> bytes:
+            description: str = "", worker_threads: int | None = None) -> bytes:
     """The ``SystemStructure.ssd`` document of ``system`` (UTF-8 bytes)."""
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {
         "version": "1.0", "name": name, "generationTool": f"cosim {__version__}",
@@ -93,7 +100,7 @@ def ssd_xml(system: System, infos: Mapping[str, dict[str, Any]], *, name: str,
             ET.SubElement(conns, _q("ssd", "Connection"), {
                 "startElement": c.src, "startConnector": c.src_var,
                 "endElement": c.dst, "endConnector": c.dst_var})
-    _default_experiment(root, system)
+    _default_experiment(root, system, worker_threads)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
@@ -184,13 +191,18 @@ def _literal(inst: str, var: str, kind: str, value: float | int | bool) -> str:
     return repr(x)
 
 
-def _default_experiment(root: ET.Element, system: System) -> None:
+def _default_experiment(root: ET.Element, system: System, worker_threads: int | None) -> None:
     de = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {
         "startTime": repr(system.start), "stopTime": repr(system.stop)})
     anns = ET.SubElement(de, _q("ssd", "Annotations"))
     osp = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": OSP_ANNOTATION})
     alg = ET.SubElement(osp, _q("osp", "Algorithm"))
-    ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(system.step)})
+    fixed = {"baseStepSize": repr(system.step)}
+    if worker_threads is not None:
+        if worker_threads < 0:
+            raise SspExportError(f"worker_threads must be >= 0, got {worker_threads}")
+        fixed["numWorkerThreads"] = str(int(worker_threads))
+    ET.SubElement(alg, _q("osp", "FixedStepAlgorithm"), fixed)
     own = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": STEP_ANNOTATION})
     ET.SubElement(own, _q("cosim", "FixedStep"), {"stepSize": repr(system.step), "unit": "s"})
 
