@@ -1,25 +1,37 @@
-"""The 4-FMU system (road, pwm, plant, observer) run by three masters: ours, libcosim, fmpy SSP.
+"""Co-simulation masters side by side, against a plain C loop over the same FMUs (the floor).
 
-Run: PYTHONPATH=src python benchmarks/master.py [--repeats N] [--ssp-repeats N] [--duration S]
+Run: python benchmarks/master.py [--repeats N] [--slow-repeats N] [--duration S]
+                                  [--reference-fmus PATH]
 
-Scenarios test1 (bumps) and test2 (ISO 8608 road), 20 s at 1 ms, exported once with
-``cosim.master.ssp`` (all three masters run the same FMUs with the same parameter values):
+Systems, 20 s at 1 ms, each exported once as SSP (every master runs the same FMUs with the
+same parameter values):
 
-- ours: ``cosim.master.CoSimulation`` under Gauss-Seidel and Jacobi;
-- libcosim: ``libcosimpy`` ``CosimExecution.from_ssp_file`` (Jacobi), no observer attached.
-  It instantiates FMUs with loggingOn = true; our FMUs then log status messages only (no
-  per-call trace), so its cost here is its own. It varies a lot from run to run (one FMU
-  alone: 3-50 us per step in a quick probe); we have not profiled where it goes;
-- fmpy: ``fmpy.ssp.simulation.simulate_ssp`` (Jacobi) with a ParameterSet.
+- test1 (bumps) and test2 (ISO 8608 road): this package's road, PWM, plant and observer;
+- neutral: four Reference FMUs (BouncingBall, Dahlquist, VanDerPol, Feedthrough), built from
+  source by ``_reference_fmus.py`` when ``--reference-fmus PATH`` (or $REFERENCE_FMUS) names
+  a checkout, so that the comparison is not about our FMUs.
 
-Setup (load, instantiate, bind parameters) and stepping (initialise + every macro step) are
-timed separately; the ratios and targets compare *stepping* wall time (the CPU column is the
-process CPU time of the stepping, all threads). Ours: setup = CoSimulation(), stepping =
-run(). libcosim: setup = from_ssp_file(), stepping = simulate_until(stop). simulate_ssp is
-one call: its setup is estimated by a one-step call, and its stepping is the full call minus
-that. Medians over the repeats, every master fresh in each repeat, the masters interleaved
-round robin. Targets (issue 4): ours <= 1.0 x libcosim, <= 0.5 x simulate_ssp, <= 2 us
-per FMU-step.
+Contenders (``stepping`` = the timed part; loading and instantiating are not compared):
+
+- ``C floor``: ``floor.c``, fmi2DoStep only, over instances that fmpy loaded and initialised
+  with the same parameters. ``C loop, master's calls`` adds the fmi2SetReal and fmi2GetReal
+  calls the master makes. ``C floor, ns time base`` keeps time in integer nanoseconds as
+  libcosim does, so that h jitters in its last bits: it shows what that costs the FMUs
+  (our observer re-discretises on any change of h until its step tolerance is merged).
+- ``ours``: ``cosim.master.CoSimulation.run()`` (initialisation + every macro step), the
+  compiled loop under Gauss-Seidel and Jacobi, and the Python loop it replaced.
+- ``libcosim inline``: libcosim at its best for small systems, ``from_ssp_file`` *without*
+  step_size on a package whose annotation says ``numWorkerThreads="0"``: the FMUs step on
+  the calling thread. ``libcosim, worker pool``: ``from_ssp_file(step_size=...)``, which
+  ignores the annotation and uses its thread pool (how this benchmark ran it before). Both
+  Jacobi, no observer attached, ``simulate_until(stop)`` timed.
+- ``fmpy simulate_ssp`` (Jacobi) with a ParameterSet; one call, so its setup is estimated by
+  a one-step call and subtracted.
+
+Medians over the repeats, the contenders interleaved round robin, every one fresh in each
+repeat. Ratios are to the C floor of the same system measured in the same run. Targets
+(issue 11): ours (Gauss-Seidel) <= 1.3 x the C floor on test1 and test2; ours <= libcosim
+inline on the neutral system and on test2.
 """
 
 from __future__ import annotations
@@ -34,100 +46,105 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-sys.path.insert(0, __file__.rsplit("/", 1)[0])
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import header
+from _floor import floor_stepping
+from _reference_fmus import neutral_system, reference_fmus
 from cosim.experiments.experiment import design_for, ensure_fmus, scenario_system
 from cosim.experiments.scenario import load_scenario
 from cosim.master import CoSimulation, System
 from cosim.master.ssp import export_ssp, fmpy_parameter_set
 
-SCENARIOS = (("test1", "bumps"), ("test2", "ISO road"))
-N_FMUS = 4
+FLOOR = "C floor: fmi2DoStep only"
+OURS = "ours gauss-seidel"
+INLINE = "libcosim inline"
 
 
-Times = tuple[float, float, float]  # setup wall s, stepping wall s, stepping CPU s
-
-
-def ours(system: System, algorithm: str) -> Times:
-    """Times of one fresh run of our master."""
-    t0 = time.perf_counter()
-    cs = CoSimulation(system, algorithm)
-    t1, c1 = time.perf_counter(), time.process_time()
-    try:
+def ours(system: System, algorithm: str, engine: str = "native") -> float:
+    """Stepping wall time of one fresh run of our master."""
+    with CoSimulation(system, algorithm, engine=engine) as cs:
+        t0 = time.perf_counter()
         cs.run(progress=False)
-        t2, c2 = time.perf_counter(), time.process_time()
-    finally:
-        cs.close()
-    return t1 - t0, t2 - t1, c2 - c1
+        return time.perf_counter() - t0
 
 
-def libcosim(system: System, ssp: Path) -> Times:
-    """Times of one fresh libcosim execution of the .ssp (CPU time of all its threads)."""
+def libcosim(system: System, ssp: Path, inline: bool) -> float:
+    """Stepping wall time of one fresh libcosim execution of the package."""
     from libcosimpy.CosimExecution import CosimExecution
 
+    ex = (CosimExecution.from_ssp_file(str(ssp)) if inline else
+          CosimExecution.from_ssp_file(str(ssp), step_size=round(system.step * 1e9)))
     t0 = time.perf_counter()
-    ex = CosimExecution.from_ssp_file(str(ssp), step_size=round(system.step * 1e9))
-    t1, c1 = time.perf_counter(), time.process_time()
     assert ex.simulate_until(round(system.stop * 1e9))
-    t2, c2 = time.perf_counter(), time.process_time()
+    wall = time.perf_counter() - t0
     del ex
-    return t1 - t0, t2 - t1, c2 - c1
+    return wall
 
 
-def fmpy_ssp(system: System, ssp: Path) -> Times:
-    """Times of simulate_ssp: setup from a one-step call, the rest of a full call stepping."""
+def fmpy_ssp(system: System, ssp: Path) -> float:
+    """simulate_ssp: a full call minus a one-step call (its setup)."""
     from fmpy.ssp.simulation import simulate_ssp
 
     pset = fmpy_parameter_set(system)
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0 = time.perf_counter()
     simulate_ssp(str(ssp), stop_time=system.step, step_size=system.step, parameter_set=pset)
-    t1, c1 = time.perf_counter(), time.process_time()
+    t1 = time.perf_counter()
     simulate_ssp(str(ssp), stop_time=system.stop, step_size=system.step, parameter_set=pset)
-    t2, c2 = time.perf_counter(), time.process_time()
-    return t1 - t0, (t2 - t1) - (t1 - t0), (c2 - c1) - (c1 - c0)
+    return (time.perf_counter() - t1) - (t1 - t0)
 
 
-def measure(system: System, ssp: Path, repeats: int, ssp_repeats: int
-            ) -> dict[str, tuple[float, float, float, int]]:
-    """{master: (median setup, stepping, stepping CPU s, repeats)}, masters round robin."""
-    runners: dict[str, tuple[Callable[[], Times], int]] = {
-        "ours gauss-seidel": (lambda: ours(system, "gauss-seidel"), repeats),
+def contenders(system: System, inline_ssp: Path, pool_ssp: Path, repeats: int, slow: int
+               ) -> dict[str, tuple[Callable[[], float], int]]:
+    ns = round(system.step * 1e9)
+    return {
+        FLOOR: (lambda: floor_stepping(system, 0), repeats),
+        "C loop, master's calls": (lambda: floor_stepping(system, 1), repeats),
+        "C floor, ns time base": (lambda: floor_stepping(system, 0, ns), repeats),
+        OURS: (lambda: ours(system, "gauss-seidel"), repeats),
         "ours jacobi": (lambda: ours(system, "jacobi"), repeats),
-        "libcosim (libcosimpy)": (lambda: libcosim(system, ssp), repeats),
-        "fmpy simulate_ssp": (lambda: fmpy_ssp(system, ssp), ssp_repeats),
+        "ours g-s, Python loop": (lambda: ours(system, "gauss-seidel", "python"), repeats),
+        INLINE: (lambda: libcosim(system, inline_ssp, inline=True), repeats),
+        "libcosim, worker pool": (lambda: libcosim(system, pool_ssp, inline=False), slow),
+        "fmpy simulate_ssp": (lambda: fmpy_ssp(system, pool_ssp), slow),
     }
-    times: dict[str, list[Times]] = {k: [] for k in runners}
-    for r in range(max(repeats, ssp_repeats)):
+
+
+def measure(runners: dict[str, tuple[Callable[[], float], int]]) -> dict[str, list[float]]:
+    """All stepping times per contender, the contenders taking turns."""
+    times: dict[str, list[float]] = {k: [] for k in runners}
+    for r in range(max(n for _, n in runners.values())):
         for name, (fn, n) in runners.items():
             if r < n:
                 times[name].append(fn())
-    return {k: (*(statistics.median(x[i] for x in v) for i in range(3)), len(v))
-            for k, v in times.items()}
+    return times
 
 
-def report(label: str, system: System, res: dict[str, tuple[float, float, float, int]]
-           ) -> list[str]:
-    """Rows of one scenario, the ratios and the targets."""
+def report(label: str, system: System, times: dict[str, list[float]]) -> list[str]:
     n = system.n_steps
-    lines = [f"\n## {label}: {N_FMUS} FMUs, {system.stop:g} s at {system.step * 1e3:g} ms "
-             f"= {n} macro steps",
-             f"{'master':<24}{'setup ms':>10}{'stepping s':>12}{'us/step':>10}"
-             f"{'us/FMU-step':>13}{'CPU us/step':>13}{'repeats':>9}"]
-    for name, (setup, step, cpu, reps) in res.items():
-        us = step / n * 1e6
-        lines.append(f"{name:<24}{setup * 1e3:>10.1f}{step:>12.3f}{us:>10.2f}"
-                     f"{us / N_FMUS:>13.2f}{cpu / n * 1e6:>13.2f}{reps:>9}")
-    lc = res["libcosim (libcosimpy)"][1]
-    fm = res["fmpy simulate_ssp"][1]
-    lines.append("ratios and targets (stepping):")
-    for name in ("ours gauss-seidel", "ours jacobi"):
-        mine = res[name][1]
-        per_fmu = mine / n * 1e6 / N_FMUS
-        lines.append(
-            f"  {name:<18} ours/libcosim {mine / lc:5.2f} (<= 1.0 {_verdict(mine / lc <= 1.0)})"
-            f"   ours/simulate_ssp {mine / fm:5.3f} (<= 0.5 {_verdict(mine / fm <= 0.5)})"
-            f"   {per_fmu:.2f} us/FMU-step (<= 2 {_verdict(per_fmu <= 2.0)})")
+    med = {k: statistics.median(v) for k, v in times.items()}
+    floor = med[FLOOR]
+    lines = [f"\n## {label}: {len(system.components)} FMUs, {system.stop:g} s at "
+             f"{system.step * 1e3:g} ms = {n} macro steps",
+             f"{'contender':<26}{'us/step':>9}{'x C floor':>11}{'min':>8}{'max':>8}"
+             f"{'repeats':>9}"]
+    for name, t in med.items():
+        lo, hi = (min(times[name]) / n * 1e6, max(times[name]) / n * 1e6)
+        lines.append(f"{name:<26}{t / n * 1e6:>9.2f}{t / floor:>11.2f}{lo:>8.2f}{hi:>8.2f}"
+                     f"{len(times[name]):>9}")
+    return lines
+
+
+def targets(label: str, times: dict[str, list[float]], floor_target: bool) -> list[str]:
+    med = {k: statistics.median(v) for k, v in times.items()}
+    lines = [f"targets ({label}):"]
+    if floor_target:
+        r = med[OURS] / med[FLOOR]
+        lines.append(f"  ours g-s / C floor       {r:6.2f}  (<= 1.3: {_verdict(r <= 1.3)})")
+    r = med[OURS] / med[INLINE]
+    lines.append(f"  ours g-s / libcosim inline {r:4.2f}  (<= 1.0: {_verdict(r <= 1.0)})")
+    r = med["ours jacobi"] / med[INLINE]
+    lines.append(f"  ours jacobi / libcosim inline {r:4.2f} (same scheme as libcosim)")
     return lines
 
 
@@ -135,33 +152,51 @@ def _verdict(ok: bool) -> str:
     return "met" if ok else "MISSED"
 
 
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5, help="repeats of ours and libcosim")
-    ap.add_argument("--ssp-repeats", type=int, default=3, help="repeats of simulate_ssp")
+    ap.add_argument("--repeats", type=int, default=7, help="repeats of the fast contenders")
+    ap.add_argument("--slow-repeats", type=int, default=3,
+                    help="repeats of libcosim's worker pool and simulate_ssp")
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds")
+    ap.add_argument("--reference-fmus", metavar="PATH", default=None,
+                    help="Reference-FMUs checkout (source tree or bare git dir) for the "
+                    "neutral system (default $REFERENCE_FMUS; skipped when neither)")
     args = ap.parse_args()
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-    log_output_level(CosimLogLevel.WARNING)
+    # FATAL: FMIL reports the Reference Feedthrough's start-less inputs as errors on every
+    # load (harmless, they are never read before being set); simulate_until still must succeed
+    log_output_level(CosimLogLevel.FATAL)
     fmus = ensure_fmus()
-    print(header("co-simulation masters: ours vs libcosim vs fmpy simulate_ssp"))
-    print("# stepping = initialise + all macro steps; setup = load + instantiate (not compared)")
-    print(f"# load average at start {_load()} (2 cores shared: wall times vary with it)")
-    print("# libcosim varies a lot between runs on this VM: read its ratio as an order of size")
+    systems: list[tuple[str, System, bool]] = []
+    for name, label in (("test1", "bumps"), ("test2", "ISO road")):
+        sc = dataclasses.replace(load_scenario(name), duration=args.duration)
+        systems.append((f"{name} ({label})",
+                        scenario_system(sc, design_for(sc.params, sc.design), fmus, "jacobi"),
+                        True))
+    neutral = reference_fmus(args.reference_fmus)
+    if neutral is not None:
+        systems.append(("neutral (Reference FMUs)",
+                        neutral_system(neutral, args.duration, 1e-3), False))
+    print(header("co-simulation masters against a plain C loop over the same FMUs"))
+    print("# stepping wall time per macro step; ratios to the C floor of the same run")
+    if neutral is None:
+        print("# neutral system skipped: no --reference-fmus PATH / $REFERENCE_FMUS")
     with tempfile.TemporaryDirectory() as tmp:
-        for name, label in SCENARIOS:
-            sc = dataclasses.replace(load_scenario(name), duration=args.duration)
-            system = scenario_system(sc, design_for(sc.params, sc.design), fmus, "jacobi")
-            ssp = export_ssp(system, Path(tmp) / f"{name}.ssp", name=name)
-            res = measure(system, ssp, args.repeats, args.ssp_repeats)
-            print("\n".join(report(f"{name} ({label})", system, res)), flush=True)
-    print(f"\n# load average at end {_load()}")
+        for i, (label, system, floor_target) in enumerate(systems):
+            inline = export_ssp(system, Path(tmp) / f"s{i}-inline.ssp", name=f"s{i}",
+                                worker_threads=0)
+            pool = export_ssp(system, Path(tmp) / f"s{i}.ssp", name=f"s{i}")
+            before = _load()
+            times = measure(contenders(system, inline, pool, args.repeats, args.slow_repeats))
+            print("\n".join(report(label, system, times)))
+            print(f"load average before {before}, after {_load()}")
+            print("\n".join(targets(label, times, floor_target)), flush=True)
     return 0
-
-
-def _load() -> str:
-    return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 if __name__ == "__main__":
