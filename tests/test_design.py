@@ -167,3 +167,19 @@ def test_states_output_cannot_beat_sqrt2() -> None:
     """
     d = design_observer(P, formulation="separate", performance="states")
     assert d.gamma >= d.hinf_norm >= np.sqrt(2) * (1 - 1e-6)
+
+
+@pytest.mark.parametrize("formulation", ["separate", "paper"])
+@pytest.mark.parametrize("performance", ["force", "states"])
+def test_hinf_norm_is_python_controls_to_the_bit(formulation: str, performance: str) -> None:
+    """The verification calls slycot directly (python-control takes a second to import); it
+    must give exactly what python-control's system_norm gives."""
+    import control
+
+    from cosim.design import hinf_norm
+    from cosim.design.lmi import HINF_TOL
+
+    d = design_observer(P, formulation=formulation, performance=performance)
+    for output in ("force", "states"):
+        sys = error_system(d, output)
+        assert hinf_norm(sys) == float(control.system_norm(sys, p="inf", tol=HINF_TOL))

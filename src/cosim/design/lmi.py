@@ -15,7 +15,8 @@ error, z = [k_0, c_0, 0, -c_0, 1] e; ``states`` weights the whole error (the I_n
 The LMIs are solved in balanced coordinates x = T x_s (T diagonal, from scipy's matrix_balance),
 which leaves every norm and eigenvalue unchanged but conditions the problem for the solver.
 A solution is returned only after it passes checks independent of the solver: the eigenvalues
-of A - L C, and the H-infinity norm of the error system computed with python-control.
+of A - L C, and the H-infinity norm of the error system computed with slycot's ab13dd, called
+as python-control calls it.
 """
 
 from __future__ import annotations
@@ -26,9 +27,8 @@ import time
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import control
 import cvxpy as cp
 import numpy as np
 from scipy.linalg import matrix_balance
@@ -36,6 +36,9 @@ from scipy.linalg import matrix_balance
 from cosim.errors import DesignError
 from cosim.vehicle.model import StateSpace, force_row, state_space
 from cosim.vehicle.params import FORMULATIONS, PERFORMANCES, Parameters
+
+if TYPE_CHECKING:
+    import control
 
 #: Default decay rate, 1/s: the paper's alpha = 10 (section 4.3).
 DEFAULT_ALPHA = 10.0
@@ -224,16 +227,33 @@ def solve_gamma(
 
 
 def error_system(design: ObserverDesign, output: str | None = None) -> control.StateSpace:
-    """Error system (A - L C, Bw, Cz) of eq (10) to ``output`` ("force" or "states").
+    """Error system (A - L C, Bw, Cz) of eq (10) to ``output`` ("force" or "states"), as a
+    python-control StateSpace.
 
     ``output`` defaults to the design's own performance output.
     """
+    import control
+
+    m = _error_matrices(design, output)
+    return control.ss(m.A, m.B, m.C, m.D)
+
+
+class _Matrices(NamedTuple):
+    """A, B, C, D of a continuous state-space system (what :func:`hinf_norm` reads)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def _error_matrices(design: ObserverDesign, output: str | None = None) -> _Matrices:
     ss = state_space(design.params)
     L = np.asarray(design.L)
     N = ss.A - L @ ss.C
     Bw = _disturbance_matrix(ss.dB, ss.dC, L, design.formulation)
     Cz = _performance_matrix(design.params, output or design.performance)
-    return control.ss(N, Bw, Cz, np.zeros((Cz.shape[0], Bw.shape[1])))
+    return _Matrices(N, Bw, Cz, np.zeros((Cz.shape[0], Bw.shape[1])))
 
 
 def verify(design: ObserverDesign) -> tuple[float, float]:
@@ -260,8 +280,9 @@ def verify(design: ObserverDesign) -> tuple[float, float]:
             f"design verification failed: pole with |lambda| = {worst_abs:.6g} > radius = "
             f"{design.radius:g} (solver status {design.solver_status})"
         )
-    hinf = hinf_norm(error_system(design))
-    hinf_f = hinf if design.performance == "force" else hinf_norm(error_system(design, "force"))
+    hinf = hinf_norm(_error_matrices(design))
+    hinf_f = hinf if design.performance == "force" else hinf_norm(
+        _error_matrices(design, "force"))
     if not hinf <= design.gamma * (1.0 + VERIFY_RTOL) + 1e-12:
         raise DesignError(
             f"design verification failed: H-infinity norm {hinf:.6g} > gamma = "
@@ -270,14 +291,32 @@ def verify(design: ObserverDesign) -> tuple[float, float]:
     return hinf, hinf_f
 
 
-def hinf_norm(system: control.StateSpace) -> float:
-    """H-infinity norm of a stable continuous system, by python-control (slycot ab13dd)."""
+def hinf_norm(system: Any) -> float:
+    """H-infinity norm of a stable continuous system (a python-control StateSpace, or
+    anything with its A, B, C, D), by slycot's ab13dd.
+
+    The call is python-control's own (``system_norm(p="inf")`` -> ``linfnorm``: the same
+    arguments, so the same number), made directly: importing python-control costs about a
+    second, which every command that designs an observer would pay.
+    """
+    A, B, C, D = (np.asarray(getattr(system, k), dtype=float) for k in "ABCD")
+    if np.any(np.isclose(np.linalg.eigvals(A).real, 0.0)):
+        return math.inf  # python-control: poles on the imaginary axis
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:  # python-control's default tolerance can stop ~1e-7 short of the peak
-            return float(control.system_norm(system, p="inf", tol=HINF_TOL))
+            return _ab13dd(A, B, C, D, HINF_TOL)
         except ArithmeticError:  # slycot: tolerance too small for this system
-            return float(control.system_norm(system, p="inf"))
+            return _ab13dd(A, B, C, D, 1e-6)  # system_norm's default
+
+
+def _ab13dd(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, tol: float) -> float:
+    from slycot import ab13dd
+
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    jobd = "Z" if all(0 == D.flat) else "D"
+    gpeak, _ = ab13dd("C", "I", "S", jobd, n, m, p, A, np.eye(n), B, C, D, tol)
+    return float(gpeak)
 
 
 def _check_request(alpha: float, radius: float, formulation: str, performance: str) -> None:
