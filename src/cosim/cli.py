@@ -163,7 +163,13 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
                    "--realtime) is real time, 0.5 half speed; prints the lateness statistics "
                    "and writes SCENARIO_lateness.csv")
+    _add_no_figures(p)
     p.set_defaults(handler=_run_run)
+
+
+def _add_no_figures(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-figures", dest="figures", action="store_false",
+                   help="write no PNG figures (they take longer than the runs)")
 
 
 def _run_run(args: argparse.Namespace) -> int:
@@ -171,7 +177,7 @@ def _run_run(args: argparse.Namespace) -> int:
 
     from cosim.design import ObserverDesign
     from cosim.experiments.experiment import design_for, ensure_fmus, run_experiment
-    from cosim.experiments.plots import run_figures
+    from cosim.experiments.plots import FigureWriter
     from cosim.experiments.scenario import load_scenario
     from cosim.master import CosimError
 
@@ -198,9 +204,12 @@ def _run_run(args: argparse.Namespace) -> int:
             print(f"partial results ({exc.result.steps} steps) written to {path}",
                   file=sys.stderr)
         raise
+    figures = FigureWriter(workers=1) if args.figures else None  # meanwhile the CSV
+    if figures is not None:
+        figures.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
+                       metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
     csv_path = res.result.to_csv(out / f"{sc.name}.csv")
-    f1, f2 = run_figures(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
-                         metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+    pngs = figures.close() if figures is not None else []
     print(f"{sc.name}: {sc.description}")
     print(f"  design      {design.formulation}/{design.performance}, alpha {design.alpha:g}, "
           f"radius {design.radius:g}")
@@ -208,7 +217,7 @@ def _run_run(args: argparse.Namespace) -> int:
           f"{res.result.wall_time:.2f} s wall")
     print(f"  ESR         {res.esr:.4f}      (eq 20, t >= {sc.metric_start:g} s)")
     print(f"  NRMSE       {100 * res.nrmse:.2f} %    (eq 21)")
-    written = [csv_path, f1, f2]
+    written = [csv_path, *pngs]
     if pacer is not None:
         from cosim.master.results import write_csv
 
@@ -231,6 +240,7 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", metavar="DIR", default="results/table2",
                    help="output folder (default: results/table2)")
+    _add_no_figures(p)
     p.set_defaults(handler=_run_table2)
 
 
@@ -242,9 +252,10 @@ def _run_table2(args: argparse.Namespace) -> int:
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)
 
-    rows, refused = run_table2(Path(args.out), progress=progress)
+    rows, refused = run_table2(Path(args.out), progress=progress, figures=args.figures)
     print(format_table2(rows, refused))
-    print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv and figures")
+    print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv"
+          + (" and figures" if args.figures else ""))
     return 0
 
 

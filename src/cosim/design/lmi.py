@@ -29,7 +29,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-import cvxpy as cp
 import numpy as np
 from scipy.linalg import matrix_balance
 
@@ -39,6 +38,21 @@ from cosim.vehicle.params import FORMULATIONS, PERFORMANCES, Parameters
 
 if TYPE_CHECKING:
     import control
+    import cvxpy as cp
+else:
+    class _OnUse:
+        """A module imported on first attribute use: cvxpy takes ~0.8 s to import, which only
+        a design that is actually solved (not one read back and re-verified) should pay."""
+
+        def __init__(self, name: str) -> None:
+            self._name = name
+
+        def __getattr__(self, attr: str) -> Any:
+            import importlib
+
+            return getattr(importlib.import_module(self._name), attr)
+
+    cp = _OnUse("cvxpy")
 
 #: Default decay rate, 1/s: the paper's alpha = 10 (section 4.3).
 DEFAULT_ALPHA = 10.0

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from cosim.design import ObserverDesign, design_observer
 from cosim.errors import CosimUserError
+from cosim.experiments.designs import cached_design
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.scenario import Scenario
 from cosim.fmu import IDENTIFIERS, build_fmus, gain_starts
@@ -58,9 +59,11 @@ def default_design(params_file: str | Path | None = None) -> ObserverDesign:
 
 
 def design_for(params: Parameters, settings: DesignSettings) -> ObserverDesign:
-    """Design the observer for a parameter set and design settings (verified)."""
-    return design_observer(params, alpha=settings.alpha, radius=settings.radius,
-                           formulation=settings.formulation, performance=settings.performance)
+    """Design the observer for a parameter set and design settings (verified; solved once
+    per user and kept, see :mod:`cosim.experiments.designs`)."""
+    return cached_design(params, settings, lambda: design_observer(
+        params, alpha=settings.alpha, radius=settings.radius,
+        formulation=settings.formulation, performance=settings.performance))
 
 
 def ensure_fmus(out_dir: str | Path | None = None,

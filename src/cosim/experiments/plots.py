@@ -4,13 +4,21 @@ The helpers build :class:`matplotlib.figure.Figure` objects and return them; the
 pyplot state and never choose a backend, so importing this module changes nothing in the
 caller's matplotlib session (a notebook keeps its inline backend). :func:`save_figure` writes
 a figure as PNG with matplotlib's Agg renderer; :func:`run_figures` writes both of a run.
+:class:`FigureWriter` renders runs' figures in worker processes while the caller goes on: a
+figure pair of a 20 s run takes about 0.4 s to render, more than the run itself.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import sys
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from cosim.errors import CosimUserError
@@ -71,8 +79,6 @@ def run_figures(data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG at ``path`` (folders created), with the Agg renderer."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     path = Path(path)
     FigureCanvasAgg(fig)  # attaches itself to fig: no pyplot, no global backend
     try:
@@ -81,3 +87,35 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     except OSError as exc:
         raise CosimUserError(f"{path}: cannot write figure ({exc})") from None
     return path
+
+
+class FigureWriter:
+    """:func:`run_figures` in ``workers`` processes (default: one per core); use as a context
+    manager, or call :meth:`close`, which waits and returns every path written in order."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        method = "fork" if sys.platform.startswith("linux") else "spawn"
+        self._pool = ProcessPoolExecutor(max(1, workers or os.cpu_count() or 1),
+                                         mp_context=multiprocessing.get_context(method))
+        self._jobs: list[Future[tuple[Path, Path]]] = []
+
+    def submit(self, data: np.ndarray, out_dir: str | Path, name: str, **kw: Any) -> None:
+        """Queue :func:`run_figures` (same arguments); errors surface in :meth:`close`."""
+        self._jobs.append(self._pool.submit(run_figures, data, out_dir, name, **kw))
+
+    def close(self) -> list[Path]:
+        """Wait for every figure; the paths in submission order."""
+        try:
+            return [path for job in self._jobs for path in job.result()]
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._jobs = []
+
+    def __enter__(self) -> FigureWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if exc[0] is None:
+            self.close()
+        else:
+            self._pool.shutdown(wait=False, cancel_futures=True)

@@ -17,7 +17,7 @@ from cosim.data import paper_table2_file
 from cosim.design import ObserverDesign
 from cosim.errors import CosimUserError, DesignError
 from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
-from cosim.experiments.plots import run_figures
+from cosim.experiments.plots import FigureWriter
 from cosim.experiments.scenario import Scenario, load_scenario, shipped_scenarios
 from cosim.vehicle.params import DesignSettings
 
@@ -63,6 +63,7 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
     paper = paper_table2()
     fmus = ensure_fmus()
     rows, refused = [], {}
+    writer = FigureWriter() if figures else None  # renders in other processes meanwhile
     for path in shipped_scenarios():
         sc = load_scenario(path)
         designs: dict[str, ObserverDesign | None] = {}
@@ -78,22 +79,24 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
                 progress(f"{sc.name}: {sc.description} - {name} design")
             results[name] = None if d is None else run_experiment(
                 sc, design=d, fmus=fmus, progress=False)
-        if figures and results["default"] is not None:
-            _figures(results["default"], out)
+        if writer is not None and results["default"] is not None:
+            _figures(results["default"], out, writer)
         p_esr, p_nrmse = paper[sc.test]
         rows.append(Table2Row(
             test=sc.test, scenario=sc.name, description=sc.description, paper_esr=p_esr,
             paper_nrmse=p_nrmse,
             esr={n: (r.esr if r else None) for n, r in results.items()},
             nrmse={n: (r.nrmse if r else None) for n, r in results.items()}))
+    if writer is not None:
+        writer.close()
     write_table2(rows, out, refused)
     return rows, refused
 
 
-def _figures(res: ExperimentResult, out: Path) -> None:
+def _figures(res: ExperimentResult, out: Path, writer: FigureWriter) -> None:
     sc = res.scenario
-    run_figures(res.result.data, out, sc.name, title=f"Test {sc.test}: {sc.description}",
-                metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+    writer.submit(res.result.data, out, sc.name, title=f"Test {sc.test}: {sc.description}",
+                  metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
 
 
 def format_table2(rows: list[Table2Row], refused: dict[str, str] | None = None) -> str:

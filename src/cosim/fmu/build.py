@@ -119,8 +119,10 @@ def declarations(
             raise BuildError(f"unknown model {name!r}; known: {list(MODELS)}")
         starts: dict[str, float] | None = None
         if name == "observer":
-            starts = gain_starts(placeholder_gain(p))
-            starts.update(dict(observer_starts or {}))
+            given = dict(observer_starts or {})
+            # the placeholder only fills gains not given (scipy.signal takes ~0.9 s to import)
+            starts = {} if set(gain_names()) <= set(given) else gain_starts(placeholder_gain(p))
+            starts.update(given)
         out[name] = load_declaration(FMU_SRC / name, params=p, starts=starts)
     return out
 
