@@ -210,6 +210,22 @@ def preextract(fmus: Mapping[str, Path]) -> None:
         pass
 
 
+def warm_up(tasks: Iterable[Task]) -> None:
+    """Before forking: design the first row here, so that every worker inherits the design
+    (kept per process by :func:`~cosim.experiments.experiment.design_for`) and the modules
+    the solver and the verifier import (cvxpy alone takes 0.8 s). Without this each worker
+    imported them itself and a sweep of one design solved or read it once per worker."""
+    from cosim.experiments.experiment import design_for
+
+    for task in tasks:
+        model, settings, _ = split_values(task)
+        try:
+            design_for(model, settings)
+        except Exception:  # refused (or worse): the worker reports it for the row
+            pass
+        return
+
+
 def local_pool(tasks: Iterable[Task], fmus: Mapping[str, Path], workers: int
                ) -> Iterator[Outcome]:
     """Run the rows in ``workers`` processes; results in completion order.
@@ -219,9 +235,10 @@ def local_pool(tasks: Iterable[Task], fmus: Mapping[str, Path], workers: int
     failed row. Finished rows are never lost.
     """
     method = START_METHOD
+    queue: deque[Task] = deque(tasks)
     if method == "fork":
         preextract(fmus)
-    queue: deque[Task] = deque(tasks)
+        warm_up(queue)
     suspects: deque[Task] = deque()
     crashes: Counter[int] = Counter()
     while queue or suspects:
