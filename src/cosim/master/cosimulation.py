@@ -651,11 +651,10 @@ class _Plan:
         self, buf: np.ndarray, k_done: int, algorithm: str, wall: float, complete: bool
     ) -> SimulationResult:
         rows = buf[: max(k_done, -1) + 1]
-        names = ["time", *self.record]
-        data = np.empty(len(rows), dtype=[(n, "f8") for n in names])
-        data["time"] = rows[:, 0]
-        for name, col in zip(self.record, self._keep, strict=True):
-            data[name] = rows[:, col]
+        dtype = np.dtype([(n, "f8") for n in ("time", *self.record)])
+        # one gather of the kept columns into a C-ordered copy, viewed as the structured
+        # rows (a copy per column cost about a tenth of a 4-FMU run's stepping)
+        data = np.take(rows, [0, *self._keep], axis=1).view(dtype).reshape(-1)
         return SimulationResult(
             data=data, algorithm=algorithm, wall_time=wall, complete=complete, steps=max(k_done, 0)
         )
