@@ -1,0 +1,79 @@
+"""Wall time of whole commands: `cosim run test2` and `cosim table2`, with and without figures.
+
+Run: python benchmarks/startup.py [--repeats N]
+
+Each command runs as a fresh process (``<this python> -m cosim.cli ...``) into a temporary
+folder, after one warm-up that builds the FMUs and keeps the designs (what a user's second
+command finds). Medians of the repeats, the commands taking turns. Besides the commands, the
+time of a bare interpreter and of importing what a run needs, to show where the time goes.
+Targets (issue 11): `cosim table2` <= 3 s and `cosim run test2` <= 1.5 s on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import header
+
+IMPORTS = ("import numpy, fmpy.fmi2, scipy.linalg, slycot, matplotlib.figure, "
+           "matplotlib.backends.backend_agg, cosim.experiments.experiment")
+
+
+def commands(out: Path) -> dict[str, list[str]]:
+    py = [sys.executable]
+    return {
+        "python -c pass": [*py, "-c", "pass"],
+        "imports of a run": [*py, "-c", IMPORTS],
+        "cosim run test2": [*py, "-m", "cosim.cli", "run", "test2", "--out", str(out / "r")],
+        "cosim run test2 --no-figures": [*py, "-m", "cosim.cli", "run", "test2", "--out",
+                                         str(out / "rn"), "--no-figures"],
+        "cosim table2": [*py, "-m", "cosim.cli", "table2", "--out", str(out / "t")],
+        "cosim table2 --no-figures": [*py, "-m", "cosim.cli", "table2", "--out",
+                                      str(out / "tn"), "--no-figures"],
+    }
+
+
+def wall(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    print(header("whole commands, fresh processes, warm caches"))
+    with tempfile.TemporaryDirectory() as tmp:
+        cmds = commands(Path(tmp))
+        for cmd in cmds.values():  # warm-up: FMUs built, designs kept, stepping loop compiled
+            wall(cmd)
+        before = os.getloadavg()
+        times: dict[str, list[float]] = {k: [] for k in cmds}
+        for _ in range(args.repeats):
+            for name, cmd in cmds.items():
+                times[name].append(wall(cmd))
+        after = os.getloadavg()
+    print(f"# load average before {before[0]:.2f} {before[1]:.2f}, "
+          f"after {after[0]:.2f} {after[1]:.2f}")
+    print(f"{'command':<32}{'median s':>10}{'min':>8}{'max':>8}")
+    for name, ts in times.items():
+        print(f"{name:<32}{statistics.median(ts):>10.2f}{min(ts):>8.2f}{max(ts):>8.2f}")
+    for name, target in (("cosim run test2", 1.5), ("cosim table2", 3.0)):
+        med = statistics.median(times[name])
+        print(f"target {name} <= {target:g} s: {med:.2f} s, "
+              f"{'met' if med <= target else 'MISSED'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
