@@ -177,7 +177,6 @@ def _run_run(args: argparse.Namespace) -> int:
 
     from cosim.design import ObserverDesign
     from cosim.experiments.experiment import design_for, ensure_fmus, run_experiment
-    from cosim.experiments.plots import FigureWriter
     from cosim.experiments.scenario import load_scenario
     from cosim.master import CosimError
 
@@ -204,8 +203,11 @@ def _run_run(args: argparse.Namespace) -> int:
             print(f"partial results ({exc.result.steps} steps) written to {path}",
                   file=sys.stderr)
         raise
-    figures = FigureWriter(workers=1) if args.figures else None  # meanwhile the CSV
-    if figures is not None:
+    figures = None
+    if args.figures:  # rendered in worker processes while the CSV is written
+        from cosim.experiments.plots import FigureWriter
+
+        figures = FigureWriter()
         figures.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
                        metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
     csv_path = res.result.to_csv(out / f"{sc.name}.csv")

@@ -97,16 +97,23 @@ class FigureWriter:
         method = "fork" if sys.platform.startswith("linux") else "spawn"
         self._pool = ProcessPoolExecutor(max(1, workers or os.cpu_count() or 1),
                                          mp_context=multiprocessing.get_context(method))
-        self._jobs: list[Future[tuple[Path, Path]]] = []
+        self._jobs: list[Future[Path]] = []
 
-    def submit(self, data: np.ndarray, out_dir: str | Path, name: str, **kw: Any) -> None:
-        """Queue :func:`run_figures` (same arguments); errors surface in :meth:`close`."""
-        self._jobs.append(self._pool.submit(run_figures, data, out_dir, name, **kw))
+    def submit(self, data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
+               metric_start: float, esr: float, nrmse: float) -> None:
+        """Queue the two figures of :func:`run_figures` (same arguments), one job each;
+        errors surface in :meth:`close`."""
+        out = Path(out_dir)
+        self._jobs += [
+            self._pool.submit(_force_png, data, out / f"{name}_force.png", title=title,
+                              metric_start=metric_start, esr=esr, nrmse=nrmse),
+            self._pool.submit(_accelerations_png, data, out / f"{name}_accelerations.png",
+                              title=title)]
 
     def close(self) -> list[Path]:
         """Wait for every figure; the paths in submission order."""
         try:
-            return [path for job in self._jobs for path in job.result()]
+            return [job.result() for job in self._jobs]
         finally:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._jobs = []
@@ -119,3 +126,11 @@ class FigureWriter:
             self.close()
         else:
             self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _force_png(data: np.ndarray, path: Path, **kw: Any) -> Path:
+    return save_figure(force_figure(data, **kw), path)
+
+
+def _accelerations_png(data: np.ndarray, path: Path, *, title: str) -> Path:
+    return save_figure(acceleration_figure(data, title=title), path)

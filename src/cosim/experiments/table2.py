@@ -12,14 +12,17 @@ import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cosim.data import paper_table2_file
 from cosim.design import ObserverDesign
 from cosim.errors import CosimUserError, DesignError
 from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
-from cosim.experiments.plots import FigureWriter
 from cosim.experiments.scenario import Scenario, load_scenario, shipped_scenarios
 from cosim.vehicle.params import DesignSettings
+
+if TYPE_CHECKING:
+    from cosim.experiments.plots import FigureWriter
 
 PAPER_TABLE2 = paper_table2_file()
 DESIGNS = ("default", "paper")
@@ -63,7 +66,11 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
     paper = paper_table2()
     fmus = ensure_fmus()
     rows, refused = [], {}
-    writer = FigureWriter() if figures else None  # renders in other processes meanwhile
+    writer = None
+    if figures:  # renders in other processes while the runs go on
+        from cosim.experiments.plots import FigureWriter
+
+        writer = FigureWriter()
     for path in shipped_scenarios():
         sc = load_scenario(path)
         designs: dict[str, ObserverDesign | None] = {}
