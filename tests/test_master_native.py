@@ -107,3 +107,23 @@ def test_engine_is_checked(fmus: dict[str, Path]) -> None:
                           stop=0.01, step=1e-3)
     with pytest.raises(SystemDefinitionError, match="engine must be one of"):
         CoSimulation(system, engine="fortran")
+
+
+def test_interrupt_keeps_the_rows_done(fmus: dict[str, Path]) -> None:
+    """Ctrl-C (here raised by the per-step callback after step 99) stops both engines with
+    the same rows 0 ... 100 and an interrupted CosimError."""
+    sc = dataclasses.replace(load_scenario("test1"), duration=0.5)
+    system = scenario_system(sc, design_for(sc.params, sc.design), fmus)
+
+    def stop(k: int, t: float) -> None:
+        if k == 99:
+            raise KeyboardInterrupt
+
+    parts = []
+    for engine in ("python", "native"):
+        with CoSimulation(system, engine=engine) as cs, pytest.raises(CosimError) as err:
+            cs.run(progress=False, on_step=stop)
+        assert err.value.interrupted and err.value.result is not None
+        parts.append(err.value.result)
+    assert parts[0].steps == parts[1].steps == 100 and len(parts[1].data) == 101
+    assert parts[0].data.tobytes() == parts[1].data.tobytes()

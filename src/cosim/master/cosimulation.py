@@ -615,8 +615,10 @@ class _Plan:
         by_index = [st.slave for st in self.steps]
 
         def run(k0: int, k1: int) -> None:
-            failure = steps(k0, k1)
-            done[0] = k1 if failure is None else failure.k
+            try:
+                failure = steps(k0, k1)
+            finally:  # also when Ctrl-C lands just before or after the call
+                done[0] = steps.reached
             if failure is not None:
                 t = start + failure.k * h
                 by_index[failure.instance].check(

@@ -120,6 +120,12 @@ class NativeSteps:
         rec.in_vr, rec.in_src, rec.in_buf = (ctypes.addressof(a) for a in (in_vr, in_src, in_buf))
         rec.n_out, rec.out_vr, rec.out_at = len(p.out_vr), ctypes.addressof(out_vr), p.out_at
 
+    @property
+    def reached(self) -> int:
+        """The last complete row: where the last call stopped (0 before any call). Read it
+        even when the call was interrupted: it is the loop's own count."""
+        return int(self._out.k)
+
     def __call__(self, k0: int, k1: int) -> Failure | None:
         out = self._out
         if not self._fn(*self._args, k0, k1, ctypes.byref(out)):

@@ -46,7 +46,7 @@ typedef struct {
 enum { COSIM_SET_REAL = 0, COSIM_DO_STEP = 1, COSIM_GET_REAL = 2 };
 
 typedef struct {
-    long k;        /* the step that failed, or k1 when every step succeeded */
+    long k;        /* rows 0 ... k are complete: the step that failed, or k1 */
     int instance;  /* the index of the failing instance, -1 when none failed */
     int function;  /* COSIM_SET_REAL, COSIM_DO_STEP or COSIM_GET_REAL */
     int status;    /* the fmi2Status it returned */
@@ -97,6 +97,7 @@ COSIM_EXPORT int cosim_steps(const cosim_instance *inst, size_t n_inst, double *
                              size_t ncols, double start, double h, long k0, long k1,
                              cosim_outcome *out)
 {
+    out->k = k0;
     out->instance = -1;
     out->function = 0;
     out->status = 0;
