@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from cosim import __version__
 from cosim.errors import CosimUserError
@@ -189,6 +190,9 @@ def _run_run(args: argparse.Namespace) -> int:
     design = (ObserverDesign.from_json(args.design) if args.design
               else design_for(sc.params, sc.design))
     fmus = ensure_fmus()
+    # the figure workers start now and import matplotlib while this process runs (after a
+    # paced run only: they would take a core from it)
+    figures = _figure_writer() if args.figures and args.realtime is None else None
     pacer = None
     try:
         if args.realtime is None:
@@ -203,11 +207,9 @@ def _run_run(args: argparse.Namespace) -> int:
             print(f"partial results ({exc.result.steps} steps) written to {path}",
                   file=sys.stderr)
         raise
-    figures = None
-    if args.figures:  # rendered in worker processes while the CSV is written
-        from cosim.experiments.plots import FigureWriter
-
-        figures = FigureWriter()
+    if args.figures and figures is None:
+        figures = _figure_writer()
+    if figures is not None:
         figures.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
                        metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
     csv_path = res.result.to_csv(out / f"{sc.name}.csv")
@@ -229,6 +231,12 @@ def _run_run(args: argparse.Namespace) -> int:
     for path in written:
         print(f"  wrote       {path}")
     return 0
+
+
+def _figure_writer() -> Any:
+    from cosim.experiments.plots import FigureWriter
+
+    return FigureWriter()
 
 
 def _add_table2(sub: argparse._SubParsersAction) -> None:

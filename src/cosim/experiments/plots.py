@@ -15,18 +15,21 @@ import os
 import sys
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from cosim.errors import CosimUserError
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def force_figure(data: np.ndarray, *, title: str, metric_start: float,
                  esr: float | None = None, nrmse: float | None = None) -> Figure:
     """True vs estimated damper force; the excluded transient is shaded."""
+    from matplotlib.figure import Figure
+
     t = data["time"]
     fig = Figure(figsize=(9, 3.6), layout="constrained")
     ax = fig.subplots()
@@ -50,6 +53,8 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
 
 def acceleration_figure(data: np.ndarray, *, title: str) -> Figure:
     """Measured (noisy) vs estimated sprung and unsprung accelerations."""
+    from matplotlib.figure import Figure
+
     t = data["time"]
     fig = Figure(figsize=(9, 5), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
@@ -79,6 +84,8 @@ def run_figures(data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG at ``path`` (folders created), with the Agg renderer."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     path = Path(path)
     FigureCanvasAgg(fig)  # attaches itself to fig: no pyplot, no global backend
     try:
@@ -91,12 +98,17 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
 
 class FigureWriter:
     """:func:`run_figures` in ``workers`` processes (default: one per core); use as a context
-    manager, or call :meth:`close`, which waits and returns every path written in order."""
+    manager, or call :meth:`close`, which waits and returns every path written in order.
+
+    The workers start at once and import matplotlib (0.3 s) while the caller runs its
+    experiments; the caller itself never imports it."""
 
     def __init__(self, workers: int | None = None) -> None:
         method = "fork" if sys.platform.startswith("linux") else "spawn"
-        self._pool = ProcessPoolExecutor(max(1, workers or os.cpu_count() or 1),
-                                         mp_context=multiprocessing.get_context(method))
+        n = max(1, workers or os.cpu_count() or 1)
+        self._pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context(method))
+        for _ in range(n):  # starts the workers now
+            self._pool.submit(_import_matplotlib)
         self._jobs: list[Future[Path]] = []
 
     def submit(self, data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
@@ -134,3 +146,8 @@ def _force_png(data: np.ndarray, path: Path, **kw: Any) -> Path:
 
 def _accelerations_png(data: np.ndarray, path: Path, *, title: str) -> Path:
     return save_figure(acceleration_figure(data, title=title), path)
+
+
+def _import_matplotlib() -> None:
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure  # noqa: F401
