@@ -25,20 +25,24 @@ import tempfile
 from collections.abc import Callable
 from importlib.resources import files
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from cosim import __version__
 from cosim.design import ObserverDesign
 from cosim.errors import CosimUserError
 from cosim.fmu import cache_dir
-from cosim.vehicle.params import DesignSettings, Parameters
+
+if TYPE_CHECKING:
+    from cosim.vehicle.params import Parameters
 
 _MEMO: dict[str, ObserverDesign] = {}
 _MAX_MEMO = 256
 
 
-def cached_design(params: Parameters, settings: DesignSettings,
+def cached_design(params: Parameters, settings: Any,
                   make: Callable[[], ObserverDesign]) -> ObserverDesign:
-    """The verified design for ``params`` and ``settings``; ``make()`` solves it when new."""
+    """The verified design for ``params`` and ``settings`` (a frozen dataclass of design
+    settings: its repr is part of the key); ``make()`` solves it when new."""
     key = design_key(params, settings)
     found = _MEMO.get(key)
     if found is None:
@@ -53,7 +57,7 @@ def cached_design(params: Parameters, settings: DesignSettings,
     return found
 
 
-def design_key(params: Parameters, settings: DesignSettings) -> str:
+def design_key(params: Parameters, settings: Any) -> str:
     """Hash of what a design depends on: inputs, package version, design source code."""
     h = hashlib.sha256(f"{__version__}\0{params!r}\0{settings!r}".encode())
     pkg = files("cosim.design")
