@@ -127,3 +127,17 @@ def test_interrupt_keeps_the_rows_done(fmus: dict[str, Path]) -> None:
         parts.append(err.value.result)
     assert parts[0].steps == parts[1].steps == 100 and len(parts[1].data) == 101
     assert parts[0].data.tobytes() == parts[1].data.tobytes()
+
+
+def test_without_a_compiler_auto_steps_in_python(fmus: dict[str, Path],
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    import cosim.master.native as native
+
+    monkeypatch.setattr(native, "library", lambda: None)
+    system = System.build([Component("road", fmus["road"])], [], ["road.z_r"],
+                          stop=0.01, step=1e-3)
+    with CoSimulation(system) as cs:
+        assert cs.engine == "python"
+        assert cs.run(progress=False).complete
+    with pytest.raises(SystemDefinitionError, match="cannot be built"):
+        CoSimulation(system, engine="native")
