@@ -10,6 +10,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from cosim import __version__
 from cosim.errors import CosimUserError
@@ -168,7 +169,13 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
                    "--realtime) is real time, 0.5 half speed; prints the lateness statistics "
                    "and writes SCENARIO_lateness.csv")
+    _add_no_figures(p)
     p.set_defaults(handler=_run_run)
+
+
+def _add_no_figures(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-figures", dest="figures", action="store_false",
+                   help="write no PNG figures (they take longer than the runs)")
 
 
 def _run_run(args: argparse.Namespace) -> int:
@@ -176,7 +183,6 @@ def _run_run(args: argparse.Namespace) -> int:
 
     from cosim.design import ObserverDesign
     from cosim.experiments.experiment import ensure_fmus, run_experiment, scenario_design
-    from cosim.experiments.plots import run_figures
     from cosim.experiments.scenario import load_scenario
     from cosim.master import CosimError
 
@@ -189,6 +195,9 @@ def _run_run(args: argparse.Namespace) -> int:
     design = (ObserverDesign.from_json(args.design) if args.design
               else scenario_design(sc))
     fmus = ensure_fmus()
+    # the figure workers start now and import matplotlib while this process runs (after a
+    # paced run only: they would take a core from it)
+    figures = _figure_writer() if args.figures and args.realtime is None else None
     pacer = None
     try:
         if args.realtime is None:
@@ -203,9 +212,13 @@ def _run_run(args: argparse.Namespace) -> int:
             print(f"partial results ({exc.result.steps} steps) written to {path}",
                   file=sys.stderr)
         raise
+    if args.figures and figures is None:
+        figures = _figure_writer()
+    if figures is not None:
+        figures.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
+                       metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
     csv_path = res.result.to_csv(out / f"{sc.name}.csv")
-    f1, f2 = run_figures(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
-                         metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+    pngs = figures.close() if figures is not None else []
     print(f"{sc.name}: {sc.description}")
     print(f"  design      {design.formulation}/{design.performance}, alpha {design.alpha:g}, "
           f"radius {design.radius:g}")
@@ -213,7 +226,7 @@ def _run_run(args: argparse.Namespace) -> int:
           f"{res.result.wall_time:.2f} s wall")
     print(f"  ESR         {res.esr:.4f}      (eq 20, t >= {sc.metric_start:g} s)")
     print(f"  NRMSE       {100 * res.nrmse:.2f} %    (eq 21)")
-    written = [csv_path, f1, f2]
+    written = [csv_path, *pngs]
     if pacer is not None:
         from cosim.master.results import write_csv
 
@@ -223,6 +236,12 @@ def _run_run(args: argparse.Namespace) -> int:
     for path in written:
         print(f"  wrote       {path}")
     return 0
+
+
+def _figure_writer() -> Any:
+    from cosim.experiments.plots import FigureWriter
+
+    return FigureWriter()
 
 
 def _add_table2(sub: argparse._SubParsersAction) -> None:
@@ -236,6 +255,7 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", metavar="DIR", default="results/table2",
                    help="output folder (default: results/table2)")
+    _add_no_figures(p)
     p.set_defaults(handler=_run_table2)
 
 
@@ -247,9 +267,10 @@ def _run_table2(args: argparse.Namespace) -> int:
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)
 
-    rows, refused = run_table2(Path(args.out), progress=progress)
+    rows, refused = run_table2(Path(args.out), progress=progress, figures=args.figures)
     print(format_table2(rows, refused))
-    print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv and figures")
+    print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv"
+          + (" and figures" if args.figures else ""))
     return 0
 
 

@@ -41,17 +41,23 @@ import math
 import time
 import warnings
 from dataclasses import replace
+from typing import TYPE_CHECKING, NamedTuple
 
-import control
-import cvxpy as cp
 import numpy as np
 from scipy.linalg import expm, matrix_balance, solve_discrete_are, solve_discrete_lyapunov
 
+from cosim.design.lazy import OnUse
 from cosim.design.record import ObserverDesign
 from cosim.errors import DesignError
 from cosim.vehicle.design_settings import DesignSettings
 from cosim.vehicle.observer_model import ObserverModel, observer_model
 from cosim.vehicle.params import Parameters
+
+if TYPE_CHECKING:
+    import control
+    import cvxpy as cp
+else:
+    cp = OnUse("cvxpy")  # only a design that is solved pays cvxpy's import
 
 #: Strict LMI margin (scaled coordinates).
 MARGIN = 1e-8
@@ -81,7 +87,7 @@ def design_discrete(params: Parameters, settings: DesignSettings,
         gamma_best, _, _ = _solve(plant, "hinf", None, solver)
         gamma_bound = s.mixed_bound * gamma_best
         value, (Gs, Y), status = _solve(plant, "h2", None, solver)
-        if _hinf(_error_system(model, plant.T @ np.linalg.solve(Gs, Y), s, params)) > (
+        if _hinf(_closed_loop_matrices(model, plant.T @ np.linalg.solve(Gs, Y), s, params)) > (
                 gamma_bound * (1.0 - VERIFY_RTOL)):  # the H2 optimum breaks the bound
             try:
                 value, (Gs, Y), status = _solve(plant, "mixed", gamma_bound, solver)
@@ -122,19 +128,33 @@ def closed_loop(model: ObserverModel, K: np.ndarray, ts: float,
 
 def error_system(design: ObserverDesign) -> control.StateSpace:
     """The discrete error system w -> F_D_hat - F_D, inputs [process (scaled), sensor noise]."""
+    import control
+
+    m = _error_matrices(design)
+    return control.ss(m.A, m.B, m.C, m.D, design.sample_time)
+
+
+class _Matrices(NamedTuple):
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def _error_matrices(design: ObserverDesign) -> _Matrices:
     model = observer_model(design.params, design.settings.structure)
-    return _error_system(model, design.sample_time * np.asarray(design.L), design.settings,
-                         design.params)
+    return _closed_loop_matrices(model, design.sample_time * np.asarray(design.L),
+                                 design.settings, design.params)
 
 
-def _error_system(model: ObserverModel, K: np.ndarray, s: DesignSettings, params: Parameters
-                  ) -> control.StateSpace:
+def _closed_loop_matrices(model: ObserverModel, K: np.ndarray, s: DesignSettings,
+                          params: Parameters) -> _Matrices:
     ts = s.sample_time
     Bw = process_input(model, s, ts)
     ImKC = np.eye(model.n) - K @ model.C
     Dv = np.diag(params.dC)
     B = np.hstack([ImKC @ Bw, -K @ Dv])
-    return control.ss(closed_loop(model, K, ts), B, model.cF, np.zeros((1, B.shape[1])), ts)
+    return _Matrices(closed_loop(model, K, ts), B, model.cF, np.zeros((1, B.shape[1])))
 
 
 def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
@@ -159,7 +179,7 @@ def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
             raise DesignError(
                 f"design verification failed: eigenvalue with |z| = {worst:.6g} > "
                 f"e^(-decay Ts) = {r:.6g} (solver status {design.solver_status})")
-    sys_ = error_system(design)
+    sys_ = _error_matrices(design)
     hinf = _hinf(sys_)
     Wo = solve_discrete_lyapunov(sys_.A.T, sys_.C.T @ sys_.C)
     h2 = float(math.sqrt(max(float(np.trace(sys_.B.T @ Wo @ sys_.B)), 0.0)))
@@ -330,13 +350,24 @@ def _vertices(model: ObserverModel, params: Parameters, s: DesignSettings) -> li
     return verts
 
 
-def _hinf(system: control.StateSpace) -> float:
+def _hinf(m: _Matrices) -> float:
+    """H-infinity norm of a stable discrete system by slycot's ab13dd (as python-control's
+    system_norm calls it, without importing python-control)."""
+    from slycot import ab13dd
+
+    if np.any(np.abs(np.linalg.eigvals(m.A)) >= 1.0 - 1e-12):
+        return math.inf
+    n, k, p = m.A.shape[0], m.B.shape[1], m.C.shape[0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        try:
-            return float(control.system_norm(system, p="inf", tol=1e-12))
-        except ArithmeticError:
-            return float(control.system_norm(system, p="inf"))
+        for tol in (1e-12, 1e-6):
+            try:
+                gpeak, _ = ab13dd("D", "I", "S", "Z", n, k, p, m.A, np.eye(n), m.B, m.C, m.D,
+                                  tol)
+                return float(gpeak)
+            except ArithmeticError:
+                continue
+    raise ArithmeticError("ab13dd did not converge")
 
 
 def _expm(A: np.ndarray, ts: float) -> np.ndarray:

@@ -21,6 +21,7 @@ import numpy as np
 
 from cosim.design import ObserverDesign, design
 from cosim.errors import CosimUserError
+from cosim.experiments.designs import cached_design
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.sampled import XHAT0, ObserverStepper, estimate, observer_parameters
 from cosim.experiments.scenario import Scenario
@@ -95,9 +96,11 @@ DEFAULT_SAMPLE_TIME = 0.001
 
 def design_for(params: Parameters, settings: DesignSettings,
                step: float = DEFAULT_SAMPLE_TIME) -> ObserverDesign:
-    """Design the observer for a parameter set and design settings (verified); a discrete
-    design with sample_time 0 is made for ``step``."""
-    return design(params, settings.for_step(step))
+    """Design the observer for a parameter set and design settings (verified; solved once
+    per user and kept, see :mod:`cosim.experiments.designs`); a discrete design with
+    sample_time 0 is made for ``step``."""
+    s = settings.for_step(step)
+    return cached_design(params, s, lambda: design(params, s))
 
 
 def ensure_fmus(out_dir: str | Path | None = None,
