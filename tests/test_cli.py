@@ -16,9 +16,13 @@ def _cosim(*args: str) -> subprocess.CompletedProcess[str]:
                           text=True, timeout=120)
 
 
+# cosim 0.1's continuous design of LMI (19): the paper's model, no channel for the damper
+CONTINUOUS = ("--time", "continuous", "--no-bias-states", "--model-error-weight", "0")
+
+
 def test_design_prints_verified_paper_alpha(tmp_path: Path) -> None:
     out = tmp_path / "d.json"
-    res = _cosim("design", "--alpha", "10", "--json", str(out))
+    res = _cosim("design", *CONTINUOUS, "--alpha", "10", "--json", str(out))
     assert res.returncode == 0, res.stderr
     text = res.stdout
     assert "PASSED" in text and "gamma" in text and "Poles of A - L C" in text
@@ -28,7 +32,7 @@ def test_design_prints_verified_paper_alpha(tmp_path: Path) -> None:
 
 
 def test_refused_design_exits_2_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["design", "--alpha", "500", "--radius", "1000"]) == 2
+    assert main(["design", *CONTINUOUS, "--alpha", "500", "--radius", "1000"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("cosim: error: LMI infeasible") and err.count("\n") == 1
 
@@ -57,3 +61,18 @@ def test_help_explains_every_option() -> None:
     assert res.returncode == 0
     for opt in ("--params", "--alpha", "--radius", "--formulation", "--performance", "--json"):
         assert opt in res.stdout
+
+
+def test_default_design_is_discrete_at_the_step(tmp_path: Path) -> None:
+    out = tmp_path / "d.json"
+    res = _cosim("design", "--json", str(out))
+    assert res.returncode == 0, res.stderr
+    assert "discrete, a posteriori at 1 ms   method hinf" in res.stdout
+    assert "PASSED" in res.stdout and "bus " in res.stdout  # the offset states' gains
+    record = json.loads(out.read_text())
+    assert record["settings"]["time"] == "discrete" and record["settings"]["sample_time"] == 0.001
+    assert len(record["L"]) == 7  # eq (7)'s five states and two sensor offsets
+    five = _cosim("design", "--sample-time", "0.005", "--damper-lag", "field",
+                  "--filter-cutoff", "200")
+    assert five.returncode == 0 and "a posteriori at 5 ms" in five.stdout
+    assert "anti-alias filter 200 Hz" in five.stdout

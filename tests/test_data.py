@@ -22,8 +22,10 @@ def test_every_location_is_package_data_on_disk() -> None:
     assert data.fmu_src_dir() == Path(str(files("cosim.data.fmu_src")))
     assert DEFAULT_PARAMS_FILE == data.params_file() and DEFAULT_PARAMS_FILE.is_file()
     assert SCENARIO_DIR == data.scenario_dir()
-    assert sorted(p.name for p in SCENARIO_DIR.glob("*.toml")) == [
-        f"test{k}.toml" for k in range(1, 7)]
+    assert sorted(p.name for p in SCENARIO_DIR.glob("*.toml")) == sorted(
+        [f"test{k}.toml" for k in range(1, 7)]
+        + [f"rig_{n}.toml" for n in ("bumps", "potholes", "rough", "tune", "wheelhop")])
+    assert (data.robustness_dir() / "suite.toml").is_file()
     assert data.paper_table2_file().is_file() and EXAMPLE.is_file()
     assert shipped_specs() == ["design_alpha", "design_outputs", "robustness_tau"]
     assert FMU_SRC == data.fmu_src_dir()

@@ -13,7 +13,6 @@ import pytest
 
 from cosim.experiments.experiment import design_for, scenario_system
 from cosim.experiments.scenario import load_scenario
-from cosim.fmu import gain_starts
 from cosim.master import Component, CosimError, CoSimulation, System, SystemDefinitionError
 from cosim.master.native import library
 
@@ -49,7 +48,7 @@ def test_many_instances_scattered_inputs(fmus: dict[str, Path], algorithm: str) 
     the plant's inputs are staged (their sources are not adjacent), the observers' are set
     in place."""
     sc = load_scenario("test2")
-    gain = gain_starts(design_for(sc.params, sc.design).L)
+    gain = design_for(sc.params, sc.design).fmu_parameters()
     comps = [Component("obs2", fmus["observer"], {**gain, "input_hold": 1}),
              Component("road", fmus["road"], {"profile": 2}),
              Component("road_b", fmus["road"], {"profile": 3}),

@@ -220,8 +220,7 @@ def _run_run(args: argparse.Namespace) -> int:
     csv_path = res.result.to_csv(out / f"{sc.name}.csv")
     pngs = figures.close() if figures is not None else []
     print(f"{sc.name}: {sc.description}")
-    print(f"  design      {design.formulation}/{design.performance}, alpha {design.alpha:g}, "
-          f"radius {design.radius:g}")
+    print(f"  design      {design.label()}")
     print(f"  run         {res.result.steps} steps of {sc.step:g} s, {args.algorithm}, "
           f"{res.result.wall_time:.2f} s wall")
     print(f"  ESR         {res.esr:.4f}      (eq 20, t >= {sc.metric_start:g} s)")

@@ -76,11 +76,18 @@ class ObserverDesign:
         return self.settings.sample_time if self.discrete else 0.0
 
     def label(self) -> str:
-        """A short name: e.g. 'continuous hinf separate/force' or 'discrete mixed 5 ms'."""
+        """A short name: 'continuous separate/force, alpha 10, radius 300' or 'discrete hinf
+        at 5 ms' (with the structure's additions to eq 7)."""
         s = self.settings
+        st = s.structure
+        extra = [n for n, on in (("field lag", st.damper_lag == "field"),
+                                 (f"{st.filter_cutoff:g} Hz filter", st.filter),
+                                 ("offsets", st.bias_states)) if on]
+        tail = f" (+ {', '.join(extra)})" if extra else ""
         if not self.discrete:
-            return f"continuous hinf {s.formulation}/{s.performance}"
-        return f"discrete {s.method} {1e3 * s.sample_time:g} ms"
+            return (f"continuous {s.formulation}/{s.performance}, alpha {s.alpha:g}, radius "
+                    f"{s.radius:g}{tail}")
+        return f"discrete {s.method} at {1e3 * s.sample_time:g} ms{tail}"
 
     def fmu_parameters(self) -> dict[str, float | int]:
         """The HinfObserver parameters of this design: every gain (absent rows 0), the

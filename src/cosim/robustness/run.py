@@ -37,7 +37,7 @@ class CaseResult:
     wall: float = 0.0  # s
 
 
-class _Designs:
+class DesignCache:
     """Designs made once per (parameter set, settings) over a suite run."""
 
     def __init__(self) -> None:
@@ -60,7 +60,7 @@ class _Designs:
 def run_suite(suite: Suite, fmus: dict[str, Path], cases: Iterable[Case] | None = None,
               progress: Callable[[str], None] | None = None) -> list[CaseResult]:
     """Run ``cases`` (default: the suite's cases and ablations) with every estimator."""
-    designs = _Designs()
+    designs = DesignCache()
     out = []
     for case in (cases if cases is not None else suite.cases + suite.ablations):
         if progress:
@@ -96,10 +96,10 @@ def prepare(case: Case, fmus: dict[str, Path]) -> Prepared:
 
 
 def evaluate(prep: Prepared, estimators: Iterable[EstimatorSpec], fmus: dict[str, Path],
-             designs: _Designs | None = None) -> CaseResult:
+             designs: DesignCache | None = None) -> CaseResult:
     """Every estimator on a prepared case's samples; ESR and NRMSE over its metric window."""
     start = time.perf_counter()
-    designs = designs or _Designs()
+    designs = designs or DesignCache()
     sc, s = prep.scenario, prep.samples
     res = CaseResult(case=prep.case, scenario=sc, time=s.time, force=prep.force,
                      liftoff=prep.liftoff, clipped=prep.clipped)
@@ -117,7 +117,7 @@ def evaluate(prep: Prepared, estimators: Iterable[EstimatorSpec], fmus: dict[str
 
 
 def run_case(suite: Suite, case: Case, fmus: dict[str, Path],
-             designs: _Designs | None = None,
+             designs: DesignCache | None = None,
              estimators: Iterable[EstimatorSpec] | None = None) -> CaseResult:
     """One case: the physics once, then every estimator on its samples."""
     return evaluate(prepare(case, fmus),
@@ -125,13 +125,13 @@ def run_case(suite: Suite, case: Case, fmus: dict[str, Path],
 
 
 def make_estimator(spec: EstimatorSpec, sc: Scenario, fmus: dict[str, Path],
-                   designs: _Designs | None = None
+                   designs: DesignCache | None = None
                    ) -> FmuObserver | KalmanFilter | ExtendedKalmanFilter:
     """The estimator of ``spec`` for scenario ``sc`` (its sample time and initial state)."""
     x0 = tuple(sc.observer[k] for k in ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def",
                                          "xhat0_dz_us", "xhat0_F_ER"))
     if spec.kind == "design":
-        d = (designs or _Designs()).get(sc, spec)
+        d = (designs or DesignCache()).get(sc, spec)
         return FmuObserver(d, fmus["observer"], name=spec.label, x0=x0,
                            input_hold=spec.input_hold)
     cls = KalmanFilter if spec.kind == "kalman" else ExtendedKalmanFilter

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from cosim.estimators import NoiseSettings
-from cosim.robustness.run import _Designs, evaluate, prepare
+from cosim.robustness.run import DesignCache, evaluate, prepare
 from cosim.robustness.spec import EstimatorSpec, Suite
 
 #: The grid: road velocity intensity (m^2/s) and F_ER model-error intensity (N^2/s). The
@@ -50,7 +50,7 @@ def tune(suite: Suite, fmus: dict[str, Path], names: Sequence[str],
          progress: Callable[[str], None] | None = None) -> list[TuningPoint]:
     """The worst ESR over ``sample_times`` of each estimator of ``names`` at every grid point,
     on the tuning case (its physics run once per sample time)."""
-    designs = _Designs()
+    designs = DesignCache()
     base = suite.tuning_case
     preps = [prepare(replace(base, overrides={**base.overrides, "scenario.sample_time": ts}),
                      fmus) for ts in sample_times]
