@@ -66,7 +66,9 @@ FIELDS: dict[str, Field] = {
                    "e^(-decay t) (0: stable)"),
     "road_weight": Field("m2/s", "pos", "intensity of the road velocity, white noise"),
     "model_error_weight": Field("N2/s", "nonneg", "intensity of the damper-model error on the "
-                                "F_ER equation, white noise (0: none)"),
+                                "F_ER equation, white noise (0: none; a continuous design "
+                                "weighs it sqrt(weight / road_weight) beside the paper's unit "
+                                "road and its dC noise)"),
     "bias_weight": Field("m2/s5", "pos", "intensity of each sensor offset's random walk"),
     "robust_duty": Field("1", "nonneg", "discrete designs: also decay where the damper's "
                          "slope is largest, for duties up to this (0: not asked)"),
