@@ -22,7 +22,7 @@ def test_table2_end_to_end(tmp_path: Path) -> None:
         rows = list(csv.DictReader(fh))
     assert [int(r["test"]) for r in rows] == [1, 2, 3, 4, 5, 6]
     for r in rows:
-        for key in ("esr_default", "esr_paper_design"):
+        for key in ("esr_default", "esr_continuous", "esr_paper_design"):
             v = float(r[key])
             assert math.isfinite(v) and 0.0 <= v < 1.0, (r["test"], key, v)
     # the README's claim: the default design at or below the paper's simulation column

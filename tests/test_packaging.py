@@ -201,7 +201,7 @@ def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> N
     run = _cosim(user, "run", "test2").stdout
     test2 = next(r for r in _readme_table() if r.startswith("| 2 |")).split("|")
     assert f"ESR         {test2[4].strip()} " in run  # the README's Table 2, default design
-    assert f"NRMSE       {test2[7].strip().removesuffix('%')} %" in run
+    assert f"NRMSE       {test2[8].strip().removesuffix('%')} %" in run
     out = user["work"] / "results" / "test2"
     assert (out / "test2.csv").read_text().count("\n") == 20002  # header + 20 s at 1 ms
     assert (out / "test2_force.png").stat().st_size > 10_000

@@ -1,8 +1,10 @@
-"""Table 2 of the paper, reproduced: the six experiments with two observer designs.
+"""Table 2 of the paper, reproduced: the six experiments with three observer designs.
 
-``default`` is the scenario's design (the project default: separate channels, force output);
-``paper`` is the literal design of the paper: lumped w of eq (19), I_n performance output,
-alpha = 10, with the default pole disk (without a disk the LMI is ill-posed, decision 6).
+``default`` is the scenario's design (the package default: the discrete H-infinity design);
+``continuous`` is cosim 0.1's default, LMI (19) with separate channels and the force output
+on eq (7); ``paper`` is the literal design of the paper: lumped w of eq (19), I_n performance
+output, alpha = 10, with the default pole disk (without a disk the LMI is ill-posed,
+decision 6).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import csv
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -25,7 +27,7 @@ if TYPE_CHECKING:
     from cosim.experiments.plots import FigureWriter
 
 PAPER_TABLE2 = paper_table2_file()
-DESIGNS = ("default", "paper")
+DESIGNS = ("default", "continuous", "paper")
 
 
 @dataclass(frozen=True)
@@ -56,9 +58,15 @@ def literal_paper_settings(scenario: Scenario) -> DesignSettings:
                           performance="states")
 
 
+def continuous_settings(scenario: Scenario) -> DesignSettings:
+    """cosim 0.1's default: LMI (19) with separate channels and the force output, on eq (7)."""
+    return replace(scenario.design, time="continuous", model_error_weight=0.0,
+                   damper_lag="force", filter_cutoff=0.0, bias_states=False)
+
+
 def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = None,
                figures: bool = True) -> tuple[list[Table2Row], dict[str, str]]:
-    """Run the six scenarios with both designs; write table2.md, table2.csv and figures.
+    """Run the six scenarios with the three designs; write table2.md, table2.csv and figures.
 
     Returns the rows and {design name: refusal reason} for designs that did not verify.
     """
@@ -74,7 +82,8 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
     for path in shipped_scenarios():
         sc = load_scenario(path)
         designs: dict[str, ObserverDesign | None] = {}
-        for name, settings in (("default", sc.design), ("paper", literal_paper_settings(sc))):
+        for name, settings in (("default", sc.design), ("continuous", continuous_settings(sc)),
+                               ("paper", literal_paper_settings(sc))):
             try:
                 designs[name] = design_for(sc.params, settings)
             except DesignError as exc:
@@ -107,20 +116,18 @@ def _figures(res: ExperimentResult, out: Path, writer: FigureWriter) -> None:
 
 
 def format_table2(rows: list[Table2Row], refused: dict[str, str] | None = None) -> str:
-    """Markdown table: paper simulation column beside ours, both designs."""
+    """Markdown table: paper simulation column beside ours, the three designs."""
     lines = [
-        "| test | scenario | ESR paper | ESR default | ESR literal paper design "
-        "| NRMSE paper | NRMSE default | NRMSE literal paper design |",
-        "|---|---|---|---|---|---|---|---|",
+        "| test | scenario | ESR paper | ESR default | ESR cosim 0.1 continuous "
+        "| ESR literal paper design | NRMSE paper | NRMSE default "
+        "| NRMSE cosim 0.1 continuous | NRMSE literal paper design |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(
-            f"| {r.test} | {r.description} | {r.paper_esr:.4f} "
-            f"| {_cell(r.esr['default'], r.paper_esr, '{:.4f}')} "
-            f"| {_cell(r.esr['paper'], r.paper_esr, '{:.4f}')} "
-            f"| {100 * r.paper_nrmse:.2f} % "
-            f"| {_cell(r.nrmse['default'], r.paper_nrmse, '{:.2%}')} "
-            f"| {_cell(r.nrmse['paper'], r.paper_nrmse, '{:.2%}')} |")
+        esr = " | ".join(_cell(r.esr[n], r.paper_esr, "{:.4f}") for n in DESIGNS)
+        nrmse = " | ".join(_cell(r.nrmse[n], r.paper_nrmse, "{:.2%}") for n in DESIGNS)
+        lines.append(f"| {r.test} | {r.description} | {r.paper_esr:.4f} | {esr} "
+                     f"| {100 * r.paper_nrmse:.2f} % | {nrmse} |")
     met = sum(1 for r in rows for v, p in ((r.esr["default"], r.paper_esr),
                                            (r.nrmse["default"], r.paper_nrmse))
               if v is not None and v <= p)
@@ -137,11 +144,13 @@ def write_table2(rows: list[Table2Row], out: Path, refused: dict[str, str]) -> N
         (out / "table2.md").write_text(format_table2(rows, refused) + "\n", encoding="utf-8")
         with (out / "table2.csv").open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
-            w.writerow(["test", "scenario", "esr_paper", "esr_default", "esr_paper_design",
-                        "nrmse_paper", "nrmse_default", "nrmse_paper_design"])
+            w.writerow(["test", "scenario", "esr_paper", "esr_default", "esr_continuous",
+                        "esr_paper_design", "nrmse_paper", "nrmse_default",
+                        "nrmse_continuous", "nrmse_paper_design"])
             for r in rows:
-                w.writerow([r.test, r.scenario, r.paper_esr, r.esr["default"], r.esr["paper"],
-                            r.paper_nrmse, r.nrmse["default"], r.nrmse["paper"]])
+                w.writerow([r.test, r.scenario, r.paper_esr,
+                            *(r.esr[n] for n in DESIGNS), r.paper_nrmse,
+                            *(r.nrmse[n] for n in DESIGNS)])
     except OSError as exc:
         raise CosimUserError(f"{out}: cannot write Table 2 ({exc})") from None
 
