@@ -70,6 +70,16 @@ def test_robust_duty_makes_the_slope_vertex_decay() -> None:
             np.exp(-0.5 * s.sample_time) * (1 + 1e-6))
 
 
+@pytest.mark.parametrize("method", ["hinf", "h2"])
+@pytest.mark.parametrize("structure", [{}, RIG])
+def test_no_model_error_channel_is_a_valid_design(method: str, structure: dict) -> None:
+    """model_error_weight = 0 leaves F_ER without process noise (it is then exactly
+    predictable): a valid request, which once broke the solver's coordinates."""
+    s = _settings(method=method, model_error_weight=0.0, robust_duty=0.35, **structure)
+    d = design(P, s)
+    assert np.isfinite(d.h2_force) and np.all(np.abs(d.poles) < 1.0)
+
+
 def test_discrete_record_round_trip_and_recheck(tmp_path: Path) -> None:
     d = design(P, _settings(method="mixed", robust_duty=0.35, **RIG))
     path = tmp_path / "d.json"

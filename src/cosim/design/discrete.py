@@ -63,6 +63,8 @@ else:
 MARGIN = 1e-8
 #: Relative tolerance of the verification.
 VERIFY_RTOL = 1e-6
+#: F_ER model-error intensity of the scaling only, N^2/s (the default design's).
+SCALING_MODEL_ERROR = 10.0
 #: Largest sample time a design accepts, s.
 MAX_SAMPLE_TIME = 0.1
 
@@ -221,7 +223,10 @@ class _DiscretePlant:
         Bw = process_input(model, s, ts)
         Dv = np.diag(params.dC)
         C = model.C
-        Pm = _prior_covariance(Ad[0], C, Bw, Dv)
+        # the scaling's covariance gives F_ER a model error even when the design has none:
+        # without it F_ER's prior variance is zero, and the coordinates degenerate
+        scale = replace(s, model_error_weight=max(s.model_error_weight, SCALING_MODEL_ERROR))
+        Pm = _prior_covariance(Ad[0], C, process_input(model, scale, ts), Dv)
         # x = T x_s with T T^T = Pm: the Kalman filter's prior covariance is I in x_s
         try:
             self.T = np.linalg.cholesky(0.5 * (Pm + Pm.T))
