@@ -113,3 +113,20 @@ def test_targets_tally() -> None:
     assert t == {"cases": 2, "target": 1, "stretch": 1, "beats_baselines": 1,
                  "worst": 0.12, "worst_case": "b"}
     assert "in 1 of 2 cases" in format_report(suite, results)
+
+
+def test_default_design_holds_over_the_duty(fmus: dict[str, Path]) -> None:
+    """On the paper's own plant the literal paper design degrades with the duty (ESR 0.0068
+    at 35 %, 0.41 at 90 % in a full run); the default, decaying at the damper's steepest
+    slope (robust_duty), does not."""
+    from cosim.experiments.table2 import literal_paper_settings
+
+    esr: dict[tuple[str, float], float] = {}
+    for duty in (0.35, 0.9):
+        sc = load_scenario("test2", {"pwm.duty": duty, "scenario.duration": 6.0})
+        for name, settings in (("default", sc.design), ("paper", literal_paper_settings(sc))):
+            run = run_experiment(sc, design=design(sc.params, settings), fmus=fmus,
+                                 progress=False)
+            esr[name, duty] = run.esr
+    assert esr["default", 0.9] <= 1.5 * esr["default", 0.35] and esr["default", 0.9] < 0.01
+    assert esr["paper", 0.9] > 10 * esr["paper", 0.35]
