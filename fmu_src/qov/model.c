@@ -74,6 +74,7 @@ ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
     int n = d->i[I_n_substeps], j, k;
     double dt, need = h / r[R_max_substep];
     if (need > 1e6) need = 1e6; /* a sane bound for absurd steps or sub-step limits */
+    if (n > 100000) n = 100000; /* the validated limit of n_substeps, whatever the state */
     if (need > (double)n) n = (int)ceil(need - 1e-9);
     if (n < 1) n = 1;
     dt = h / n;

@@ -31,6 +31,7 @@
 #if N_WORK_REAL < ISO_WORK
 #error "n_work_real in road/variables.toml is too small for ISO_MAX sinusoids"
 #endif
+#define BUMP_OVERLAP 1000 /* bumps under the tire at once, at most (bump_length / spacing) */
 
 ModelStatus model_validate(const ModelData *d, void *ctx)
 {
@@ -38,12 +39,18 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
     const int *i = d->i;
     ModelStatus st = MODEL_OK;
 #define BAD(...) do { model_log(ctx, MODEL_ERROR, __VA_ARGS__); st = MODEL_ERROR; } while (0)
+    if (d->iw[0] < 0 || d->iw[0] > ISO_TERMS) /* a restored state's term count */
+        BAD("invalid internal state: %d ISO terms per lane, at most %d", d->iw[0], ISO_TERMS);
     switch (i[I_profile]) {
     case 1:
         MODEL_POS(ctx, st, r, bump_length);
         if (i[I_bump_count] < 0 || i[I_bump_count] > 1000000)
             BAD("invalid parameter bump_count = %d: must be in [0, 1000000]", i[I_bump_count]);
         MODEL_NONNEG(ctx, st, r, bump_spacing);
+        if (r[R_bump_spacing] > 0.0 && r[R_bump_length] / r[R_bump_spacing] > BUMP_OVERLAP)
+            BAD("invalid parameter bump_spacing = %g: must be 0 or at least bump_length / %d "
+                "(= %g): more bumps would overlap", r[R_bump_spacing], BUMP_OVERLAP,
+                r[R_bump_length] / BUMP_OVERLAP);
         break;
     case 2:
         if (i[I_iso_class] < 1 || i[I_iso_class] > 8)
@@ -149,22 +156,45 @@ static void iso_road(const double *w, int terms, double t, double *z, double *dz
 
 MODEL_STEP_NONE
 
+/* z_r and dz_r of the bumps under the tire at t: only bumps k whose interval
+ * [t_k, t_k + length] can hold t are visited (at most BUMP_OVERLAP + 2 of them, whatever
+ * bump_count), in increasing k as the test t_k <= t <= t_k + length of each one decides. */
+static void bumps(const double *r, int count, double t, double *z, double *dz)
+{
+    double len = r[R_bump_length], sp = r[R_bump_spacing], w = 2.0 * COSIM_PI / len;
+    double lo = 0.0, hi = (double)count - 1.0;
+    int k;
+    if (count < 1) return;
+    if (sp == 0.0) { /* every bump at bump_start */
+        double tk = r[R_bump_start];
+        if (t >= tk && t <= tk + len) {
+            *z = count * (0.5 * r[R_bump_height] * (1.0 - cos(w * (t - tk))));
+            *dz = count * (0.5 * r[R_bump_height] * w * sin(w * (t - tk)));
+        }
+        return;
+    }
+    if (ceil((t - r[R_bump_start] - len) / sp) - 1.0 > lo)
+        lo = ceil((t - r[R_bump_start] - len) / sp) - 1.0;
+    if (floor((t - r[R_bump_start]) / sp) + 1.0 < hi)
+        hi = floor((t - r[R_bump_start]) / sp) + 1.0;
+    if (!(lo <= hi)) return;
+    for (k = (int)lo; k <= (int)hi; k++) {
+        double tk = r[R_bump_start] + k * sp;
+        if (t < tk) break; /* bump starts are increasing */
+        if (t <= tk + len) {
+            *z += 0.5 * r[R_bump_height] * (1.0 - cos(w * (t - tk)));
+            *dz += 0.5 * r[R_bump_height] * w * sin(w * (t - tk));
+        }
+    }
+}
+
 ModelStatus model_outputs(ModelData *d, void *ctx)
 {
     double *r = d->r;
     double t = d->time, z = 0.0, dz = 0.0;
-    int k;
     (void)ctx;
     if (d->i[I_profile] == 1 && r[R_bump_length] > 0.0) {
-        double len = r[R_bump_length], w = 2.0 * COSIM_PI / len;
-        for (k = 0; k < d->i[I_bump_count]; k++) {
-            double tk = r[R_bump_start] + k * r[R_bump_spacing];
-            if (t < tk) break; /* bump starts are increasing */
-            if (t <= tk + len) {
-                z += 0.5 * r[R_bump_height] * (1.0 - cos(w * (t - tk)));
-                dz += 0.5 * r[R_bump_height] * w * sin(w * (t - tk));
-            }
-        }
+        bumps(r, d->i[I_bump_count], t, &z, &dz);
     } else if (d->i[I_profile] == 2) {
         int terms = d->iw[0];
         if (terms > 0 && terms <= ISO_TERMS) iso_road(d->w, terms, t, &z, &dz);

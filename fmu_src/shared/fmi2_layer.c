@@ -6,6 +6,18 @@
  * communication steps that land exactly on every communication point, and fmi2Reset from any
  * state. All state lives in the instance: many instances per process are independent.
  *
+ * Hostile use is refused at this layer, for every model alike:
+ * - no model function computes on parameters that model_validate (and the declared [min, max]
+ *   of each parameter) has not passed: validation runs before any output is computed, also in
+ *   Initialization Mode, and again when a parameter changes;
+ * - an input outside its declared [min, max] (its plausibility limits) is fmi2Error, unless
+ *   the variable is declared `saturate` (clamped, with a warning);
+ * - every value fmi2GetReal returns is finite, whichever state the instance is in;
+ * - an FMU state is known by its address: only states this instance allocated (fmi2GetFMUstate,
+ *   fmi2DeSerializeFMUstate) are read, written, set or freed, and a serialized state is
+ *   re-validated like a fresh initialization (time, finite values, limits, model_validate);
+ * - a step the time variable cannot represent (below its resolution at t) is refused.
+ *
  * The model (model.c) is reached only through model.h.
  */
 #include <math.h>
@@ -80,11 +92,15 @@ typedef struct {
     double start_time;
     double stop_time;
     int outputs_dirty;
+    int params_ok;                      /* the parameters passed validate_params */
+    void **states;                      /* FMU states allocated by this instance */
+    size_t n_states, cap_states;
     int n_out;                          /* the Real outputs: count, table rows */
     const VarInfo *out[COSIM_ALLOC(N_VARS)];
     unsigned char warned[COSIM_ALLOC(N_VARS)];
     char msg[MSG_LEN];
     char fmt[MSG_LEN];
+    ModelData cand;                     /* a state being checked before it replaces d */
 } Instance;
 
 /* ---------------------------------------------------------------- logging */
@@ -207,6 +223,7 @@ static void set_start_values(Instance *inst)
     inst->stop_time = 0.0;
     inst->stop_defined = 0;
     inst->outputs_dirty = 1;
+    inst->params_ok = 0;
 }
 
 /* The Real outputs of the table, found once (fmi2Instantiate) for check_outputs. */
@@ -236,19 +253,60 @@ static fmi2Status check_outputs(Instance *inst, const char *fn)
     return fmi2OK;
 }
 
-/* Bring outputs up to date after inputs or parameters changed. */
-static fmi2Status refresh(Instance *inst)
+/* Declared limits of a variable: [min, max] is narrower than the whole line. */
+static int has_limits(const VarInfo *v)
+{
+    return v->min > -HUGE_VAL || v->max < HUGE_VAL;
+}
+
+static double value_of(const ModelData *d, const VarInfo *v)
+{
+    if (v->type == VT_REAL) return d->r[v->index];
+    if (v->type == VT_INTEGER) return (double)d->i[v->index];
+    return (double)d->b[v->index];
+}
+
+/* The parameters of d: inside their declared [min, max], then the model's own rules
+ * (model_validate, which logs the reason). fmi2OK, fmi2Warning or fmi2Error. */
+static fmi2Status validate_params(Instance *inst, const ModelData *d, const char *fn)
+{
+    fmi2Status st = fmi2OK;
+    int k;
+    for (k = 0; k < N_VARS; k++) {
+        const VarInfo *v = model_variable(k);
+        double x;
+        if (v == NULL || v->causality != CA_PARAMETER || !has_limits(v)) continue;
+        x = value_of(d, v);
+        if (!(x >= v->min && x <= v->max)) {
+            LOG_ERR(inst, "%s: invalid parameter %s = %g: outside its limits [%g, %g]", fn,
+                    v->name, x, v->min, v->max);
+            st = fmi2Error;
+        }
+    }
+    st = worst(st, from_model(model_validate(d, inst)));
+    return st > fmi2Warning ? fmi2Error : st;
+}
+
+/* Bring outputs up to date after inputs or parameters changed. No model function runs on
+ * parameters that have not been validated, and computed outputs must be finite. */
+static fmi2Status refresh(Instance *inst, const char *fn)
 {
     fmi2Status st = fmi2OK;
     if (!inst->outputs_dirty) return fmi2OK;
-    if (inst->state == ST_INIT) {
-        st = worst(st, from_model(model_initialize(&inst->d, inst)));
-        st = worst(st, from_model(model_outputs(&inst->d, inst)));
-    } else if (inst->state == ST_STEP_COMPLETE) {
-        st = worst(st, from_model(model_outputs(&inst->d, inst)));
-    } else {
-        return fmi2OK; /* values as last computed */
+    if (!(inst->state & (ST_INIT | ST_STEP_COMPLETE))) return fmi2OK; /* as last computed */
+    if (!inst->params_ok) {
+        st = validate_params(inst, &inst->d, fn);
+        if (st > fmi2Warning) {
+            LOG_ERR(inst, "%s: outputs cannot be computed: invalid parameters (see above)", fn);
+            return fmi2Error;
+        }
+        inst->params_ok = 1;
     }
+    if (inst->state == ST_INIT) st = worst(st, from_model(model_initialize(&inst->d, inst)));
+    st = worst(st, from_model(model_outputs(&inst->d, inst)));
+    if (st > fmi2Warning) return st;
+    st = worst(st, check_outputs(inst, fn));
+    if (st > fmi2Warning) return st;
     inst->outputs_dirty = 0;
     return st;
 }
@@ -263,7 +321,7 @@ static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference 
         LOG_ERR(inst, "%s: NULL array with nvr=%lu", fn, (unsigned long)nvr);
         return fmi2Error;
     }
-    st = refresh(inst);
+    st = refresh(inst, fn);
     if (st > fmi2Warning) return st;
     for (n = 0; n < nvr; n++) {
         int k = model_lookup(type, vr[n]);
@@ -272,9 +330,19 @@ static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference 
             LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr[n]);
             return fmi2Error;
         }
-        if (type == VT_REAL) ((fmi2Real *)value)[n] = inst->d.r[v->index];
-        else if (type == VT_INTEGER) ((fmi2Integer *)value)[n] = inst->d.i[v->index];
-        else ((fmi2Boolean *)value)[n] = inst->d.b[v->index] ? fmi2True : fmi2False;
+        if (type == VT_REAL) {
+            double x = inst->d.r[v->index];
+            ((fmi2Real *)value)[n] = x;
+            if (!isfinite(x)) { /* e.g. in the Error state after a failed step */
+                LOG_ERR(inst, "%s: %s is not finite (%g) at t=%.17g", fn, v->name, x,
+                        inst->d.time);
+                st = fmi2Error;
+            }
+        } else if (type == VT_INTEGER) {
+            ((fmi2Integer *)value)[n] = inst->d.i[v->index];
+        } else {
+            ((fmi2Boolean *)value)[n] = inst->d.b[v->index] ? fmi2True : fmi2False;
+        }
     }
     return st;
 }
@@ -319,8 +387,13 @@ static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference 
                         inst->d.time);
                 return fmi2Error;
             }
-            if (v->saturate && (x < v->min || x > v->max)) {
+            if (v->causality == CA_INPUT && (x < v->min || x > v->max)) {
                 double y = x < v->min ? v->min : v->max;
+                if (!v->saturate) { /* beyond the plausibility limits: refused */
+                    LOG_ERR(inst, "%s: %s = %g outside its plausible range [%g, %g] at "
+                            "t=%.17g", fn, v->name, x, v->min, v->max, inst->d.time);
+                    return fmi2Error;
+                }
                 if (!inst->warned[k]) {
                     inst->warned[k] = 1;
                     log_msg(inst, fmi2Warning, LOG_WARNING,
@@ -332,10 +405,17 @@ static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference 
             }
             inst->d.r[v->index] = x;
         } else if (type == VT_INTEGER) {
-            inst->d.i[v->index] = ((const fmi2Integer *)value)[n];
+            int x = ((const fmi2Integer *)value)[n];
+            if (v->causality == CA_INPUT && ((double)x < v->min || (double)x > v->max)) {
+                LOG_ERR(inst, "%s: %s = %d outside its plausible range [%g, %g] at t=%.17g",
+                        fn, v->name, x, v->min, v->max, inst->d.time);
+                return fmi2Error;
+            }
+            inst->d.i[v->index] = x;
         } else {
             inst->d.b[v->index] = ((const fmi2Boolean *)value)[n] != fmi2False;
         }
+        if (v->causality == CA_PARAMETER) inst->params_ok = 0; /* validated before use */
         inst->outputs_dirty = 1;
     }
     return st;
@@ -483,24 +563,136 @@ static const char *check_bytes(const unsigned char *b, size_t size)
     return NULL;
 }
 
-static void deserialize(Instance *inst, const unsigned char *b)
+/* The saved fields besides the model data. */
+typedef struct {
+    int state, stop_defined;
+    double start_time, stop_time;
+} Saved;
+
+/* Decode checked bytes into d and *sv. */
+static void decode(const unsigned char *b, ModelData *d, Saved *sv)
 {
     Reader r;
     int k;
     r.p = b;
     r.pos = 8 + 4 + 4 + 8 + 20;
-    inst->state = get_i32(&r);
-    inst->stop_defined = get_i32(&r);
-    inst->start_time = get_f64(&r);
-    inst->stop_time = get_f64(&r);
-    inst->d.time = get_f64(&r);
-    for (k = 0; k < N_REAL; k++) inst->d.r[k] = get_f64(&r);
-    for (k = 0; k < N_INTEGER; k++) inst->d.i[k] = get_i32(&r);
-    for (k = 0; k < N_BOOLEAN; k++) inst->d.b[k] = get_i32(&r);
-    for (k = 0; k < N_WORK_REAL; k++) inst->d.w[k] = get_f64(&r);
-    for (k = 0; k < N_WORK_INTEGER; k++) inst->d.iw[k] = get_i32(&r);
+    sv->state = get_i32(&r);
+    sv->stop_defined = get_i32(&r);
+    sv->start_time = get_f64(&r);
+    sv->stop_time = get_f64(&r);
+    memset(d, 0, sizeof(*d));
+    d->time = get_f64(&r);
+    for (k = 0; k < N_REAL; k++) d->r[k] = get_f64(&r);
+    for (k = 0; k < N_INTEGER; k++) d->i[k] = get_i32(&r);
+    for (k = 0; k < N_BOOLEAN; k++) d->b[k] = get_i32(&r);
+    for (k = 0; k < N_WORK_REAL; k++) d->w[k] = get_f64(&r);
+    for (k = 0; k < N_WORK_INTEGER; k++) d->iw[k] = get_i32(&r);
+}
+
+/* The saved state of a model that has passed initialization. */
+#define ST_INITIALIZED (ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED)
+
+/* Serialized bytes (size checked by the caller) re-validated as if they were a fresh
+ * initialization: format and checksum, the saved time, every Real value finite, Booleans,
+ * inputs inside their declared limits, and, for a state past initialization, the parameters
+ * (declared limits and model_validate). On success the state is decoded into inst->cand and
+ * *sv; the instance itself is not touched. Logs the reason and returns 0 otherwise. */
+static int check_state(Instance *inst, const unsigned char *b, size_t size, Saved *sv,
+                       const char *fn)
+{
+    const char *why = check_bytes(b, size);
+    ModelData *d = &inst->cand;
+    int k;
+    if (why != NULL) {
+        LOG_ERR(inst, "%s: rejected: %s", fn, why);
+        return 0;
+    }
+    decode(b, d, sv);
+    if ((sv->stop_defined != 0 && sv->stop_defined != 1) || !isfinite(sv->start_time)
+        || !isfinite(sv->stop_time) || !isfinite(d->time) || d->time < sv->start_time
+        || (sv->stop_defined && (sv->stop_time < sv->start_time
+                                 || d->time > sv->stop_time
+                                    + 1e-9 * (fabs(sv->stop_time) + 1.0)))) {
+        LOG_ERR(inst, "%s: rejected: invalid time %g (start %g, stop %g)", fn, d->time,
+                sv->start_time, sv->stop_time);
+        return 0;
+    }
+    for (k = 0; k < N_VARS; k++) {
+        const VarInfo *v = model_variable(k);
+        double x;
+        if (v == NULL) continue;
+        x = value_of(d, v);
+        if ((v->type == VT_REAL && !isfinite(x)) || (v->type == VT_BOOLEAN && x != 0.0
+                                                    && x != 1.0)
+            || (v->causality == CA_INPUT && !(x >= v->min && x <= v->max))) {
+            LOG_ERR(inst, "%s: rejected: %s = %g is not a valid value", fn, v->name, x);
+            return 0;
+        }
+    }
+    for (k = 0; k < N_WORK_REAL; k++) {
+        if (!isfinite(d->w[k])) {
+            LOG_ERR(inst, "%s: rejected: internal state %d is not finite (%g)", fn, k, d->w[k]);
+            return 0;
+        }
+    }
+    if ((sv->state & ST_INITIALIZED) && validate_params(inst, d, fn) > fmi2Warning) {
+        LOG_ERR(inst, "%s: rejected: the state's parameters are invalid (see above)", fn);
+        return 0;
+    }
+    return 1;
+}
+
+/* Replace the instance's state with the checked candidate. */
+static void commit_state(Instance *inst, const Saved *sv)
+{
+    inst->d = inst->cand;
+    inst->state = sv->state;
+    inst->stop_defined = sv->stop_defined;
+    inst->start_time = sv->start_time;
+    inst->stop_time = sv->stop_time;
+    inst->params_ok = (sv->state & ST_INITIALIZED) != 0;
     inst->outputs_dirty = 1;
 }
+
+/* ---------------------------------------------------------------- the instance's states */
+
+/* An FMU state is known by its address only: a handle this instance did not allocate is
+ * never dereferenced (it may be uninitialised, freed, or another FMU's). */
+static int state_index(const Instance *inst, const void *s)
+{
+    size_t k;
+    if (s == NULL) return -1;
+    for (k = 0; k < inst->n_states; k++)
+        if (inst->states[k] == s) return (int)k;
+    return -1;
+}
+
+/* A new state buffer of SER_SIZE bytes, registered; NULL when out of memory. */
+static unsigned char *state_new(Instance *inst)
+{
+    unsigned char *p;
+    if (inst->n_states == inst->cap_states) {
+        size_t cap = inst->cap_states ? 2 * inst->cap_states : 8;
+        void **grown = (void **)inst->cb.allocateMemory(cap, sizeof(void *));
+        if (grown == NULL) return NULL;
+        if (inst->n_states) memcpy(grown, inst->states, inst->n_states * sizeof(void *));
+        if (inst->states) inst->cb.freeMemory(inst->states);
+        inst->states = grown;
+        inst->cap_states = cap;
+    }
+    p = (unsigned char *)inst->cb.allocateMemory(SER_SIZE, 1);
+    if (p != NULL) inst->states[inst->n_states++] = p;
+    return p;
+}
+
+static void state_free(Instance *inst, int k)
+{
+    inst->cb.freeMemory(inst->states[k]);
+    inst->states[k] = inst->states[--inst->n_states];
+}
+
+#define NOT_OURS "is not a state made by this instance (fmi2GetFMUstate or " \
+                 "fmi2DeSerializeFMUstate)"
 
 /* ================================================================ FMI 2.0 API */
 
@@ -602,6 +794,8 @@ void fmi2FreeInstance(fmi2Component c)
     log_msg(inst, fmi2OK, LOG_CALLS, "fmi2FreeInstance");
     freeMemory = inst->cb.freeMemory;
     if (freeMemory == NULL) return;
+    while (inst->n_states > 0) state_free(inst, (int)inst->n_states - 1);
+    if (inst->states) freeMemory(inst->states);
     if (inst->name) freeMemory(inst->name);
     freeMemory(inst);
 }
@@ -644,12 +838,13 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     Instance *inst = (Instance *)c;
     fmi2Status st = fmi2OK;
     if (!begin(inst, MASK_ExitInit, "fmi2ExitInitializationMode")) return fmi2Error;
-    st = worst(st, from_model(model_validate(&inst->d, inst)));
+    st = worst(st, validate_params(inst, &inst->d, "fmi2ExitInitializationMode"));
     if (st > fmi2Warning) {
         LOG_ERR(inst, "fmi2ExitInitializationMode: invalid parameters (see above)");
         st = fmi2Error;
         goto end;
     }
+    inst->params_ok = 1;
     st = worst(st, from_model(model_initialize(&inst->d, inst)));
     st = worst(st, from_model(model_outputs(&inst->d, inst)));
     if (st > fmi2Warning) goto end;
@@ -751,26 +946,26 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     Instance *inst = (Instance *)c;
     fmi2Status st = fmi2OK;
+    unsigned char *p;
     if (!begin(inst, MASK_FMUstate, "fmi2GetFMUstate")) return fmi2Error;
     if (FMUstate == NULL) {
         LOG_ERR(inst, "fmi2GetFMUstate: NULL FMUstate pointer");
         st = fmi2Error;
         goto end;
     }
-    if (*FMUstate != NULL && check_bytes((const unsigned char *)*FMUstate, SER_SIZE) != NULL) {
-        LOG_ERR(inst, "fmi2GetFMUstate: *FMUstate is not a state of this FMU");
+    if (*FMUstate != NULL && state_index(inst, *FMUstate) < 0) {
+        LOG_ERR(inst, "fmi2GetFMUstate: *FMUstate " NOT_OURS);
         st = fmi2Error;
         goto end;
     }
-    if (*FMUstate == NULL) {
-        *FMUstate = (fmi2FMUstate)inst->cb.allocateMemory(SER_SIZE, 1);
-        if (*FMUstate == NULL) {
-            LOG_ERR(inst, "fmi2GetFMUstate: out of memory");
-            st = fmi2Error;
-            goto end;
-        }
+    p = *FMUstate != NULL ? (unsigned char *)*FMUstate : state_new(inst);
+    if (p == NULL) {
+        LOG_ERR(inst, "fmi2GetFMUstate: out of memory");
+        st = fmi2Error;
+        goto end;
     }
-    serialize(inst, (unsigned char *)*FMUstate);
+    serialize(inst, p);
+    *FMUstate = (fmi2FMUstate)p;
 end:
     return finish(inst, st);
 }
@@ -779,15 +974,18 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
     Instance *inst = (Instance *)c;
     fmi2Status st = fmi2OK;
-    const char *why;
+    Saved sv;
     if (!begin(inst, MASK_FMUstate, "fmi2SetFMUstate")) return fmi2Error;
-    why = check_bytes((const unsigned char *)FMUstate, SER_SIZE);
-    if (why != NULL) {
-        LOG_ERR(inst, "fmi2SetFMUstate: rejected: %s", why);
+    if (state_index(inst, FMUstate) < 0) {
+        LOG_ERR(inst, "fmi2SetFMUstate: FMUstate %s", FMUstate ? NOT_OURS : "is NULL");
         st = fmi2Error;
         goto end;
     }
-    deserialize(inst, (const unsigned char *)FMUstate);
+    if (!check_state(inst, (const unsigned char *)FMUstate, SER_SIZE, &sv, "fmi2SetFMUstate")) {
+        st = fmi2Error;
+        goto end;
+    }
+    commit_state(inst, &sv);
 end:
     return finish(inst, st);
 }
@@ -795,22 +993,30 @@ end:
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     Instance *inst = (Instance *)c;
+    fmi2Status st = fmi2OK;
+    int k;
     if (!begin(inst, MASK_FreeFMUstate, "fmi2FreeFMUstate")) return fmi2Error;
     if (FMUstate != NULL && *FMUstate != NULL) {
-        inst->cb.freeMemory(*FMUstate);
-        *FMUstate = NULL;
+        k = state_index(inst, *FMUstate);
+        if (k < 0) {
+            LOG_ERR(inst, "fmi2FreeFMUstate: *FMUstate " NOT_OURS ": not freed");
+            st = fmi2Error;
+        } else {
+            state_free(inst, k);
+            *FMUstate = NULL;
+        }
     }
-    return finish(inst, fmi2OK);
+    return finish(inst, st);
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
     Instance *inst = (Instance *)c;
     fmi2Status st = fmi2OK;
-    (void)FMUstate;
     if (!begin(inst, MASK_FMUstate, "fmi2SerializedFMUstateSize")) return fmi2Error;
-    if (size == NULL) {
-        LOG_ERR(inst, "fmi2SerializedFMUstateSize: NULL size pointer");
+    if (size == NULL || state_index(inst, FMUstate) < 0) {
+        LOG_ERR(inst, "fmi2SerializedFMUstateSize: %s",
+                size == NULL ? "NULL size pointer" : "FMUstate " NOT_OURS);
         st = fmi2Error;
     } else {
         *size = SER_SIZE;
@@ -825,6 +1031,11 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     fmi2Status st = fmi2OK;
     const char *why;
     if (!begin(inst, MASK_FMUstate, "fmi2SerializeFMUstate")) return fmi2Error;
+    if (state_index(inst, FMUstate) < 0) {
+        LOG_ERR(inst, "fmi2SerializeFMUstate: FMUstate " NOT_OURS);
+        st = fmi2Error;
+        goto end;
+    }
     why = check_bytes((const unsigned char *)FMUstate, SER_SIZE);
     if (why != NULL || serializedState == NULL || size < SER_SIZE) {
         LOG_ERR(inst, "fmi2SerializeFMUstate: %s", why ? why : "buffer NULL or too small");
@@ -836,28 +1047,34 @@ end:
     return finish(inst, st);
 }
 
+/* FMUstate is an output: a handle this instance made is reused, anything else (NULL, an
+ * uninitialised variable, another FMU's state) is replaced by a new state, never written to. */
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
                                    size_t size, fmi2FMUstate *FMUstate)
 {
     Instance *inst = (Instance *)c;
     fmi2Status st = fmi2OK;
-    const char *why;
+    unsigned char *p;
+    Saved sv;
     if (!begin(inst, MASK_FMUstate, "fmi2DeSerializeFMUstate")) return fmi2Error;
-    why = check_bytes((const unsigned char *)serializedState, size);
-    if (why != NULL || FMUstate == NULL) {
-        LOG_ERR(inst, "fmi2DeSerializeFMUstate: rejected: %s", why ? why : "NULL FMUstate");
+    if (FMUstate == NULL) {
+        LOG_ERR(inst, "fmi2DeSerializeFMUstate: rejected: NULL FMUstate");
         st = fmi2Error;
         goto end;
     }
-    if (*FMUstate == NULL) {
-        *FMUstate = (fmi2FMUstate)inst->cb.allocateMemory(SER_SIZE, 1);
-        if (*FMUstate == NULL) {
-            LOG_ERR(inst, "fmi2DeSerializeFMUstate: out of memory");
-            st = fmi2Error;
-            goto end;
-        }
+    if (!check_state(inst, (const unsigned char *)serializedState, size, &sv,
+                     "fmi2DeSerializeFMUstate")) {
+        st = fmi2Error;
+        goto end;
     }
-    memcpy(*FMUstate, serializedState, SER_SIZE);
+    p = state_index(inst, *FMUstate) >= 0 ? (unsigned char *)*FMUstate : state_new(inst);
+    if (p == NULL) {
+        LOG_ERR(inst, "fmi2DeSerializeFMUstate: out of memory");
+        st = fmi2Error;
+        goto end;
+    }
+    memcpy(p, serializedState, SER_SIZE);
+    *FMUstate = (fmi2FMUstate)p;
 end:
     return finish(inst, st);
 }
@@ -910,8 +1127,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     double t = currentCommunicationPoint, h = communicationStepSize, tol;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!begin(inst, MASK_DoStep, "fmi2DoStep")) return fmi2Error;
-    if (!isfinite(t) || !isfinite(h) || !(h > 0.0)) {
+    if (!isfinite(t) || !isfinite(h) || !(h > 0.0) || !isfinite(t + h)) {
         LOG_ERR(inst, "fmi2DoStep: invalid communication point %g or step size %g", t, h);
+        st = fmi2Error;
+        goto end;
+    }
+    if (!((t + h) - t >= 0.5 * h)) { /* t + h would not be t advanced by h */
+        LOG_ERR(inst, "fmi2DoStep: step size %g is below the time resolution at t=%.17g",
+                h, t);
         st = fmi2Error;
         goto end;
     }
@@ -928,7 +1151,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         st = fmi2Error;
         goto end;
     }
-    st = worst(st, refresh(inst));
+    st = worst(st, refresh(inst, "fmi2DoStep"));
     if (st > fmi2Warning) goto end;
     st = worst(st, from_model(model_step(&inst->d, t, h, inst)));
     inst->d.time = t + h; /* land exactly on the next communication point */

@@ -59,10 +59,15 @@ const VarInfo *model_variable(int k);           /* k in [0, N_VARS) else NULL */
 int model_lookup(int type, unsigned int vr);    /* table index, -1 if unknown */
 
 /* --- implemented by each model.c --- */
-/* Check parameters (fmi2ExitInitializationMode). Log the reason and return MODEL_ERROR. */
+/* Check parameters. Log the reason and return MODEL_ERROR. The layer calls it before any
+ * other model function computes on new parameters (fmi2ExitInitializationMode, outputs in
+ * Initialization Mode, a changed tunable parameter) and on every restored FMU state past
+ * initialization, so it must also bound everything a loop count or an index comes from,
+ * including integer work values (iw) of a restored state; a zeroed work area (before
+ * model_initialize) must pass. The declared [min, max] of parameters is checked first. */
 ModelStatus model_validate(const ModelData *d, void *ctx);
-/* Set the internal state from the parameters, at d->time (start time). Must not crash for
- * invalid parameters (it also runs during initialization mode, before validation). */
+/* Set the internal state from the parameters, at d->time (start time). Runs only on
+ * parameters model_validate has passed. */
 ModelStatus model_initialize(ModelData *d, void *ctx);
 /* Advance the internal state from t to t + h, inputs held over the step. */
 ModelStatus model_step(ModelData *d, double t, double h, void *ctx);

@@ -312,6 +312,7 @@ def _check(src: str, decl: ModelDeclaration) -> None:
             raise DeclarationError(f"{where}: a {v.causality} needs a start value")
         if v.causality == "output" and v.start is not None:
             raise DeclarationError(f"{where}: outputs are calculated and have no start")
+        _check_limits(where, v)
         if v.start is not None:
             _check_start(where, v)
         if v.saturate and (v.causality != "input" or v.min is None or v.max is None):
@@ -325,6 +326,24 @@ def _check(src: str, decl: ModelDeclaration) -> None:
     for name in decl.stimuli:
         if name not in inputs:
             raise DeclarationError(f"{src}: [reference.stimuli] {name} is not an input")
+
+
+def _check_limits(where: str, v: Variable) -> None:
+    """min/max: finite numbers of the variable's type, min <= max. For an input they are its
+    plausibility limits (the FMU refuses a value beyond them unless ``saturate``); for a
+    parameter they are checked with the model's own rules at initialization."""
+    for key, bound in (("min", v.min), ("max", v.max)):
+        if bound is None:
+            continue
+        if v.type == "Boolean":
+            raise DeclarationError(f"{where}: a Boolean has no {key}")
+        if isinstance(bound, bool) or not isinstance(bound, int | float) or not math.isfinite(
+                bound) or (v.type == "Integer" and not isinstance(bound, int)):
+            raise DeclarationError(f"{where}: {key} must be a finite {v.type} value")
+        if v.type == "Integer" and not -(2**31) <= bound < 2**31:
+            raise DeclarationError(f"{where}: {key} must be a 32-bit integer")
+    if v.min is not None and v.max is not None and v.min > v.max:
+        raise DeclarationError(f"{where}: min {v.min} > max {v.max}")
 
 
 def _check_start(where: str, v: Variable) -> None:
