@@ -31,3 +31,11 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     from cosim.fmu import build_fmus
 
     return build_fmus(tmp_path_factory.mktemp("fmus"))
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--fuzz-calls", type=int, default=None, metavar="N",
+                     help="random FMI calls per FMU in test_fmu_fuzz (default 20000; the "
+                     "README's long run uses 200000)")
+    parser.addoption("--fuzz-seed", type=int, default=2026, metavar="S",
+                     help="seed of the FMI call-sequence fuzzer (default 2026)")
