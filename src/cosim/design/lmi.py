@@ -135,15 +135,15 @@ class ObserverDesign:
             return design
         except KeyError as exc:
             raise DesignError(f"{source}: design record has no field {exc}") from None
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, AttributeError, OverflowError) as exc:
             raise DesignError(f"{source}: malformed design record ({exc})") from None
 
     @classmethod
     def from_json(cls, path: str | Path) -> ObserverDesign:
         """Read a design record written by :meth:`to_json` (re-verified)."""
         try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
+            data = json.loads(Path(path).read_text(encoding="utf-8-sig"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise DesignError(f"{path}: cannot read design record ({exc})") from None
         return cls.from_dict(data, str(path))
 
@@ -175,8 +175,10 @@ def design_observer(
                 f"LMI infeasible for {where}: the solver finds no P > 0, Y placing every "
                 "observer pole in Re < -alpha and |s| < radius (lower alpha or raise radius)"
             )
-        raise DesignError(f"solver {solver} failed (numerical trouble) for {where}; "
-                          "the LMIs are badly conditioned there (try a smaller alpha)")
+        raise DesignError(f"solver {solver} failed (numerical trouble) for {where}; the LMIs "
+                          f"are badly conditioned there: the model's modes span "
+                          f"{_mode_span(params)} rad/s; check the parameters, or change "
+                          "alpha and radius")
     if P.value is None or Y.value is None or gamma.value is None:
         raise DesignError(f"solver {solver} returned no solution (status {status})")
     ss = state_space(params)
@@ -280,11 +282,24 @@ def hinf_norm(system: control.StateSpace) -> float:
             return float(control.system_norm(system, p="inf"))
 
 
+def _mode_span(params: Parameters) -> str:
+    """The range of |eigenvalue| of the model's A (its modes' speeds), as text."""
+    speeds = [abs(x) for x in np.linalg.eigvals(state_space(params).A) if abs(x) > 0.0]
+    return f"{min(speeds):.3g} to {max(speeds):.3g}" if speeds else "0"
+
+
+#: The largest alpha and radius, rad/s: a pole region faster than any sample rate.
+MAX_RATE = 1e6
+
+
 def _check_request(alpha: float, radius: float, formulation: str, performance: str) -> None:
     if not (math.isfinite(alpha) and alpha > 0.0):
         raise DesignError(f"alpha must be a finite number > 0, got {alpha!r}")
     if not (math.isfinite(radius) and radius > 0.0):
         raise DesignError(f"radius must be a finite number > 0, got {radius!r}")
+    if not (alpha <= MAX_RATE and radius <= MAX_RATE):
+        raise DesignError(f"alpha and radius must be at most {MAX_RATE:g} rad/s (faster "
+                          f"than any sample rate), got alpha {alpha!r}, radius {radius!r}")
     if radius <= alpha:
         raise DesignError(
             f"infeasible request: radius {radius:g} rad/s must exceed alpha {alpha:g} 1/s "

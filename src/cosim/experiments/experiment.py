@@ -40,6 +40,15 @@ RECORD = (
 FORCE, FORCE_HAT = "plant.F_D", "observer.F_D_hat"
 
 
+class ScoreError(CosimUserError):
+    """A run finished but its ESR or NRMSE cannot be computed; ``result`` holds the run, so
+    that what was computed is not lost."""
+
+    def __init__(self, message: str, result: SimulationResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
 @dataclass(frozen=True)
 class ExperimentResult:
     """A scenario's run: the recorded result, the design used and the two indices."""
@@ -128,9 +137,14 @@ def run_experiment(scenario: Scenario, *, design: ObserverDesign | None = None,
 
 def score(scenario: Scenario, design: ObserverDesign, result: SimulationResult
           ) -> ExperimentResult:
-    """ESR and NRMSE of a run over the scenario's metric window."""
+    """ESR and NRMSE of a run over the scenario's metric window; :class:`ScoreError`
+    (carrying the result) when they cannot be computed."""
     mask = window(result["time"], scenario.metric_start)
     est, act = result[FORCE_HAT][mask], result[FORCE][mask]
+    try:
+        indices = esr(est, act), nrmse(est, act)
+    except CosimUserError as exc:
+        raise ScoreError(f"{scenario.name}: {exc}", result) from None
     return ExperimentResult(scenario=scenario, design=design, result=result,
-                            esr=esr(est, act), nrmse=nrmse(est, act))
+                            esr=indices[0], nrmse=indices[1])
 

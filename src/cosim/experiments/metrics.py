@@ -10,10 +10,12 @@ from cosim.errors import CosimUserError
 def esr(estimate: np.ndarray, actual: np.ndarray) -> float:
     """Error to Signal Ratio, eq (20): Var(F_hat - F) / Var(F)."""
     est, act = _pair(estimate, actual)
-    var = float(np.var(act))
-    if var == 0.0:
-        raise CosimUserError("ESR undefined: the actual force has zero variance in the window")
-    return float(np.var(est - act)) / var
+    with np.errstate(over="ignore", invalid="ignore"):
+        var = float(np.var(act))
+        if var == 0.0:
+            raise CosimUserError("ESR undefined: the actual force has zero variance in the "
+                                 "window")
+        return _finite("ESR", float(np.var(est - act)) / var)
 
 
 def nrmse(estimate: np.ndarray, actual: np.ndarray) -> float:
@@ -23,10 +25,20 @@ def nrmse(estimate: np.ndarray, actual: np.ndarray) -> float:
     (multiply by 100 for %).
     """
     est, act = _pair(estimate, actual)
-    span = float(est.max() - est.min())
-    if span == 0.0:
-        raise CosimUserError("NRMSE undefined: the estimate is constant in the window")
-    return float(np.sqrt(np.mean((est - act) ** 2))) / span
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = float(est.max() - est.min())
+        if span == 0.0:
+            raise CosimUserError("NRMSE undefined: the estimate is constant in the window")
+        return _finite("NRMSE", float(np.sqrt(np.mean((est - act) ** 2))) / span)
+
+
+def _finite(name: str, value: float) -> float:
+    """An index that overflowed (an estimate or a force of absurd size) is an error, never an
+    ``inf`` reported as a result."""
+    if not np.isfinite(value):
+        raise CosimUserError(f"{name} is not finite ({value}): the estimate or the force is "
+                             "too large to score in the metric window (diverged?)")
+    return value
 
 
 def window(time: np.ndarray, start: float, stop: float | None = None) -> np.ndarray:

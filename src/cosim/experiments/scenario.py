@@ -8,6 +8,7 @@ an error names the file, the field and what was expected.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -23,42 +24,65 @@ from cosim.vehicle.params import (
     PERFORMANCES,
     DesignSettings,
     Parameters,
+    check_plausible,
     load_parameter_file,
 )
 
 #: Folder of the shipped scenarios.
 SCENARIO_DIR = scenario_dir()
 
+#: Seeds (sensor noise, ISO road, PWM sequence) are FMI Integers, 32 bits: every seed that
+#: enters an FMU, from a scenario, a sweep or the API, must be in [0, SEED_MAX].
+SEED_MAX = 2**31 - 1
+#: The range of an FMI Integer.
+INT32 = (-(2**31), 2**31 - 1)
+#: At most this many communication steps in one run (the master records every one).
+MAX_STEPS = 10**8
+
 ROAD_PROFILES = {"bumps": 1, "iso": 2, "chirp": 3}
 ISO_CLASSES = "ABCDEFGH"
 PWM_MODES = {"fixed": 0, "random": 1}
 
-# Road fields per profile: name -> (kind, minimum or None, strict). "int" / "float" / "class".
-_ROAD_FIELDS: dict[str, dict[str, tuple[str, float | None, bool]]] = {
+# Road fields per profile: name -> (kind, minimum or None, strict, maximum or None).
+# "int" / "float" / "class". The maxima are plausibility limits (SI units): beyond them a
+# road is absurd, and its run would only overflow.
+_ROAD_FIELDS: dict[str, dict[str, tuple[str, float | None, bool, float | None]]] = {
     "bumps": {
-        "bump_height": ("float", 0.0, True),
-        "bump_length": ("float", 0.0, True),
-        "bump_count": ("int", 1, False),
-        "bump_spacing": ("float", 0.0, True),
-        "bump_start": ("float", 0.0, False),
+        "bump_height": ("float", 0.0, True, 1.0),
+        "bump_length": ("float", 0.0, True, 1e4),
+        "bump_count": ("int", 1, False, 1_000_000),
+        "bump_spacing": ("float", 0.0, True, 1e6),
+        "bump_start": ("float", 0.0, False, 1e6),
     },
     "iso": {
-        "iso_class": ("class", None, False),
-        "speed": ("float", 0.0, True),
-        "iso_seed": ("int", 0, False),
-        "iso_scale": ("float", 0.0, True),
-        "n_min": ("float", 0.0, True),
-        "n_max": ("float", 0.0, True),
-        "iso_count": ("int", 1, False),
+        "iso_class": ("class", None, False, None),
+        "speed": ("float", 0.0, True, 1e3),
+        "iso_seed": ("int", 0, False, SEED_MAX),
+        "iso_scale": ("float", 0.0, True, 1e3),
+        "n_min": ("float", 0.0, True, 1e3),
+        "n_max": ("float", 0.0, True, 1e3),
+        "iso_count": ("int", 1, False, 2000),
     },
     "chirp": {
-        "chirp_f0": ("float", 0.0, True),
-        "chirp_f1": ("float", 0.0, True),
-        "chirp_amplitude": ("float", 0.0, True),
-        "chirp_duration": ("float", 0.0, True),
-        "chirp_start": ("float", 0.0, False),
+        "chirp_f0": ("float", 0.0, True, 1e4),
+        "chirp_f1": ("float", 0.0, True, 1e4),
+        "chirp_amplitude": ("float", 0.0, True, 1.0),
+        "chirp_duration": ("float", 0.0, True, 1e6),
+        "chirp_start": ("float", 0.0, False, 1e6),
     },
 }
+_NOISE_STD_MAX = 100.0  # m/s2, sensor noise std
+_HOLD_MAX = 1e6  # s, PWM hold period
+
+
+@functools.cache
+def fmu_limits(model: str) -> dict[str, tuple[float, float]]:
+    """{variable: (min, max)} of an FMU's declaration (``variables.toml``): the plausibility
+    limits that the FMU itself enforces, checked here first to name the file and field."""
+    from cosim.fmu.declaration import load_declaration
+
+    return {v.name: (-math.inf if v.min is None else v.min, math.inf if v.max is None
+                     else v.max) for v in load_declaration(model).variables}
 # Section 4.1 bounds of the random PWM sequence (defaults when a file omits them).
 _PWM_RANDOM_DEFAULTS = {"rand_low": 0.05, "rand_high": 0.40, "sat_low": 0.10, "sat_high": 0.35}
 
@@ -143,7 +167,8 @@ class _Reader:
         return sec
 
     def number(self, sec: dict[str, Any], where: str, key: str, *, minimum: float | None = None,
-               strict: bool = False, default: Any = ..., integer: bool = False) -> Any:
+               strict: bool = False, default: Any = ..., integer: bool = False,
+               maximum: float | None = None) -> Any:
         fld = f"{where}.{key}"
         if key not in sec:
             if default is ...:
@@ -158,6 +183,12 @@ class _Reader:
             self.fail(fld, "a finite number", v)
         if minimum is not None and (v <= minimum if strict else v < minimum):
             self.fail(fld, f"{kind} {'>' if strict else '>='} {minimum:g}", v)
+        if integer and maximum is None:
+            maximum = INT32[1]  # an FMI Integer
+        if maximum is not None and v > maximum:
+            if integer:
+                self.fail(fld, f"{kind} <= {maximum} (an FMI Integer has 32 bits)", v)
+            self.fail(fld, f"{kind} <= {maximum:g} (plausibility limit)", v)
         return int(v) if integer else float(v)
 
     def choice(self, sec: dict[str, Any], where: str, key: str, allowed: Any,
@@ -171,13 +202,19 @@ class _Reader:
             self.fail(fld, f"one of {list(allowed)}", sec[key])
         return str(sec[key])
 
-    def vector(self, sec: dict[str, Any], where: str, key: str) -> list[float]:
+    def vector(self, sec: dict[str, Any], where: str, key: str,
+               limits: list[tuple[float, float]]) -> list[float]:
+        """A state [z_def, dz_s, t_def, dz_us, F_ER], each inside its FMU's limits."""
         fld = f"{where}.{key}"
         v = sec.get(key)
         if not isinstance(v, list) or len(v) != 5:
             self.fail(fld, "a list of 5 numbers [z_def m, dz_s m/s, t_def m, dz_us m/s, "
                       "F_ER N]", v)
-        return [self.number({key: x}, where, key) for x in v]
+        out = [self.number({key: x}, where, key) for x in v]
+        for k, (x, (lo, hi)) in enumerate(zip(out, limits, strict=True)):
+            if not lo <= x <= hi:
+                self.fail(f"{fld}[{k}]", f"a value in [{lo:g}, {hi:g}] (plausibility limit)", x)
+        return out
 
     def unknown(self, sec: dict[str, Any], where: str, allowed: set[str]) -> None:
         for key in sec:
@@ -196,6 +233,9 @@ class _Reader:
         if not 1e-4 - 1e-15 <= step <= 1e-2 + 1e-15:
             self.fail("scenario.step", "a communication step in [0.0001, 0.01] s", step)
         n = duration / step
+        if n > MAX_STEPS:
+            self.fail("scenario.duration", f"at most {MAX_STEPS:.0e} steps of {step:g} s "
+                      f"({MAX_STEPS * step:g} s)", duration)
         if abs(n - round(n)) > 1e-9 * n:
             self.fail("scenario.duration", f"a whole number of steps of {step:g} s", duration)
         metric_start = self.number(sc, "scenario", "metric_start", minimum=0.0)
@@ -227,16 +267,17 @@ class _Reader:
         fields_ = _ROAD_FIELDS[profile]
         self.unknown(sec, "road", {"profile", *fields_})
         out: dict[str, float | int] = {"profile": ROAD_PROFILES[profile]}
-        for key, (kind, minimum, strict) in fields_.items():
+        for key, (kind, minimum, strict, maximum) in fields_.items():
             if kind == "class":
                 out[key] = ISO_CLASSES.index(self.choice(sec, "road", key, ISO_CLASSES)) + 1
             else:
                 out[key] = self.number(sec, "road", key, minimum=minimum, strict=strict,
-                                       integer=kind == "int")
+                                       integer=kind == "int", maximum=maximum)
         if profile == "iso" and out["n_min"] >= out["n_max"]:
             self.fail("road.n_max", f"a value > road.n_min = {out['n_min']:g}", out["n_max"])
-        if profile == "iso" and out["iso_count"] > 2000:
-            self.fail("road.iso_count", "at most 2000 sinusoids", out["iso_count"])
+        if profile == "bumps" and out["bump_spacing"] < out["bump_length"] / 1000:
+            self.fail("road.bump_spacing", "at least bump_length / 1000 (at most 1000 bumps "
+                      "overlap)", out["bump_spacing"])
         if profile == "chirp" and out["chirp_f1"] <= out["chirp_f0"]:
             self.fail("road.chirp_f1", f"a value > road.chirp_f0 = {out['chirp_f0']:g}",
                       out["chirp_f1"])
@@ -253,8 +294,9 @@ class _Reader:
             return {"mode": 0, "duty": duty}
         self.unknown(sec, "pwm", {"mode", "seed", "hold", *_PWM_RANDOM_DEFAULTS})
         out: dict[str, float | int] = {"mode": 1}
-        out["seed"] = self.number(sec, "pwm", "seed", minimum=0, integer=True)
-        out["hold"] = self.number(sec, "pwm", "hold", minimum=0.0, strict=True)
+        out["seed"] = self.number(sec, "pwm", "seed", minimum=0, integer=True, maximum=SEED_MAX)
+        out["hold"] = self.number(sec, "pwm", "hold", minimum=0.0, strict=True,
+                                  maximum=_HOLD_MAX)
         for key, dflt in _PWM_RANDOM_DEFAULTS.items():
             out[key] = self.number(sec, "pwm", key, minimum=0.0, default=dflt)
             if out[key] > 1.0:
@@ -270,13 +312,17 @@ class _Reader:
                                     "n_substeps", "params"})
         out: dict[str, float | int] = {}
         names = ("x0_z_def", "x0_dz_s", "x0_t_def", "x0_dz_us", "x0_F_ER")
-        out.update(zip(names, self.vector(sec, "plant", "x0"), strict=True))
-        out["noise_std_s"] = self.number(sec, "plant", "noise_std_s", minimum=0.0)
-        out["noise_std_us"] = self.number(sec, "plant", "noise_std_us", minimum=0.0)
-        out["noise_seed"] = self.number(sec, "plant", "noise_seed", minimum=0, integer=True)
+        limits = fmu_limits("qov")
+        out.update(zip(names, self.vector(sec, "plant", "x0", [limits[n] for n in names]),
+                       strict=True))
+        for key in ("noise_std_s", "noise_std_us"):
+            out[key] = self.number(sec, "plant", key, minimum=0.0, maximum=_NOISE_STD_MAX)
+        out["noise_seed"] = self.number(sec, "plant", "noise_seed", minimum=0, integer=True,
+                                        maximum=SEED_MAX)
         out["noise_dt"] = step  # white noise at the sample rate (decision 5)
         out["n_substeps"] = self.number(sec, "plant", "n_substeps", minimum=1, default=1,
-                                        integer=True)  # minimum; QoVPlant's max_substep decides
+                                        integer=True, maximum=100_000)
+        # n_substeps is a minimum; QoVPlant's max_substep decides
         out["road_input"] = 1  # continuous road integrated from road.dz_r (see QoVPlant)
         overrides = sec.get("params", {})
         if not isinstance(overrides, dict):
@@ -288,6 +334,7 @@ class _Reader:
             positive = key in ("m_s", "m_us", "k_s", "k_t", "tau")
             values[key] = self.number(overrides, "plant.params", key, minimum=0.0,
                                       strict=positive)
+            check_plausible(values[key], str(self.path), f"plant.params.{key}", key)
         plant_params = replace(nominal, **values)
         out.update(plant_params.model_values())
         return out, plant_params
@@ -296,7 +343,9 @@ class _Reader:
         sec = self.section("observer")
         self.unknown(sec, "observer", {"xhat0"})
         names = ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def", "xhat0_dz_us", "xhat0_F_ER")
-        return dict(zip(names, self.vector(sec, "observer", "xhat0"), strict=True))
+        limits = fmu_limits("observer")
+        return dict(zip(names, self.vector(sec, "observer", "xhat0", [limits[n] for n in names]),
+                        strict=True))
 
     def design(self, defaults: DesignSettings) -> DesignSettings:
         sec = self.section("design", required=False)

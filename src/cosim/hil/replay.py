@@ -6,9 +6,12 @@ per-sample stepper the UDP bridge shares.
   before the step that ends at its time, as a rig delivers them; when the FMU declares
   ``input_hold`` it is set to 1 (first-order hold between samples), what the offline
   Gauss-Seidel master does.
-- :func:`load_recording` reads a CSV (header row, ``#`` comment lines allowed) and checks every
-  cell; an error names the file, the row (the file's line number, header included) and the
-  column. ``skip_bad_rows`` skips and counts bad rows instead.
+- :func:`load_recording` reads a CSV (header row, ``#`` comment lines allowed, a UTF-8
+  byte-order mark too) and checks every cell: a number, finite, time increasing, and the
+  observer's inputs inside the FMU's declared limits (its plausibility limits: accelerations
+  within +-2000 m/s2, the duty u in [0, 1]); an error names the file, the row (the file's
+  line number, header included) and the column. ``skip_bad_rows`` skips and counts bad rows
+  instead. An FMU failure during the replay names the row too.
 - :func:`make_example_recording` regenerates the shipped ``example_recording.csv`` (in a
   checkout, ``models/example_recording.csv``) from our own plant, road and PWM FMUs (sensor
   noise on).
@@ -20,7 +23,8 @@ import argparse
 import csv
 import math
 import shutil
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,6 +40,8 @@ if TYPE_CHECKING:
 #: Logical fields of a recording; F_D (the measured force, a load cell) is optional.
 FIELDS = ("time", "acc_s", "acc_us", "u", "F_D")
 REQUIRED = FIELDS[:4]
+#: The observer FMU's inputs, fed from the fields of the same names.
+INPUTS = ("acc_s", "acc_us", "u")
 #: The shipped example recording (``cosim replay example_recording``).
 EXAMPLE = recording_dir() / "example_recording.csv"
 _XHAT0 = ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def", "xhat0_dz_us", "xhat0_F_ER")
@@ -43,7 +49,13 @@ _MAX_REASONS = 5
 
 
 class ReplayError(CosimUserError, ValueError):
-    """A recording or a column mapping is invalid; the message names file, row and column."""
+    """A recording or a column mapping is invalid; the message names file, row and column.
+
+    ``data`` holds the estimate when it was computed but could not be scored."""
+
+    def __init__(self, message: str, data: np.ndarray | None = None) -> None:
+        super().__init__(message)
+        self.data = data
 
 
 # --------------------------------------------------------------------------- the stepper
@@ -58,6 +70,8 @@ class ObserverStepper:
         from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
 
+        from cosim.master.cosimulation import fmu_callbacks
+
         self.path = Path(fmu)
         try:
             self.md = read_model_description(str(self.path), validate=False)
@@ -69,13 +83,20 @@ class ObserverStepper:
         if missing:
             raise CosimUserError(f"{self.path}: not the observer FMU (no variable {missing[0]})")
         self.params = _observer_parameters(design, xhat0)
-        self._in = [self.vars[n].valueReference for n in ("acc_s", "acc_us", "u")]
+        #: {input: (min, max)}: the FMU's declared limits of its inputs
+        self.limits = {n: _limits(self.vars[n]) for n in INPUTS}
+        self._in = [self.vars[n].valueReference for n in INPUTS]
         self._out = [self.vars["F_D_hat"].valueReference]
         self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                               modelIdentifier=self.md.coSimulation.modelIdentifier,
                               instanceName="observer")
         self._fmi_error = FMICallException  # imported once: _call is on the per-sample path
-        self._call("fmi2Instantiate", self._fmu.instantiate)
+        self.log: deque[str] = deque(maxlen=5)  # the FMU's last warnings and errors
+        self._callbacks, self._log_id = fmu_callbacks(self.log)
+        self._call("fmi2Instantiate", self._fmu.instantiate, False, self._callbacks)
+        status_cats = [c.name for c in self.md.logCategories if c.name.startswith("logStatus")]
+        if status_cats:
+            self._call("fmi2SetDebugLogging", self._fmu.setDebugLogging, True, status_cats)
         self.t = math.nan
         self._started = False
 
@@ -104,6 +125,8 @@ class ObserverStepper:
 
     def close(self) -> None:
         """Terminate and free the instance, remove the extracted files (safe twice)."""
+        from cosim.master.cosimulation import release_callbacks
+
         if self._fmu is None:
             return
         try:
@@ -113,6 +136,7 @@ class ObserverStepper:
             pass
         self._fmu.freeInstance()
         self._fmu = None
+        release_callbacks(self._log_id)
         shutil.rmtree(self._dir, ignore_errors=True)
 
     def __enter__(self) -> ObserverStepper:
@@ -122,17 +146,37 @@ class ObserverStepper:
         self.close()
 
     def _set(self, name: str, value: float) -> None:
+        from cosim.master.cosimulation import fmi_integer, fmi_real
+
         v = self.vars[name]
-        setter = self._fmu.setInteger if v.type in ("Integer", "Enumeration") else self._fmu.setReal
-        cast = int if v.type in ("Integer", "Enumeration") else float
-        self._call("fmi2Set" + v.type, setter, [v.valueReference], [cast(value)])
+        if v.type in ("Integer", "Enumeration"):
+            self._call("fmi2SetInteger", self._fmu.setInteger, [v.valueReference],
+                       [fmi_integer(value, f"{self.path.name}: {name}")])
+        else:
+            self._call("fmi2SetReal", self._fmu.setReal, [v.valueReference],
+                       [fmi_real(value, f"{self.path.name}: {name}")])
 
     def _call(self, what: str, fn: Any, *args: Any) -> Any:
         try:
             return fn(*args)
-        except self._fmi_error as exc:
-            raise CosimUserError(f"{self.path.name}: {what} failed at t = {self.t:.6g} s "
-                                 f"({exc})") from None
+        except self._fmi_error:
+            why = self.log[-1] if self.log else "no log message"
+            self.log.clear()
+            raise CosimUserError(f"{self.path.name}: {what} failed at t = {self.t:.6g} s: "
+                                 f"{why}") from None
+
+
+def _limits(v: Any) -> tuple[float, float]:
+    """(min, max) of a model-description variable (fmpy keeps them as text)."""
+    return (-math.inf if v.min is None else float(v.min),
+            math.inf if v.max is None else float(v.max))
+
+
+def input_limits() -> dict[str, tuple[float, float]]:
+    """{input: (min, max)} of the shipped observer's declaration (``variables.toml``)."""
+    from cosim.experiments.scenario import fmu_limits
+
+    return {n: fmu_limits("observer")[n] for n in INPUTS}
 
 
 def _observer_parameters(design: ObserverDesign, xhat0: tuple[float, ...] | None
@@ -147,12 +191,22 @@ def _observer_parameters(design: ObserverDesign, xhat0: tuple[float, ...] | None
 
 
 def estimate(stepper: ObserverStepper, time: np.ndarray, acc_s: np.ndarray,
-             acc_us: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """F_D_hat at every sample: start at the first, then one step per sample's dt."""
+             acc_us: np.ndarray, u: np.ndarray,
+             where: Callable[[int], str] | None = None) -> np.ndarray:
+    """F_D_hat at every sample: start at the first, then one step per sample's dt.
+
+    ``where(k)`` names sample k (file and row) in the error of an FMU call that fails on it.
+    """
     out = np.empty(len(time))
-    out[0] = stepper.start(time[0], acc_s[0], acc_us[0], u[0])
-    for k in range(1, len(time)):
-        out[k] = stepper.step(time[k], acc_s[k], acc_us[k], u[k])
+    k = 0
+    try:
+        out[0] = stepper.start(time[0], acc_s[0], acc_us[0], u[0])
+        for k in range(1, len(time)):
+            out[k] = stepper.step(time[k], acc_s[k], acc_us[k], u[k])
+    except CosimUserError as exc:
+        if where is None:
+            raise
+        raise ReplayError(f"{where(k)}: {exc}") from None
     return out
 
 
@@ -171,6 +225,12 @@ class Recording:
     force: np.ndarray | None
     skipped: int = 0
     reasons: list[str] = field(default_factory=list)  # the first few skip reasons
+    lines: np.ndarray | None = None  # the file's line number of each sample
+
+    def row(self, k: int) -> str:
+        """Where sample k is: the file and its row (line number)."""
+        line = int(self.lines[k]) if self.lines is not None else k + 2
+        return f"{self.path}: row {line}"
 
 
 def parse_columns(text: str | None) -> dict[str, str]:
@@ -198,16 +258,18 @@ def recording_path(name_or_path: str | Path) -> Path:
 
 
 def load_recording(path: str | Path, columns: Mapping[str, str] | None = None, *,
-                   skip_bad_rows: bool = False, force_required: bool | None = None
-                   ) -> Recording:
+                   skip_bad_rows: bool = False, force_required: bool | None = None,
+                   limits: Mapping[str, tuple[float, float]] | None = None) -> Recording:
     """Read and check a recording (a file, or a shipped one by name); see the module
-    docstring for the rules."""
+    docstring for the rules. ``limits`` ({field: (min, max)}) default to the observer FMU's
+    declared input limits (:func:`input_limits`)."""
     path = recording_path(path)
     mapping = dict(columns) if columns is not None else parse_columns(None)
     want_force = force_required if force_required is not None else mapping["F_D"] != "F_D"
+    bounds = dict(limits) if limits is not None else input_limits()
     try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            return _Reader(path, mapping, skip_bad_rows, want_force).read(fh)
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            return _Reader(path, mapping, skip_bad_rows, want_force, bounds).read(fh)
     except FileNotFoundError:
         raise ReplayError(f"{path}: recording not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -219,9 +281,12 @@ class _BadRow(Exception):
 
 
 class _Reader:
-    def __init__(self, path: Path, mapping: dict[str, str], skip: bool, want_force: bool) -> None:
+    def __init__(self, path: Path, mapping: dict[str, str], skip: bool, want_force: bool,
+                 limits: dict[str, tuple[float, float]]) -> None:
         self.path, self.mapping, self.skip, self.want_force = path, mapping, skip, want_force
+        self.limits = limits
         self.rows: list[list[float]] = []
+        self.lines: list[int] = []
         self.skipped = 0
         self.reasons: list[str] = []
 
@@ -234,6 +299,7 @@ class _Reader:
                 continue
             try:
                 self.rows.append(self._row(cells, index, reader.line_num))
+                self.lines.append(reader.line_num)
             except _BadRow as exc:
                 if not self.skip:
                     raise ReplayError(str(exc)) from None
@@ -273,6 +339,11 @@ class _Reader:
                 raise _BadRow(f"{where}: not a number ({cells[i].strip()!r})") from None
             if not math.isfinite(v):
                 raise _BadRow(f"{where}: {cells[i].strip()} is not a finite number")
+            lo, hi = self.limits.get(f, (-math.inf, math.inf))
+            if not lo <= v <= hi:
+                raise _BadRow(f"{where}: {cells[i].strip()} is outside [{lo:g}, {hi:g}], the "
+                              f"observer FMU's limits of {f}" + (" (a duty cycle; in %?)"
+                                                                  if f == "u" else ""))
             values.append(v)
         if self.rows and values[0] <= self.rows[-1][0]:
             raise _BadRow(f"{self.path}: row {line}, column {self.mapping['time']!r}: time "
@@ -287,7 +358,7 @@ class _Reader:
         data = np.array(self.rows)
         col = {f: data[:, j] for j, f in enumerate(index)}
         return Recording(self.path, col["time"], col["acc_s"], col["acc_us"], col["u"],
-                         col.get("F_D"), self.skipped, self.reasons)
+                         col.get("F_D"), self.skipped, self.reasons, np.array(self.lines))
 
 
 # --------------------------------------------------------------------------- replay
@@ -310,7 +381,7 @@ def replay(rec: Recording, design: ObserverDesign, fmu: str | Path, transient: f
     from cosim.experiments.metrics import esr, nrmse, window
 
     with ObserverStepper(fmu, design, xhat0) as stepper:
-        f_hat = estimate(stepper, rec.time, rec.acc_s, rec.acc_us, rec.u)
+        f_hat = estimate(stepper, rec.time, rec.acc_s, rec.acc_us, rec.u, rec.row)
     names = ["time", "acc_s", "acc_us", "u"] + (["F_D"] if rec.force is not None else [])
     data = np.zeros(len(rec.time), dtype=[(n, "f8") for n in [*names, "F_D_hat"]])
     for n in names:
@@ -322,9 +393,12 @@ def replay(rec: Recording, design: ObserverDesign, fmu: str | Path, transient: f
     mask = window(rec.time, start)
     if np.count_nonzero(mask) < 2:
         raise ReplayError(f"{rec.path}: fewer than 2 samples after the {transient:g} s "
-                          "transient (use a shorter --transient)")
-    return ReplayResult(rec, data, start, esr(f_hat[mask], rec.force[mask]),
-                        nrmse(f_hat[mask], rec.force[mask]))
+                          "transient (use a shorter --transient)", data)
+    try:
+        indices = esr(f_hat[mask], rec.force[mask]), nrmse(f_hat[mask], rec.force[mask])
+    except CosimUserError as exc:
+        raise ReplayError(f"{rec.path}: {exc}", data) from None
+    return ReplayResult(rec, data, start, *indices)
 
 
 def figure_data(data: np.ndarray) -> np.ndarray:
@@ -425,13 +499,21 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 def _run_replay(args: argparse.Namespace) -> int:
     from cosim.experiments.plots import force_figure, save_figure
+    from cosim.hil.protocol import check_positive
     from cosim.master.results import write_csv
 
+    check_positive(args.transient, "--transient", zero=True)
     rec = load_recording(args.data, parse_columns(args.columns),
                          skip_bad_rows=args.skip_bad_rows)
     design = load_design(args.design)
-    res = replay(rec, design, observer_fmu(args.fmu_dir), transient=args.transient)
     out = Path(args.out) if args.out else Path("results") / "replay" / rec.path.stem
+    try:
+        res = replay(rec, design, observer_fmu(args.fmu_dir), transient=args.transient)
+    except ReplayError as exc:
+        if exc.data is None:
+            raise
+        path = write_csv(exc.data, out / f"{rec.path.stem}_estimate.csv")
+        raise ReplayError(f"{exc}; the estimate is in {path}") from None
     written = [write_csv(res.data, out / f"{rec.path.stem}_estimate.csv")]
     _print_replay(res)
     if res.esr is not None:

@@ -30,6 +30,7 @@ import atexit
 import ctypes
 import itertools
 import math
+import os
 import shutil
 import sys
 import time
@@ -222,7 +223,7 @@ class CoSimulation:
             raise SystemDefinitionError(f"parameters for unknown instances {sorted(unknown)}")
         for slave in plan.order:
             slave.override(overrides.get(slave.name, {}))
-        buf = np.zeros((sysm.n_steps + 1, plan.n_cols))
+        buf = _result_buffer(sysm, plan.n_cols)
         t0 = time.perf_counter()
         done = [-1]  # the last complete row of buf: -1, then 0 after initialisation, ... n
         try:
@@ -285,7 +286,7 @@ class _Slave:
         self.vars = {v.name: v for v in md.modelVariables}
         self.base_parameters = dict(comp.parameters)
         self.override({})
-        self._callbacks, self._log_id = _callbacks(self.log)
+        self._callbacks, self._log_id = fmu_callbacks(self.log)
         self._fmu = FMU2Slave(
             guid=md.guid,
             unzipDirectory=unzipdir,
@@ -379,11 +380,11 @@ class _Slave:
         v = self.vars[name]
         fmu = self._fmu
         if v.type == "Real":
-            self.call("fmi2SetReal", fmu.setReal, [v.valueReference], [float(value)], t=t)
+            self.call("fmi2SetReal", fmu.setReal, [v.valueReference],
+                      [fmi_real(value, f"{self.name}.{name}")], t=t)
         elif v.type in ("Integer", "Enumeration"):
-            if float(value) != int(value):
-                raise SystemDefinitionError(f"{self.name}.{name} is an Integer, got {value!r}")
-            self.call("fmi2SetInteger", fmu.setInteger, [v.valueReference], [int(value)], t=t)
+            self.call("fmi2SetInteger", fmu.setInteger, [v.valueReference],
+                      [fmi_integer(value, f"{self.name}.{name}")], t=t)
         elif v.type == "Boolean":
             self.call("fmi2SetBoolean", fmu.setBoolean, [v.valueReference], [bool(value)], t=t)
         else:
@@ -414,7 +415,7 @@ class _Slave:
         if self.state != "loaded":
             self.terminate_quietly()
             self._fmu.freeInstance()  # fmi2FreeInstance + unload the library
-        _LOGS.pop(self._log_id, None)
+        release_callbacks(self._log_id)
         self.state = "freed"
 
 
@@ -737,6 +738,50 @@ def _check_grid(system: System) -> None:
         raise SystemDefinitionError("the system has no instances")
 
 
+#: An FMI 2.0 Integer is a C int: 32 bits.
+FMI_INTEGER = (-(2**31), 2**31 - 1)
+
+
+def fmi_integer(value: Any, what: str) -> int:
+    """``value`` as an FMI Integer; refused (never wrapped by ctypes) unless it is a whole
+    number in the 32-bit range. ``what`` names the variable in the error."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or (
+            isinstance(value, float) and not (math.isfinite(value) and value == int(value))):
+        raise SystemDefinitionError(f"{what} is an Integer, got {value!r}")
+    if not FMI_INTEGER[0] <= int(value) <= FMI_INTEGER[1]:
+        raise SystemDefinitionError(f"{what} = {int(value)} does not fit an FMI Integer "
+                                    f"({FMI_INTEGER[0]} ... {FMI_INTEGER[1]})")
+    return int(value)
+
+
+def fmi_real(value: Any, what: str) -> float:
+    """``value`` as an FMI Real (an integer too large for a double is refused)."""
+    try:
+        return float(value)
+    except (OverflowError, TypeError, ValueError):
+        raise SystemDefinitionError(f"{what} is a Real, got {value!r:.60}") from None
+
+
+def _result_buffer(system: System, n_cols: int) -> np.ndarray:
+    """The buffer of every recorded row; refused, before any allocation, when it would take
+    more than half of this machine's memory."""
+    rows = system.n_steps + 1
+    need = rows * n_cols * 8
+    try:
+        have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):  # not POSIX: numpy decides
+        have = 0
+    what = (f"a run from {system.start:g} to {system.stop:g} s in steps of {system.step:g} s "
+            f"records {rows} rows x {n_cols} columns ({need / 2**30:.3g} GiB)")
+    if have and need > have // 2:
+        raise SystemDefinitionError(f"{what}: more than half of this machine's memory "
+                                    f"({have / 2**30:.3g} GiB); shorten it or lengthen the step")
+    try:
+        return np.zeros((rows, n_cols))
+    except MemoryError:
+        raise SystemDefinitionError(f"{what}: out of memory") from None
+
+
 def _untyped(fn: Any) -> Any:
     """The same C function without argtypes: called with ready-made ctypes objects only."""
     return ctypes.CFUNCTYPE(ctypes.c_int)(ctypes.cast(fn, ctypes.c_void_p).value)
@@ -784,8 +829,14 @@ def _dispatch(env: Any, _instance: bytes, status: int, _category: bytes, message
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
 
 
-def _callbacks(log: deque[str]) -> tuple[fmi2CallbackFunctions, int]:
-    """Callbacks of one instance whose messages go to ``log``; returns them and the log id."""
+def release_callbacks(log_id: int) -> None:
+    """Stop routing messages to the log of :func:`fmu_callbacks` (its instance is freed)."""
+    _LOGS.pop(log_id, None)
+
+
+def fmu_callbacks(log: deque[str]) -> tuple[fmi2CallbackFunctions, int]:
+    """Callbacks of one instance whose messages go to ``log``; returns them and the log id
+    (for :func:`release_callbacks`)."""
     from fmpy import calloc, free
     from fmpy.logging import addLoggerProxy
 

@@ -57,7 +57,7 @@ import numpy as np
 from cosim.data import sweep_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
-from cosim.experiments.scenario import ISO_CLASSES, Scenario, load_scenario
+from cosim.experiments.scenario import INT32, ISO_CLASSES, SEED_MAX, Scenario, load_scenario
 from cosim.vehicle.params import FORMULATIONS, MODEL_PARAMETERS, PERFORMANCES
 
 Value = float | int | str
@@ -282,9 +282,9 @@ class _SpecReader:
     def samples(self, rnd: dict[str, Any]) -> tuple[int, int]:
         has_params = any(k not in ("samples", "seed") for k in rnd)
         samples = rnd.get("samples", 1 if not has_params else None)
-        if not _whole(samples, 1):
-            self.fail("random.samples", "an integer >= 1 (number of draws per grid point)",
-                      samples)
+        if not _whole(samples, 1) or samples > _MAX_ROWS:
+            self.fail("random.samples", f"an integer in [1, {_MAX_ROWS}] (number of draws per "
+                      "grid point)", samples)
         seed = rnd.get("seed", 0 if not has_params else None)
         if not _whole(seed, 0):
             self.fail("random.seed", "an integer >= 0 (seed of the draws)", seed)
@@ -346,6 +346,9 @@ class _SpecReader:
         if kind == "int":
             if float(v) != round(v):
                 self.fail(fld, "an integer", v)
+            lo, hi = _int_range(name)
+            if not lo <= round(v) <= hi:
+                self.fail(fld, f"an integer in [{lo}, {hi}] ({_int_why(name)})", v)
             return round(v)
         return float(v)
 
@@ -372,8 +375,9 @@ class _SpecReader:
         for k, x in (("start", start), ("stop", stop)):
             if not _finite(x):
                 self.fail(f"{fld}.{k}", "a finite number", x)
-        if not _whole(num, 1):
-            self.fail(f"{fld}.num", "an integer >= 1", num)
+        if not _whole(num, 1) or num > _MAX_ROWS:
+            self.fail(f"{fld}.num", f"an integer in [1, {_MAX_ROWS}] (the rows of a sweep, at "
+                      "most)", num)
         log = v.get("log", False)
         if not isinstance(log, bool):
             self.fail(f"{fld}.log", "true or false", log)
@@ -398,8 +402,10 @@ class _SpecReader:
             self.fail(f"{fld}.{dist}", "std > 0" if dist == "normal" else "a < b", ab)
         if dist == "loguniform" and a <= 0:
             self.fail(f"{fld}.{dist}", "a > 0 for a log-uniform draw", ab)
-        if dist == "integers" and (a != int(a) or b != int(b) or a < 0 or b > 2**63 - 1):
-            self.fail(f"{fld}.{dist}", "integer bounds 0 <= a < b", ab)
+        lo, hi = _int_range(name)
+        if dist == "integers" and (a != int(a) or b != int(b) or a < max(lo, 0) or b > hi + 1):
+            self.fail(f"{fld}.{dist}", f"integer bounds {max(lo, 0)} <= a < b <= {hi + 1} "
+                      f"(b exclusive; {_int_why(name)})", ab)
         return Axis(name, kind, dist=(dist, a, b))
 
     def check_overlap(self, fixed: Mapping[str, Value], grid: tuple[Axis, ...],
@@ -410,6 +416,15 @@ class _SpecReader:
                 if a.name in seen:
                     self.fail(f"{section}.{a.name}", f"a parameter not already in [{seen[a.name]}]")
                 seen[a.name] = section
+
+
+def _int_range(name: str) -> tuple[int, int]:
+    """The values an integer parameter may take: a seed [0, SEED_MAX], else an FMI Integer."""
+    return (0, SEED_MAX) if name.endswith("seed") else INT32
+
+
+def _int_why(name: str) -> str:
+    return "a seed" if name.endswith("seed") else "an FMI Integer has 32 bits"
 
 
 def _is_range(v: dict[str, Any]) -> bool:

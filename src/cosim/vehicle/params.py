@@ -40,6 +40,15 @@ _PHYSICAL: tuple[tuple[str, str, str, bool], ...] = (
 #: The Table 1 values that the FMUs take as parameters (all but the nominal duty u).
 MODEL_PARAMETERS = tuple(name for _, name, _, _ in _PHYSICAL if name != "u")
 
+#: Plausibility limits (SI units) of the physical fields, from a 1:10 model to a heavy
+#: truck's quarter: a value outside is refused as absurd, naming the field, before any design
+#: or simulation would fail on it with a numerical error.
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "m_s": (0.01, 1e4), "m_us": (1e-3, 2e3), "k_s": (1.0, 1e7), "k_t": (10.0, 1e8),
+    "k_0": (0.0, 1e7), "c_0": (0.0, 1e6), "a_vel": (0.0, 1e4), "a_disp": (0.0, 1e5),
+    "f_c": (0.0, 1e6), "tau": (1e-5, 10.0), "u": (0.0, 1.0), "dC": (0.0, 100.0),
+}
+
 
 @dataclass(frozen=True)
 class Parameters:
@@ -80,6 +89,8 @@ class Parameters:
         for _, name, _, positive in _PHYSICAL:
             values[name] = _number(data[name], source, name, positive)
         _check_duty(values["u"], source, "u")
+        for name in PLAUSIBLE:
+            check_plausible(values[name], source, name, name)
         return cls(**values)
 
 
@@ -113,6 +124,8 @@ def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
         values[name] = _number(entry, src, f"{section}.{name}", positive)
     _check_duty(values["u"], src, "damper.u")
     values["dC"] = _noise_pair(_entry(raw, src, "sensors", "dC", "m/s2"), src, "sensors.dC")
+    for section, name, _, _ in (*_PHYSICAL, ("sensors", "dC", "", True)):
+        check_plausible(values[name], src, f"{section}.{name}", name)
     params = Parameters(**values)
     design = DesignSettings(
         alpha=_number(_entry(raw, src, "design", "alpha", "1/s"), src, "design.alpha", True),
@@ -154,7 +167,11 @@ def _entry(raw: dict[str, Any], src: str, section: str, name: str, unit: str) ->
 def _number(value: Any, src: str, field: str, positive: bool) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParameterError(f"{src}: field {field} must be a number, got {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an integer beyond the floats (a JSON record may hold one)
+        raise ParameterError(f"{src}: field {field} must be finite, got an integer of "
+                             f"{len(str(value))} digits") from None
     if not math.isfinite(value):
         raise ParameterError(f"{src}: field {field} must be finite, got {value!r}")
     if positive and value <= 0.0:
@@ -162,6 +179,16 @@ def _number(value: Any, src: str, field: str, positive: bool) -> float:
     if not positive and value < 0.0:
         raise ParameterError(f"{src}: field {field} must be >= 0, got {value!r}")
     return value
+
+
+def check_plausible(value: float | tuple[float, ...], src: str, field: str, name: str) -> None:
+    """``value`` (or each of a pair) inside ``PLAUSIBLE[name]``; else :class:`ParameterError`
+    naming the source and the field."""
+    lo, hi = PLAUSIBLE[name]
+    for v in value if isinstance(value, tuple) else (value,):
+        if not lo <= v <= hi:
+            raise ParameterError(f"{src}: field {field} = {v:g} is implausible: outside "
+                                 f"[{lo:g}, {hi:g}] (SI units)")
 
 
 def _check_duty(value: float, src: str, field: str) -> None:
