@@ -169,8 +169,9 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 def _run_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from cosim.data.output import folder_lock
     from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import design_for, ensure_fmus, run_experiment
+    from cosim.experiments.experiment import ScoreError, design_for, ensure_fmus, run_experiment
     from cosim.experiments.plots import run_figures
     from cosim.experiments.scenario import load_scenario
     from cosim.master import CosimError
@@ -192,15 +193,27 @@ def _run_run(args: argparse.Namespace) -> int:
             res, pacer = run_paced(sc, design, fmus, args.algorithm, args.realtime,
                                    warn=lambda msg: print(f"cosim: warning: {msg}",
                                                           file=sys.stderr, flush=True))
-    except CosimError as exc:
+    except CosimError as exc:  # what was computed is kept, and the error says where
         if exc.result is not None and len(exc.result.data):
-            path = exc.result.to_csv(out / f"{sc.name}_partial.csv")
-            print(f"partial results ({exc.result.steps} steps) written to {path}",
-                  file=sys.stderr)
+            with folder_lock(out):
+                path = exc.result.to_csv(out / f"{sc.name}_partial.csv")
+            exc.args = (f"{exc}; partial results ({exc.result.steps} steps) written to "
+                        f"{path}",)
         raise
-    csv_path = res.result.to_csv(out / f"{sc.name}.csv")
-    f1, f2 = run_figures(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
-                         metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+    except ScoreError as exc:
+        with folder_lock(out):
+            path = exc.result.to_csv(out / f"{sc.name}.csv")
+        raise CosimUserError(f"{exc}; the run's results are in {path}") from None
+    with folder_lock(out):  # the CSV and the figures of one run, never of two
+        csv_path = res.result.to_csv(out / f"{sc.name}.csv")
+        f1, f2 = run_figures(res.result.data, out, sc.name,
+                             title=f"{sc.name}: {sc.description}",
+                             metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+        lateness = None
+        if pacer is not None:
+            from cosim.master.results import write_csv
+
+            lateness = write_csv(pacer.series(0.0, sc.step), out / f"{sc.name}_lateness.csv")
     print(f"{sc.name}: {sc.description}")
     print(f"  design      {design.formulation}/{design.performance}, alpha {design.alpha:g}, "
           f"radius {design.radius:g}")
@@ -209,12 +222,10 @@ def _run_run(args: argparse.Namespace) -> int:
     print(f"  ESR         {res.esr:.4f}      (eq 20, t >= {sc.metric_start:g} s)")
     print(f"  NRMSE       {100 * res.nrmse:.2f} %    (eq 21)")
     written = [csv_path, f1, f2]
-    if pacer is not None:
-        from cosim.master.results import write_csv
-
+    if pacer is not None and lateness is not None:
         for line in pacer.stats().summary().splitlines():
             print(f"  {line}")
-        written.append(write_csv(pacer.series(0.0, sc.step), out / f"{sc.name}_lateness.csv"))
+        written.append(lateness)
     for path in written:
         print(f"  wrote       {path}")
     return 0

@@ -33,6 +33,7 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import matrix_balance
 
+from cosim.data.output import write_text
 from cosim.errors import DesignError
 from cosim.vehicle.model import StateSpace, force_row, state_space
 from cosim.vehicle.params import FORMULATIONS, PERFORMANCES, Parameters
@@ -104,12 +105,15 @@ class ObserverDesign:
         """Serialise to JSON (floats written with full precision: the round trip is exact)."""
         text = json.dumps(self.to_dict(), indent=2)
         if path is not None:
-            Path(path).write_text(text + "\n", encoding="utf-8")
+            write_text(path, text + "\n", what="design record")
         return text
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> ObserverDesign:
         """Rebuild a design record and re-verify it (a record that fails is refused)."""
+        if not isinstance(data, dict):
+            raise DesignError(f"{source}: not a design record: expected a JSON object, got "
+                              f"a {type(data).__name__}")
         try:
             if data.get("version") != _RECORD_VERSION:
                 raise DesignError(f"{source}: unsupported design record version "

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from cosim.errors import CosimUserError
+from cosim.data.output import atomic_write
 
 
 def force_figure(data: np.ndarray, *, title: str, metric_start: float,
@@ -73,11 +73,6 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG at ``path`` (folders created), with the Agg renderer."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    path = Path(path)
     FigureCanvasAgg(fig)  # attaches itself to fig: no pyplot, no global backend
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-    except OSError as exc:
-        raise CosimUserError(f"{path}: cannot write figure ({exc})") from None
-    return path
+    return atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), binary=True,
+                        what="figure")

@@ -12,8 +12,10 @@ import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from cosim.data import paper_table2_file
+from cosim.data.output import atomic_write, write_text
 from cosim.design import ObserverDesign
 from cosim.errors import CosimUserError, DesignError
 from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
@@ -122,18 +124,16 @@ def format_table2(rows: list[Table2Row], refused: dict[str, str] | None = None) 
 
 
 def write_table2(rows: list[Table2Row], out: Path, refused: dict[str, str]) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "table2.md").write_text(format_table2(rows, refused) + "\n", encoding="utf-8")
-        with (out / "table2.csv").open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["test", "scenario", "esr_paper", "esr_default", "esr_paper_design",
-                        "nrmse_paper", "nrmse_default", "nrmse_paper_design"])
-            for r in rows:
-                w.writerow([r.test, r.scenario, r.paper_esr, r.esr["default"], r.esr["paper"],
-                            r.paper_nrmse, r.nrmse["default"], r.nrmse["paper"]])
-    except OSError as exc:
-        raise CosimUserError(f"{out}: cannot write Table 2 ({exc})") from None
+    def table(fh: Any) -> None:
+        w = csv.writer(fh)
+        w.writerow(["test", "scenario", "esr_paper", "esr_default", "esr_paper_design",
+                    "nrmse_paper", "nrmse_default", "nrmse_paper_design"])
+        for r in rows:
+            w.writerow([r.test, r.scenario, r.paper_esr, r.esr["default"], r.esr["paper"],
+                        r.paper_nrmse, r.nrmse["default"], r.nrmse["paper"]])
+
+    write_text(out / "table2.md", format_table2(rows, refused) + "\n", what="Table 2")
+    atomic_write(out / "table2.csv", table, what="Table 2")
 
 
 def _cell(value: float | None, paper: float, fmt: str) -> str:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.data.output import folder_lock
 from cosim.errors import CosimUserError
 from cosim.fmu.cache import ENV_VAR, fmu_cache_dir, writable_dir
 from cosim.fmu.declaration import (
@@ -150,15 +151,23 @@ def build_fmus(
     else:
         out = writable_dir(fmu_cache_dir() / set_digest(keys),
                            f"set {ENV_VAR} to a writable folder")
+    with folder_lock(out, what="building FMUs"):  # one build at a time in a folder
+        return _build_all(out, decls, guids, keys, force)
+
+
+def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[str, str],
+               keys: Mapping[str, str], force: bool) -> dict[str, Path]:
     cache_path = out / _CACHE_FILE
     try:
         cache = json.loads(cache_path.read_text())
     except (OSError, ValueError):
         cache = {}
+    if not isinstance(cache, dict):
+        cache = {}
     result: dict[str, Path] = {}
     for name, decl in decls.items():
         fmu = out / f"{decl.identifier}.fmu"
-        if not force and cache.get(name) == keys[name] and fmu.exists():
+        if not force and cache.get(name) == keys[name] and fmu.is_file():
             result[name] = fmu
             continue
         _build_one(decl, guids[name], fmu)

@@ -57,6 +57,9 @@ def fmu_cache_dir() -> Path:
 def writable_dir(path: Path, hint: str = "") -> Path:
     """Create ``path`` if needed and check that files can be written in it; ``hint`` ends
     the error message."""
+    if path.exists() and not path.is_dir():
+        raise CacheError(f"{path}: is a file, not a folder for FMUs"
+                         + (f"; {hint}" if hint else ""))
     try:
         path.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(dir=path, prefix=".write-test-")

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from cosim.data.output import write_text
 from cosim.hil.protocol import (
     DEFAULT_LISTEN,
     DEFAULT_REPLY,
@@ -313,7 +314,4 @@ def _write_json(path: str, run: EmulatorRun, sc: EmulatorScore) -> None:
     record = {**sc.__dict__, "samples": len(run.samples), "sent": run.sent,
               "injected": dict(run.injected), "foreign": run.foreign,
               "pacing": vars(run.pacing)}
-    try:
-        Path(path).write_text(json.dumps(record, indent=2), encoding="utf-8")
-    except OSError as exc:
-        raise HilError(f"--json {path}: cannot write ({exc.strerror})") from None
+    write_text(path, json.dumps(record, indent=2), what="--json record")

@@ -5,9 +5,11 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from cosim.data.output import atomic_write
 from cosim.errors import CosimUserError
 
 
@@ -40,17 +42,16 @@ class SimulationResult:
 
 
 def write_csv(data: np.ndarray, path: str | Path) -> Path:
-    """Write a structured array as CSV with a header row; values in repr precision."""
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("w", newline="", encoding="utf-8") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(data.dtype.names)
-            writer.writerows(data.tolist())
-    except OSError as exc:
-        raise CosimUserError(f"{path}: cannot write CSV ({exc})") from None
-    return path
+    """Write a structured array as CSV with a header row; values in repr precision.
+
+    Atomically (:mod:`cosim.data.output`): an interrupt mid-write leaves the previous file."""
+
+    def rows(fh: Any) -> None:
+        writer = csv.writer(fh)
+        writer.writerow(data.dtype.names)
+        writer.writerows(data.tolist())
+
+    return atomic_write(path, rows, what="CSV")
 
 
 def read_csv(path: str | Path) -> np.ndarray:

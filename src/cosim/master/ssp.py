@@ -32,6 +32,7 @@ from xml.etree import ElementTree as ET
 from fmpy import read_model_description
 
 from cosim import __version__
+from cosim.data.output import atomic_write
 from cosim.errors import CosimUserError
 from cosim.master.cosimulation import Component, System
 
@@ -63,15 +64,16 @@ def export_ssp(system: System, out: str | Path, *, name: str, description: str =
     xml = ssd_xml(system, infos, name=name, description=description)
     files = {info["source"]: Path(c.path) for c, info in
              ((c, infos[c.name]) for c in system.components)}  # instances may share a file
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with zipfile.ZipFile(out, "w") as zf:
+    def package(fh: Any) -> None:
+        with zipfile.ZipFile(fh, "w") as zf:
             zf.writestr(SSD_NAME, xml, compress_type=zipfile.ZIP_DEFLATED)
             for resource, path in files.items():
-                zf.write(path, resource, compress_type=zipfile.ZIP_STORED)
-    except OSError as exc:
-        raise SspExportError(f"{out}: cannot write SSP package ({exc})") from None
-    return out
+                try:
+                    zf.write(path, resource, compress_type=zipfile.ZIP_STORED)
+                except OSError as exc:
+                    raise SspExportError(f"{path}: cannot read FMU ({exc})") from None
+
+    return atomic_write(out, package, binary=True, what="SSP package")
 
 
 def ssd_xml(system: System, infos: Mapping[str, dict[str, Any]], *, name: str,

@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import statistics
+import sys
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
+from cosim.data.output import atomic_write
 from cosim.errors import CosimUserError
 from cosim.sweep.spec import SweepSpec
 
@@ -88,12 +89,13 @@ class ResultTable:
         """Rewrite the CSV sorted by row (atomically) and write the parquet file if possible."""
         self.close()
         rows = sorted(records, key=lambda r: r["row"])
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with tmp.open("w", newline="", encoding="utf-8") as fh:
+
+        def table(fh: Any) -> None:
             writer = csv.writer(fh, lineterminator="\n")
             writer.writerow(list(self.kinds))
             writer.writerows(self._cells(r) for r in rows)
-        os.replace(tmp, self.path)
+
+        atomic_write(self.path, table, what="results")
         written = [self.path]
         if parquet:
             pq = write_parquet(rows, self.kinds, self.path.with_suffix(".parquet"))
@@ -147,7 +149,11 @@ def _has_rows(path: Path) -> bool:
 
 
 def write_parquet(rows: Sequence[Record], kinds: Mapping[str, str], path: Path) -> Path | None:
-    """The same table as parquet, when pyarrow is installed (NaN indices become nulls)."""
+    """The same table as parquet, when pyarrow is installed (NaN indices become nulls).
+
+    Written atomically. A value parquet cannot hold (an integer beyond 64 bits in an old
+    results.csv) skips the parquet file with a warning: results.csv holds every row anyway.
+    """
     try:
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -155,13 +161,19 @@ def write_parquet(rows: Sequence[Record], kinds: Mapping[str, str], path: Path) 
         return None
     types = {"int": pa.int64(), "float": pa.float64(), "str": pa.string()}
     arrays = {}
-    for col, kind in kinds.items():
-        vals = [r[col] for r in rows]
-        if kind == "float":
-            vals = [None if isinstance(v, float) and math.isnan(v) else v for v in vals]
-        arrays[col] = pa.array(vals, type=types[kind])
-    pq.write_table(pa.table(arrays), path)
-    return path
+    try:
+        for col, kind in kinds.items():
+            vals = [r[col] for r in rows]
+            if kind == "float":
+                vals = [None if isinstance(v, float) and math.isnan(v) else v for v in vals]
+            arrays[col] = pa.array(vals, type=types[kind])
+        table = pa.table(arrays)
+    except (pa.ArrowException, OverflowError, TypeError, ValueError) as exc:
+        print(f"cosim: warning: {path} not written ({type(exc).__name__}: {exc}); "
+              f"{path.with_suffix('.csv').name} holds every row", file=sys.stderr)
+        return None
+    return atomic_write(path, lambda fh: pq.write_table(table, fh), binary=True,
+                        what="parquet table")
 
 
 def _fmt(v: Any) -> str:

@@ -1,0 +1,109 @@
+"""Writing result files safely: atomically, under a per-folder lock.
+
+Every result file (run CSVs, figures, tables, design records, sweep summaries) is written to a
+temporary file with a per-process unique name in the same folder and renamed over the target
+when complete. An interrupt (Ctrl-C, SIGTERM, a crash) mid-write leaves the previous complete
+file, never a truncated one that looks like a shorter valid result; two processes writing one
+file never mix their bytes (the last complete one wins).
+
+:func:`folder_lock` serialises processes that write a *set* of files into one folder (a run's
+CSV and its figures, a build's FMUs and their cache record), so the set is always one run's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+from cosim.errors import CosimUserError
+
+LOCK_NAME = ".cosim.lock"
+
+
+class OutputError(CosimUserError):
+    """A result file or folder cannot be written."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_MODE = 0o666 & ~_umask()  # what open() would give a new file
+
+
+def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: bool = False,
+                 what: str = "file") -> Path:
+    """Create ``path`` by ``write(fh)`` on a temporary file renamed over it when complete.
+
+    The folder is created if needed. Raises :class:`OutputError` naming the path (``what``
+    says what it is) when it cannot be written; the temporary file is removed on any failure
+    or interrupt, and the previous ``path`` is left as it was.
+    """
+    path = Path(path)
+    tmp: str | None = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.is_dir():
+            raise IsADirectoryError(21, "Is a directory", str(path))
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {
+                "newline": "", "encoding": "utf-8"})) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, _MODE)
+        os.replace(tmp, path)
+        tmp = None
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write {what} ({exc.strerror or exc})") from None
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+    return path
+
+
+def write_text(path: str | Path, text: str, what: str = "file") -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return atomic_write(path, lambda fh: fh.write(text), what=what)
+
+
+def write_bytes(path: str | Path, data: bytes, what: str = "file") -> Path:
+    """Write ``data`` to ``path`` atomically."""
+    return atomic_write(path, lambda fh: fh.write(data), binary=True, what=what)
+
+
+@contextlib.contextmanager
+def folder_lock(folder: str | Path, *, wait: bool = True, what: str = "writing") -> Iterator[None]:
+    """An exclusive lock on ``folder`` (the file ``.cosim.lock`` in it) between processes.
+
+    ``wait`` False raises :class:`OutputError` at once when another process holds it. The
+    lock goes with the process: a killed holder never leaves it held. Without POSIX locks
+    (Windows) this only creates the folder.
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fh = open(folder / LOCK_NAME, "a+b")  # held for the block
+    except OSError as exc:
+        raise OutputError(f"{folder}: cannot write there ({exc.strerror or exc})") from None
+    try:
+        try:
+            import fcntl
+        except ImportError:  # not POSIX
+            yield
+            return
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            raise OutputError(f"{folder}: another cosim process is {what} there; wait for it "
+                              "or choose another folder") from None
+        yield
+    finally:
+        fh.close()

@@ -1,0 +1,188 @@
+"""Result files under interrupts and races: written to a per-process temporary file and renamed,
+sets of files written under a folder lock; concurrent builds into one folder never mix."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cosim.master.results as results
+from cosim.data.output import OutputError, folder_lock
+from cosim.master.results import read_csv, write_csv
+
+
+def _table(n: int, value: float) -> np.ndarray:
+    data = np.zeros(n, dtype=[("time", "f8"), ("x", "f8")])
+    data["time"] = np.arange(n) * 1e-3
+    data["x"] = value
+    return data
+
+
+class _SlowWriter:
+    """csv.writer whose writerows stops half way until ``go`` is set (a slow disk, or a
+    Ctrl-C arriving mid-write when ``interrupt``)."""
+
+    def __init__(self, go: threading.Event, interrupt: bool = False) -> None:
+        self.go, self.interrupt = go, interrupt
+        self.real = csv.writer
+
+    def __call__(self, fh: object) -> object:
+        w = self.real(fh)
+        outer = self
+
+        class Writer:
+            def writerow(self, row: object) -> None:
+                w.writerow(row)
+
+            def writerows(self, rows: list[object]) -> None:
+                half = len(rows) // 2
+                w.writerows(rows[:half])
+                fh.flush()  # type: ignore[attr-defined]
+                if outer.interrupt:
+                    raise KeyboardInterrupt
+                outer.go.wait(10)
+                w.writerows(rows[half:])
+
+        return Writer()
+
+
+def test_an_interrupted_write_keeps_the_previous_complete_result(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C while `cosim run` wrote its CSV truncated the previous complete result into
+    one that looked like a shorter valid run."""
+    path = tmp_path / "run.csv"
+    write_csv(_table(1000, 1.0), path)
+    before = path.read_bytes()
+    monkeypatch.setattr(results.csv, "writer", _SlowWriter(threading.Event(), interrupt=True))
+    with pytest.raises(KeyboardInterrupt):
+        write_csv(_table(1000, 2.0), path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["run.csv"]  # no temporary file left
+
+
+def test_two_writers_of_one_file_never_mix(tmp_path: Path,
+                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two `cosim run` into the same --out mixed both runs (3 of 16 races): here one writer
+    stops half way while the other writes the whole file."""
+    path = tmp_path / "run.csv"
+    go = threading.Event()
+    slow = _SlowWriter(go)
+    monkeypatch.setattr(results.csv, "writer", lambda fh: slow(fh) if threading.current_thread(
+        ).name == "slow" else slow.real(fh))
+    first = threading.Thread(target=write_csv, args=(_table(4000, 1.0), path), name="slow")
+    first.start()
+    time.sleep(0.2)
+    write_csv(_table(3000, 2.0), path)  # the fast one finishes first ...
+    go.set()
+    first.join()  # ... and the slow one lands last, whole
+    data = read_csv(path)
+    assert len(data) == 4000 and set(data["x"]) == {1.0}
+
+
+def test_a_folder_lock_excludes_other_processes(tmp_path: Path) -> None:
+    with folder_lock(tmp_path), pytest.raises(OutputError, match="another cosim process"):
+        with folder_lock(tmp_path, wait=False):
+            pass
+    with folder_lock(tmp_path, wait=False):  # released
+        pass
+
+
+def test_cosim_run_writes_its_files_under_the_folder_lock(
+        tmp_path: Path, fmus: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The CSV and the figures of one run are written as a set: never half of each of two."""
+    import cosim.experiments.plots as plots
+    from cosim.cli import main
+    from cosim.data import scenario_dir
+
+    held = []
+    real = plots.run_figures
+
+    def figures(*args: object, **kw: object) -> object:
+        try:
+            with folder_lock(out, wait=False):
+                held.append(False)
+        except OutputError:
+            held.append(True)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(plots, "run_figures", figures)
+    sc = tmp_path / "short.toml"
+    sc.write_text((scenario_dir() / "test2.toml").read_text().replace("duration = 20.0",
+                                                                      "duration = 1.5"))
+    out = tmp_path / "out"
+    assert main(["run", str(sc), "--out", str(out)]) == 0
+    assert held == [True]
+
+
+def test_concurrent_builds_into_one_folder_take_turns(tmp_path: Path,
+                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """Concurrent `cosim build` into one folder: each build (read the cache record, build,
+    write FMU and record) runs alone, so the record always describes the FMUs on disk."""
+    import cosim.fmu.build as build
+
+    spans: list[tuple[float, float]] = []
+
+    def slow_build(decl: object, guid: str, fmu: Path) -> None:
+        t0 = time.monotonic()
+        time.sleep(0.3)
+        fmu.write_bytes(guid.encode())
+        spans.append((t0, time.monotonic()))
+
+    monkeypatch.setattr(build, "_build_one", slow_build)
+    errors: list[BaseException] = []
+
+    def one(k: int) -> None:
+        try:
+            build.build_fmus(tmp_path, models=["pwm"], force=True)
+        except BaseException as exc:  # reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=one, args=(k,)) for k in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and len(spans) == 3
+    spans.sort()
+    assert all(a[1] <= b[0] for a, b in itertools.pairwise(spans)), spans
+
+
+def test_build_folder_errors_are_one_line(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from cosim.cli import main
+
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert main(["build", "--out", str(afile)]) == 2
+    err = capsys.readouterr().err
+    assert "is a file, not a folder" in err and err.count("\n") == 1
+
+
+def test_a_run_whose_indices_fail_keeps_its_results(tmp_path: Path, fmus: dict[str, Path],
+                                                    capsys: pytest.CaptureFixture[str],
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nothing computed is lost: the CSV of the run is written, the error says where."""
+    import cosim.experiments.experiment as experiment
+    from cosim.cli import main
+    from cosim.data import scenario_dir
+    from cosim.errors import CosimUserError
+
+    def overflow(_est: np.ndarray, _act: np.ndarray) -> float:
+        raise CosimUserError("ESR is not finite (inf)")
+
+    monkeypatch.setattr(experiment, "esr", overflow)
+    sc = tmp_path / "short.toml"
+    sc.write_text((scenario_dir() / "test2.toml").read_text().replace("duration = 20.0",
+                                                                      "duration = 1.5"))
+    assert main(["run", str(sc), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "ESR is not finite" in err
+    csv = tmp_path / "out" / "short.csv"
+    assert csv.exists() and str(csv) in err
+    assert csv.read_text().count("\n") == 1502
