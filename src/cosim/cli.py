@@ -2,20 +2,35 @@
 
 User errors (bad files, refused designs, FMU failures) print one line ``cosim: error: ...`` on
 stderr and exit with code 2; no traceback reaches the user.
+
+Interrupts: Ctrl-C (SIGINT) and SIGTERM stop any command the same way, cleanly, and it exits
+with 130. A second signal while it is stopping changes nothing (it is reported, never raised
+into the cleanup, so it cannot leave it half done or hanging); a third one exits at once.
+Once the command has stopped, further signals are ignored until the process has exited.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 from cosim import __version__
 from cosim.errors import CosimUserError
 from cosim.vehicle.params import FORMULATIONS, PERFORMANCES
 
+#: Exit codes. Issue 10 will split EXIT_USER_ERROR into usage, bad input, infeasible design
+#: and FMU failure; every interrupt is EXIT_INTERRUPTED (128 + SIGINT).
+EXIT_OK = 0
+EXIT_USAGE = 2  # argparse's own code for a bad command line
 EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -24,16 +39,47 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not hasattr(args, "handler"):
         parser.print_help()
-        return EXIT_USER_ERROR
+        return EXIT_USAGE
     handler: Callable[[argparse.Namespace], int] = args.handler
+    with _interrupts():
+        try:
+            return handler(args)
+        except CosimUserError as exc:
+            if getattr(exc, "interrupted", False):  # the master stopped by Ctrl-C
+                print(f"cosim: interrupted: {exc}", file=sys.stderr)
+                return EXIT_INTERRUPTED
+            print(f"cosim: error: {exc}", file=sys.stderr)
+            return EXIT_USER_ERROR
+        except KeyboardInterrupt:
+            print("cosim: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+
+
+@contextlib.contextmanager
+def _interrupts() -> Iterator[None]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt once; later ones never raise again."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    count = [0]
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        count[0] += 1
+        if count[0] == 1:
+            raise KeyboardInterrupt
+        if count[0] == 2:  # not raised: the cleanup of the first one goes on
+            os.write(2, b"cosim: already stopping (one more signal exits at once)\n")
+        else:
+            os._exit(EXIT_INTERRUPTED)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return handler(args)
-    except CosimUserError as exc:
-        print(f"cosim: error: {exc}", file=sys.stderr)
-        return EXIT_USER_ERROR
-    except KeyboardInterrupt:
-        print("cosim: interrupted", file=sys.stderr)
-        return 130
+        yield
+    finally:
+        for sig, handler in old.items():
+            # After a signal the process is on its way out, with 130: a late one must not kill
+            # it in the interpreter's exit (which restores the default handlers, not SIG_IGN).
+            signal.signal(sig, signal.SIG_IGN if count[0] else handler)
 
 
 def _parser() -> argparse.ArgumentParser:

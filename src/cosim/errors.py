@@ -11,3 +11,9 @@ class ParameterError(CosimUserError, ValueError):
 
 class DesignError(CosimUserError):
     """An observer design was refused: infeasible, solver failure or failed verification."""
+
+
+class Interrupted(CosimUserError):
+    """A command stopped by Ctrl-C or SIGTERM; the message says what was kept (exit 130)."""
+
+    interrupted = True

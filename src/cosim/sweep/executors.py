@@ -190,10 +190,44 @@ def serial(tasks: Iterable[Task], fmus: Mapping[str, Path]) -> Iterator[Outcome]
 _RUNNER: RowRunner | None = None
 
 
-def _init_pool_worker(fmus: Mapping[str, Path]) -> None:
+def _init_pool_worker(fmus: Mapping[str, Path], parent: int) -> None:
     global _RUNNER
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent stops its workers this way
+    _die_with(parent)
     _RUNNER = RowRunner(fmus)
+
+
+def _die_with(parent: int) -> None:
+    """Linux: this worker gets SIGKILL when its parent dies, even by SIGKILL, so no worker
+    outlives a sweep holding its stdout and stderr open."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before the prctl
+        os._exit(1)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Stop the pool's workers now (SIGTERM, then SIGKILL after 2 s) and shut it down: an
+    interrupted sweep never waits for running rows, and never hangs on its workers."""
+    procs = list(getattr(pool, "_processes", {}).values())  # the stdlib has no public handle
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + 2.0
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _pool_run(task: Task) -> Outcome:
@@ -226,11 +260,17 @@ def local_pool(tasks: Iterable[Task], fmus: Mapping[str, Path], workers: int
     crashes: Counter[int] = Counter()
     while queue or suspects:
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(method),
-                                   initializer=_init_pool_worker, initargs=(dict(fmus),))
+                                   initializer=_init_pool_worker,
+                                   initargs=(dict(fmus), os.getpid()))
+        done = False
         try:
             yield from _drain(pool, workers, queue, suspects, crashes)
+            done = True
         finally:
-            pool.shutdown(wait=False, cancel_futures=True)
+            if done:
+                pool.shutdown(wait=True)
+            else:  # interrupted, closed early or failed: the running rows are abandoned
+                _stop_workers(pool)
 
 
 def _drain(pool: ProcessPoolExecutor, workers: int, queue: deque[Task], suspects: deque[Task],
@@ -337,19 +377,51 @@ def dask_run(task: Task, fmus: FmuBundle) -> Outcome:
     return runners[fmus.digest].run(task)
 
 
-def dask_cluster(tasks: Iterable[Task], fmus: Mapping[str, Path], scheduler: str
-                 ) -> Iterator[Outcome]:
-    """Run the rows on the Dask distributed cluster at ``scheduler``; results as they finish."""
+#: Seconds to reach a Dask scheduler (a LocalCluster answers in milliseconds).
+CONNECT_TIMEOUT = 5.0
+
+
+def _probe(scheduler: str, timeout: float) -> None:
+    """A ``tcp://`` scheduler must accept a connection and speak first (its handshake)
+    within ``timeout`` seconds. Dask's own Client waits forever on a peer that accepts and
+    stays silent, and 20 s or more on one that does not answer at all."""
+    if not scheduler.startswith("tcp://"):
+        return
+    host, _, port = scheduler[len("tcp://"):].rpartition(":")
+    try:
+        number = int(port)
+    except ValueError:
+        raise CosimUserError(f"--scheduler {scheduler}: not tcp://HOST:PORT") from None
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host.strip("[]"), number), timeout=timeout) as sock:
+            sock.settimeout(max(0.01, deadline - time.monotonic()))
+            if not sock.recv(1, socket.MSG_PEEK):
+                raise ConnectionResetError("closed the connection")
+    except TimeoutError:
+        raise CosimUserError(f"the Dask scheduler {scheduler} does not answer within "
+                             f"{timeout:g} s (--connect-timeout)") from None
+    except OSError as exc:
+        raise CosimUserError(f"cannot connect to the Dask scheduler {scheduler} "
+                             f"({exc.strerror or exc})") from None
+
+
+def dask_cluster(tasks: Iterable[Task], fmus: Mapping[str, Path], scheduler: str,
+                 connect_timeout: float = CONNECT_TIMEOUT) -> Iterator[Outcome]:
+    """Run the rows on the Dask distributed cluster at ``scheduler``; results as they finish.
+
+    A scheduler that does not answer within ``connect_timeout`` seconds is an error."""
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise CosimUserError("--scheduler needs Dask distributed: install "
                              "cosim-er-observer with its dask extra") from None
+    _probe(scheduler, connect_timeout)
     try:
-        client = Client(scheduler, timeout="20s")
+        client = Client(scheduler, timeout=f"{connect_timeout}s")
     except (OSError, TimeoutError, ValueError) as exc:
-        raise CosimUserError(f"cannot connect to the Dask scheduler {scheduler} "
-                             f"({type(exc).__name__}: {exc})") from None
+        raise CosimUserError(f"cannot connect to the Dask scheduler {scheduler} within "
+                             f"{connect_timeout:g} s ({type(exc).__name__}: {exc})") from None
     try:
         shipped = client.scatter(bundle(fmus), broadcast=True)
         futures = {client.submit(dask_run, t, shipped, pure=False): t for t in tasks}

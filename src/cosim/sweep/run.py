@@ -13,7 +13,9 @@ too (with pyarrow), with ``summary.md``, ``sweep.json`` and the figures
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import os
 import platform
 import sys
@@ -24,8 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from cosim import __version__
-from cosim.errors import CosimUserError
-from cosim.sweep.executors import Outcome, dask_cluster, local_pool, serial
+from cosim.data.output import folder_lock, write_text
+from cosim.errors import CosimUserError, Interrupted
+from cosim.sweep.executors import CONNECT_TIMEOUT, Outcome, dask_cluster, local_pool, serial
 from cosim.sweep.spec import SweepSpec, Task, expand, load_spec
 from cosim.sweep.table import Record, ResultTable, columns, summary_markdown
 
@@ -61,13 +64,22 @@ def default_workers() -> int:
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, overwrite: bool = False,
               fmus: Mapping[str, Path] | None = None, progress: bool | None = None,
-              plots: bool = True) -> SweepResult:
+              plots: bool = True, connect_timeout: float = CONNECT_TIMEOUT) -> SweepResult:
     """Run every row of ``spec`` not already in ``out_dir/results.csv``.
 
     ``workers`` 1 runs serially in this process, N > 1 in a pool of N processes (default:
-    the cores); ``scheduler`` (``tcp://host:port``) runs on that Dask cluster instead.
+    the cores); ``scheduler`` (``tcp://host:port``) runs on that Dask cluster instead,
+    reached within ``connect_timeout`` seconds. One sweep at a time writes into a folder.
     """
     out = Path(out_dir)
+    with folder_lock(out, wait=False, what="running a sweep"):
+        return _run_sweep(spec, out, workers, scheduler, resume, overwrite, fmus, progress,
+                          plots, connect_timeout)
+
+
+def _run_sweep(spec: SweepSpec, out: Path, workers: int | None, scheduler: str | None,
+               resume: bool, overwrite: bool, fmus: Mapping[str, Path] | None,
+               progress: bool | None, plots: bool, connect_timeout: float) -> SweepResult:
     tasks = expand(spec)
     table = ResultTable(out / "results.csv", columns(spec))
     done = table.open(resume=resume, overwrite=overwrite, keys={t.key for t in tasks})
@@ -77,8 +89,9 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         executor = _executor_name(scheduler, n_workers)
         records = dict(done)
         t0 = time.perf_counter()
-        with _Progress(len(tasks), len(done), progress) as bar:
-            for outcome, task in _outcomes(todo, fmus, n_workers, scheduler):
+        stream = _outcomes(todo, fmus, n_workers, scheduler, connect_timeout)
+        with _Progress(len(tasks), len(done), progress) as bar, contextlib.closing(stream):
+            for outcome, task in stream:  # closed on any exit: the workers stop at once
                 rec = record(spec, task, outcome)
                 table.append(rec)
                 records[task.key] = rec
@@ -99,7 +112,8 @@ def _executor_name(scheduler: str | None, workers: int) -> str:
 
 
 def _outcomes(todo: list[Task], fmus: Mapping[str, Path] | None, workers: int,
-              scheduler: str | None) -> Iterator[tuple[Outcome, Task]]:
+              scheduler: str | None, connect_timeout: float = CONNECT_TIMEOUT
+              ) -> Iterator[tuple[Outcome, Task]]:
     if not todo:
         return
     if fmus is None:
@@ -108,7 +122,7 @@ def _outcomes(todo: list[Task], fmus: Mapping[str, Path] | None, workers: int,
         fmus = ensure_fmus()
     by_row = {t.row: t for t in todo}
     if scheduler:
-        stream = dask_cluster(todo, fmus, scheduler)
+        stream = dask_cluster(todo, fmus, scheduler, connect_timeout)
     elif workers <= 1:
         stream = serial(todo, fmus)
     else:
@@ -133,10 +147,10 @@ def _reports(res: SweepResult, plots: bool) -> list[Path]:
     out = res.out_dir
     files = []
     summary = out / "summary.md"
-    summary.write_text(summary_markdown(res.spec, res.rows), encoding="utf-8")
+    write_text(summary, summary_markdown(res.spec, res.rows), what="sweep summary")
     files.append(summary)
     meta = out / "sweep.json"
-    meta.write_text(json.dumps(_metadata(res), indent=2) + "\n", encoding="utf-8")
+    write_text(meta, json.dumps(_metadata(res), indent=2) + "\n", what="sweep record")
     files.append(meta)
     if plots and res.rows:
         from cosim.sweep.plots import sweep_figures
@@ -229,6 +243,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run on this existing Dask distributed cluster instead (FMU files "
                    "are shipped to the workers; they need cosim-er-observer installed)")
+    p.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT, metavar="S",
+                   help=f"give up on a --scheduler that does not answer within S seconds "
+                   f"(default {CONNECT_TIMEOUT:g})")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/sweeps/SPEC)")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
@@ -252,6 +269,9 @@ def _run_cli(args: argparse.Namespace) -> int:
                              "workers run the tasks)")
     if args.resume and args.overwrite:
         raise CosimUserError("--resume and --overwrite exclude each other")
+    if not (math.isfinite(args.connect_timeout) and args.connect_timeout > 0):
+        raise CosimUserError(f"--connect-timeout: expected a number > 0, got "
+                             f"{args.connect_timeout!r}")
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
     if args.dry_run:
@@ -267,11 +287,10 @@ def _run_cli(args: argparse.Namespace) -> int:
     try:
         res = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                         resume=args.resume, overwrite=args.overwrite, fmus=fmus,
-                        plots=not args.no_plots)
+                        plots=not args.no_plots, connect_timeout=args.connect_timeout)
     except KeyboardInterrupt:
-        print(f"cosim: interrupted; finished rows are in {out / 'results.csv'} "
-              f"(continue with --resume)", file=sys.stderr)
-        return 130
+        raise Interrupted(f"finished rows are in {out / 'results.csv'} (continue with "
+                          "--resume)") from None
     print((out / "summary.md").read_text(encoding="utf-8"))
     print(f"{res.computed} runs now ({res.executor}), {res.skipped} resumed, {res.failed} "
           f"failed, {res.elapsed:.1f} s")

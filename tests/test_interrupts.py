@@ -1,0 +1,136 @@
+"""Interrupts: one Ctrl-C or SIGTERM stops a command and its workers cleanly, a second one
+never hangs it, and every interrupt exits with 130 (the CLI's EXIT_INTERRUPTED)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import EXIT_INTERRUPTED
+from cosim.data import scenario_dir
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+SPEC = """
+[sweep]
+scenarios = ["test2"]
+duration = 6.0
+
+[random]
+samples = 40
+seed = 3
+"plant.noise_seed" = { integers = [0, 1000000] }
+"""
+
+
+def _children(pid: int) -> list[int]:
+    """Live (not zombie) processes whose parent is ``pid``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid and fields[0] != "Z":
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pids: list[int]) -> list[int]:
+    live = []
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            live.append(p)
+    return live
+
+
+def _sweep(tmp_path: Path, fmus: dict[str, Path]) -> tuple[subprocess.Popen[str], list[int]]:
+    """A 2-worker sweep, started and running its first rows; returns it and its workers."""
+    import shutil
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    fmu_dir = shutil.copytree(fmus["qov"].parent, tmp_path / "fmus")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(spec),
+                             "--workers", "2", "--out", str(out), "--fmu-dir", str(fmu_dir),
+                             "--no-plots"], env={**os.environ, "PYTHONPATH": str(SRC)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv_path = out / "results.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if csv_path.exists() and csv_path.read_text().count("\n") >= 3:
+            break
+        time.sleep(0.01)
+    workers = _children(proc.pid)
+    assert proc.poll() is None and len(workers) == 2, workers
+    return proc, workers
+
+
+def _gone(workers: list[int], within: float = 10.0) -> list[int]:
+    deadline = time.monotonic() + within
+    while _alive(workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return _alive(workers)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_two_signals_50_ms_apart_stop_a_sweep_without_hanging(
+        tmp_path: Path, fmus: dict[str, Path], sig: signal.Signals) -> None:
+    """Two SIGINTs 50 ms apart hung `cosim sweep` forever (waitpid on its workers)."""
+    proc, workers = _sweep(tmp_path, fmus)
+    proc.send_signal(sig)
+    time.sleep(0.05)
+    proc.send_signal(sig)
+    try:
+        _, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        pytest.fail("the sweep hung after two signals")
+    assert proc.returncode == EXIT_INTERRUPTED, err
+    assert "Traceback" not in err and "--resume" in err
+    assert _gone(workers) == []
+
+
+def test_a_killed_sweep_leaves_no_worker_behind(tmp_path: Path, fmus: dict[str, Path]) -> None:
+    """SIGKILL of the parent left the workers alive with PPID 1, holding stdout/stderr open."""
+    proc, workers = _sweep(tmp_path, fmus)
+    proc.kill()
+    proc.wait(timeout=30)
+    assert _gone(workers) == []
+    proc.communicate(timeout=30)  # nobody holds the pipes any more
+
+
+def test_ctrl_c_mid_simulation_exits_130_and_keeps_the_partial_run(tmp_path: Path,
+                                                                   fmus: dict[str, Path]
+                                                                   ) -> None:
+    """Ctrl-C mid-simulation exited 2, as if the input had been bad."""
+    sc = tmp_path / "slow.toml"
+    sc.write_text((scenario_dir() / "test2.toml").read_text().replace("duration = 20.0",
+                                                                      "duration = 2.0"))
+    # paced at a fifth of real time: 10 s of run after a start-up of 1-3 s
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(sc), "--realtime",
+                             "0.2", "--out", str(tmp_path / "out")],
+                            env={**os.environ, "PYTHONPATH": str(SRC)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(5.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == EXIT_INTERRUPTED, err
+    lines = [line for line in err.splitlines() if line.startswith("cosim:")]
+    assert lines[-1].startswith("cosim: interrupted: ") and "partial results" in lines[-1]
+    partial = tmp_path / "out" / "slow_partial.csv"
+    assert partial.exists() and partial.read_text().count("\n") > 100
+    assert "Traceback" not in err
