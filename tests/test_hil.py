@@ -190,7 +190,7 @@ def test_bridge_and_emulator_over_loopback(tmp_path: Path, fmus: dict[str, Path]
     finally:
         bridge.send_signal(signal.SIGTERM)
         out, err = bridge.communicate(timeout=30)
-    assert bridge.returncode == 0, err
+    assert bridge.returncode == 130, err  # stopped by a signal: an interrupt (issue 12)
     # 1. no faults: every sample answered, ESR equal to the offline 4-FMU run
     sc = replace(load_scenario("test2"), duration=DURATION, observer={})
     with CoSimulation(scenario_system(sc, design, fmus)) as cosim:

@@ -4,12 +4,25 @@ The packet format (version 1) is documented in :mod:`cosim.hil.protocol`; the ri
 that plays a scenario to the bridge is :mod:`cosim.hil.rig_emulator`.
 
 The bridge steps the observer FMU from the previous sample's time to each new sample's time
-(any spacing). Traffic that would corrupt the estimate is dropped, counted and logged: wrong
-length (truncated), wrong version or kind (malformed), NaN or Inf in a field, a sequence
-number not above the last one (duplicated or out of order), a time not after the last one.
-A sequence gap is counted as lost samples and stepped over by one longer step. A sample
-flagged "first of a stream" with a new stream id re-initialises the observer (a restarted
-rig); a stale packet of an earlier stream is dropped as out of order.
+(any spacing). Traffic that would corrupt the estimate is dropped, counted and logged, before
+it reaches the observer:
+
+- wrong length (truncated), wrong version or kind (malformed), NaN or Inf in a field;
+- a sender other than the rig: the stream is bound to the rig's source address, given with
+  ``--rig HOST[:PORT]`` or else the host of the first sample;
+- a value outside the observer FMU's declared input limits (implausible);
+- a sequence number not above the last one (duplicated or out of order), a time not after
+  the last one;
+- a jump: more than ``max_seq_jump`` lost samples, or more than ``max_time_jump`` seconds
+  since the last accepted sample. A single stray datagram (a seq near 2^64, a time of 1e9 s)
+  is dropped; when the rig really jumped, :data:`RESYNC` consecutive samples that continue
+  each other resynchronise: the observer restarts at the last of them (reply flag bit 1).
+
+A sequence gap within the limit is counted as lost samples and stepped over by one longer
+step (reply flag bit 0). A sample flagged "first of a stream" with a new stream id, from the
+rig, re-initialises the observer (a restarted rig); a stale packet of an earlier stream is
+dropped as out of order. An error of the observer FMU on one sample drops that sample only:
+the observer restarts at the next good one (reply flag bit 1), and the session goes on.
 """
 
 from __future__ import annotations
@@ -27,11 +40,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
+from cosim.errors import CosimUserError, Interrupted
 from cosim.hil.protocol import (
     DEFAULT_LISTEN,
     DEFAULT_REPLY,
     FLAG_FORCE,
     FLAG_GAP,
+    FLAG_RESTART,
     FLAG_START,
     KIND_SAMPLE,
     MAX_DATAGRAM,
@@ -43,6 +58,7 @@ from cosim.hil.protocol import (
     check_positive,
     encode_reply,
     parse_address,
+    parse_rig,
 )
 
 if TYPE_CHECKING:
@@ -55,7 +71,14 @@ log = logging.getLogger("cosim.hil")
 REASONS = {
     "truncated": "truncated", "malformed": "malformed", "nan": "NaN/Inf",
     "duplicate": "duplicated", "out_of_order": "out of order", "bad_time": "time not after",
+    "foreign": "from another source", "implausible": "implausible", "jump": "jumps",
+    "observer": "observer errors",
 }
+#: Default admission limits: lost samples in one gap, and seconds between accepted samples.
+MAX_SEQ_JUMP = 1000
+MAX_TIME_JUMP = 1.0
+#: Consecutive samples continuing each other, beyond a jump, that resynchronise the stream.
+RESYNC = 3
 
 
 @dataclass
@@ -68,37 +91,62 @@ class BridgeCounts:
     lost: int = 0
     gaps: int = 0
     streams: int = 0
+    restarts: int = 0  # observer restarts not asked for by the rig (resync, observer error)
     send_errors: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
+    interrupted: bool = False  # stopped by Ctrl-C or SIGTERM (not by a limit)
 
     def summary(self) -> str:
-        """The exit summary: every count, on three lines."""
+        """The exit summary: every count, on three lines (four with restarts or errors)."""
         bad = ", ".join(f"{self.rejected[k]} {label}" for k, label in REASONS.items())
         return (f"hil bridge: {self.datagrams} datagrams, {self.accepted} samples accepted, "
                 f"{self.replies} replies, {self.streams} stream(s)\n"
                 f"  dropped   {sum(self.rejected.values())}: {bad}\n"
                 f"  lost      {self.lost} samples in {self.gaps} gaps (stepped over)"
+                + (f"\n  restarts  {self.restarts} (observer restarted after a jump or an "
+                   "error)" if self.restarts else "")
                 + (f"\n  send errors {self.send_errors}" if self.send_errors else ""))
 
 
 class Bridge:
-    """Sample datagrams in, reply datagrams out; the observer advances only on good samples."""
+    """Sample datagrams in, reply datagrams out; the observer advances only on good samples.
 
-    def __init__(self, stepper: ObserverStepper, record: IO[str] | None = None) -> None:
+    ``rig`` (host, port or None) is the only source accepted; None binds the host of the
+    first sample. ``record`` gets every accepted sample, flushed row by row.
+    """
+
+    def __init__(self, stepper: ObserverStepper, record: IO[str] | None = None, *,
+                 rig: tuple[str, int | None] | None = None, max_seq_jump: int = MAX_SEQ_JUMP,
+                 max_time_jump: float = MAX_TIME_JUMP) -> None:
         self.stepper = stepper
         self.counts = BridgeCounts()
         self.last: Sample | None = None
+        self.rig = rig
+        self.max_seq_jump, self.max_time_jump = max_seq_jump, max_time_jump
+        self.limits: dict[str, tuple[float, float]] = dict(getattr(stepper, "limits", {}))
+        self._pending: list[Sample] = []  # samples beyond a jump that continue each other
+        self._restart = False  # the observer failed: start it again at the next good sample
+        self._record_fh = record
         self._record = csv.writer(record) if record is not None else None
         if self._record is not None:
             self._record.writerow(["stream", "seq", "time", "acc_s", "acc_us", "u", "F_D",
                                    "F_D_hat", "gap"])
+            record.flush()
 
-    def handle(self, data: bytes) -> bytes | None:
-        """Process one datagram; the reply to send, or None when it was dropped."""
+    def handle(self, data: bytes, source: tuple[str, int] | None = None) -> bytes | None:
+        """Process one datagram from ``source``; the reply to send, or None when dropped.
+
+        Nothing a datagram holds ends the session: an observer failure drops the sample."""
         self.counts.datagrams += 1
+        if source is not None and not self._from_rig(source):
+            return self._reject("foreign", f"a datagram from {source[0]}:{source[1]}, not "
+                                f"from the rig ({self._rig_text()})")
         s = self._decode(data)
         if s is None:
             return None
+        if source is not None and self.rig is None:
+            self.rig = (source[0], None)  # the first good sample names the rig's host
+            log.info("rig at %s (only its datagrams are accepted)", source[0])
         last = self.last
         if last is None or (s.start and s.stream != last.stream):
             return self._start(s)
@@ -111,26 +159,77 @@ class Bridge:
             return self._reject("bad_time", f"seq {s.seq}: time {s.time!r} is not after the "
                                 f"last sample's {last.time!r}")
         gap = s.seq - last.seq - 1
+        if gap > self.max_seq_jump or s.time - last.time > self.max_time_jump:
+            return self._jump(s, last)
+        self._pending = []
+        if self._restart:
+            return self._start(s, restart=True)
         if gap:
             self.counts.lost += gap
             self.counts.gaps += 1
             if self.counts.gaps <= _LOG_FIRST or self.counts.gaps % 1000 == 0:
                 log.info("gap #%d: %d sample(s) lost before seq %d, stepping over %.3g ms",
                          self.counts.gaps, gap, s.seq, 1e3 * (s.time - last.time))
-        f_hat = self.stepper.step(s.time, s.acc_s, s.acc_us, s.u)
+        try:
+            f_hat = self.stepper.step(s.time, s.acc_s, s.acc_us, s.u)
+        except CosimUserError as exc:
+            return self._failed(s, exc)
         return self._accept(s, f_hat, FLAG_GAP if gap else 0)
 
-    def _start(self, s: Sample) -> bytes:
-        self.counts.streams += 1
-        log.info("stream %d starts at seq %d, t = %.6g s", s.stream, s.seq, s.time)
-        return self._accept(s, self.stepper.start(s.time, s.acc_s, s.acc_us, s.u), 0)
+    def _jump(self, s: Sample, last: Sample) -> bytes | None:
+        """A sample too far from the last accepted one: dropped, unless it is the RESYNC-th
+        of samples that continue each other (the rig really jumped)."""
+        p = self._pending[-1] if self._pending else None
+        if p is not None and s.stream == p.stream and s.seq == p.seq + 1 and \
+                p.time < s.time <= p.time + self.max_time_jump:
+            self._pending.append(s)
+        else:
+            self._pending = [s]
+        if len(self._pending) >= RESYNC:
+            self._pending = []
+            log.warning("stream %d resynchronised at seq %d, t = %.6g s (after a jump from "
+                        "seq %d, t = %.6g s)", s.stream, s.seq, s.time, last.seq, last.time)
+            return self._start(s, restart=True)
+        return self._reject("jump", f"seq {s.seq}, t = {s.time!r}: {s.seq - last.seq - 1} "
+                            f"samples and {s.time - last.time:.6g} s after the last accepted "
+                            f"one (limits {self.max_seq_jump} samples, {self.max_time_jump:g} "
+                            "s)")
+
+    def _start(self, s: Sample, restart: bool = False) -> bytes | None:
+        if restart:
+            self.counts.restarts += 1
+        else:
+            self.counts.streams += 1
+            log.info("stream %d starts at seq %d, t = %.6g s", s.stream, s.seq, s.time)
+        try:
+            f_hat = self.stepper.start(s.time, s.acc_s, s.acc_us, s.u)
+        except CosimUserError as exc:
+            return self._failed(s, exc)
+        self._restart = False
+        return self._accept(s, f_hat, FLAG_RESTART if restart else 0)
+
+    def _failed(self, s: Sample, exc: CosimUserError) -> None:
+        """The observer refused a sample: drop it, restart the observer at the next one."""
+        self._restart = True
+        self.last = s if self.last is None else self.last
+        return self._reject("observer", f"seq {s.seq}, t = {s.time!r}: {exc} (the observer "
+                            "restarts at the next sample)")
+
+    def _from_rig(self, source: tuple[str, int]) -> bool:
+        return self.rig is None or (source[0] == self.rig[0]
+                                    and self.rig[1] in (None, source[1]))
+
+    def _rig_text(self) -> str:
+        assert self.rig is not None
+        return self.rig[0] + ("" if self.rig[1] is None else f":{self.rig[1]}")
 
     def _accept(self, s: Sample, f_hat: float, flags: int) -> bytes:
         self.last = s
         self.counts.accepted += 1
-        if self._record is not None:
+        if self._record is not None and self._record_fh is not None:
             self._record.writerow([s.stream, s.seq, s.time, s.acc_s, s.acc_us, s.u, s.force,
                                    f_hat, flags & FLAG_GAP])
+            self._record_fh.flush()  # a killed bridge loses no accepted sample
         return encode_reply(s.stream, s.seq, s.time, f_hat, flags)
 
     def _decode(self, data: bytes) -> Sample | None:
@@ -148,6 +247,12 @@ class Bridge:
         bad = [k for k, v in values.items() if not math.isfinite(v)]
         if bad:
             return self._reject("nan", f"seq {seq}: {bad[0]} = {values[bad[0]]!r}")
+        out = [k for k, (lo, hi) in self.limits.items() if k in values
+               and not lo <= values[k] <= hi]
+        if out:
+            lo, hi = self.limits[out[0]]
+            return self._reject("implausible", f"seq {seq}: {out[0]} = {values[out[0]]!r} is "
+                                f"outside the observer's limits [{lo:g}, {hi:g}]")
         force = force if flags & FLAG_FORCE else math.nan
         return Sample(seq, t, a_s, a_us, u, force, bool(flags & FLAG_START), stream)
 
@@ -172,7 +277,9 @@ def serve(bridge: Bridge, listen: tuple[str, int], reply: tuple[str, int], *,
     sock.settimeout(0.1)
     t_start = time.monotonic()
     t_last = math.inf  # the idle timeout starts with the first datagram
-    old = signal.signal(signal.SIGTERM, _raise_interrupt)
+    old = signal.getsignal(signal.SIGTERM)
+    if old in (signal.SIG_DFL, None):  # under `cosim`, SIGTERM already interrupts
+        signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         while max_packets is None or bridge.counts.datagrams < max_packets:
             now = time.monotonic()
@@ -182,19 +289,21 @@ def serve(bridge: Bridge, listen: tuple[str, int], reply: tuple[str, int], *,
                 log.info("no datagram for %g s: stopping", idle_timeout)
                 break
             try:
-                data = sock.recv(MAX_DATAGRAM)
+                data, source = sock.recvfrom(MAX_DATAGRAM)
             except TimeoutError:
                 continue
-            except ConnectionRefusedError:  # an ICMP error of an earlier reply
+            except OSError:  # an ICMP error of an earlier reply (connection refused) ...
                 continue
             t_last = time.monotonic()
-            out = bridge.handle(data)
+            out = bridge.handle(data, source)
             if out is not None:
                 _send(sock, out, reply, bridge.counts)
     except KeyboardInterrupt:
+        bridge.counts.interrupted = True
         log.info("interrupted: stopping")
     finally:
-        signal.signal(signal.SIGTERM, old)
+        if signal.getsignal(signal.SIGTERM) is _raise_interrupt:
+            signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
         restore_priority(old_sched)
         sock.close()
     return bridge.counts
@@ -229,6 +338,15 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help=f"address to bind, and only this one (default {DEFAULT_LISTEN})")
     p.add_argument("--reply", default=DEFAULT_REPLY, metavar="HOST:PORT",
                    help=f"where replies go (default {DEFAULT_REPLY})")
+    p.add_argument("--rig", default=None, metavar="HOST[:PORT]",
+                   help="accept samples only from this source (default: the host of the "
+                   "first sample)")
+    p.add_argument("--max-seq-jump", type=int, default=MAX_SEQ_JUMP, metavar="N",
+                   help=f"drop a sample after more than N lost ones (default {MAX_SEQ_JUMP}); "
+                   f"{RESYNC} consecutive ones resynchronise")
+    p.add_argument("--max-time-jump", type=float, default=MAX_TIME_JUMP, metavar="S",
+                   help=f"drop a sample more than S seconds after the last accepted one "
+                   f"(default {MAX_TIME_JUMP:g}); {RESYNC} consecutive ones resynchronise")
     p.add_argument("--design", metavar="JSON", default=None,
                    help="design record of `cosim design --json` (default: the default design)")
     p.add_argument("--record", metavar="CSV", default=None,
@@ -251,7 +369,9 @@ def _run_hil(args: argparse.Namespace) -> int:
 
     listen = parse_address(args.listen, "--listen")
     reply = parse_address(args.reply, "--reply")
-    for option in ("max_packets", "idle_timeout", "duration"):
+    rig = parse_rig(args.rig, "--rig")
+    for option in ("max_packets", "idle_timeout", "duration", "max_seq_jump",
+                   "max_time_jump"):
         check_positive(getattr(args, option), "--" + option.replace("_", "-"))
     _setup_logging("cosim hil")
     design = load_design(args.design)
@@ -262,15 +382,20 @@ def _run_hil(args: argparse.Namespace) -> int:
         print(f"cosim hil: listening on {addr[0]}:{addr[1]}, replying to {reply[0]}:"
               f"{reply[1]} ({scheduler})", flush=True)
 
+    bridge = None
     try:
         with ObserverStepper(fmu, design) as stepper:
-            bridge = Bridge(stepper, record)
-            counts = serve(bridge, listen, reply, max_packets=args.max_packets,
-                           idle_timeout=args.idle_timeout, duration=args.duration, ready=ready)
+            bridge = Bridge(stepper, record, rig=rig, max_seq_jump=args.max_seq_jump,
+                            max_time_jump=args.max_time_jump)
+            serve(bridge, listen, reply, max_packets=args.max_packets,
+                  idle_timeout=args.idle_timeout, duration=args.duration, ready=ready)
     finally:
         if record is not None:
             record.close()
-    print(counts.summary(), flush=True)
+        if bridge is not None:  # whatever ended the session, its counts are reported
+            print(bridge.counts.summary(), flush=True)
+    if bridge.counts.interrupted:
+        raise Interrupted(f"hil bridge stopped after {bridge.counts.datagrams} datagrams")
     return 0
 
 

@@ -7,8 +7,9 @@ Packet format, version 1, little-endian, one sample or one reply per datagram:
   (u32, random id of the rig's run), seq (u64), time (f64, s, rig clock), acc_s, acc_us (f64,
   m/s2), u (f64, duty 0..1), F_D (f64, N; ignored unless flag bit 0).
 - reply, bridge -> rig, 32 bytes, ``<BBHIQdd``: version (1), kind (2), flags (bit 0: samples
-  were lost just before this one and stepped over), stream, seq, time (f64, the sample's),
-  F_D_hat (f64, N, the estimate at that time).
+  were lost just before this one and stepped over; bit 1: the observer restarted at this
+  sample, after a jump or an observer error, so its estimate is in its initial transient),
+  stream, seq, time (f64, the sample's), F_D_hat (f64, N, the estimate at that time).
 
 The bridge (:mod:`cosim.hil.bridge`) drops and counts traffic that would corrupt the estimate; the
 rig emulator (:mod:`cosim.hil.rig_emulator`) plays a scenario's plant in this format.
@@ -27,7 +28,7 @@ from cosim.errors import CosimUserError
 VERSION = 1
 KIND_SAMPLE, KIND_REPLY = 1, 2
 FLAG_FORCE, FLAG_START = 0x01, 0x02
-FLAG_GAP = 0x01
+FLAG_GAP, FLAG_RESTART = 0x01, 0x02
 SAMPLE = struct.Struct("<BBHIQddddd")  # 56 bytes
 REPLY = struct.Struct("<BBHIQdd")  # 32 bytes
 DEFAULT_LISTEN = "127.0.0.1:9870"
@@ -98,6 +99,21 @@ def bind_udp(address: tuple[str, int], option: str) -> socket.socket:
         raise HilError(f"{option} {address[0]}:{address[1]}: cannot bind ({exc.strerror})"
                        ) from None
     return sock
+
+
+def parse_rig(text: str | None, option: str) -> tuple[str, int | None] | None:
+    """``HOST`` or ``HOST:PORT`` (IPv4 or ``localhost``) -> (host, port or None)."""
+    if text is None:
+        return None
+    if ":" in text:
+        return parse_address(text, option)
+    host = "127.0.0.1" if text == "localhost" else text
+    try:
+        ipaddress.IPv4Address(host)
+    except ValueError:
+        raise HilError(f"{option}: {text!r} is not HOST or HOST:PORT with an IPv4 address "
+                       "(e.g. 192.168.1.20)") from None
+    return host, None
 
 
 def check_positive(value: float | None, option: str, zero: bool = False) -> None:
