@@ -281,3 +281,63 @@ def test_replay_transient_must_be_a_duration(capsys: pytest.CaptureFixture[str])
     for value in ("-5", "nan"):
         _one_line(capsys, ["replay", "example_recording", "--transient", value],
                   "--transient: expected a number >= 0")
+
+
+# ------------------------------------------------------------------ a battery of bad CLI input
+
+
+def _battery(tmp: Path) -> list[tuple[list[str], str]]:
+    """(argv, a piece of the expected one-line error) for bad input of every command."""
+    f = tmp / "afile"
+    f.write_text("x")
+    big = tmp / "bigcell.csv"
+    big.write_text(HEADER + "0.0," + "1" * 200_000 + ",0.1,0.1,1\n0.001,0.1,0.1,0.1,1\n")
+    nul = tmp / "nul.csv"
+    nul.write_text(HEADER + "0.0,0.1\x00,0.1,0.1,1\n0.001,0.1,0.1,0.1,1\n")
+    only_header = tmp / "header.csv"
+    only_header.write_text(HEADER)
+    spec = tmp / "s.toml"
+    spec.write_text(SPEC)
+    d = str(tmp)
+    return [
+        (["design", "--params", "/dev/zero"], "larger than 16 MiB"),
+        (["design", "--params", d], "cannot read parameter file"),
+        (["design", "--alpha", "nan"], "alpha must be a finite number"),
+        (["design", "--alpha", "299", "--radius", "300"], ""),
+        (["design", "--json", d], "cannot write design record"),
+        (["run", "/dev/zero"], "larger than 16 MiB"),
+        (["run", "test2", "--design", "/dev/zero"], "larger than 16 MiB"),
+        (["run", "test2", "--out", str(f)], "is a file, not a folder"),
+        (["run", "test2", "--realtime", "1e308"], "at most 1000"),
+        (["run", "test2", "--realtime", "-1"], "factor must be a number > 0"),
+        (["table2", "--out", str(f)], "is a file, not a folder"),
+        (["build", "--out", str(f / "x")], "afile"),
+        (["replay", "/dev/zero"], "not a recording"),
+        (["replay", str(big)], "row 2: not CSV"),
+        (["replay", str(nul)], "row 2, column 'acc_s': not a number"),
+        (["replay", str(only_header)], "needs at least 2 valid samples"),
+        (["replay", "example_recording", "--out", str(f)], "is a file, not a folder"),
+        (["replay", "example_recording", "--columns", "time"], "is not FIELD=COLUMN"),
+        (["sweep", str(spec), "--connect-timeout", "0", "--scheduler", "tcp://127.0.0.1:1"],
+         "--connect-timeout: expected a number > 0"),
+        (["sweep", str(spec), "--out", str(f)], "is a file, not a folder"),
+        (["sweep", "/dev/zero", "--dry-run"], "larger than 16 MiB"),
+        (["hil", "--rig", "1.2.3"], "--rig: '1.2.3' is not HOST or HOST:PORT"),
+        (["hil", "--max-time-jump", "-1"], "--max-time-jump: expected a number > 0"),
+        (["hil", "--max-seq-jump", "0"], "--max-seq-jump: expected a number > 0"),
+        (["hil", "--record", d, "--duration", "0.1"], "--record"),
+        (["rig-emulator", "test2", "--duration", "nan"], "--duration"),
+        (["export-ssp", "test2", d], "cannot write SSP package"),
+        (["export-ssp", "/dev/zero", str(tmp / "x.ssp")], "larger than 16 MiB"),
+    ]
+
+
+def test_a_battery_of_bad_cli_input_gives_one_line_each(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str],
+                                                        fmus: dict[str, Path]) -> None:
+    for argv, needle in _battery(tmp_path):
+        code = main(argv)
+        err = capsys.readouterr().err
+        assert code == 2, (argv, err)
+        lines = [line for line in err.splitlines() if line.startswith("cosim: error: ")]
+        assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err, (argv, err)

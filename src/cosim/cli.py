@@ -215,7 +215,7 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
 def _run_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from cosim.data.output import folder_lock
+    from cosim.data.output import folder_lock, output_folder
     from cosim.design import ObserverDesign
     from cosim.experiments.experiment import ScoreError, design_for, ensure_fmus, run_experiment
     from cosim.experiments.plots import run_figures
@@ -227,7 +227,7 @@ def _run_run(args: argparse.Namespace) -> int:
 
         check_factor(args.realtime)
     sc = load_scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("results") / sc.name
+    out = output_folder(Path(args.out) if args.out else Path("results") / sc.name)
     design = (ObserverDesign.from_json(args.design) if args.design
               else design_for(sc.params, sc.design))
     fmus = ensure_fmus()

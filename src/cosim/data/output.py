@@ -1,4 +1,5 @@
-"""Writing result files safely: atomically, under a per-folder lock.
+"""Writing result files safely (atomically, under a per-folder lock), and reading input files
+of bounded size.
 
 Every result file (run CSVs, figures, tables, design records, sweep summaries) is written to a
 temporary file with a per-process unique name in the same folder and renamed over the target
@@ -8,6 +9,11 @@ file never mix their bytes (the last complete one wins).
 
 :func:`folder_lock` serialises processes that write a *set* of files into one folder (a run's
 CSV and its figures, a build's FMUs and their cache record), so the set is always one run's.
+
+A target that exists and is not a regular file (``/dev/null``, a FIFO, ``/dev/stdout``) is
+written in place: renaming over it would replace the device with a file. :func:`read_text`
+reads a text file of at most a given size, so that ``/dev/zero`` or a runaway file given as a
+parameter file is an error instead of filling the memory.
 """
 
 from __future__ import annotations
@@ -48,9 +54,16 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
     path = Path(path)
     tmp: str | None = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
         if path.is_dir():
             raise IsADirectoryError(21, "Is a directory", str(path))
+        if path.exists() and not path.is_file():  # a device or a FIFO: in place
+            with open(path, "wb" if binary else "w", **({} if binary else {
+                    "newline": "", "encoding": "utf-8"})) as fh:
+                write(fh)
+            return path
+        if path.parent.exists() and not path.parent.is_dir():
+            raise NotADirectoryError(20, "is a file, not a folder", str(path.parent))
+        path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {
                 "newline": "", "encoding": "utf-8"})) as fh:
@@ -69,6 +82,22 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
     return path
 
 
+#: The largest input text file read whole (parameter files, scenarios, specs, records).
+MAX_TEXT_BYTES = 16 * 2**20
+
+
+def read_text(path: str | Path, limit: int = MAX_TEXT_BYTES) -> str:
+    """The UTF-8 text of ``path`` (a byte-order mark is dropped), at most ``limit`` bytes.
+
+    Raises OSError and UnicodeDecodeError like ``Path.read_text``, and ValueError when the
+    file is larger than ``limit`` (or endless, like /dev/zero)."""
+    with open(path, "rb") as fh:
+        data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"larger than {limit // 2**20} MiB")
+    return data.decode("utf-8-sig")
+
+
 def write_text(path: str | Path, text: str, what: str = "file") -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     return atomic_write(path, lambda fh: fh.write(text), what=what)
@@ -79,6 +108,23 @@ def write_bytes(path: str | Path, data: bytes, what: str = "file") -> Path:
     return atomic_write(path, lambda fh: fh.write(data), binary=True, what=what)
 
 
+def output_folder(folder: str | Path, what: str = "results") -> Path:
+    """``folder``, created if needed and checked to take files, before any work is done for
+    it (so that a bad --out is a one-line error at once, not after the computation)."""
+    folder = Path(folder)
+    try:
+        if folder.exists() and not folder.is_dir():
+            raise NotADirectoryError(20, "is a file, not a folder", str(folder))
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise OutputError(f"{exc.filename or folder}: cannot write {what} there "
+                          f"({exc.strerror or exc})") from None
+    return folder
+
+
 @contextlib.contextmanager
 def folder_lock(folder: str | Path, *, wait: bool = True, what: str = "writing") -> Iterator[None]:
     """An exclusive lock on ``folder`` (the file ``.cosim.lock`` in it) between processes.
@@ -87,9 +133,8 @@ def folder_lock(folder: str | Path, *, wait: bool = True, what: str = "writing")
     lock goes with the process: a killed holder never leaves it held. Without POSIX locks
     (Windows) this only creates the folder.
     """
-    folder = Path(folder)
+    folder = output_folder(folder)
     try:
-        folder.mkdir(parents=True, exist_ok=True)
         fh = open(folder / LOCK_NAME, "a+b")  # held for the block
     except OSError as exc:
         raise OutputError(f"{folder}: cannot write there ({exc.strerror or exc})") from None

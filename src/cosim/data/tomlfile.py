@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from cosim.data.output import read_text
 from cosim.errors import CosimUserError
 
 #: TOML integers are 64-bit (TOML 1.0: "an integer that cannot be represented losslessly
@@ -23,14 +24,14 @@ def read_toml(path: Path, noun: str, error: type[CosimUserError],
     integer outside the 64-bit range is an error naming its field.
     """
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))
+        data = tomllib.loads(read_text(path))
     except FileNotFoundError:
         hint = not_found_hint() if not_found_hint else ""
         raise error(f"{path}: {noun} not found{hint}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise error(f"{path}: cannot read {noun} ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: not valid TOML ({exc})") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise error(f"{path}: cannot read {noun} ({exc})") from None
     bad = _big_integer(data, "")
     if bad is not None:
         field, value = bad

@@ -33,7 +33,7 @@ import cvxpy as cp
 import numpy as np
 from scipy.linalg import matrix_balance
 
-from cosim.data.output import write_text
+from cosim.data.output import read_text, write_text
 from cosim.errors import DesignError
 from cosim.vehicle.model import StateSpace, force_row, state_space
 from cosim.vehicle.params import FORMULATIONS, PERFORMANCES, Parameters
@@ -146,8 +146,8 @@ class ObserverDesign:
     def from_json(cls, path: str | Path) -> ObserverDesign:
         """Read a design record written by :meth:`to_json` (re-verified)."""
         try:
-            data = json.loads(Path(path).read_text(encoding="utf-8-sig"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            data = json.loads(read_text(path))
+        except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError too
             raise DesignError(f"{path}: cannot read design record ({exc})") from None
         return cls.from_dict(data, str(path))
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data import paper_table2_file
-from cosim.data.output import atomic_write, write_text
+from cosim.data.output import atomic_write, output_folder, write_text
 from cosim.design import ObserverDesign
 from cosim.errors import CosimUserError, DesignError
 from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
@@ -61,7 +61,7 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
 
     Returns the rows and {design name: refusal reason} for designs that did not verify.
     """
-    out = Path(out_dir)
+    out = output_folder(out_dir, "Table 2")  # before six runs, not after
     paper = paper_table2()
     fmus = ensure_fmus()
     rows, refused = [], {}

@@ -215,11 +215,16 @@ def restore_priority(old: tuple[int, Any] | None) -> None:
         os.sched_setscheduler(0, *old)
 
 
+#: Pacing faster than this many times real time is no pacing: every step would be late.
+MAX_FACTOR = 1000.0
+
+
 def check_factor(factor: float) -> float:
-    """A real-time factor must be finite and > 0 (1.0 real time, 0.5 half speed)."""
-    if not (isinstance(factor, int | float) and math.isfinite(factor) and factor > 0):
-        raise RealtimeError(f"--realtime: factor must be a number > 0 (1.0 is real time), "
-                            f"got {factor!r}")
+    """A real-time factor must be in (0, MAX_FACTOR] (1.0 real time, 0.5 half speed)."""
+    if not (isinstance(factor, int | float) and math.isfinite(factor) and
+            0 < factor <= MAX_FACTOR):
+        raise RealtimeError(f"--realtime: factor must be a number > 0 and at most "
+                            f"{MAX_FACTOR:g} (1.0 is real time), got {factor!r}")
     return float(factor)
 
 

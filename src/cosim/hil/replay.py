@@ -267,6 +267,8 @@ def load_recording(path: str | Path, columns: Mapping[str, str] | None = None, *
     mapping = dict(columns) if columns is not None else parse_columns(None)
     want_force = force_required if force_required is not None else mapping["F_D"] != "F_D"
     bounds = dict(limits) if limits is not None else input_limits()
+    if path.exists() and (path.is_char_device() or path.is_block_device()):
+        raise ReplayError(f"{path}: not a recording (a device, not a file)")
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:
             return _Reader(path, mapping, skip_bad_rows, want_force, bounds).read(fh)
@@ -292,6 +294,12 @@ class _Reader:
 
     def read(self, fh: Any) -> Recording:
         reader = csv.reader(fh)
+        try:
+            return self._read(reader)
+        except csv.Error as exc:  # a NUL byte, a cell beyond the csv module's field limit
+            raise ReplayError(f"{self.path}: row {reader.line_num}: not CSV ({exc})") from None
+
+    def _read(self, reader: Any) -> Recording:
         header = self._header(reader)
         index = self._indices(header, reader.line_num)
         for cells in reader:
@@ -498,6 +506,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_replay(args: argparse.Namespace) -> int:
+    from cosim.data.output import output_folder
     from cosim.experiments.plots import force_figure, save_figure
     from cosim.hil.protocol import check_positive
     from cosim.master.results import write_csv
@@ -506,7 +515,8 @@ def _run_replay(args: argparse.Namespace) -> int:
     rec = load_recording(args.data, parse_columns(args.columns),
                          skip_bad_rows=args.skip_bad_rows)
     design = load_design(args.design)
-    out = Path(args.out) if args.out else Path("results") / "replay" / rec.path.stem
+    out = output_folder(Path(args.out) if args.out else Path("results") / "replay" /
+                        rec.path.stem)
     try:
         res = replay(rec, design, observer_fmu(args.fmu_dir), transient=args.transient)
     except ReplayError as exc:
