@@ -302,3 +302,20 @@ def test_declared_parameter_limits_are_checked_with_the_model_rules(fmus: dict[s
         assert h.set_int("noise_seed", -1) == OK
         assert h.raw("fmi2ExitInitializationMode", h.c) == ERROR
         assert "noise_seed" in h.errors()
+
+
+def test_the_readme_limits_are_the_declared_ones() -> None:
+    """The plausibility limits the README lists are those of the declarations."""
+    decls = declarations()
+    limits = {(m, v.name): (v.min, v.max) for m, d in decls.items() for v in d.variables}
+    for name in ("acc_s", "acc_us"):
+        assert limits["observer", name] == (-2000.0, 2000.0)
+    for name in ("z_r", "dz_r"):
+        assert limits["qov", name] == (-100.0, 100.0)
+    for model, prefix in (("observer", "xhat0_"), ("qov", "x0_")):
+        for state, bound in (("z_def", 1.0), ("dz_s", 10.0), ("t_def", 1.0),
+                             ("dz_us", 10.0), ("F_ER", 1e5)):
+            assert limits[model, prefix + state] == (-bound, bound)
+    for model, name in (("qov", "noise_seed"), ("road", "iso_seed"), ("pwm", "seed")):
+        assert limits[model, name] == (0, None)
+    assert limits["observer", "u"] == limits["qov", "u"] == (0.0, 1.0)

@@ -190,6 +190,18 @@ def test_absurd_scenario_values_are_refused_by_name(tmp_path: Path,
     _one_line(capsys, ["run", path], path, field, "plausib")
 
 
+def test_absurd_roads_are_refused_by_name(tmp_path: Path) -> None:
+    from cosim.experiments.scenario import ScenarioError, load_scenario
+
+    chirp = (scenario_dir() / "test3.toml").read_text(encoding="utf-8")
+    for old, new, base, field in (("bump_height = 0.01", "bump_height = 5.0", BUMPS,
+                                   "road.bump_height"),
+                                  ("chirp_amplitude = 0.001", "chirp_amplitude = 3.0", chirp,
+                                   "road.chirp_amplitude")):
+        with pytest.raises(ScenarioError, match=f"field {field}: expected a number <= 1 "):
+            load_scenario(_scenario(tmp_path, old, new, base))
+
+
 def test_overlapping_bumps_are_refused_by_name(tmp_path: Path) -> None:
     from cosim.experiments.scenario import ScenarioError, load_scenario
 
@@ -318,6 +330,8 @@ def _battery(tmp: Path) -> list[tuple[list[str], str]]:
         (["replay", str(only_header)], "needs at least 2 valid samples"),
         (["replay", "example_recording", "--out", str(f)], "is a file, not a folder"),
         (["replay", "example_recording", "--columns", "time"], "is not FIELD=COLUMN"),
+        (["replay", "example_recording", "--transient", "1e9", "--out", str(tmp / "r")],
+         "; the estimate is in"),
         (["sweep", str(spec), "--connect-timeout", "0", "--scheduler", "tcp://127.0.0.1:1"],
          "--connect-timeout: expected a number > 0"),
         (["sweep", str(spec), "--out", str(f)], "is a file, not a folder"),

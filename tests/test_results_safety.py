@@ -186,3 +186,14 @@ def test_a_run_whose_indices_fail_keeps_its_results(tmp_path: Path, fmus: dict[s
     csv = tmp_path / "out" / "short.csv"
     assert csv.exists() and str(csv) in err
     assert csv.read_text().count("\n") == 1502
+
+
+def test_a_device_as_output_is_written_in_place(capsys: pytest.CaptureFixture[str]) -> None:
+    """Renaming a temporary file over /dev/null would replace the device with a file."""
+    import stat
+
+    from cosim.cli import main
+
+    assert main(["design", "--json", "/dev/null"]) == 0
+    assert stat.S_ISCHR(Path("/dev/null").stat().st_mode)
+    capsys.readouterr()

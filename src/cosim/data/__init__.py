@@ -11,7 +11,8 @@ In a checkout these are the top-level ``models/`` and ``fmu_src/`` folders, whic
 ``pyproject.toml`` maps into the package, so the wheel and an editable install find them
 the same way. The C build needs real files: :func:`on_disk` gives a folder on disk even
 when the package is imported from an archive. :mod:`cosim.data.tomlfile` reads parameter
-files, scenarios and sweep specs with one-line errors.
+files, scenarios and sweep specs with one-line errors; :mod:`cosim.data.output` writes result
+files atomically under a folder lock and reads input files of bounded size.
 """
 
 from __future__ import annotations
