@@ -197,3 +197,11 @@ def test_a_device_as_output_is_written_in_place(capsys: pytest.CaptureFixture[st
     assert main(["design", "--json", "/dev/null"]) == 0
     assert stat.S_ISCHR(Path("/dev/null").stat().st_mode)
     capsys.readouterr()
+
+
+def test_an_fmu_path_that_is_a_folder_is_named(tmp_path: Path) -> None:
+    from cosim.fmu import BuildError, build_fmus
+
+    (tmp_path / "PwmSignal.fmu").mkdir()
+    with pytest.raises(BuildError, match=r"PwmSignal\.fmu: cannot write \(Is a directory\)"):
+        build_fmus(tmp_path, models=["pwm"])
