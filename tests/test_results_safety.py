@@ -95,29 +95,31 @@ def test_a_folder_lock_excludes_other_processes(tmp_path: Path) -> None:
 
 def test_cosim_run_writes_its_files_under_the_folder_lock(
         tmp_path: Path, fmus: dict[str, Path], monkeypatch: pytest.MonkeyPatch) -> None:
-    """The CSV and the figures of one run are written as a set: never half of each of two."""
+    """The CSV and the figures of one run are written as a set: never half of each of two.
+    (The figures are rendered by worker processes; the run holds the lock until they are.)"""
     import cosim.experiments.plots as plots
     from cosim.cli import main
     from cosim.data import scenario_dir
 
     held = []
-    real = plots.run_figures
+    real = plots.FigureWriter.close
 
-    def figures(*args: object, **kw: object) -> object:
+    def close(self: plots.FigureWriter) -> list[Path]:
         try:
             with folder_lock(out, wait=False):
                 held.append(False)
         except OutputError:
             held.append(True)
-        return real(*args, **kw)
+        return real(self)
 
-    monkeypatch.setattr(plots, "run_figures", figures)
+    monkeypatch.setattr(plots.FigureWriter, "close", close)
     sc = tmp_path / "short.toml"
     sc.write_text((scenario_dir() / "test2.toml").read_text().replace("duration = 20.0",
                                                                       "duration = 1.5"))
     out = tmp_path / "out"
     assert main(["run", str(sc), "--out", str(out)]) == 0
     assert held == [True]
+    assert (out / "short_force.png").exists() and (out / "short.csv").exists()
 
 
 def test_concurrent_builds_into_one_folder_take_turns(tmp_path: Path,

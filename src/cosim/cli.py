@@ -209,21 +209,25 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
                    "--realtime) is real time, 0.5 half speed; prints the lateness statistics "
                    "and writes SCENARIO_lateness.csv")
+    _add_no_figures(p)
     p.set_defaults(handler=_run_run)
+
+
+def _add_no_figures(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-figures", dest="figures", action="store_false",
+                   help="write no PNG figures (they take longer than the runs)")
 
 
 def _run_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from cosim.data.output import folder_lock, output_folder
+    from cosim.data.output import output_folder
     from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import ScoreError, design_for, ensure_fmus, run_experiment
-    from cosim.experiments.plots import run_figures
+    from cosim.experiments.experiment import design_for, ensure_fmus
     from cosim.experiments.scenario import load_scenario
-    from cosim.master import CosimError
 
     if args.realtime is not None:
-        from cosim.hil.realtime import check_factor, run_paced
+        from cosim.hil.realtime import check_factor
 
         check_factor(args.realtime)
     sc = load_scenario(args.scenario)
@@ -231,6 +235,27 @@ def _run_run(args: argparse.Namespace) -> int:
     design = (ObserverDesign.from_json(args.design) if args.design
               else design_for(sc.params, sc.design))
     fmus = ensure_fmus()
+    # the figure workers start now and import matplotlib while this process runs (after a
+    # paced run only: they would take a core from it)
+    figures = [_figure_writer()] if args.figures and args.realtime is None else []
+    try:
+        return _run_and_write(args, sc, out, design, fmus, figures)
+    except BaseException:  # a failure or an interrupt: the figure workers stop at once
+        for writer in figures:
+            writer.abandon()
+        raise
+
+
+def _run_and_write(args: argparse.Namespace, sc: Any, out: Any, design: Any, fmus: Any,
+                   figures: list[Any]) -> int:
+    """The run of `cosim run` and its files: what was computed is kept whatever happens.
+    ``figures`` holds the figure writer, when one is started (here after a paced run)."""
+    from cosim.data.output import folder_lock
+    from cosim.experiments.experiment import ScoreError, run_experiment
+    from cosim.master import CosimError
+
+    if args.realtime is not None:
+        from cosim.hil.realtime import run_paced
     pacer = None
     try:
         if args.realtime is None:
@@ -250,11 +275,14 @@ def _run_run(args: argparse.Namespace) -> int:
         with folder_lock(out):
             path = exc.result.to_csv(out / f"{sc.name}.csv")
         raise CosimUserError(f"{exc}; the run's results are in {path}") from None
+    if args.figures and not figures:
+        figures.append(_figure_writer())
     with folder_lock(out):  # the CSV and the figures of one run, never of two
+        for writer in figures:
+            writer.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
+                          metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
         csv_path = res.result.to_csv(out / f"{sc.name}.csv")
-        f1, f2 = run_figures(res.result.data, out, sc.name,
-                             title=f"{sc.name}: {sc.description}",
-                             metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+        pngs = figures[0].close() if figures else []
         lateness = None
         if pacer is not None:
             from cosim.master.results import write_csv
@@ -267,7 +295,7 @@ def _run_run(args: argparse.Namespace) -> int:
           f"{res.result.wall_time:.2f} s wall")
     print(f"  ESR         {res.esr:.4f}      (eq 20, t >= {sc.metric_start:g} s)")
     print(f"  NRMSE       {100 * res.nrmse:.2f} %    (eq 21)")
-    written = [csv_path, f1, f2]
+    written = [csv_path, *pngs]
     if pacer is not None and lateness is not None:
         for line in pacer.stats().summary().splitlines():
             print(f"  {line}")
@@ -275,6 +303,12 @@ def _run_run(args: argparse.Namespace) -> int:
     for path in written:
         print(f"  wrote       {path}")
     return 0
+
+
+def _figure_writer() -> Any:
+    from cosim.experiments.plots import FigureWriter
+
+    return FigureWriter()
 
 
 def _add_table2(sub: argparse._SubParsersAction) -> None:
@@ -288,6 +322,7 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", metavar="DIR", default="results/table2",
                    help="output folder (default: results/table2)")
+    _add_no_figures(p)
     p.set_defaults(handler=_run_table2)
 
 
@@ -299,9 +334,10 @@ def _run_table2(args: argparse.Namespace) -> int:
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)
 
-    rows, refused = run_table2(Path(args.out), progress=progress)
+    rows, refused = run_table2(Path(args.out), progress=progress, figures=args.figures)
     print(format_table2(rows, refused))
-    print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv and figures")
+    print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv"
+          + (" and figures" if args.figures else ""))
     return 0
 
 

@@ -27,8 +27,6 @@ from typing import IO, Any
 
 from cosim.errors import CosimUserError
 
-LOCK_NAME = ".cosim.lock"
-
 
 class OutputError(CosimUserError):
     """A result file or folder cannot be written."""
@@ -127,28 +125,31 @@ def output_folder(folder: str | Path, what: str = "results") -> Path:
 
 @contextlib.contextmanager
 def folder_lock(folder: str | Path, *, wait: bool = True, what: str = "writing") -> Iterator[None]:
-    """An exclusive lock on ``folder`` (the file ``.cosim.lock`` in it) between processes.
+    """An exclusive lock on ``folder`` between processes (flock on the folder itself, so it
+    leaves no file behind).
 
     ``wait`` False raises :class:`OutputError` at once when another process holds it. The
-    lock goes with the process: a killed holder never leaves it held. Without POSIX locks
-    (Windows) this only creates the folder.
+    lock goes with the process: a killed holder never leaves it held. Where the system has no
+    such locks (not POSIX, or a file system that refuses them) this only checks the folder.
     """
     folder = output_folder(folder)
     try:
-        fh = open(folder / LOCK_NAME, "a+b")  # held for the block
+        import fcntl
+    except ImportError:  # not POSIX
+        yield
+        return
+    try:
+        fd = os.open(folder, os.O_RDONLY)
     except OSError as exc:
         raise OutputError(f"{folder}: cannot write there ({exc.strerror or exc})") from None
     try:
         try:
-            import fcntl
-        except ImportError:  # not POSIX
-            yield
-            return
-        try:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError:
             raise OutputError(f"{folder}: another cosim process is {what} there; wait for it "
                               "or choose another folder") from None
+        except OSError:  # locks not supported here: unlocked, as before
+            pass
         yield
     finally:
-        fh.close()
+        os.close(fd)

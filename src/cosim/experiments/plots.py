@@ -4,21 +4,33 @@ The helpers build :class:`matplotlib.figure.Figure` objects and return them; the
 pyplot state and never choose a backend, so importing this module changes nothing in the
 caller's matplotlib session (a notebook keeps its inline backend). :func:`save_figure` writes
 a figure as PNG with matplotlib's Agg renderer; :func:`run_figures` writes both of a run.
+:class:`FigureWriter` renders runs' figures in worker processes while the caller goes on: a
+figure pair of a 20 s run takes about 0.4 s to render, more than the run itself.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+import sys
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from cosim.data.output import atomic_write
+from cosim.data.processes import init_worker, stop_workers
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def force_figure(data: np.ndarray, *, title: str, metric_start: float,
                  esr: float | None = None, nrmse: float | None = None) -> Figure:
     """True vs estimated damper force; the excluded transient is shaded."""
+    from matplotlib.figure import Figure
+
     t = data["time"]
     fig = Figure(figsize=(9, 3.6), layout="constrained")
     ax = fig.subplots()
@@ -42,6 +54,8 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
 
 def acceleration_figure(data: np.ndarray, *, title: str) -> Figure:
     """Measured (noisy) vs estimated sprung and unsprung accelerations."""
+    from matplotlib.figure import Figure
+
     t = data["time"]
     fig = Figure(figsize=(9, 5), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
@@ -76,3 +90,67 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     FigureCanvasAgg(fig)  # attaches itself to fig: no pyplot, no global backend
     return atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), binary=True,
                         what="figure")
+
+
+class FigureWriter:
+    """:func:`run_figures` in ``workers`` processes (default: one per core); use as a context
+    manager, or call :meth:`close`, which waits and returns every path written in order.
+
+    The workers start at once and import matplotlib (0.3 s) while the caller runs its
+    experiments; the caller itself never imports it."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        method = "fork" if sys.platform.startswith("linux") else "spawn"
+        n = max(1, workers or os.cpu_count() or 1)
+        self._pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context(method),
+                                         initializer=init_worker, initargs=(os.getpid(),))
+        for _ in range(n):  # starts the workers now
+            self._pool.submit(_import_matplotlib)
+        self._jobs: list[Future[Path]] = []
+
+    def submit(self, data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
+               metric_start: float, esr: float, nrmse: float) -> None:
+        """Queue the two figures of :func:`run_figures` (same arguments), one job each;
+        errors surface in :meth:`close`."""
+        out = Path(out_dir)
+        self._jobs += [
+            self._pool.submit(_force_png, data, out / f"{name}_force.png", title=title,
+                              metric_start=metric_start, esr=esr, nrmse=nrmse),
+            self._pool.submit(_accelerations_png, data, out / f"{name}_accelerations.png",
+                              title=title)]
+
+    def close(self) -> list[Path]:
+        """Wait for every figure; the paths in submission order."""
+        try:
+            return [job.result() for job in self._jobs]
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._jobs = []
+
+    def __enter__(self) -> FigureWriter:
+        return self
+
+    def abandon(self) -> None:
+        """Stop the workers now, leaving any figure unwritten (after a failure or an
+        interrupt)."""
+        stop_workers(self._pool)
+        self._jobs = []
+
+    def __exit__(self, *exc: object) -> None:
+        if exc[0] is None:
+            self.close()
+        else:
+            self.abandon()
+
+
+def _force_png(data: np.ndarray, path: Path, **kw: Any) -> Path:
+    return save_figure(force_figure(data, **kw), path)
+
+
+def _accelerations_png(data: np.ndarray, path: Path, *, title: str) -> Path:
+    return save_figure(acceleration_figure(data, title=title), path)
+
+
+def _import_matplotlib() -> None:
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure  # noqa: F401

@@ -22,7 +22,6 @@ import hashlib
 import math
 import multiprocessing
 import os
-import signal
 import socket
 import sys
 import tempfile
@@ -36,6 +35,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from cosim.data.processes import init_worker, stop_workers
 from cosim.errors import CosimUserError
 from cosim.sweep.spec import GROUPS, Task, Value
 
@@ -192,42 +192,8 @@ _RUNNER: RowRunner | None = None
 
 def _init_pool_worker(fmus: Mapping[str, Path], parent: int) -> None:
     global _RUNNER
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # the parent stops its workers this way
-    _die_with(parent)
+    init_worker(parent)  # SIGINT ignored (the parent stops its workers), dies with it
     _RUNNER = RowRunner(fmus)
-
-
-def _die_with(parent: int) -> None:
-    """Linux: this worker gets SIGKILL when its parent dies, even by SIGKILL, so no worker
-    outlives a sweep holding its stdout and stderr open."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != parent:  # the parent died before the prctl
-        os._exit(1)
-
-
-def _stop_workers(pool: ProcessPoolExecutor) -> None:
-    """Stop the pool's workers now (SIGTERM, then SIGKILL after 2 s) and shut it down: an
-    interrupted sweep never waits for running rows, and never hangs on its workers."""
-    procs = list(getattr(pool, "_processes", {}).values())  # the stdlib has no public handle
-    for p in procs:
-        if p.is_alive():
-            p.terminate()
-    deadline = time.monotonic() + 2.0
-    for p in procs:
-        p.join(max(0.0, deadline - time.monotonic()))
-        if p.is_alive():
-            p.kill()
-            p.join(1.0)
-    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def _pool_run(task: Task) -> Outcome:
@@ -244,6 +210,22 @@ def preextract(fmus: Mapping[str, Path]) -> None:
         pass
 
 
+def warm_up(tasks: Iterable[Task]) -> None:
+    """Before forking: design the first row here, so that every worker inherits the design
+    (kept per process by :func:`~cosim.experiments.experiment.design_for`) and the modules
+    the solver and the verifier import (cvxpy alone takes 0.8 s). Without this each worker
+    imported them itself and a sweep of one design solved or read it once per worker."""
+    from cosim.experiments.experiment import design_for
+
+    for task in tasks:
+        model, settings, _ = split_values(task)
+        try:
+            design_for(model, settings)
+        except Exception:  # refused (or worse): the worker reports it for the row
+            pass
+        return
+
+
 def local_pool(tasks: Iterable[Task], fmus: Mapping[str, Path], workers: int
                ) -> Iterator[Outcome]:
     """Run the rows in ``workers`` processes; results in completion order.
@@ -253,9 +235,10 @@ def local_pool(tasks: Iterable[Task], fmus: Mapping[str, Path], workers: int
     failed row. Finished rows are never lost.
     """
     method = START_METHOD
+    queue: deque[Task] = deque(tasks)
     if method == "fork":
         preextract(fmus)
-    queue: deque[Task] = deque(tasks)
+        warm_up(queue)
     suspects: deque[Task] = deque()
     crashes: Counter[int] = Counter()
     while queue or suspects:
@@ -270,7 +253,7 @@ def local_pool(tasks: Iterable[Task], fmus: Mapping[str, Path], workers: int
             if done:
                 pool.shutdown(wait=True)
             else:  # interrupted, closed early or failed: the running rows are abandoned
-                _stop_workers(pool)
+                stop_workers(pool)
 
 
 def _drain(pool: ProcessPoolExecutor, workers: int, queue: deque[Task], suspects: deque[Task],
