@@ -300,9 +300,13 @@ table{{border-collapse:collapse}}td,th{{border:1px solid #999;padding:2px 6px;fo
 <h2>Interface</h2>
 <p>FMI 2.0 co-simulation, variable communication step size (every step integrates exactly
 over the given communicationStepSize), get/set and serialize FMU state (a pointer-free,
-versioned, checksummed byte image), many instances per process. Non-finite inputs or parameters
-and unknown value references return fmi2Error with a log message naming the variable; invalid
-parameters are reported by fmi2ExitInitializationMode. Log categories:
+versioned, checksummed byte image, re-validated when it is set or deserialized), many instances
+per process. Non-finite inputs or parameters and unknown value references return fmi2Error with a
+log message naming the variable. An input outside its range (the range column below, its
+plausibility limits) returns fmi2Error, unless it is saturated (then one warning). Invalid
+parameters, a parameter outside its range included, are reported by fmi2ExitInitializationMode
+(or the first fmi2GetReal of Initialization Mode). Every value fmi2GetReal returns is finite.
+Log categories:
 {", ".join(n for n, _ in LOG_CATEGORIES)}.</p>
 <h2>Variables</h2>
 <table>
