@@ -48,7 +48,8 @@ def test_run_writes_csv_and_figures(tmp_path: Path) -> None:
 
 def test_build_from_a_design_record(tmp_path: Path) -> None:
     design = tmp_path / "d.json"
-    assert _cosim("design", "--alpha", "20", "--json", str(design)).returncode == 0
+    assert _cosim("design", "--time", "continuous", "--alpha", "20", "--json",
+                  str(design)).returncode == 0
     res = _cosim("build", "--design", str(design), "--out", str(tmp_path / "fmus"))
     assert res.returncode == 0, res.stderr
     for ident in ("HinfObserver", "QoVPlant", "RoadProfile", "PwmSignal"):

@@ -193,6 +193,7 @@ static int substeps(const ModelData *d, const double *s, double h)
         if (h * slope / 0.25 > need) need = h * slope / 0.25;
     }
     if (need > (double)MAX_SUBSTEPS) need = MAX_SUBSTEPS;
+    if (n > MAX_SUBSTEPS) n = MAX_SUBSTEPS; /* the validated limit, whatever the state holds */
     if (need > (double)n) n = (int)ceil(need - 1e-9);
     return n < 1 ? 1 : n;
 }

@@ -72,6 +72,15 @@ def measured(scenario: Scenario) -> tuple[str, str]:
     return MEASURED[scenario.sensors is not None]
 
 
+class ScoreError(CosimUserError):
+    """A run finished but its ESR or NRMSE cannot be computed; ``result`` holds the run, so
+    that what was computed is not lost."""
+
+    def __init__(self, message: str, result: SimulationResult) -> None:
+        super().__init__(message)
+        self.result = result
+
+
 @dataclass(frozen=True)
 class ExperimentResult:
     """A scenario's run: the recorded result, the design used and the two indices."""
@@ -239,9 +248,14 @@ def append_columns(data: np.ndarray, columns: dict[str, np.ndarray]) -> np.ndarr
 
 def score(scenario: Scenario, design: ObserverDesign, result: SimulationResult
           ) -> ExperimentResult:
-    """ESR and NRMSE of a run over the scenario's metric window."""
+    """ESR and NRMSE of a run over the scenario's metric window; :class:`ScoreError`
+    (carrying the result) when they cannot be computed."""
     mask = window(result["time"], scenario.metric_start)
     est, act = result[FORCE_HAT][mask], result[FORCE][mask]
+    try:
+        indices = esr(est, act), nrmse(est, act)
+    except CosimUserError as exc:
+        raise ScoreError(f"{scenario.name}: {exc}", result) from None
     return ExperimentResult(scenario=scenario, design=design, result=result,
-                            esr=esr(est, act), nrmse=nrmse(est, act))
+                            esr=indices[0], nrmse=indices[1])
 
