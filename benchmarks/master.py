@@ -156,6 +156,23 @@ def _load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
+def build_systems(duration: float, reference: str | None) -> list[tuple[str, System, bool]]:
+    """(label, system, whether the floor target applies): test1, test2 and, given a
+    Reference-FMUs checkout (or $REFERENCE_FMUS), the neutral system; 1 ms steps."""
+    fmus = ensure_fmus()
+    systems: list[tuple[str, System, bool]] = []
+    for name, label in (("test1", "bumps"), ("test2", "ISO road")):
+        sc = dataclasses.replace(load_scenario(name), duration=duration)
+        systems.append((f"{name} ({label})",
+                        scenario_system(sc, design_for(sc.params, sc.design), fmus, "jacobi"),
+                        True))
+    neutral = reference_fmus(reference)
+    if neutral is not None:
+        systems.append(("neutral (Reference FMUs)", neutral_system(neutral, duration, 1e-3),
+                        False))
+    return systems
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7, help="repeats of the fast contenders")
@@ -171,20 +188,10 @@ def main() -> int:
     # FATAL: FMIL reports the Reference Feedthrough's start-less inputs as errors on every
     # load (harmless, they are never read before being set); simulate_until still must succeed
     log_output_level(CosimLogLevel.FATAL)
-    fmus = ensure_fmus()
-    systems: list[tuple[str, System, bool]] = []
-    for name, label in (("test1", "bumps"), ("test2", "ISO road")):
-        sc = dataclasses.replace(load_scenario(name), duration=args.duration)
-        systems.append((f"{name} ({label})",
-                        scenario_system(sc, design_for(sc.params, sc.design), fmus, "jacobi"),
-                        True))
-    neutral = reference_fmus(args.reference_fmus)
-    if neutral is not None:
-        systems.append(("neutral (Reference FMUs)",
-                        neutral_system(neutral, args.duration, 1e-3), False))
+    systems = build_systems(args.duration, args.reference_fmus)
     print(header("co-simulation masters against a plain C loop over the same FMUs"))
     print("# stepping wall time per macro step; ratios to the C floor of the same run")
-    if neutral is None:
+    if len(systems) < 3:
         print("# neutral system skipped: no --reference-fmus PATH / $REFERENCE_FMUS")
     with tempfile.TemporaryDirectory() as tmp:
         for i, (label, system, floor_target) in enumerate(systems):
