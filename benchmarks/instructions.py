@@ -1,0 +1,122 @@
+"""Instructions per macro step (callgrind): the master and the master's calls against the C floor.
+
+Run: python benchmarks/instructions.py [--steps N] [--reference-fmus PATH]
+
+Wall times on a shared machine move with the load; instruction counts do not. Each contender
+of ``master.py`` that runs our stepping code in C runs here once, in its own process, under
+``valgrind --tool=callgrind`` with collection switched on only inside its stepping function
+(``floor_run`` of floor.c, ``cosim_steps`` of the master's steploop.c), over the same FMUs
+with the same parameter values:
+
+- ``C floor``: fmi2DoStep only;
+- ``C loop, master's calls``: fmi2SetReal of the inputs, fmi2DoStep, fmi2GetReal of the
+  outputs, per instance;
+- ``ours g-s``: the master's compiled loop, Gauss-Seidel, every macro step (initialisation,
+  which runs before the loop, is not counted here; master.py times it with the steps).
+
+It prints the instructions per macro step, the ratio to the floor, and where the master's
+go: inclusive counts per FMU of fmi2SetReal, fmi2DoStep and fmi2GetReal, and of the model's
+model_step and model_outputs inside them. The run is deterministic: the counts repeat to the
+instruction, whatever the load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import header
+
+HERE = Path(__file__).resolve().parent
+#: contender -> (function collected, how the child runs it)
+CONTENDERS = {"C floor: fmi2DoStep only": "floor_run",
+              "C loop, master's calls": "floor_run",
+              "ours g-s": "cosim_steps"}
+FUNCTIONS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "model_step", "model_outputs")
+
+
+def child(system_name: str, contender: str, steps: int, reference: str | None) -> None:
+    """Run one contender once (under valgrind, started by :func:`measure`)."""
+    from _floor import floor_stepping
+    from cosim.master import CoSimulation
+    from master import build_systems
+
+    systems = {label.split()[0]: s for label, s, _ in
+               build_systems(steps * 1e-3, reference)}
+    system = systems[system_name]
+    if contender == "ours g-s":
+        with CoSimulation(system, "gauss-seidel") as cs:
+            cs.run(progress=False)
+    else:
+        floor_stepping(system, 0 if contender.startswith("C floor") else 1)
+
+
+def measure(system_name: str, contender: str, steps: int, reference: str | None,
+            tmp: Path) -> tuple[int, dict[tuple[str, str], int]]:
+    """Total instructions collected, and inclusive counts per (FMU, function)."""
+    out = tmp / f"cg-{system_name}-{len(os.listdir(tmp))}.out"
+    cmd = ["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+           f"--toggle-collect={CONTENDERS[contender]}", sys.executable, __file__, "--child",
+           system_name, contender, "--steps", str(steps)]
+    if reference:
+        cmd += ["--reference-fmus", reference]
+    subprocess.run(cmd, check=True, capture_output=True)
+    text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100",
+                           str(out)], check=True, capture_output=True, text=True).stdout
+    total = int(re.search(r"^\s*([\d,]+).*PROGRAM TOTALS", text, re.M)
+                .group(1).replace(",", ""))
+    parts: dict[tuple[str, str], int] = defaultdict(int)
+    row = re.compile(r"^\s*([\d,]+)\s+\([^)]*\)\s+\S*?:(\w+)\s+\[(\S+)\]")
+    for line in text.splitlines():
+        m = row.match(line)
+        if m and m.group(2) in FUNCTIONS:
+            fmu = Path(m.group(3)).stem
+            parts[fmu, m.group(2)] += int(m.group(1).replace(",", ""))
+    return total, dict(parts)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=5000, help="macro steps of 1 ms")
+    ap.add_argument("--reference-fmus", metavar="PATH", default=None,
+                    help="Reference-FMUs checkout for the neutral system (default "
+                    "$REFERENCE_FMUS; skipped when neither)")
+    ap.add_argument("--child", nargs=2, metavar=("SYSTEM", "CONTENDER"), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    reference = args.reference_fmus or os.environ.get("REFERENCE_FMUS")
+    if args.child:
+        child(*args.child, args.steps, reference)
+        return 0
+    from master import build_systems
+
+    names = [label.split()[0] for label, _, _ in build_systems(args.steps * 1e-3, reference)]
+    print(header("instructions per macro step (callgrind), against the C floor"))
+    print(f"# {args.steps} macro steps of 1 ms per contender; counts are load-independent")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in names:
+            res = {c: measure(name, c, args.steps, reference, Path(tmp)) for c in CONTENDERS}
+            floor = res["C floor: fmi2DoStep only"][0]
+            print(f"\n## {name}\n{'contender':<26}{'instr/step':>11}{'x C floor':>11}")
+            for c, (total, _) in res.items():
+                print(f"{c:<26}{total / args.steps:>11.0f}{total / floor:>11.3f}")
+            for c in ("C floor: fmi2DoStep only", "ours g-s"):
+                parts = res[c][1]
+                fmus = sorted({f for f, _ in parts})
+                print(f"{c}, inclusive instructions per step:")
+                print(f"  {'FMU':<14}" + "".join(f"{f:>14}" for f in FUNCTIONS))
+                for fmu in fmus:
+                    print(f"  {fmu:<14}" + "".join(
+                        f"{parts.get((fmu, f), 0) / args.steps:>14.0f}" for f in FUNCTIONS))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
