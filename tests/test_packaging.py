@@ -218,6 +218,11 @@ def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> N
     replay = _cosim(user, "replay", "example_recording").stdout
     assert "ESR" in replay and (user["work"] / "results" / "replay" / "example_recording" /
                                 "example_recording_estimate.csv").is_file()
+    # the robustness suite ships too: one case of it, as the README shows the full run
+    rob = _cosim(user, "robustness", "--cases", "potholes, fixed PWM, 5 ms", "--no-ablations",
+                 "--no-figures").stdout
+    assert "| potholes, fixed PWM, 5 ms |" in rob
+    assert (user["work"] / "results" / "robustness" / "robustness.csv").is_file()
 
     # every command reused the one default build, in the per-user cache only
     assert [p.name for p in (user["cache"] / "fmus").iterdir()] == [folder.name]
