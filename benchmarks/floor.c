@@ -34,9 +34,11 @@ typedef struct {
     size_t out_index; /* where in values the outputs are written */
 } floor_fmu;
 
-__attribute__((visibility("default")))
-long floor_run(const floor_fmu *f, size_t n, double *values, double start, double h,
-               long n_steps, int mode, long long ns_step)
+/* The loop itself, out of line: a function that libffi calls (floor_run) is not seen as
+ * entered by valgrind's callgrind, one that C calls is (benchmarks/instructions.py). */
+__attribute__((noinline))
+static long floor_steps(const floor_fmu *f, size_t n, double *values, double start, double h,
+                        long n_steps, int mode, long long ns_step)
 {
     for (long k = 0; k < n_steps; k++) {
         double t = start + (double)k * h, dt = h;
@@ -60,4 +62,11 @@ long floor_run(const floor_fmu *f, size_t n, double *values, double start, doubl
         }
     }
     return 0;
+}
+
+__attribute__((visibility("default")))
+long floor_run(const floor_fmu *f, size_t n, double *values, double start, double h,
+               long n_steps, int mode, long long ns_step)
+{
+    return floor_steps(f, n, values, start, h, n_steps, mode, ns_step);
 }

@@ -4,8 +4,9 @@ Run: python benchmarks/instructions.py [--steps N] [--reference-fmus PATH]
 
 Wall times on a shared machine move with the load; instruction counts do not. Each contender
 of ``master.py`` that runs our stepping code in C runs here once, in its own process, under
-``valgrind --tool=callgrind`` with collection switched on only inside its stepping function
-(``floor_run`` of floor.c, ``cosim_steps`` of the master's steploop.c), over the same FMUs
+``valgrind --tool=callgrind`` with collection switched on only inside its stepping loop
+(``floor_steps`` of floor.c, ``run_steps`` of the master's steploop.c: callgrind does not see
+the functions libffi calls entered, so each loop is a function of its own), over the same FMUs
 with the same parameter values:
 
 - ``C floor``: fmi2DoStep only;
@@ -37,9 +38,9 @@ from _common import header
 
 HERE = Path(__file__).resolve().parent
 #: contender -> (function collected, how the child runs it)
-CONTENDERS = {"C floor: fmi2DoStep only": "floor_run",
-              "C loop, master's calls": "floor_run",
-              "ours g-s": "cosim_steps"}
+CONTENDERS = {"C floor: fmi2DoStep only": "floor_steps*",
+              "C loop, master's calls": "floor_steps*",
+              "ours g-s": "run_steps*"}
 FUNCTIONS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "model_step", "model_outputs")
 
 
@@ -68,18 +69,59 @@ def measure(system_name: str, contender: str, steps: int, reference: str | None,
            system_name, contender, "--steps", str(steps)]
     if reference:
         cmd += ["--reference-fmus", reference]
-    subprocess.run(cmd, check=True, capture_output=True)
-    text = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100",
-                           str(out)], check=True, capture_output=True, text=True).stdout
-    total = int(re.search(r"^\s*([\d,]+).*PROGRAM TOTALS", text, re.M)
-                .group(1).replace(",", ""))
-    parts: dict[tuple[str, str], int] = defaultdict(int)
-    row = re.compile(r"^\s*([\d,]+)\s+\([^)]*\)\s+\S*?:(\w+)\s+\[(\S+)\]")
+    run = subprocess.run(cmd, capture_output=True, text=True)
+    if run.returncode != 0 or re.search(r"Collected : 0$", run.stderr, re.M):
+        tail = run.stderr.strip().splitlines()[-3:]
+        raise SystemExit(f"instructions.py: {contender} on {system_name}: nothing collected "
+                         f"(exit {run.returncode}): {' | '.join(tail)}")
+    return callgrind_counts(out.read_text())
+
+
+def callgrind_counts(text: str) -> tuple[int, dict[tuple[str, str], int]]:
+    """Total instructions of a callgrind output, and the inclusive count of every function of
+    FUNCTIONS per object (FMU): the sum over the calls made to it. Read from the file itself
+    (callgrind_annotate merges functions of one name across objects, and every FMU has its
+    fmi2DoStep)."""
+    names: dict[tuple[str, str], str] = {}  # (ob or fn, id) -> name, wherever it is defined
+    calls: dict[tuple[str, str], int] = defaultdict(int)  # (object id, function id) -> Ir
+    total = 0
+    ob = cob = cfn = ""
+    pending = False  # the line after "calls=" holds the call's inclusive cost
+    ref = re.compile(r"\((\d+)\)(?: (.*))?")
+
+    def ident(kind: str, value: str) -> str:
+        m = ref.match(value)
+        if m is None:  # names not compressed
+            names[kind, value] = value
+            return value
+        if m.group(2) is not None:
+            names[kind, m.group(1)] = m.group(2)
+        return m.group(1)
+
     for line in text.splitlines():
-        m = row.match(line)
-        if m and m.group(2) in FUNCTIONS:
-            fmu = Path(m.group(3)).stem
-            parts[fmu, m.group(2)] += int(m.group(1).replace(",", ""))
+        if pending:
+            pending = False
+            calls[cob or ob, cfn] += int(line.split()[1])
+            cob = ""
+            continue
+        key, _, value = line.partition("=")
+        if line.startswith("summary:"):
+            total = int(line.split(":")[1])
+        elif key == "ob":
+            ob = ident("ob", value)
+        elif key == "cob":
+            cob = ident("ob", value)
+        elif key == "fn":
+            ident("fn", value)
+        elif key == "cfn":
+            cfn = ident("fn", value)
+        elif key == "calls":
+            pending = True
+    parts: dict[tuple[str, str], int] = defaultdict(int)
+    for (o, f), ir in calls.items():
+        fn = names.get(("fn", f), f)
+        if fn in FUNCTIONS:
+            parts[Path(names.get(("ob", o), o)).stem, fn] += ir
     return total, dict(parts)
 
 

@@ -92,10 +92,14 @@ static int step_instance(const cosim_instance *s, double *rowk, double t, double
     return 0;
 }
 
-/* Macro steps k0 ... k1 - 1; returns 0 (out->k = k1), or 1 with the failure in *out. */
-COSIM_EXPORT int cosim_steps(const cosim_instance *inst, size_t n_inst, double *buf,
-                             size_t ncols, double start, double h, long k0, long k1,
-                             cosim_outcome *out)
+/* Macro steps k0 ... k1 - 1; returns 0 (out->k = k1), or 1 with the failure in *out. Out of
+ * line so that callgrind sees it entered (benchmarks/instructions.py counts its instructions):
+ * it does not see cosim_steps, which libffi calls, entered. */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static int run_steps(const cosim_instance *inst, size_t n_inst, double *buf, size_t ncols,
+                     double start, double h, long k0, long k1, cosim_outcome *out)
 {
     out->k = k0;
     out->instance = -1;
@@ -114,4 +118,11 @@ COSIM_EXPORT int cosim_steps(const cosim_instance *inst, size_t n_inst, double *
     }
     out->k = k1;
     return 0;
+}
+
+COSIM_EXPORT int cosim_steps(const cosim_instance *inst, size_t n_inst, double *buf,
+                             size_t ncols, double start, double h, long k0, long k1,
+                             cosim_outcome *out)
+{
+    return run_steps(inst, n_inst, buf, ncols, start, h, k0, k1, out);
 }
