@@ -18,6 +18,10 @@
  *   re-validated like a fresh initialization (time, finite values, limits, model_validate);
  * - a step the time variable cannot represent (below its resolution at t) is refused.
  *
+ * A master's per-step calls stay cheap: fmi2DoStep computes the outputs once, after the step;
+ * fmi2GetReal and fmi2SetReal keep their last request resolved and answer a repeat of it on
+ * a quick path when there is nothing to log, refuse or saturate (quick_get, quick_set).
+ *
  * The model (model.c) is reached only through model.h.
  */
 #include <math.h>
@@ -82,6 +86,19 @@ static const char *const LOG_NAMES[LOG_N] = {
 
 #define MSG_LEN 1024
 
+/* The variables of the last request of one kind (fmi2GetReal, fmi2SetReal), resolved. A
+ * master asks for the same value references at every step: a request equal to the last one
+ * (same count, every reference compared) reuses its table rows instead of looking each one
+ * up, and may take the quick path (quick_get, quick_set). It holds only rows of the constant
+ * variable table, nothing of the instance's state, so fmi2Reset and FMU states leave it
+ * valid. n = 0: empty. */
+typedef struct {
+    size_t n;
+    int inputs_only;                    /* every row a Real input */
+    fmi2ValueReference vr[COSIM_ALLOC(N_VARS)];
+    const VarInfo *var[COSIM_ALLOC(N_VARS)];
+} Resolved;
+
 typedef struct {
     ModelData d;
     fmi2CallbackFunctions cb;
@@ -101,6 +118,7 @@ typedef struct {
     char msg[MSG_LEN];
     char fmt[MSG_LEN];
     ModelData cand;                     /* a state being checked before it replaces d */
+    Resolved get_real, set_real;        /* the last fmi2GetReal, fmi2SetReal requests */
 } Instance;
 
 /* ---------------------------------------------------------------- logging */
@@ -311,9 +329,77 @@ static fmi2Status refresh(Instance *inst, const char *fn)
     return st;
 }
 
+/* The request vr[0 .. nvr) of the cache c (NULL: no cache for this type): 1 when c holds it,
+ * then c->var[n] is the row of vr[n]; else 0, and c is emptied for refill_row to fill. */
+static int resolved(Resolved *c, const fmi2ValueReference vr[], size_t nvr)
+{
+    if (c == NULL) return 0;
+    if (c->n == nvr && memcmp(c->vr, vr, nvr * sizeof vr[0]) == 0) return 1;
+    c->n = 0;
+    return 0;
+}
+
+/* Row n of a request being looked up: kept in c while the request fits; c holds the request
+ * once its last row is kept (every reference known: a failing request is never kept). */
+static void refill_row(Resolved *c, const fmi2ValueReference vr[], size_t nvr, size_t n,
+                       const VarInfo *v)
+{
+    if (c == NULL || nvr > (size_t)COSIM_ALLOC(N_VARS)) return;
+    if (n == 0) c->inputs_only = 1;
+    if (v->type != VT_REAL || v->causality != CA_INPUT) c->inputs_only = 0;
+    c->vr[n] = vr[n];
+    c->var[n] = v;
+    if (n + 1 == nvr) c->n = nvr;
+}
+
+/* The quick paths of a master's per-step calls. They answer only what the full path
+ * (begin, get_values / set_values, finish) would answer with fmi2OK and nothing to log: the
+ * kept request, every reference compared; a state that allows the call; no call trace asked
+ * for; for fmi2GetReal, outputs up to date and every value finite; for fmi2SetReal, inputs
+ * only, every value finite and inside its limits (nothing to refuse or saturate), checked
+ * before any is stored. Otherwise they return 0 and the full path runs, which checks, logs
+ * and refuses exactly as it always has. */
+static int quick_get(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
+                     fmi2Real value[])
+{
+    const Resolved *c = &inst->get_real;
+    size_t n;
+    if (inst->state != ST_STEP_COMPLETE || inst->outputs_dirty || nvr != c->n || nvr == 0
+        || vr == NULL || value == NULL || (inst->log_mask & (1u << LOG_CALLS)))
+        return 0;
+    for (n = 0; n < nvr; n++) {
+        double x;
+        if (vr[n] != c->vr[n]) return 0;
+        x = inst->d.r[c->var[n]->index];
+        if (!isfinite(x)) return 0;
+        value[n] = x;
+    }
+    return 1;
+}
+
+static int quick_set(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
+                     const fmi2Real value[])
+{
+    const Resolved *c = &inst->set_real;
+    size_t n;
+    if (!(inst->state & MASK_Set) || !c->inputs_only || nvr != c->n || nvr == 0 || vr == NULL
+        || value == NULL || (inst->log_mask & (1u << LOG_CALLS)))
+        return 0;
+    for (n = 0; n < nvr; n++) {
+        const VarInfo *v = c->var[n];
+        double x = value[n];
+        if (vr[n] != c->vr[n] || !isfinite(x) || !(x >= v->min && x <= v->max)) return 0;
+    }
+    for (n = 0; n < nvr; n++) inst->d.r[c->var[n]->index] = value[n];
+    inst->outputs_dirty = 1;
+    return 1;
+}
+
 static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference vr[], size_t nvr,
                              void *value, const char *fn)
 {
+    Resolved *c = type == VT_REAL ? &inst->get_real : NULL;
+    int hit;
     size_t n;
     fmi2Status st = fmi2OK;
     if (nvr == 0) return fmi2OK;
@@ -323,13 +409,14 @@ static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference 
     }
     st = refresh(inst, fn);
     if (st > fmi2Warning) return st;
+    hit = resolved(c, vr, nvr);
     for (n = 0; n < nvr; n++) {
-        int k = model_lookup(type, vr[n]);
-        const VarInfo *v = model_variable(k);
+        const VarInfo *v = hit ? c->var[n] : model_variable(model_lookup(type, vr[n]));
         if (v == NULL) {
             LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr[n]);
             return fmi2Error;
         }
+        if (!hit) refill_row(c, vr, nvr, n, v);
         if (type == VT_REAL) {
             double x = inst->d.r[v->index];
             ((fmi2Real *)value)[n] = x;
@@ -350,21 +437,24 @@ static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference 
 static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference vr[], size_t nvr,
                              const void *value, const char *fn)
 {
+    Resolved *c = type == VT_REAL ? &inst->set_real : NULL;
     size_t n;
+    int hit;
     fmi2Status st = fmi2OK;
     if (nvr == 0) return fmi2OK;
     if (vr == NULL || value == NULL) {
         LOG_ERR(inst, "%s: NULL array with nvr=%lu", fn, (unsigned long)nvr);
         return fmi2Error;
     }
+    hit = resolved(c, vr, nvr);
     for (n = 0; n < nvr; n++) {
-        int k = model_lookup(type, vr[n]);
-        const VarInfo *v = model_variable(k);
+        const VarInfo *v = hit ? c->var[n] : model_variable(model_lookup(type, vr[n]));
         int ok_state;
         if (v == NULL) {
             LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr[n]);
             return fmi2Error;
         }
+        if (!hit) refill_row(c, vr, nvr, n, v);
         if (v->causality == CA_INPUT) {
             ok_state = 1;
         } else if (v->causality == CA_PARAMETER) {
@@ -389,6 +479,7 @@ static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference 
             }
             if (v->causality == CA_INPUT && (x < v->min || x > v->max)) {
                 double y = x < v->min ? v->min : v->max;
+                int k = (int)(v - model_variable(0)); /* its table row (one table) */
                 if (!v->saturate) { /* beyond the plausibility limits: refused */
                     LOG_ERR(inst, "%s: %s = %g outside its plausible range [%g, %g] at "
                             "t=%.17g", fn, v->name, x, v->min, v->max, inst->d.time);
@@ -878,6 +969,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                        fmi2Real value[])
 {
     Instance *inst = (Instance *)c;
+    if (inst != NULL && quick_get(inst, vr, nvr, value)) return fmi2OK;
     if (!begin(inst, MASK_Get, "fmi2GetReal")) return fmi2Error;
     return finish(inst, get_values(inst, VT_REAL, vr, nvr, value, "fmi2GetReal"));
 }
@@ -911,6 +1003,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                        const fmi2Real value[])
 {
     Instance *inst = (Instance *)c;
+    if (inst != NULL && quick_set(inst, vr, nvr, value)) return fmi2OK;
     if (!begin(inst, MASK_Set, "fmi2SetReal")) return fmi2Error;
     return finish(inst, set_values(inst, VT_REAL, vr, nvr, value, "fmi2SetReal"));
 }
@@ -1151,8 +1244,18 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         st = fmi2Error;
         goto end;
     }
-    st = worst(st, refresh(inst, "fmi2DoStep"));
-    if (st > fmi2Warning) goto end;
+    /* Parameters set since the last validation (tunable ones, in Step Mode) are validated
+     * before the model steps on them. The outputs at t are not computed first: no model_step
+     * reads an output (model.h), and the outputs at t + h are computed and checked below. */
+    if (!inst->params_ok) {
+        st = worst(st, validate_params(inst, &inst->d, "fmi2DoStep"));
+        if (st > fmi2Warning) {
+            LOG_ERR(inst, "fmi2DoStep: cannot step: invalid parameters (see above)");
+            st = fmi2Error;
+            goto end;
+        }
+        inst->params_ok = 1;
+    }
     st = worst(st, from_model(model_step(&inst->d, t, h, inst)));
     inst->d.time = t + h; /* land exactly on the next communication point */
     if (st == fmi2Discard) {

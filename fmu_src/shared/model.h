@@ -69,7 +69,9 @@ ModelStatus model_validate(const ModelData *d, void *ctx);
 /* Set the internal state from the parameters, at d->time (start time). Runs only on
  * parameters model_validate has passed. */
 ModelStatus model_initialize(ModelData *d, void *ctx);
-/* Advance the internal state from t to t + h, inputs held over the step. */
+/* Advance the internal state from t to t + h, inputs held over the step. It must not read
+ * the outputs (r[] of output variables): the layer does not compute them before a step (an
+ * fmi2SetReal makes them stale, fmi2DoStep calls model_outputs only after model_step). */
 ModelStatus model_step(ModelData *d, double t, double h, void *ctx);
 /* Compute the outputs at d->time from the internal state and the current inputs. */
 ModelStatus model_outputs(ModelData *d, void *ctx);
