@@ -17,7 +17,8 @@ Contenders (``stepping`` = the timed part; loading and instantiating are not com
   with the same parameters. ``C loop, master's calls`` adds the fmi2SetReal and fmi2GetReal
   calls the master makes. ``C floor, ns time base`` keeps time in integer nanoseconds as
   libcosim does, so that h jitters in its last bits: it shows what that costs the FMUs
-  (our observer re-discretises on any change of h until its step tolerance is merged).
+  (with the observer's and the sensor's step tolerance, H_RTOL, nothing: they re-discretise
+  only when h changes by more than 1e-9 relative).
 - ``ours``: ``cosim.master.CoSimulation.run()`` (initialisation + every macro step), the
   compiled loop under Gauss-Seidel and Jacobi, and the Python loop it replaced.
 - ``libcosim inline``: libcosim at its best for small systems, ``from_ssp_file`` *without*

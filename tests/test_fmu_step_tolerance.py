@@ -7,9 +7,7 @@ the step (a 15 x 15 matrix exponential); it must treat such an h as the step it 
 discretised for (a small relative tolerance), not recompute it on every step, and the
 estimate must stay within 1e-12 of the constant-step run.
 
-The tolerance itself comes with the observer of the rig-robustness work (``H_RTOL`` in
-fmu_src/observer/model.c). Until that observer is merged, the re-discretisation check is an
-expected failure (strict: it flips to a pass, and must, once the tolerance is there).
+The tolerance is ``H_RTOL`` in fmu_src/observer/model.c.
 """
 
 from __future__ import annotations
@@ -21,11 +19,9 @@ import pytest
 
 from cosim.experiments.experiment import design_for, observer_parameters
 from cosim.experiments.scenario import load_scenario
-from cosim.fmu import FMU_SRC
 from fmu_host import slave
 
 N = 3000  # steps of 1 ms
-HAS_TOLERANCE = "H_RTOL" in (FMU_SRC / "observer" / "model.c").read_text(encoding="utf-8")
 
 
 def _time_bases() -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -89,9 +85,6 @@ def test_jittering_steps_stay_within_1e_12_of_constant_steps(
     assert np.all(np.abs(runs[base] - ref).max(axis=0) <= 1e-12 * scale)
 
 
-@pytest.mark.xfail(not HAS_TOLERANCE, strict=True,
-                   reason="the observer re-discretises on any change of h until the step "
-                   "tolerance (H_RTOL, rig-robust branch) is merged")
 @pytest.mark.parametrize("base", ["libcosim-ns", "rig k*1e-3"])
 def test_jittering_steps_do_not_rediscretise(runs: dict[str, np.ndarray], base: str) -> None:
     """Within the tolerance the observer keeps the matrices of its first step: the run is
