@@ -116,6 +116,8 @@ typedef struct {
     fmi2Component c;
     fmi2FMUstate states[MAX_STATES]; /* handles obtained from this instance (or junk) */
     double t;                        /* our idea of the FMU's time */
+    fmi2ValueReference set_vr[4];    /* the last fmi2SetReal request, which a master repeats */
+    int set_n;
 } Inst;
 
 typedef struct {
@@ -383,11 +385,19 @@ static void one_call(Fuzz *f, long call)
         fmi2ValueReference vr[4];
         fmi2Real val[4];
         const VarInfo *v;
-        int n = 1 + below(r, 4);
+        /* the last request again (the layer keeps it: its quick path), with new values */
+        int again = in->set_n > 0 && chance(r, 0.3), n = again ? in->set_n : 1 + below(r, 4);
         for (k = 0; k < n; k++) {
-            vr[k] = pick_vr(r, VT_REAL, &v);
+            if (again) {
+                vr[k] = in->set_vr[k];
+                v = model_variable(model_lookup(VT_REAL, vr[k]));
+            } else {
+                vr[k] = pick_vr(r, VT_REAL, &v);
+            }
             val[k] = any_real(r, v);
+            in->set_vr[k] = vr[k];
         }
+        in->set_n = n;
         g_current = "fmi2SetReal";
         st = fmi2SetReal(in->c, chance(r, 0.02) ? NULL : vr, (size_t)n, val);
         break;
