@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -127,7 +128,8 @@ def callgrind_counts(text: str) -> tuple[int, dict[tuple[str, str], int]]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=5000, help="macro steps of 1 ms")
+    ap.add_argument("--steps", type=int, default=20000,
+                    help="macro steps of 1 ms (default: the 20 s of master.py)")
     ap.add_argument("--reference-fmus", metavar="PATH", default=None,
                     help="Reference-FMUs checkout for the neutral system (default "
                     "$REFERENCE_FMUS; skipped when neither)")
@@ -137,6 +139,10 @@ def main() -> int:
     if args.child:
         child(*args.child, args.steps, reference)
         return 0
+    if shutil.which("valgrind") is None:
+        print("instructions.py: valgrind is not installed (apt-get install valgrind)",
+              file=sys.stderr)
+        return 2
     from master import build_systems
 
     names = [label.split()[0] for label, _, _ in build_systems(args.steps * 1e-3, reference)]
