@@ -654,15 +654,10 @@ class _Plan:
         self, buf: np.ndarray, k_done: int, algorithm: str, wall: float, complete: bool
     ) -> SimulationResult:
         rows = buf[: max(k_done, -1) + 1]
-        # the rows themselves, viewed as structured rows whose fields sit at the offsets of
-        # the recorded columns: no copy (a gather of the columns cost a 4-FMU run of test1
-        # about a twentieth of its stepping, more on a loaded machine); the values, and the
-        # record's order of the fields, are those of the gather it replaces
-        names = ("time", *self.record)
-        dtype = np.dtype({"names": list(names), "formats": ["f8"] * len(names),
-                          "offsets": [8 * c for c in (0, *self._keep)],
-                          "itemsize": 8 * buf.shape[1]})
-        data = rows.view(dtype).reshape(-1)
+        dtype = np.dtype([(n, "f8") for n in ("time", *self.record)])
+        # one gather of the kept columns into a C-ordered copy, viewed as the structured
+        # rows (a copy per column cost about a tenth of a 4-FMU run's stepping)
+        data = np.take(rows, [0, *self._keep], axis=1).view(dtype).reshape(-1)
         return SimulationResult(
             data=data, algorithm=algorithm, wall_time=wall, complete=complete, steps=max(k_done, 0)
         )
