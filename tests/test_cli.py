@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import main
+from cosim.errors import EXIT_BAD_INPUT, EXIT_DESIGN, EXIT_USAGE
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE
 
 
@@ -31,8 +32,8 @@ def test_design_prints_verified_paper_alpha(tmp_path: Path) -> None:
     assert record["settings"]["alpha"] == 10.0 and len(record["L"]) == 5
 
 
-def test_refused_design_exits_2_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["design", *CONTINUOUS, "--alpha", "500", "--radius", "1000"]) == 2
+def test_refused_design_exits_4_with_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", *CONTINUOUS, "--alpha", "500", "--radius", "1000"]) == EXIT_DESIGN
     err = capsys.readouterr().err
     assert err.startswith("cosim: error: LMI infeasible") and err.count("\n") == 1
 
@@ -41,7 +42,7 @@ def test_malformed_parameter_file_through_the_cli(tmp_path: Path) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(DEFAULT_PARAMS_FILE.read_text().replace('unit = "kg"', 'unit = "g"', 1))
     res = _cosim("design", "--params", str(bad))
-    assert res.returncode == 2
+    assert res.returncode == EXIT_BAD_INPUT
     assert "Traceback" not in res.stderr
     assert str(bad) in res.stderr and "vehicle.m_s" in res.stderr and "unit" in res.stderr
     assert res.stderr.count("\n") == 1
@@ -49,9 +50,10 @@ def test_malformed_parameter_file_through_the_cli(tmp_path: Path) -> None:
 
 def test_missing_file_and_bad_option() -> None:
     res = _cosim("design", "--params", "/nonexistent/p.toml")
-    assert res.returncode == 2 and "not found" in res.stderr and "Traceback" not in res.stderr
+    assert res.returncode == EXIT_BAD_INPUT and "not found" in res.stderr
+    assert "Traceback" not in res.stderr
     res = _cosim("design", "--formulation", "lumped")
-    assert res.returncode == 2 and "invalid choice" in res.stderr
+    assert res.returncode == EXIT_USAGE and "invalid choice" in res.stderr
 
 
 def test_help_explains_every_option() -> None:

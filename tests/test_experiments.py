@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from cosim.errors import EXIT_BAD_INPUT
 from cosim.master.results import read_csv
 
 
@@ -55,4 +56,4 @@ def test_build_from_a_design_record(tmp_path: Path) -> None:
     for ident in ("HinfObserver", "QoVPlant", "RoadProfile", "PwmSignal"):
         assert (tmp_path / "fmus" / f"{ident}.fmu").exists()
     bad = _cosim("build", "--design", str(tmp_path / "none.json"))
-    assert bad.returncode == 2 and "cannot read design record" in bad.stderr
+    assert bad.returncode == EXIT_BAD_INPUT and "cannot read design record" in bad.stderr

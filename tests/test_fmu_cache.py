@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from cosim.errors import EXIT_BAD_INPUT
 from cosim.fmu import build_fmus
 from cosim.fmu.cache import ENV_VAR, cache_dir, fmu_cache_dir
 
@@ -69,7 +70,7 @@ def _build(cache: Path, cwd: Path) -> subprocess.CompletedProcess[str]:
 
 
 def _one_line_naming(res: subprocess.CompletedProcess[str], path: Path) -> None:
-    assert res.returncode == 2, res.stderr
+    assert res.returncode == EXIT_BAD_INPUT, res.stderr
     assert res.stderr.startswith("cosim: error: ") and res.stderr.count("\n") == 1
     assert "Traceback" not in res.stderr and str(path) in res.stderr
     assert "cannot write FMUs" in res.stderr

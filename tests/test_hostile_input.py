@@ -16,7 +16,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.data import params_file, scenario_dir
-from cosim.errors import CosimUserError
+from cosim.errors import EXIT_BAD_INPUT, EXIT_DESIGN, EXIT_FMU, EXIT_USAGE, CosimUserError
 from cosim.experiments.metrics import esr, nrmse
 from cosim.master import Component, CoSimulation, System
 from cosim.master.cosimulation import SystemDefinitionError
@@ -41,8 +41,10 @@ def _scenario(tmp_path: Path, old: str, new: str, base: str = BASE) -> str:
 
 
 def _one_line(capsys: pytest.CaptureFixture[str], argv: list[str], *needles: str) -> str:
-    assert main(argv) == 2
+    code = main(argv)
     err = capsys.readouterr().err
+    # an error, never a crash or an interrupt (the battery below checks which code)
+    assert code in (EXIT_USAGE, EXIT_BAD_INPUT, EXIT_DESIGN, EXIT_FMU), (code, err)
     assert err.startswith("cosim: error: ") and err.count("\n") == 1, err
     for needle in needles:
         assert needle in err, (needle, err)
@@ -349,12 +351,23 @@ def _battery(tmp: Path) -> list[tuple[list[str], str]]:
     ]
 
 
+#: The battery's bad option values (exit code 2); the refused design is 4, the rest bad input 3.
+_USAGE = {"--alpha: expected a finite number", "at most 1000", "factor must be a number > 0",
+          "is not FIELD=COLUMN", "--connect-timeout: expected a number > 0",
+          "--rig: '1.2.3' is not HOST or HOST:PORT", "--max-time-jump: expected a number > 0",
+          "--max-seq-jump: expected a number > 0", "--duration"}
+
+
+def _expected_code(needle: str) -> int:
+    return EXIT_USAGE if needle in _USAGE else EXIT_DESIGN if needle == "" else EXIT_BAD_INPUT
+
+
 def test_a_battery_of_bad_cli_input_gives_one_line_each(tmp_path: Path,
                                                         capsys: pytest.CaptureFixture[str],
                                                         fmus: dict[str, Path]) -> None:
     for argv, needle in _battery(tmp_path):
         code = main(argv)
         err = capsys.readouterr().err
-        assert code == 2, (argv, err)
+        assert code == _expected_code(needle), (argv, code, err)
         lines = [line for line in err.splitlines() if line.startswith("cosim: error: ")]
         assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err, (argv, err)

@@ -10,6 +10,7 @@ import pytest
 import cosim.experiments.experiment
 import cosim.hil.realtime as rt
 from cosim.cli import main
+from cosim.errors import EXIT_USAGE
 from cosim.experiments.scenario import SCENARIO_DIR
 from cosim.hil.realtime import Pacer, RealtimeError, check_factor
 from cosim.master.results import read_csv
@@ -130,6 +131,6 @@ def test_cli_realtime_run_writes_lateness(tmp_path: Path, fmus: dict[str, Path],
 
 
 def test_cli_rejects_a_bad_factor(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["run", "test2", "--realtime", "0"]) == 2
+    assert main(["run", "test2", "--realtime", "0"]) == EXIT_USAGE
     err = capsys.readouterr().err
     assert err.startswith("cosim: error: --realtime: factor") and err.count("\n") == 1

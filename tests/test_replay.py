@@ -10,6 +10,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.design import ObserverDesign
+from cosim.errors import EXIT_BAD_INPUT, EXIT_USAGE
 from cosim.experiments.experiment import default_design, scenario_system, score
 from cosim.experiments.scenario import load_scenario
 from cosim.hil.replay import (
@@ -99,13 +100,13 @@ def test_bad_csv_names_row_and_column(tmp_path: Path, rows: list[str], header: s
 def test_bad_csv_through_the_cli_is_one_line(tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     path = _csv(tmp_path, [GOOD[0], "0.001,0.2,0.1,x,2.0"])
-    assert main(["replay", str(path)]) == 2
+    assert main(["replay", str(path)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.startswith("cosim: error: ") and "row 3, column 'u'" in err
     assert str(path) in err and err.count("\n") == 1
-    assert main(["replay", str(tmp_path / "none.csv")]) == 2
+    assert main(["replay", str(tmp_path / "none.csv")]) == EXIT_BAD_INPUT
     assert "not found" in capsys.readouterr().err
-    assert main(["replay", str(path), "--columns", "speed=v"]) == 2
+    assert main(["replay", str(path), "--columns", "speed=v"]) == EXIT_USAGE
     assert "unknown field 'speed'" in capsys.readouterr().err
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from cosim.errors import EXIT_BAD_INPUT
 from cosim.experiments.scenario import ScenarioError, load_scenario, shipped_scenarios
 
 BASE = shipped_scenarios()[0].read_text(encoding="utf-8")
@@ -75,6 +76,6 @@ def test_malformed_scenario_through_the_cli(tmp_path: Path) -> None:
     path.write_text(BASE.replace("duty = 0.10", "duty = -0.1"))
     res = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(path)],
                          capture_output=True, text=True, timeout=120)
-    assert res.returncode == 2
+    assert res.returncode == EXIT_BAD_INPUT
     assert "Traceback" not in res.stderr and res.stderr.count("\n") == 1
     assert str(path) in res.stderr and "pwm.duty" in res.stderr

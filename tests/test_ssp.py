@@ -20,6 +20,7 @@ from fmpy.ssp.ssd import read_ssd
 
 import cosim
 from cosim.cli import main
+from cosim.errors import EXIT_BAD_INPUT
 from cosim.experiments.experiment import CONNECTIONS, design_for, scenario_system
 from cosim.experiments.scenario import Scenario, load_scenario
 from cosim.master import Connection, System, simulate
@@ -119,7 +120,7 @@ def test_cli_export_and_bad_scenario(fmus: dict[str, Path], tmp_path: Path,
     bad.write_text(load_scenario("test1").path.read_text().replace("duration = 20.0",
                                                                   "duration = -1.0"))
     capsys.readouterr()
-    assert main(["export-ssp", str(bad), str(tmp_path / "x.ssp")]) == 2
+    assert main(["export-ssp", str(bad), str(tmp_path / "x.ssp")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.startswith("cosim: error: ") and "scenario.duration" in err and str(bad) in err
     assert err.count("\n") == 1 and not (tmp_path / "x.ssp").exists()

@@ -18,6 +18,7 @@ from matplotlib.figure import Figure
 
 import cosim
 from cosim.cli import main
+from cosim.errors import EXIT_BAD_INPUT
 from cosim.sweep import executors as sweep_exec
 from cosim.sweep import run_sweep
 from cosim.sweep.plots import esr_figure, heatmap
@@ -112,7 +113,7 @@ def test_spec_errors_name_file_and_field(tmp_path: Path, text: str, needle: str)
 def test_cli_reports_a_bad_spec_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture
                                             ) -> None:
     path = _spec(tmp_path, '[sweep]\nscenarios = ["test2"]\n[grid]\n"model.mass" = [1.0]')
-    assert main(["sweep", str(path)]) == 2
+    assert main(["sweep", str(path)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip()
     assert err.startswith("cosim: error:") and "model.mass" in err and "\n" not in err
 

@@ -1,7 +1,8 @@
 """The ``cosim`` command line. Each subcommand is a thin layer over the package's API.
 
-User errors (bad files, refused designs, FMU failures) print one line ``cosim: error: ...`` on
-stderr and exit with code 2; no traceback reaches the user.
+User errors print one line ``cosim: error: ...`` on stderr, and no traceback reaches the user.
+The exit code says what kind of error it was (:mod:`cosim.errors`): 2 a bad command line, 3 a
+bad input, 4 a refused design, 5 an FMU failure, 130 an interrupt.
 
 Interrupts: Ctrl-C (SIGINT) and SIGTERM stop any command the same way, cleanly, and it exits
 with 130. A second signal while it is stopping changes nothing (it is reported, never raised
@@ -22,15 +23,21 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from cosim import __version__
-from cosim.errors import CosimUserError
+from cosim.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_CODES,
+    EXIT_DESIGN,
+    EXIT_FMU,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    CosimUserError,
+    UsageError,
+)
 from cosim.vehicle.design_settings import FIELDS, ONLY_FOR
 
-#: Exit codes. Issue 10 will split EXIT_USER_ERROR into usage, bad input, infeasible design
-#: and FMU failure; every interrupt is EXIT_INTERRUPTED (128 + SIGINT).
-EXIT_OK = 0
-EXIT_USAGE = 2  # argparse's own code for a bad command line
-EXIT_USER_ERROR = 2
-EXIT_INTERRUPTED = 130
+__all__ = ["EXIT_BAD_INPUT", "EXIT_DESIGN", "EXIT_FMU", "EXIT_INTERRUPTED", "EXIT_OK",
+           "EXIT_USAGE", "main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -49,7 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"cosim: interrupted: {exc}", file=sys.stderr)
                 return EXIT_INTERRUPTED
             print(f"cosim: error: {exc}", file=sys.stderr)
-            return EXIT_USER_ERROR
+            return exc.exit_code
         except KeyboardInterrupt:
             print("cosim: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
@@ -87,6 +94,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="cosim",
         description="H-infinity observer of the force of a semi-active ER damper: LMI design, "
         "FMI 2.0 co-simulation FMUs and the experiments of the source paper.",
+        epilog="exit codes: " + "; ".join(f"{code} {what}" for code, what in EXIT_CODES.items()),
     )
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
@@ -146,14 +154,14 @@ def _run_design(args: argparse.Namespace) -> int:
     given = {k: getattr(args, k) for k in FIELDS if getattr(args, k) is not None}
 
     def fail(name: str, expected: str, got: object) -> None:
-        raise CosimUserError(f"--{name.replace('_', '-')}: expected {expected}, got {got!r}")
+        raise UsageError(f"--{name.replace('_', '-')}: expected {expected}, got {got!r}")
 
     settings = settings_from(given, base=pfile.design, fail=fail)
     for kind, names in ONLY_FOR.items():  # an option the design would ignore is a mistake
         ignored = [n for n in names if n in given and settings.time != kind]
         if ignored:
             flag = "--" + ignored[0].replace("_", "-")
-            raise CosimUserError(f"{flag} applies to {kind} designs only, and this one is "
+            raise UsageError(f"{flag} applies to {kind} designs only, and this one is "
                                  f"{settings.time} (add --time {kind})")
     result = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
     print(format_design(result, source=str(pfile.path)))
@@ -182,6 +190,11 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default: the per-user FMU cache, $COSIM_CACHE_DIR or e.g. "
                    "~/.cache/cosim-er-observer)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--platform", metavar="LIST", default="linux64",
+                   help="binaries to put in each FMU, comma-separated: linux64 (always, "
+                   "the host's gcc), win64 (cross-compiled with mingw-w64); default linux64. "
+                   "A platform whose compiler is missing is reported after the others are "
+                   "built")
     p.set_defaults(handler=_run_build)
 
 
@@ -191,12 +204,25 @@ def _run_build(args: argparse.Namespace) -> int:
     from cosim.design import ObserverDesign
     from cosim.experiments.experiment import default_design
     from cosim.fmu import build_fmus
+    from cosim.fmu.build import (
+        PlatformUnavailable,
+        parse_platforms,
+        unavailable,
+        unavailable_message,
+    )
 
+    platforms = parse_platforms(args.platform)
+    missing = unavailable(platforms)
     design = ObserverDesign.from_json(args.design) if args.design else default_design()
     fmus = build_fmus(Path(args.out) if args.out else None,
-                      observer_starts=design.fmu_parameters(), force=args.force)
+                      observer_starts=design.fmu_parameters(), force=args.force,
+                      platforms=[p for p in platforms if p not in missing])
     for name, path in fmus.items():
         print(f"{name:<9} {path}")
+    if missing:  # the others are built: say what is missing, and fail
+        built = ", ".join(p for p in platforms if p not in missing)
+        raise PlatformUnavailable(f"{unavailable_message(missing)} (the FMUs above hold "
+                                  f"{built} only)")
     return 0
 
 

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from cosim.data.output import read_text, write_text
-from cosim.errors import DesignError
+from cosim.errors import RecordError
 from cosim.vehicle.design_settings import DesignSettings, settings_from
 from cosim.vehicle.observer_model import all_gain_names, gain_names
 from cosim.vehicle.params import Parameters
@@ -130,7 +130,7 @@ class ObserverDesign:
         from cosim.design.verify import verify
 
         if not isinstance(data, dict):
-            raise DesignError(f"{source}: not a design record: expected a JSON object, got "
+            raise RecordError(f"{source}: not a design record: expected a JSON object, got "
                               f"a {type(data).__name__}")
         design = _parse(data, source)
         verify(design)
@@ -142,7 +142,7 @@ class ObserverDesign:
         try:
             data = json.loads(read_text(path))
         except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError too
-            raise DesignError(f"{path}: cannot read design record ({exc})") from None
+            raise RecordError(f"{path}: cannot read design record ({exc})") from None
         return cls.from_dict(data, str(path))
 
 
@@ -150,7 +150,7 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
     try:
         version = data.get("version")
         if version not in (1, RECORD_VERSION):
-            raise DesignError(f"{source}: unsupported design record version {version!r}")
+            raise RecordError(f"{source}: unsupported design record version {version!r}")
         if version == 1:  # a continuous paper-structure design of cosim 0.1
             settings = settings_from({k: data[k] for k in ("alpha", "radius", "formulation",
                                                             "performance")})
@@ -173,9 +173,9 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
             verified=bool(data["verified"]),
         )
     except KeyError as exc:
-        raise DesignError(f"{source}: design record has no field {exc}") from None
+        raise RecordError(f"{source}: design record has no field {exc}") from None
     except (TypeError, ValueError, AttributeError, OverflowError) as exc:
-        raise DesignError(f"{source}: malformed design record ({exc})") from None
+        raise RecordError(f"{source}: malformed design record ({exc})") from None
 
 
 def _number_or_none(x: float) -> float | None:
@@ -190,5 +190,5 @@ def _float_or_nan(x: Any) -> float:
 def _matrix(value: Any, shape: tuple[int, int], source: str, name: str) -> np.ndarray:
     arr = np.array(value, dtype=float)
     if arr.shape != shape or not np.all(np.isfinite(arr)):
-        raise DesignError(f"{source}: field {name} must be a finite {shape[0]}x{shape[1]} matrix")
+        raise RecordError(f"{source}: field {name} must be a finite {shape[0]}x{shape[1]} matrix")
     return arr

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, FmuError
 
 if TYPE_CHECKING:
     from cosim.design import ObserverDesign
@@ -51,11 +51,11 @@ class ObserverStepper:
             self.md = read_model_description(str(self.path), validate=False)
             self._dir = extract(str(self.path))
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
-            raise CosimUserError(f"{self.path}: cannot read the observer FMU ({exc})") from None
+            raise FmuError(f"{self.path}: cannot read the observer FMU ({exc})") from None
         self.vars = {v.name: v for v in self.md.modelVariables}
         missing = [n for n in ("acc_s", "acc_us", "u", "F_D_hat") if n not in self.vars]
         if missing:
-            raise CosimUserError(f"{self.path}: not the observer FMU (no variable {missing[0]})")
+            raise FmuError(f"{self.path}: not the observer FMU (no variable {missing[0]})")
         self.params = {**_observer_parameters(design, xhat0), "input_hold": input_hold}
         #: {input: (min, max)}: the FMU's declared limits of its inputs
         self.limits = {n: _limits(self.vars[n]) for n in INPUTS}
@@ -136,7 +136,7 @@ class ObserverStepper:
         except self._fmi_error:
             why = self.log[-1] if self.log else "no log message"
             self.log.clear()
-            raise CosimUserError(f"{self.path.name}: {what} failed at t = {self.t:.6g} s: "
+            raise FmuError(f"{self.path.name}: {what} failed at t = {self.t:.6g} s: "
                                  f"{why}") from None
 
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data import fmu_src_dir
-from cosim.errors import CosimUserError
+from cosim.errors import FmuError
 from cosim.vehicle.params import Parameters
 
 #: Folder holding the C sources of the FMUs.
@@ -65,7 +65,7 @@ _KEYS = {
 }
 
 
-class DeclarationError(CosimUserError, ValueError):
+class DeclarationError(FmuError, ValueError):
     """A variables.toml is invalid; the message names the file and the variable."""
 
 

@@ -23,7 +23,7 @@ import socket
 import struct
 from dataclasses import dataclass
 
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, UsageError
 
 VERSION = 1
 KIND_SAMPLE, KIND_REPLY = 1, 2
@@ -38,6 +38,10 @@ MAX_DATAGRAM = 2048  # receive buffer size, above any valid datagram
 
 class HilError(CosimUserError):
     """A bad address, a socket that cannot bind, or bad bridge/emulator options."""
+
+
+class HilOptionError(HilError, UsageError):
+    """A bridge option has a bad value: a bad command line (exit code 2)."""
 
 
 @dataclass(frozen=True)
@@ -84,7 +88,7 @@ def parse_address(text: str, option: str) -> tuple[str, int]:
     except ValueError:
         number = -1
     if not sep or not 0 <= number <= 65535:
-        raise HilError(f"{option}: {text!r} is not HOST:PORT with an IPv4 address "
+        raise HilOptionError(f"{option}: {text!r} is not HOST:PORT with an IPv4 address "
                        "(e.g. 127.0.0.1:9870)")
     return host, number
 
@@ -111,7 +115,7 @@ def parse_rig(text: str | None, option: str) -> tuple[str, int | None] | None:
     try:
         ipaddress.IPv4Address(host)
     except ValueError:
-        raise HilError(f"{option}: {text!r} is not HOST or HOST:PORT with an IPv4 address "
+        raise HilOptionError(f"{option}: {text!r} is not HOST or HOST:PORT with an IPv4 address "
                        "(e.g. 192.168.1.20)") from None
     return host, None
 
@@ -121,4 +125,5 @@ def check_positive(value: float | None, option: str, zero: bool = False) -> None
     if value is None:
         return
     if not (math.isfinite(value) and (value >= 0 if zero else value > 0)):
-        raise HilError(f"{option}: expected a number {'>=' if zero else '>'} 0, got {value!r}")
+        raise HilOptionError(f"{option}: expected a number {'>=' if zero else '>'} 0, "
+                             f"got {value!r}")

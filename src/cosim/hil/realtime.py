@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, UsageError
 
 if TYPE_CHECKING:
     from cosim.design import ObserverDesign
@@ -55,6 +55,10 @@ _clock = time.perf_counter
 
 class RealtimeError(CosimUserError):
     """Invalid real-time settings (factor, step, spin)."""
+
+
+class FactorError(RealtimeError, UsageError):
+    """A real-time factor out of range: a bad option value (exit code 2)."""
 
 
 @dataclass(frozen=True)
@@ -223,8 +227,8 @@ def check_factor(factor: float) -> float:
     """A real-time factor must be in (0, MAX_FACTOR] (1.0 real time, 0.5 half speed)."""
     if not (isinstance(factor, int | float) and math.isfinite(factor) and
             0 < factor <= MAX_FACTOR):
-        raise RealtimeError(f"--realtime: factor must be a number > 0 and at most "
-                            f"{MAX_FACTOR:g} (1.0 is real time), got {factor!r}")
+        raise FactorError(f"--realtime: factor must be a number > 0 and at most "
+                          f"{MAX_FACTOR:g} (1.0 is real time), got {factor!r}")
     return float(factor)
 
 

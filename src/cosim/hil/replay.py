@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cosim.data import recording_dir
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, UsageError
 from cosim.experiments.sampled import ObserverStepper, estimate, input_limits
 
 if TYPE_CHECKING:
@@ -81,10 +81,10 @@ def parse_columns(text: str | None) -> dict[str, str]:
     for item in text.split(","):
         key, sep, value = (s.strip() for s in item.partition("="))
         if not sep or not key or not value:
-            raise ReplayError(f"--columns: {item.strip()!r} is not FIELD=COLUMN "
+            raise UsageError(f"--columns: {item.strip()!r} is not FIELD=COLUMN "
                               f"(fields: {', '.join(FIELDS)})")
         if key not in FIELDS:
-            raise ReplayError(f"--columns: unknown field {key!r} (fields: {', '.join(FIELDS)})")
+            raise UsageError(f"--columns: unknown field {key!r} (fields: {', '.join(FIELDS)})")
         mapping[key] = value
     return mapping
 

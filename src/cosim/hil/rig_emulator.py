@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cosim.data.output import write_text
+from cosim.errors import UsageError
 from cosim.hil.protocol import (
     DEFAULT_LISTEN,
     DEFAULT_REPLY,
@@ -287,7 +288,7 @@ def _run_emulator(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     if args.duration is not None:
         if not 0 < args.duration <= sc.duration:
-            raise HilError(f"--duration: expected 0 < S <= {sc.duration:g}, got "
+            raise UsageError(f"--duration: expected 0 < S <= {sc.duration:g}, got "
                            f"{args.duration:g}")
         sc = replace(sc, duration=args.duration)
     samples = rig_samples(sc, _fmus(args.fmu_dir))

@@ -51,7 +51,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, FmuError
 from cosim.master import native
 from cosim.master.results import SimulationResult
 
@@ -61,7 +61,7 @@ _LOG_LINES = 20  # last FMU log lines kept per instance for error reports
 _PROGRESS_EVERY = 500  # macro steps between progress-bar updates
 
 
-class CosimError(CosimUserError):
+class CosimError(FmuError):
     """A co-simulation failed. Carries the instance, function, time, log and partial results."""
 
     def __init__(

@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, UsageError
 
 if TYPE_CHECKING:
     from cosim.robustness.spec import Suite
@@ -64,7 +64,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.cases:
         cases = tuple(c for c in cases if fnmatch.fnmatch(c.name, args.cases))
         if not cases:
-            raise CosimUserError(f"--cases {args.cases!r} matches no case; cases: "
+            raise UsageError(f"--cases {args.cases!r} matches no case; cases: "
                                  f"{[c.name for c in suite.cases]}")
     results = run_suite(suite, fmus, cases, progress)
     written = write_report(suite, results, out, figures=not args.no_figures)
@@ -84,7 +84,7 @@ def _tune(suite: Suite, fmus: dict[str, Path], names: list[str], out: Path,
     names = names or tunable
     for n in names:
         if n not in [e.name for e in suite.estimators]:
-            raise CosimUserError(f"--tune: no estimator {n!r}; estimators: "
+            raise UsageError(f"--tune: no estimator {n!r}; estimators: "
                                  f"{[e.name for e in suite.estimators]}")
     points = tune(suite, fmus, names, progress=progress)
     text = format_tuning(suite, points)

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data.processes import init_worker, stop_workers
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, FmuError, UsageError
 from cosim.sweep.spec import GROUPS, Task, Value
 
 _MAX_DESIGNS = 512  # cached designs per runner
@@ -322,7 +322,7 @@ def bundle(fmus: Mapping[str, Path]) -> FmuBundle:
         try:
             data = Path(path).read_bytes()
         except OSError as exc:
-            raise CosimUserError(f"{path}: cannot read FMU ({exc})") from None
+            raise FmuError(f"{path}: cannot read FMU ({exc})") from None
         files.append((role, Path(path).name, data))
         h.update(role.encode() + b"\0" + data)
     return FmuBundle(tuple(files), h.hexdigest()[:24])
@@ -374,7 +374,7 @@ def _probe(scheduler: str, timeout: float) -> None:
     try:
         number = int(port)
     except ValueError:
-        raise CosimUserError(f"--scheduler {scheduler}: not tcp://HOST:PORT") from None
+        raise UsageError(f"--scheduler {scheduler}: not tcp://HOST:PORT") from None
     deadline = time.monotonic() + timeout
     try:
         with socket.create_connection((host.strip("[]"), number), timeout=timeout) as sock:

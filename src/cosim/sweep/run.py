@@ -27,7 +27,7 @@ from typing import Any
 
 from cosim import __version__
 from cosim.data.output import folder_lock, write_text
-from cosim.errors import CosimUserError, Interrupted
+from cosim.errors import Interrupted, UsageError
 from cosim.sweep.executors import CONNECT_TIMEOUT, Outcome, dask_cluster, local_pool, serial
 from cosim.sweep.spec import SweepSpec, Task, expand, load_spec
 from cosim.sweep.table import Record, ResultTable, columns, summary_markdown
@@ -263,14 +263,14 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 def _run_cli(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
-        raise CosimUserError(f"--workers: expected an integer >= 1, got {args.workers}")
+        raise UsageError(f"--workers: expected an integer >= 1, got {args.workers}")
     if args.workers is not None and args.scheduler:
-        raise CosimUserError("--workers and --scheduler exclude each other (the cluster's "
+        raise UsageError("--workers and --scheduler exclude each other (the cluster's "
                              "workers run the tasks)")
     if args.resume and args.overwrite:
-        raise CosimUserError("--resume and --overwrite exclude each other")
+        raise UsageError("--resume and --overwrite exclude each other")
     if not (math.isfinite(args.connect_timeout) and args.connect_timeout > 0):
-        raise CosimUserError(f"--connect-timeout: expected a number > 0, got "
+        raise UsageError(f"--connect-timeout: expected a number > 0, got "
                              f"{args.connect_timeout!r}")
     spec = load_spec(args.spec)
     out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
