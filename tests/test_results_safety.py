@@ -14,6 +14,7 @@ import pytest
 
 import cosim.master.results as results
 from cosim.data.output import OutputError, folder_lock
+from cosim.errors import EXIT_BAD_INPUT
 from cosim.master.results import read_csv, write_csv
 
 
@@ -130,7 +131,7 @@ def test_concurrent_builds_into_one_folder_take_turns(tmp_path: Path,
 
     spans: list[tuple[float, float]] = []
 
-    def slow_build(decl: object, guid: str, fmu: Path) -> None:
+    def slow_build(decl: object, guid: str, fmu: Path, platforms: object) -> None:
         t0 = time.monotonic()
         time.sleep(0.3)
         fmu.write_bytes(guid.encode())
@@ -161,7 +162,7 @@ def test_build_folder_errors_are_one_line(tmp_path: Path,
 
     afile = tmp_path / "afile"
     afile.write_text("x")
-    assert main(["build", "--out", str(afile)]) == 2
+    assert main(["build", "--out", str(afile)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert "is a file, not a folder" in err and err.count("\n") == 1
 
@@ -182,7 +183,7 @@ def test_a_run_whose_indices_fail_keeps_its_results(tmp_path: Path, fmus: dict[s
     sc = tmp_path / "short.toml"
     sc.write_text((scenario_dir() / "test2.toml").read_text().replace("duration = 20.0",
                                                                       "duration = 1.5"))
-    assert main(["run", str(sc), "--out", str(tmp_path / "out")]) == 2
+    assert main(["run", str(sc), "--out", str(tmp_path / "out")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "ESR is not finite" in err
     csv = tmp_path / "out" / "short.csv"

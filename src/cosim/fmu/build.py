@@ -1,10 +1,11 @@
-"""Compile and pack the four FMUs, cached on sources + declaration + observer start values.
+"""Compile and pack the FMUs, cached on sources + declaration + observer start values.
 
-Each ``<modelIdentifier>.fmu`` holds modelDescription.xml, binaries/linux64/<id>.so,
-sources/ (every C file and header, listed in <SourceFiles>, so fmpy's
-``build_platform_binary`` or any CMake/IDE can rebuild it), documentation/index.html and
-a reference result in ``extra/org.fmi-standard.fmi-ls-ref/`` produced by running the freshly
-built FMU with fmpy.
+Each ``<modelIdentifier>.fmu`` holds modelDescription.xml, a binary per platform built
+(``binaries/linux64/<id>.so``; ``binaries/win64/<id>.dll`` too when asked for and mingw-w64 is
+installed, see :data:`TOOLCHAINS`), sources/ (every C file and header, listed in
+<SourceFiles>, and a CMakeLists.txt, so CMake, fmpy's ``build_platform_binary`` or any IDE can
+build it for another platform), documentation/index.html and a reference result in
+``extra/org.fmi-standard.fmi-ls-ref/`` produced by running the freshly built FMU with fmpy.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ import subprocess
 import tempfile
 import zipfile
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
 
 from cosim.data.output import folder_lock
-from cosim.errors import CosimUserError
+from cosim.errors import FmuError, UsageError
 from cosim.fmu.cache import ENV_VAR, fmu_cache_dir, writable_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
@@ -35,6 +37,7 @@ from cosim.fmu.declaration import (
 )
 from cosim.fmu.generate import (
     c_sources,
+    cmake_lists,
     documentation_html,
     model_description,
     variables_c,
@@ -46,12 +49,82 @@ CFLAGS = (
     "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
     "-fvisibility=hidden", "-Wl,-z,defs",
 )
+
+
+@dataclass(frozen=True)
+class Toolchain:
+    """How one FMI 2.0 platform's binary is compiled here."""
+
+    platform: str  # the folder under binaries/ (FMI 2.0 section 2.3)
+    env: str  # environment variable naming another compiler
+    compiler: str  # the compiler used when ``env`` is unset
+    flags: tuple[str, ...]
+    suffix: str  # of the shared library
+    install: str  # what to install when the compiler is missing
+
+    def command(self) -> str:
+        """The compiler command: ``$env``, else the default."""
+        return os.environ.get(self.env) or self.compiler
+
+    def available(self) -> bool:
+        """Whether the compiler can be found on PATH (or is a path that exists)."""
+        cc = self.command()
+        return shutil.which(cc) is not None
+
+
+#: The platforms a build can produce. linux64 is the host's gcc with ELF-only flags (hidden
+#: symbols, no undefined symbols at link time: ``-Wl,-z,defs``). win64 is the mingw-w64
+#: cross-compiler: a PE DLL exports only the fmi2 functions, which the FMI header marks
+#: __declspec(dllexport), and cannot link with an undefined symbol, so the ELF flags go;
+#: -static-libgcc keeps the DLL free of libgcc's DLL (it imports KERNEL32 and msvcrt only), and
+#: -s drops the symbol table (200 kB), as the ELF .so keeps only its dynamic symbols.
+TOOLCHAINS = {
+    "linux64": Toolchain("linux64", "CC", "gcc", CFLAGS, ".so",
+                         "gcc (Debian: apt-get install gcc)"),
+    "win64": Toolchain(
+        "win64", "CC_WIN64", "x86_64-w64-mingw32-gcc",
+        ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-shared", "-static-libgcc",
+         "-s"),
+        ".dll", "mingw-w64 (Debian/Ubuntu: apt-get install gcc-mingw-w64-x86-64)"),
+}
+PLATFORMS = tuple(TOOLCHAINS)
+#: What a build produces unless told otherwise.
+DEFAULT_PLATFORMS = ("linux64",)
 LS_REF = "extra/org.fmi-standard.fmi-ls-ref"
 _CACHE_FILE = "build-hash.json"
 
 
-class BuildError(CosimUserError):
+class BuildError(FmuError):
     """Compiling, packing or the reference run of an FMU failed."""
+
+
+class PlatformUnavailable(BuildError):
+    """A platform was asked for whose compiler is not installed here."""
+
+
+def parse_platforms(text: str | Iterable[str]) -> tuple[str, ...]:
+    """``"linux64,win64"`` (or a list) -> the platforms, linux64 first; unknown ones are a
+    :class:`~cosim.errors.UsageError` naming them. linux64 is always built: the build's
+    reference run needs it."""
+    names = [n.strip() for n in (text.split(",") if isinstance(text, str) else text)]
+    names = [n for n in names if n]
+    bad = [n for n in names if n not in TOOLCHAINS]
+    if bad or not names:
+        raise UsageError(f"--platform: unknown platform {', '.join(map(repr, bad)) or '(none)'}"
+                         f"; known: {', '.join(PLATFORMS)}")
+    return tuple(p for p in PLATFORMS if p in names or p == "linux64")
+
+
+def unavailable(platforms: Iterable[str]) -> list[str]:
+    """The platforms of ``platforms`` whose compiler is not installed here."""
+    return [p for p in platforms if not TOOLCHAINS[p].available()]
+
+
+def unavailable_message(platforms: Iterable[str]) -> str:
+    """One line saying which platforms cannot be built here and what to install."""
+    parts = [f"{p} binaries need {TOOLCHAINS[p].command()!r}, which is not installed: install "
+             f"{TOOLCHAINS[p].install} or set {TOOLCHAINS[p].env}" for p in platforms]
+    return "; ".join(parts)
 
 
 def gain_names() -> list[str]:
@@ -91,11 +164,13 @@ def _generator_sources() -> list[bytes]:
     return [(pkg / name).read_bytes() for name in _GENERATOR_MODULES]
 
 
-def _build_key(decl: ModelDeclaration, guid: str) -> str:
+def _build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str]) -> str:
     h = hashlib.sha256()
     h.update(guid.encode())
     h.update(decl.canonical().encode())
-    h.update(" ".join(CFLAGS).encode())
+    for p in platforms:
+        tc = TOOLCHAINS[p]
+        h.update(f"{p} {tc.command()} {' '.join(tc.flags)}\n".encode())
     for code in _generator_sources():
         h.update(code)
     if DEFAULT_PARAMS_FILE.exists():
@@ -135,8 +210,14 @@ def build_fmus(
     *,
     force: bool = False,
     params: Parameters | None = None,
+    platforms: Iterable[str] = DEFAULT_PLATFORMS,
 ) -> dict[str, Path]:
     """Build the FMUs of ``models``; return {model folder name: .fmu path}.
+
+    ``platforms`` names the binaries each FMU holds (:data:`PLATFORMS`; linux64 is always
+    among them). A platform whose compiler is not installed raises
+    :class:`PlatformUnavailable` before anything is built: ask :func:`unavailable` first to
+    build the others.
 
     They go to ``out_dir``, else to the per-user FMU cache (:mod:`cosim.fmu.cache`), in a
     sub-folder named by the build keys of the whole set. ``observer_starts`` overrides start
@@ -145,20 +226,25 @@ def build_fmus(
     generator differs from the one stored in the folder's ``build-hash.json`` (or the .fmu is
     missing, or ``force``).
     """
+    targets = parse_platforms(platforms)
+    missing = unavailable(targets)
+    if missing:
+        raise PlatformUnavailable(unavailable_message(missing))
     decls = declarations(observer_starts, models, params)
     guids = {name: model_guid(decl) for name, decl in decls.items()}
-    keys = {name: _build_key(decl, guids[name]) for name, decl in decls.items()}
+    keys = {name: _build_key(decl, guids[name], targets) for name, decl in decls.items()}
     if out_dir is not None:
         out = writable_dir(Path(out_dir))
     else:
         out = writable_dir(fmu_cache_dir() / set_digest(keys),
                            f"set {ENV_VAR} to a writable folder")
     with folder_lock(out, what="building FMUs"):  # one build at a time in a folder
-        return _build_all(out, decls, guids, keys, force)
+        return _build_all(out, decls, guids, keys, force, targets)
 
 
 def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[str, str],
-               keys: Mapping[str, str], force: bool) -> dict[str, Path]:
+               keys: Mapping[str, str], force: bool, platforms: tuple[str, ...]
+               ) -> dict[str, Path]:
     cache_path = out / _CACHE_FILE
     try:
         cache = json.loads(cache_path.read_text())
@@ -172,7 +258,7 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
         if not force and cache.get(name) == keys[name] and fmu.is_file():
             result[name] = fmu
             continue
-        _build_one(decl, guids[name], fmu)
+        _build_one(decl, guids[name], fmu, platforms)
         cache[name] = keys[name]
         _write_atomic(cache_path, json.dumps(cache, indent=1, sort_keys=True).encode())
         result[name] = fmu
@@ -206,26 +292,30 @@ def write_sources(decl: ModelDeclaration, guid: str, dest: Path) -> list[Path]:
     files = [Path(shutil.copy2(src, dest / src.name)) for src in source_files(decl.folder)]
     (dest / "variables.h").write_text(variables_h(decl, guid))
     (dest / "variables.c").write_text(variables_c(decl))
-    files += [dest / "variables.h", dest / "variables.c"]
+    (dest / "CMakeLists.txt").write_text(cmake_lists(decl))
+    files += [dest / "variables.h", dest / "variables.c", dest / "CMakeLists.txt"]
     return files
 
 
-def compile_binary(sources: Path, c_files: list[str], target: Path) -> None:
-    """Compile ``c_files`` of ``sources`` into the shared library ``target`` (gcc)."""
-    cc = os.environ.get("CC", "gcc")
+def compile_binary(sources: Path, c_files: list[str], target: Path,
+                   platform: str = "linux64") -> None:
+    """Compile ``c_files`` of ``sources`` into the shared library ``target`` for
+    ``platform`` (:data:`TOOLCHAINS`)."""
+    tc = TOOLCHAINS[platform]
+    cc = tc.command()
     target.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [cc, *CFLAGS, f"-I{sources}", "-o", str(target)]
+    cmd = [cc, *tc.flags, f"-I{sources}", "-o", str(target)]
     cmd += [str(sources / f) for f in c_files] + ["-lm"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True)
     except OSError as exc:
-        raise BuildError(f"cannot run the C compiler {cc!r} ({exc}); set CC or install gcc") \
-            from None
+        raise PlatformUnavailable(f"cannot run the C compiler {cc!r} ({exc}); install "
+                                  f"{tc.install} or set {tc.env}") from None
     if proc.returncode != 0 or proc.stderr.strip():
         raise BuildError(f"compiling {target.name} failed:\n{' '.join(cmd)}\n{proc.stderr}")
 
 
-def _build_one(decl: ModelDeclaration, guid: str, fmu: Path) -> None:
+def _build_one(decl: ModelDeclaration, guid: str, fmu: Path, platforms: Iterable[str]) -> None:
     with tempfile.TemporaryDirectory(prefix=f"cosim-{decl.name}-") as tmp:
         root = Path(tmp) / "fmu"
         srcdir = root / "sources"
@@ -233,8 +323,9 @@ def _build_one(decl: ModelDeclaration, guid: str, fmu: Path) -> None:
         (root / "modelDescription.xml").write_text(model_description(decl, guid))
         (root / "documentation").mkdir()
         (root / "documentation" / "index.html").write_text(documentation_html(decl))
-        compile_binary(srcdir, c_sources(decl),
-                       root / "binaries" / "linux64" / f"{decl.identifier}.so")
+        for p in platforms:
+            compile_binary(srcdir, c_sources(decl), root / "binaries" / p
+                           / f"{decl.identifier}{TOOLCHAINS[p].suffix}", p)
         staged = Path(tmp) / fmu.name
         _zip(root, staged)
         ref = root / LS_REF
