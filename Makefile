@@ -22,7 +22,7 @@ demo: $(STAMP)
 	$(BIN)/cosim table2 --out results/table2
 
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

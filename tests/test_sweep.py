@@ -249,8 +249,7 @@ def test_ctrl_c_in_the_cli_keeps_finished_rows(tmp_path: Path, fmus: dict[str, P
     spec_path = _spec(tmp_path, LONG.replace("duration = 3.0", "duration = 6.0"))
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
-    # sweep --fmu-dir rebuilds stale FMUs there (the default design's gain): use a copy, not
-    # the session's FMUs, which other tests compare with their own declaration
+    # sweep --fmu-dir uses the FMUs there as they are (a copy of the session's)
     fmu_dir = shutil.copytree(fmus["qov"].parent, tmp_path / "fmus")
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(spec_path),
                              "--workers", "2", "--out", str(out),

@@ -34,6 +34,7 @@ from cosim.errors import (
     CosimUserError,
     UsageError,
 )
+from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.vehicle.design_settings import FIELDS, ONLY_FOR
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_DESIGN", "EXIT_FMU", "EXIT_INTERRUPTED", "EXIT_OK",
@@ -124,9 +125,8 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
         "H2 norm, the H-infinity norm or H2 under an H-infinity bound (--method). Options "
         "not given take the [design] defaults of the parameter file.",
     )
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="parameter TOML file (default: the shipped Table 1 file, "
-                   "inove_1to5.toml)")
+    add_params(p, "Table 1 parameter file (TOML) to design for, whose [design] gives the "
+               "defaults (default: the shipped inove_1to5.toml)")
     for name, f in FIELDS.items():
         flag = "--" + name.replace("_", "-")
         unit = f" [{f.unit}]" if f.unit and f.unit != "1" else ""
@@ -190,6 +190,9 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default: the per-user FMU cache, $COSIM_CACHE_DIR or e.g. "
                    "~/.cache/cosim-er-observer)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    add_params(p, "Table 1 parameter file (TOML) whose values become the plant's and the "
+               "observer's start values and whose [design] gives the default design "
+               "(default: the shipped inove_1to5.toml)")
     p.add_argument("--platform", metavar="LIST", default="linux64",
                    help="binaries to put in each FMU, comma-separated: linux64 (always, "
                    "the host's gcc), win64 (cross-compiled with mingw-w64); default linux64. "
@@ -210,11 +213,14 @@ def _run_build(args: argparse.Namespace) -> int:
         unavailable,
         unavailable_message,
     )
+    from cosim.vehicle.params import load_parameter_file
 
     platforms = parse_platforms(args.platform)
     missing = unavailable(platforms)
-    design = ObserverDesign.from_json(args.design) if args.design else default_design()
-    fmus = build_fmus(Path(args.out) if args.out else None,
+    design = (ObserverDesign.from_json(args.design) if args.design
+              else default_design(args.params))
+    params = load_parameter_file(args.params).params if args.params else None
+    fmus = build_fmus(Path(args.out) if args.out else None, params=params,
                       observer_starts=design.fmu_parameters(), force=args.force,
                       platforms=[p for p in platforms if p not in missing])
     for name, path in fmus.items():
@@ -242,6 +248,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="co-simulation scheme (default gauss-seidel; jacobi is libcosim's)")
     p.add_argument("--design", metavar="JSON", default=None,
                    help="use this design record instead of designing from the scenario")
+    add_params(p)
+    add_fmu_dir(p)
     p.add_argument("--realtime", type=float, nargs="?", const=1.0, default=None,
                    metavar="FACTOR",
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
@@ -261,18 +269,18 @@ def _run_run(args: argparse.Namespace) -> int:
 
     from cosim.data.output import output_folder
     from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import ensure_fmus, scenario_design
-    from cosim.experiments.scenario import load_scenario
+    from cosim.experiments.experiment import scenario_design
+    from cosim.experiments.options import fmus_of, scenario_of
 
     if args.realtime is not None:
         from cosim.hil.realtime import check_factor
 
         check_factor(args.realtime)
-    sc = load_scenario(args.scenario)
+    sc = scenario_of(args.scenario, args.params)
     out = output_folder(Path(args.out) if args.out else Path("results") / sc.name)
     design = (ObserverDesign.from_json(args.design) if args.design
               else scenario_design(sc))
-    fmus = ensure_fmus()
+    fmus = fmus_of(args)
     # the figure workers start now and import matplotlib while this process runs (after a
     # paced run only: they would take a core from it)
     figures = [_figure_writer()] if args.figures and args.realtime is None else []
@@ -359,6 +367,9 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", metavar="DIR", default="results/table2",
                    help="output folder (default: results/table2)")
+    add_params(p, "Table 1 parameter file (TOML) for all six tests (default: the shipped "
+               "inove_1to5.toml)")
+    add_fmu_dir(p)
     _add_no_figures(p)
     p.set_defaults(handler=_run_table2)
 
@@ -366,12 +377,14 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
 def _run_table2(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from cosim.experiments.options import fmus_of
     from cosim.experiments.table2 import format_table2, run_table2
 
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)
 
-    rows, refused = run_table2(Path(args.out), progress=progress, figures=args.figures)
+    rows, refused = run_table2(Path(args.out), progress=progress, figures=args.figures,
+                               fmus=fmus_of(args), params=args.params)
     print(format_table2(rows, refused))
     print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv"
           + (" and figures" if args.figures else ""))

@@ -10,11 +10,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.experiments.scenario import Scenario, load_scenario
+from cosim.experiments.options import add_fmu_dir, add_params, fmus_of, scenario_of
+from cosim.experiments.scenario import Scenario
 from cosim.master.ssp import export_ssp
 
 
-def export_scenario(scenario: Scenario, out: str | Path) -> Path:
+def export_scenario(scenario: Scenario, out: str | Path,
+                    fmus: dict[str, Path] | None = None) -> Path:
     """The scenario with its own design and the built FMUs.
 
     SSP runners (libcosim, fmpy's simulate_ssp) are Jacobi masters: each input over a step is
@@ -24,7 +26,8 @@ def export_scenario(scenario: Scenario, out: str | Path) -> Path:
     from cosim.experiments.experiment import ensure_fmus, scenario_design, scenario_system
 
     design = scenario_design(scenario)
-    system = scenario_system(scenario, design, ensure_fmus(), algorithm="jacobi")
+    system = scenario_system(scenario, design, fmus if fmus is not None else ensure_fmus(),
+                             algorithm="jacobi")
     return export_ssp(system, out, name=scenario.name, description=scenario.description)
 
 
@@ -41,11 +44,13 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
     p.add_argument("out", metavar="OUT.ssp", help="the SSP package to write")
+    add_params(p)
+    add_fmu_dir(p)
     p.set_defaults(handler=_run_export)
 
 
 def _run_export(args: argparse.Namespace) -> int:
-    sc = load_scenario(args.scenario)
-    path = export_scenario(sc, args.out)
+    sc = scenario_of(args.scenario, args.params)
+    path = export_scenario(sc, args.out, fmus_of(args))
     print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, 4 FMUs)")
     return 0

@@ -66,14 +66,18 @@ def continuous_settings(scenario: Scenario) -> DesignSettings:
 
 
 def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = None,
-               figures: bool = True) -> tuple[list[Table2Row], dict[str, str]]:
+               figures: bool = True, fmus: dict[str, Path] | None = None,
+               params: str | Path | None = None) -> tuple[list[Table2Row], dict[str, str]]:
     """Run the six scenarios with the three designs; write table2.md, table2.csv and figures.
+
+    ``fmus`` are used as they are (default: the cached default build); ``params`` is a
+    parameter file replacing the scenarios' own.
 
     Returns the rows and {design name: refusal reason} for designs that did not verify.
     """
     out = output_folder(out_dir, "Table 2")  # before six runs, not after
     paper = paper_table2()
-    fmus = ensure_fmus()
+    fmus = fmus if fmus is not None else ensure_fmus()
     rows, refused = [], {}
     writer = None
     if figures:  # renders in other processes while the runs go on
@@ -81,7 +85,8 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
 
         writer = FigureWriter()
     for path in shipped_scenarios():
-        sc = load_scenario(path)
+        sc = load_scenario(path, None if params is None else
+                           {"scenario.params": str(Path(params).resolve())})
         designs: dict[str, ObserverDesign | None] = {}
         for name, settings in (("default", sc.design), ("continuous", continuous_settings(sc)),
                                ("paper", literal_paper_settings(sc))):

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
 from cosim.errors import CosimUserError, Interrupted
+from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.hil.protocol import (
     DEFAULT_LISTEN,
     DEFAULT_REPLY,
@@ -358,9 +359,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="stop after S seconds without a datagram, once traffic has started")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the HinfObserver.fmu in this folder as is "
-                   "(default: the build in the FMU cache)")
+    add_params(p, "Table 1 parameter file (TOML) whose default design is used when no "
+               "--design is given (default: the shipped inove_1to5.toml)")
+    add_fmu_dir(p)
     p.set_defaults(handler=_run_hil)
 
 
@@ -374,7 +375,7 @@ def _run_hil(args: argparse.Namespace) -> int:
                    "max_time_jump"):
         check_positive(getattr(args, option), "--" + option.replace("_", "-"))
     _setup_logging("cosim hil")
-    design = load_design(args.design)
+    design = load_design(args.design, args.params)
     fmu = observer_fmu(args.fmu_dir)
     record = _open_record(args.record)
 

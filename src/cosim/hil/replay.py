@@ -27,6 +27,7 @@ import numpy as np
 
 from cosim.data import recording_dir
 from cosim.errors import CosimUserError, UsageError
+from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.experiments.sampled import ObserverStepper, estimate, input_limits
 
 if TYPE_CHECKING:
@@ -265,12 +266,12 @@ def observer_fmu(fmu_dir: str | Path | None) -> Path:
     return fmus_in(fmu_dir, ("observer",))["observer"]
 
 
-def load_design(path: str | None) -> ObserverDesign:
-    """A design record (re-verified), or the default design of the parameter file."""
-    from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import default_design
+def load_design(path: str | None, params: str | None = None) -> ObserverDesign:
+    """A design record (re-verified), or the default design of the parameter file
+    ``params`` (default: the shipped one)."""
+    from cosim.experiments.options import design_of
 
-    return ObserverDesign.from_json(path) if path else default_design()
+    return design_of(path, params)
 
 
 # --------------------------------------------------------------------------- example data
@@ -339,9 +340,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="seconds after the first sample left out of ESR/NRMSE (default 1)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/replay/<DATA name>)")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the HinfObserver.fmu in this folder as is "
-                   "(default: the build in the FMU cache)")
+    add_params(p, "Table 1 parameter file (TOML) whose default design is used when no "
+               "--design is given (default: the shipped inove_1to5.toml)")
+    add_fmu_dir(p)
     p.set_defaults(handler=_run_replay)
 
 
@@ -354,7 +355,7 @@ def _run_replay(args: argparse.Namespace) -> int:
     check_positive(args.transient, "--transient", zero=True)
     rec = load_recording(args.data, parse_columns(args.columns),
                          skip_bad_rows=args.skip_bad_rows)
-    design = load_design(args.design)
+    design = load_design(args.design, args.params)
     out = output_folder(Path(args.out) if args.out else Path("results") / "replay" /
                         rec.path.stem)
     try:

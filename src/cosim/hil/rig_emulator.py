@@ -22,6 +22,7 @@ import numpy as np
 
 from cosim.data.output import write_text
 from cosim.errors import UsageError
+from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.hil.protocol import (
     DEFAULT_LISTEN,
     DEFAULT_REPLY,
@@ -271,21 +272,20 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="how long to wait for the last replies (default 1 s)")
     p.add_argument("--json", metavar="OUT", default=None,
                    help="also write the results to this JSON file (full precision)")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the FMUs in this folder as they are "
-                   "(default: the build in the FMU cache)")
+    add_params(p)
+    add_fmu_dir(p)
     p.set_defaults(handler=_run_emulator)
 
 
 def _run_emulator(args: argparse.Namespace) -> int:
-    from cosim.experiments.scenario import load_scenario
+    from cosim.experiments.options import scenario_of
     from cosim.hil.realtime import check_factor
 
     to = parse_address(args.to, "--to")
     listen = parse_address(args.listen, "--listen")
     factor = check_factor(args.realtime)
     check_positive(args.wait, "--wait", zero=True)
-    sc = load_scenario(args.scenario)
+    sc = scenario_of(args.scenario, args.params)
     if args.duration is not None:
         if not 0 < args.duration <= sc.duration:
             raise UsageError(f"--duration: expected 0 < S <= {sc.duration:g}, got "

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cosim.errors import CosimUserError, UsageError
+from cosim.experiments.options import add_fmu_dir
 
 if TYPE_CHECKING:
     from cosim.robustness.spec import Suite
@@ -39,20 +40,18 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tune", metavar="NAME", nargs="*", default=None,
                    help="tune the noise settings of these estimators (default: every "
                    "estimator with noise settings) on the tuning case, print the grid")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="build the FMUs into this folder, or use those there if up to date "
-                   "(default: the per-user FMU cache)")
+    add_fmu_dir(p)
     p.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cosim.experiments.experiment import ensure_fmus
+    from cosim.experiments.options import fmus_of
     from cosim.robustness.report import format_report, write_report
     from cosim.robustness.run import run_suite
     from cosim.robustness.spec import load_suite
 
     suite = load_suite(args.suite)
-    fmus = ensure_fmus(args.fmu_dir)
+    fmus = fmus_of(args)
     out = Path(args.out)
 
     def progress(msg: str) -> None:

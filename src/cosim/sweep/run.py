@@ -28,6 +28,7 @@ from typing import Any
 from cosim import __version__
 from cosim.data.output import folder_lock, write_text
 from cosim.errors import Interrupted, UsageError
+from cosim.experiments.options import add_fmu_dir
 from cosim.sweep.executors import CONNECT_TIMEOUT, Outcome, dask_cluster, local_pool, serial
 from cosim.sweep.spec import SweepSpec, Task, expand, load_spec
 from cosim.sweep.table import Record, ResultTable, columns, summary_markdown
@@ -248,9 +249,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    f"(default {CONNECT_TIMEOUT:g})")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/sweeps/SPEC)")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="build the FMUs into this folder, or use those there if up to date "
-                   "(default: the per-user FMU cache)")
+    add_fmu_dir(p)
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep: skip rows already in DIR/results.csv")
     p.add_argument("--overwrite", action="store_true",
@@ -281,9 +280,9 @@ def _run_cli(args: argparse.Namespace) -> int:
         return 0
     fmus = None
     if args.fmu_dir:
-        from cosim.experiments.experiment import ensure_fmus
+        from cosim.experiments.options import fmus_of
 
-        fmus = ensure_fmus(args.fmu_dir)
+        fmus = fmus_of(args)
     try:
         res = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                         resume=args.resume, overwrite=args.overwrite, fmus=fmus,

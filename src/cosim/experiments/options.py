@@ -1,0 +1,63 @@
+"""The command-line options every command that uses FMUs or a parameter set shares.
+
+One meaning each, on every command that has them:
+
+- ``--fmu-dir DIR``: use the FMUs in DIR as they are (the folder ``cosim build --out DIR``
+  wrote, e.g. with win64 binaries or another design's gains); a missing one is an error
+  naming it. Without it, whatever is stale is built into the per-user FMU cache.
+- ``--params FILE``: the Table 1 parameter file (TOML) of the run, in place of the one the
+  scenario names (``scenario.params``, by default the shipped ``inove_1to5.toml``): the
+  plant's nominal parameters, the observer's model and the default design settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cosim.design import ObserverDesign
+    from cosim.experiments.scenario import Scenario
+
+FMU_DIR_HELP = ("use the FMUs in this folder as they are (written by `cosim build --out DIR`); "
+                "default: build whatever is stale into the per-user FMU cache")
+PARAMS_HELP = ("Table 1 parameter file (TOML) to use instead of the scenario's "
+               "(default: the shipped inove_1to5.toml)")
+
+
+def add_fmu_dir(p: argparse.ArgumentParser) -> None:
+    """Add ``--fmu-dir DIR`` (:data:`FMU_DIR_HELP`)."""
+    p.add_argument("--fmu-dir", metavar="DIR", default=None, help=FMU_DIR_HELP)
+
+
+def add_params(p: argparse.ArgumentParser, help: str = PARAMS_HELP) -> None:
+    """Add ``--params FILE`` (:data:`PARAMS_HELP`)."""
+    p.add_argument("--params", metavar="FILE", default=None, help=help)
+
+
+def fmus_of(args: argparse.Namespace) -> dict[str, Path]:
+    """The FMUs of ``--fmu-dir`` as they are, else the (cached) default build."""
+    from cosim.experiments.experiment import fmus_in
+
+    return fmus_in(getattr(args, "fmu_dir", None))
+
+
+def scenario_of(name: str | Path, params: str | None) -> Scenario:
+    """The scenario ``name``, with ``--params`` (when given) as its parameter file."""
+    from cosim.experiments.scenario import load_scenario
+
+    if params is None:
+        return load_scenario(name)
+    return load_scenario(name, {"scenario.params": str(Path(params).resolve())})
+
+
+def design_of(design_json: str | None, params: str | None) -> ObserverDesign:
+    """``--design JSON`` (re-verified), else the default design of ``--params`` (or of the
+    shipped parameter file)."""
+    from cosim.design import ObserverDesign
+    from cosim.experiments.experiment import default_design
+
+    if design_json:
+        return ObserverDesign.from_json(design_json)
+    return default_design(params)
