@@ -257,3 +257,18 @@ def test_cmakelists_of_every_fmu_builds_a_working_binary(
         assert proc.returncode == 0, proc.stderr
         outputs.append(_results(proc.stdout))
     assert max(_close(b, a) for a, b in zip(*outputs, strict=True)) <= 1e-12
+
+
+def test_a_container_of_win64_fmus_is_a_win64_fmu_too(both: dict[str, Path],
+                                                      tmp_path: Path) -> None:
+    """export-container over FMUs with both binaries: the container holds both (the toolbox
+    ships its runtime for each platform)."""
+    from cosim.experiments.container import export_container
+    from cosim.experiments.scenario import load_scenario
+
+    out = export_container(load_scenario("test2", {"scenario.duration": 2.0}),
+                           tmp_path / "Loop.fmu", fmus=both)
+    names = zipfile.ZipFile(out).namelist()
+    assert {"binaries/linux64/Loop.so", "binaries/win64/Loop.dll"} <= set(names)
+    embedded = [n for n in names if n.startswith("resources/") and n.endswith(".dll")]
+    assert len(embedded) == 4, embedded  # road, PWM, plant and observer, each with its DLL

@@ -26,10 +26,10 @@ from cosim.vehicle.params import DEFAULT_PARAMS_FILE
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Every command that runs or packs FMUs, and every one whose parameter set matters.
-USES_FMUS = {"run", "table2", "export-ssp", "replay", "hil", "rig-emulator", "sweep",
-             "robustness"}
-USES_PARAMS = {"design", "build", "run", "table2", "export-ssp", "replay", "hil",
-               "rig-emulator"}
+USES_FMUS = {"run", "table2", "export-ssp", "export-container", "replay", "hil",
+             "rig-emulator", "sweep", "robustness"}
+USES_PARAMS = {"design", "build", "run", "table2", "export-ssp", "export-container", "replay",
+               "hil", "rig-emulator"}
 
 
 def _commands() -> dict[str, argparse.ArgumentParser]:

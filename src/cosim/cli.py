@@ -109,7 +109,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 #: Modules that add their own subcommands through ``register_cli(subparsers)``.
-FEATURE_MODULES = ("cosim.experiments.export", "cosim.hil.bridge", "cosim.hil.rig_emulator",
+FEATURE_MODULES = ("cosim.experiments.export", "cosim.experiments.container",
+                   "cosim.hil.bridge", "cosim.hil.rig_emulator",
                    "cosim.hil.replay", "cosim.sweep.run", "cosim.robustness.command")
 
 

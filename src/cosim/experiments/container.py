@@ -1,0 +1,135 @@
+"""``cosim export-container``: a whole experiment as one FMI 2.0 co-simulation FMU.
+
+The scenario's road, PWM, plant and observer (and sensor chains, for a rig-like scenario)
+are embedded in one FMU by fmu-manipulation-toolbox's FMU Container (its own C runtime,
+shipped in that package for linux64, win64 and darwin64), wired as
+:func:`~cosim.experiments.experiment.scenario_system` wires them for Jacobi, each instance's
+parameters (the scenario's and the design's, the ten ``L_ij`` gains among them) set as start
+values. The container steps every embedded FMU at the scenario's step with the outputs of
+the step before, as the Jacobi master does: ``fmpy.simulate_fmu`` on it gives the Jacobi
+master's result bit for bit (``tests/test_container.py``).
+
+The container's variables are the recorded columns of ``cosim run`` under the same names
+(``plant.F_D``, ``observer.F_D_hat``, ...): the wired ones are locals, the others outputs.
+A tool user who wants other gains exports again (``--design``): the gains are start values
+inside the container, not parameters of it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import re
+import shutil
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from cosim.errors import FmuError, UsageError
+from cosim.experiments.options import add_fmu_dir, add_params, fmus_of, scenario_of
+
+if TYPE_CHECKING:
+    from cosim.design import ObserverDesign
+    from cosim.experiments.scenario import Scenario
+    from cosim.master import System
+
+#: FMI 2.0 section 2.1.2: the modelIdentifier names the binary, so a C identifier.
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _start_value(value: float | int | bool) -> str:
+    """A start value as the container's description holds it (floats in full precision)."""
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    return repr(value)
+
+
+def container_node(system: System, identifier: str) -> object:
+    """The fmu-manipulation-toolbox assembly node of ``system``: one embedded FMU per
+    instance (``<instance>.fmu``), its links, start values and exposed outputs."""
+    from fmu_manipulation_toolbox.assembly import AssemblyNode
+
+    node = AssemblyNode(f"{identifier}.fmu", step_size=system.step, auto_link=False,
+                        auto_input=False, auto_output=False, auto_parameter=False)
+    for comp in system.components:
+        node.add_fmu(f"{comp.name}.fmu")
+        for name, value in comp.parameters.items():
+            node.add_start_value(f"{comp.name}.fmu", name, _start_value(value))
+    for c in system.connections:
+        node.add_link(f"{c.src}.fmu", c.src_var, f"{c.dst}.fmu", c.dst_var)
+    # a wired output is a local of the container named <instance>.<variable>: expose the
+    # others under the same kind of name
+    wired = {f"{c.src}.{c.src_var}" for c in system.connections}
+    for column in system.record:
+        if column not in wired:
+            instance, var = column.split(".", 1)
+            node.add_output(f"{instance}.fmu", var, column)
+    return node
+
+
+def export_container(scenario: Scenario, out: str | Path, *,
+                     design: ObserverDesign | None = None,
+                     fmus: dict[str, Path] | None = None) -> Path:
+    """Write ``scenario`` (with ``design``, default: the scenario's own) as one FMU at
+    ``out``; its modelIdentifier is the file's stem. Returns the path written."""
+    from cosim.data.output import atomic_write
+    from cosim.experiments.experiment import ensure_fmus, scenario_design, scenario_system
+
+    out = Path(out)
+    if out.suffix != ".fmu" or not _IDENTIFIER.fullmatch(out.stem):
+        raise UsageError(f"{out}: the container's file name must be IDENTIFIER.fmu (letters, "
+                         "digits and _, not starting with a digit): the stem is its "
+                         "modelIdentifier, the name of its binary")
+    d = design if design is not None else scenario_design(scenario)
+    system = scenario_system(scenario, d, fmus if fmus is not None else ensure_fmus(),
+                             algorithm="jacobi")
+    node = container_node(system, out.stem)
+    with tempfile.TemporaryDirectory(prefix="cosim-container-") as tmp:
+        folder = Path(tmp)
+        for comp in system.components:
+            shutil.copyfile(comp.path, folder / f"{comp.name}.fmu")
+        toolbox = logging.getLogger("fmu_manipulation_toolbox")
+        level = toolbox.level
+        toolbox.setLevel(logging.ERROR)  # "output ... is not connected", for every unwired one
+        try:
+            node.make_fmu(folder)  # type: ignore[attr-defined]
+        except Exception as exc:  # the toolbox raises its own errors and bare ones
+            raise FmuError(f"{out.name}: fmu-manipulation-toolbox could not build the "
+                           f"container ({type(exc).__name__}: {exc})") from None
+        finally:
+            toolbox.setLevel(level)
+        built = folder / f"{out.stem}.fmu"
+        data = built.read_bytes()
+    return atomic_write(out, lambda fh: fh.write(data), binary=True, what="container FMU")
+
+
+def register_cli(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``cosim export-container SCENARIO OUT.fmu``."""
+    p = subparsers.add_parser(
+        "export-container",
+        help="write a scenario's whole loop (road, PWM, plant, observer) as one FMU",
+        description="Build whatever is stale, design the observer for the scenario (or take "
+        "--design), and write one FMI 2.0 co-simulation FMU holding the scenario's FMUs, "
+        "wired and stepped as the Jacobi master steps them, with the scenario's and the "
+        "design's parameters as start values (fmu-manipulation-toolbox's FMU Container). "
+        "Its variables are the columns of `cosim run` (plant.F_D, observer.F_D_hat, ...). "
+        "SCENARIO is a shipped name (test1 ... test6) or a TOML file.",
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
+    p.add_argument("out", metavar="OUT.fmu",
+                   help="the FMU to write; its stem is the modelIdentifier")
+    p.add_argument("--design", metavar="JSON", default=None,
+                   help="use this design record instead of designing from the scenario")
+    add_params(p)
+    add_fmu_dir(p)
+    p.set_defaults(handler=_run_export_container)
+
+
+def _run_export_container(args: argparse.Namespace) -> int:
+    from cosim.design import ObserverDesign
+
+    sc = scenario_of(args.scenario, args.params)
+    design = ObserverDesign.from_json(args.design) if args.design else None
+    path = export_container(sc, args.out, design=design, fmus=fmus_of(args))
+    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU)")
+    return 0
