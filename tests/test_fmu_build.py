@@ -98,8 +98,8 @@ def test_package_contents(fmus: dict[str, Path], model: str, tmp_path: Path) -> 
         assert sv.get("description")
     doc = (root / "documentation" / "index.html").read_text()
     assert "Damper Force" in doc
-    if "decision" in doc:  # every "decision N" the page cites is explained on the page
-        assert "Decisions on the paper" in doc and doc.count("<li>") >= 8
+    assert "decision" not in doc.lower()  # each reading of the paper is stated, not cited
+    assert "Readings of the paper" in doc and "Using these FMUs in another tool" in doc
     for sv in md.iter("ScalarVariable"):
         assert f"<td>{sv.get('name')}</td>" in doc
     ref = root / "extra" / "org.fmi-standard.fmi-ls-ref"

@@ -22,7 +22,7 @@ def test_a_matrix_entries_by_hand() -> None:
     assert A[3, 4] == pytest.approx(4.0)  # 1 / m_us
     assert A[4, 4] == pytest.approx(-20.0)  # -1 / tau, tau = 50 ms
     np.testing.assert_array_equal(A[0], [0, 1, 0, -1, 0])
-    np.testing.assert_array_equal(A[2], [0, 0, 0, 1, 0])  # d t_def = dz_us - dz_r (decision 1)
+    np.testing.assert_array_equal(A[2], [0, 0, 0, 1, 0])  # d t_def = dz_us - dz_r (w1 = dz_r)
 
 
 def test_input_and_output_matrices() -> None:

@@ -2,14 +2,15 @@
 
 The observer of eq (8), dx_hat = A x_hat + L (y - C x_hat) + B F_NL u, has the error dynamics
 de = (A - L C) e + Bw w (eq 10). With Y = -P L (eq 15) the bounded-real lemma plus the decay
-rate of eq (17) gives LMI (19). Minimising gamma in (19) alone drives L to infinity (DESIGN.md
-decision 6), so the design adds the Chilali-Gahinet disk |lambda| < radius:
+rate of eq (17) gives LMI (19). Minimising gamma in (19) alone drives L to infinity (solvers
+report optimal_inaccurate, gains of 1e6-1e7, even an unstable A - LC), so the design adds the
+Chilali-Gahinet disk |lambda| < radius:
 
     [[-radius P, P A + Y C], [(P A + Y C)^T, -radius P]] < 0.
 
-Disturbance channels (decision 7): ``paper`` is the lumped scalar w of eq (19), Bw = dB - L dC;
+Disturbance channels: ``paper`` is the lumped scalar w of eq (19), Bw = dB - L dC;
 ``separate`` has w = [w1; w2_s; w2_us], Bw = [dB, -L diag(dC)] (independent road velocity and
-noise of each sensor). Performance output (decision 8): ``force`` weights the damper-force
+noise of each sensor). Performance output: ``force`` weights the damper-force
 error, z = [k_0, c_0, 0, -c_0, 1] e; ``states`` weights the whole error (the I_n of eq 13).
 
 The observer's model may carry a structure beyond eq (7) (field lag, anti-alias filters, sensor

@@ -385,7 +385,7 @@ class _Reader:
         out["noise_seed"] = self.number(sec, "plant", "noise_seed", minimum=0, integer=True,
                                         maximum=SEED_MAX,
                                         **({} if not sensors else {"default": 1}))
-        out["noise_dt"] = step  # white noise at the sample rate (decision 5)
+        out["noise_dt"] = step  # white noise at the sample rate (eq 7 dC w2)
         out["n_substeps"] = self.number(sec, "plant", "n_substeps", minimum=1, default=1,
                                         integer=True, maximum=100_000)
         # n_substeps is a minimum; QoVPlant's max_substep decides

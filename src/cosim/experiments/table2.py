@@ -3,8 +3,8 @@
 ``default`` is the scenario's design (the package default: the discrete H-infinity design);
 ``continuous`` is cosim 0.1's default, LMI (19) with separate channels and the force output
 on eq (7); ``paper`` is the literal design of the paper: lumped w of eq (19), I_n performance
-output, alpha = 10, with the default pole disk (without a disk the LMI is ill-posed,
-decision 6).
+output, alpha = 10, with the default pole disk (without a disk the LMI is ill-posed:
+minimising gamma drives the gain to infinity).
 """
 
 from __future__ import annotations

@@ -313,7 +313,7 @@ def variables_c(decl: ModelDeclaration) -> str:
 
 
 #: The project's reading of the paper, which the declarations cite as "decision N".
-DECISIONS_HTML = """<h2>Decisions on the paper</h2>
+DECISIONS_HTML = """<h2>Readings of the paper</h2>
 <ol>
 <li>State vector x = [z_def, dz_s, t_def, dz_us, F_ER] with dz_us the absolute unsprung velocity,
 t_def = z_us - z_r the tire deflection and the road input w1 = dz_r (road velocity), so that
@@ -332,6 +332,56 @@ sample rate, independent per sensor, seeded.</li>
 <li>Performance output: the damper-force error (the default) or the paper's whole error
 vector (I_n).</li>
 </ol>"""
+
+
+#: What a user of the FMUs in another tool needs, on every FMU's page (the README says the same).
+TOOL_USE_HTML = """<h2>Using these FMUs in another tool</h2>
+<h3>New gains</h3>
+<p>The observer's gain is the start value of its parameters <code>L_11</code> ...
+<code>L_52</code> (row: state z_def, dz_s, t_def, dz_us, F_ER; column 1: acc_s, 2: acc_us), plus
+<code>L_&lt;state&gt;_1</code> and <code>L_&lt;state&gt;_2</code> for the states a structure
+option adds. To change it, design and build again: <code>cosim design [options] --json
+d.json</code> prints and verifies the design, then <code>cosim build --design d.json --out
+DIR</code> writes FMUs whose start values are that design's (gain, structure,
+<code>design_step</code>). By hand, set the ten <code>L_ij</code> (and <code>design_step</code>:
+0 for a continuous gain, Ts for a discrete one) to the values <code>cosim design</code> prints,
+before initialization: they are fixed parameters. A gain whose error does not decay is refused
+by fmi2ExitInitializationMode.</p>
+<h3>Other vehicle parameters need a new design</h3>
+<p>The gain is computed for the Table 1 values of the observer's model. Changing a mass, a
+stiffness or the damper's parameters in the observer without a new gain leaves a gain designed
+for another vehicle: redesign with the new values, <code>cosim design --params new.toml --json
+d.json</code>, then <code>cosim build --params new.toml --design d.json</code> (the plant's and
+the observer's start values both come from the file).</p>
+<h3>Sample time</h3>
+<p>Run the observer at the communication step its design was made for: a discrete design
+(<code>design_step</code> Ts &gt; 0, the default is 1 ms) is optimal at steps of Ts (another
+step is taken and warned about once); design for your rate with <code>cosim design --sample-time
+Ts</code>. A continuous gain (<code>design_step</code> 0) runs at any step; it is tested from
+0.1 to 10 ms.</p>
+<h3>Signs and units of the accelerations</h3>
+<p>acc_s and acc_us are in m/s2, positive upwards (the axis of z_s, z_us and the road height
+z_r), and gravity is removed: they are deviations from the static equilibrium, 0 at rest. A
+vertical accelerometer that reads 1 g at rest needs that reading subtracted first.</p>
+<h3>input_hold: which value for which tool</h3>
+<p>What decides is when the observer's inputs are sampled. A master that gives every FMU its
+inputs at the start of the communication step (Jacobi: libcosim, fmpy's SSP runner, the
+container of <code>cosim export-container</code>) needs <code>input_hold = 0</code>. A master
+that steps the plant first and hands the observer the sample at the end of the step
+(Gauss-Seidel, as cosim's own master does), and a rig that delivers each sample before the step
+to its time, can use <code>input_hold = 1</code>. In Simulink (FMU Import block),
+OpenModelica/OMSimulator or any tool whose order you do not know, use 0: it is right under
+either order, at the cost of half a step of delay (0.17 N RMS force error against 0.046 N with
+the interpolation, 5-45 Hz at 1 ms, continuous gain); with a sensor filter or delay it is the
+better choice anyway.</p>
+<h3>Platforms and compiling</h3>
+<p>The FMUs hold <code>binaries/linux64</code>; <code>cosim build --platform
+linux64,win64</code> adds <code>binaries/win64</code> DLLs cross-compiled with mingw-w64
+(Debian: gcc-mingw-w64-x86-64). For any other platform, <code>sources/</code> holds all the C
+(C99, no dependency beyond libm) and a CMakeLists.txt: <code>cmake -S sources -B build
+&amp;&amp; cmake --build build --config Release</code> puts the library in
+<code>build/binaries/&lt;platform&gt;/</code>; copy that folder into the FMU's
+<code>binaries/</code> and zip the FMU again.</p>"""
 
 
 def documentation_html(decl: ModelDeclaration) -> str:
@@ -380,10 +430,11 @@ Log categories:
 <th>start</th><th>range</th><th>description</th></tr>
 {chr(10).join(rows)}
 </table>
+{TOOL_USE_HTML}
 <h2>Reference</h2>
-<p>Paper: {PAPER}. Equation and table numbers above are the paper's; "decision N" refers to
-the cosim project's reading of the paper, listed below. A reference result of a short run is in
-<code>extra/org.fmi-standard.fmi-ls-ref/</code>.</p>
+<p>Paper: {PAPER}. Equation and table numbers above are the paper's; where the paper is
+ambiguous or in error, the reading used is stated where it matters and listed below. A
+reference result of a short run is in <code>extra/org.fmi-standard.fmi-ls-ref/</code>.</p>
 {DECISIONS_HTML}
 <p>Generated by cosim {__version__} from <code>fmu_src/{decl.name}/variables.toml</code>.</p>
 </body>

@@ -3,7 +3,7 @@
 * the counter-based generator of ``fmu_src/shared/numerics.h`` (splitmix64, Box-Muller);
 * the PWM sequence (PwmSignal), the road profiles (RoadProfile), the sensor noise (QoVPlant);
 * the discrete observer (HinfObserver): exact zero-order hold of the linear part of eq (8)
-  without the road term (decision 3);
+  without the road term (the road velocity is unknown);
 * the plant under a zero-order-hold road, integrated with scipy ``solve_ivp``.
 """
 

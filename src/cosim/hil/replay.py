@@ -285,7 +285,7 @@ def make_example_recording(path: str | Path, *, scenario: str = "test5",
     with ``path="models/example_recording.csv"``.
 
     The scenario's road, PWM and QoVPlant FMUs run for ``duration`` s at the scenario's 1 ms
-    step (sensor noise of decision 5 on). Each sample after the first is kept with
+    step (the plant's sensor noise on, eq 7 dC). Each sample after the first is kept with
     probability ``keep`` (seeded), so the time steps are 1, 2, 3 ... ms as from a logger that
     drops samples. Columns: time, acc_s, acc_us (noisy, m/s2), u (duty), F_D (the plant's
     true damper force, standing in for a load cell), 9 significant digits.

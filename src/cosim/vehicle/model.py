@@ -1,8 +1,9 @@
 """The quarter-of-vehicle with the ER damper: matrices of eq (7) and the damper force, eqs (2)-(6).
 
-State vector (DESIGN.md decision 1): x = [z_def, dz_s, t_def, dz_us, F_ER] with
-z_def = z_s - z_us (suspension deflection), dz_s, dz_us the absolute velocities of the sprung
-and unsprung masses, t_def = z_us - z_r (tire deflection) and F_ER the controllable ER force.
+State vector, as the matrix A of eq (7) reads it (the paper's list says z_us for x4): x =
+[z_def, dz_s, t_def, dz_us, F_ER] with z_def = z_s - z_us (suspension deflection), dz_s, dz_us
+the absolute velocities of the sprung and unsprung masses, t_def = z_us - z_r (tire deflection)
+and F_ER the controllable ER force.
 The road input is w1 = dz_r (road velocity), so dB = [0, 0, -1, 0, 0]^T.
 Outputs y = [acc_s, acc_us] = C x + dC w2.
 """
@@ -30,7 +31,7 @@ class StateSpace:
     dB: np.ndarray  # 5x1, road velocity input
     B: np.ndarray  # 5x1, input F_NL * u
     C: np.ndarray  # 2x5
-    dC: np.ndarray  # 2x1, sensor noise std (decision 5)
+    dC: np.ndarray  # 2x1, sensor noise std (eq 7)
 
 
 def state_space(p: Parameters) -> StateSpace:
@@ -60,7 +61,8 @@ def force_row(p: Parameters) -> np.ndarray:
 
 
 def f_nl(p: Parameters, z_def: np.ndarray | float, dz_def: np.ndarray | float) -> np.ndarray:
-    """Nonlinear ER force of eq (5), N: f_c tanh(a_vel dz_def + a_disp z_def) (decision 2)."""
+    """Nonlinear ER force of eq (5), N: f_c tanh(a_vel dz_def + a_disp z_def)
+    (Table 1's a1 = a_vel multiplies the velocity, a2 = a_disp the deflection)."""
     return p.f_c * np.tanh(p.a_vel * np.asarray(dz_def) + p.a_disp * np.asarray(z_def))
 
 
@@ -75,7 +77,7 @@ def damper_force(
 
 
 def derivatives(p: Parameters, x: np.ndarray, dz_r: float, u: float) -> np.ndarray:
-    """Nonlinear dynamics of eqs (1)-(6) in the state vector of decision 1."""
+    """Nonlinear dynamics of eqs (1)-(6) in the state vector above."""
     z_def, dz_s, t_def, dz_us, f_er = x
     dz_def = dz_s - dz_us
     f_d = damper_force(p, z_def, dz_def, f_er)

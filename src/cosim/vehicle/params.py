@@ -59,12 +59,12 @@ class Parameters:
     k_t: float  # N/m, tire stiffness (Table 1)
     k_0: float  # N/m, damper gas stiffness (Table 1, eq 2)
     c_0: float  # N s/m, viscous damping (Table 1, eq 2)
-    a_vel: float  # s/m, tanh coefficient of dz_def (Table 1 a1, decision 2)
-    a_disp: float  # 1/m, tanh coefficient of z_def (Table 1 a2, decision 2)
+    a_vel: float  # s/m, tanh coefficient of dz_def (Table 1 a1)
+    a_disp: float  # 1/m, tanh coefficient of z_def (Table 1 a2)
     f_c: float  # N, ER yield force (Table 1, eq 3)
     tau: float  # s, damper time constant (Table 1, eq 4)
-    u: float  # 1, nominal PWM duty (Table 1, decision 4)
-    dC: tuple[float, float]  # m/s^2, sensor noise std of acc_s, acc_us (eq 7, decision 5)
+    u: float  # 1, nominal PWM duty (Table 1's 10 % is 0.10)
+    dC: tuple[float, float]  # m/s^2, sensor noise std of acc_s, acc_us (eq 7 dC)
 
     def model_values(self) -> dict[str, float]:
         """{name: value} of MODEL_PARAMETERS: the FMU parameter values of this set."""
