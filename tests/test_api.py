@@ -73,11 +73,19 @@ def _data(n: int = 200) -> np.ndarray:
 def test_plot_helpers_return_figures_of_the_data() -> None:
     data = _data()
     fig = force_figure(data, title="t", metric_start=1.0, esr=0.01, nrmse=0.02)
-    assert isinstance(fig, Figure) and len(fig.axes) == 1
-    lines = fig.axes[0].get_lines()
-    assert np.array_equal(lines[0].get_ydata(), data["plant.F_D"])
-    assert np.array_equal(lines[1].get_ydata(), data["observer.F_D_hat"])
-    assert "ESR 0.0100" in fig.axes[0].get_title()
+    assert isinstance(fig, Figure) and len(fig.axes) == 3  # whole run, zoom, error
+    full, zoom, err = fig.axes
+    for ax in (full, zoom):
+        lines = ax.get_lines()
+        assert np.array_equal(lines[0].get_ydata(), data["plant.F_D"])
+        assert np.array_equal(lines[1].get_ydata(), data["observer.F_D_hat"])
+    assert "ESR 0.0100" in full.get_title()
+    lo, hi = zoom.get_xlim()
+    assert hi - lo == pytest.approx(0.5) and lo >= 1.0  # in the metric window
+    t_peak = data["time"][np.argmax(np.where(data["time"] >= 1.0, abs(data["plant.F_D"]), 0))]
+    assert lo <= t_peak <= hi  # around the largest force
+    assert np.array_equal(err.get_lines()[0].get_ydata(),
+                          data["observer.F_D_hat"] - data["plant.F_D"])
     acc = acceleration_figure(data, title="t")
     assert isinstance(acc, Figure) and len(acc.axes) == 2
 

@@ -26,50 +26,133 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
+#: Width of the zoom panel of the force figure, s (chosen: 3-4 periods of the 7 Hz content of the
+#: rough road, wide enough to see the phase, narrow enough to see both traces apart).
+ZOOM = 0.5
+
+
+def zoom_window(t: np.ndarray, force: np.ndarray, start: float,
+                width: float = ZOOM) -> tuple[float, float]:
+    """A ``width`` s window after ``start`` centred on the largest |force| (the whole metric
+    window when it is shorter)."""
+    keep = t >= start
+    if not keep.any() or t[-1] - start <= width:
+        return (float(start), float(t[-1]))
+    k = int(np.argmax(np.where(keep, np.abs(force), -np.inf)))
+    lo = min(max(float(t[k]) - width / 2, start), float(t[-1]) - width)
+    return (lo, lo + width)
+
+
 def force_figure(data: np.ndarray, *, title: str, metric_start: float,
                  esr: float | None = None, nrmse: float | None = None) -> Figure:
-    """True vs estimated damper force; the excluded transient is shaded."""
+    """True vs estimated damper force: the whole run (the excluded transient shaded), a zoom
+    on :data:`ZOOM` s around the largest force where both traces can be told apart, and the
+    estimation error F_D_hat - F_D with its RMS over the metric window."""
     from matplotlib.figure import Figure
 
     t = data["time"]
-    fig = Figure(figsize=(9, 3.6), layout="constrained")
-    ax = fig.subplots()
-    ax.plot(t, data["plant.F_D"], lw=1.0, color="k", label="$F_D$ (plant)")
-    ax.plot(t, data["observer.F_D_hat"], lw=0.9, color="tab:red", alpha=0.85,
-            label=r"$\hat F_D$ (H$_\infty$ observer)")
-    ax.axvspan(t[0], metric_start, color="0.9", label="transient (excluded)")
+    true, est = data["plant.F_D"], data["observer.F_D_hat"]
+    fig = Figure(figsize=(9, 7.2), layout="constrained")
+    full, zoom, err = fig.subplots(3, 1, gridspec_kw={"height_ratios": [1.2, 1.0, 0.8]})
+    for ax in (full, zoom):
+        ax.plot(t, true, lw=1.0, color="k", label="$F_D$ (plant)")
+        ax.plot(t, est, lw=0.9, color="tab:red", alpha=0.85,
+                label=r"$\hat F_D$ (H$_\infty$ observer)")
+        ax.set_ylabel("damper force [N]")
+        ax.grid(alpha=0.3)
+    full.axvspan(t[0], metric_start, color="0.9", label="transient (excluded)")
+    lo, hi = zoom_window(t, true, metric_start)
+    full.axvspan(lo, hi, color="tab:orange", alpha=0.15, label="zoom below")
     scores = []
     if esr is not None:
         scores.append(f"ESR {esr:.4f}")
     if nrmse is not None:
         scores.append(f"NRMSE {100 * nrmse:.2f} %")
-    ax.set_title(title + (f"   ({', '.join(scores)})" if scores else ""), fontsize=10)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("damper force [N]")
-    ax.set_xlim(t[0], t[-1])
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    full.set_title(title + (f"   ({', '.join(scores)})" if scores else ""), fontsize=10)
+    full.set_xlim(t[0], t[-1])
+    full.legend(loc="upper right", fontsize=8)
+    inside = (t >= lo) & (t <= hi)
+    zoom.set_xlim(lo, hi)
+    span = np.concatenate([true[inside], est[inside]]) if inside.any() else true
+    pad = 0.05 * (float(np.ptp(span)) or 1.0)
+    zoom.set_ylim(float(np.min(span)) - pad, float(np.max(span)) + pad)
+    zoom.set_title(f"zoom: {lo:.2f} - {hi:.2f} s", fontsize=9)
+    error = est - true
+    window = t >= metric_start
+    rms = float(np.sqrt(np.mean(error[window] ** 2))) if window.any() else float("nan")
+    err.plot(t, error, lw=0.8, color="tab:purple", label=r"$\hat F_D - F_D$")
+    err.axhline(0.0, color="k", lw=0.5)
+    err.axvspan(t[0], metric_start, color="0.9")
+    err.set_title(f"estimation error (RMS {rms:.3g} N for t >= {metric_start:g} s)",
+                  fontsize=9)
+    if window.any():  # the transient's error would flatten the rest
+        pad = 0.1 * (float(np.ptp(error[window])) or 1.0)
+        err.set_ylim(float(error[window].min()) - pad, float(error[window].max()) + pad)
+    err.set_ylabel("error [N]")
+    err.set_xlabel("time [s]")
+    err.set_xlim(t[0], t[-1])
+    err.grid(alpha=0.3)
     return fig
 
 
-def acceleration_figure(data: np.ndarray, *, title: str) -> Figure:
-    """Measured (noisy) vs estimated sprung and unsprung accelerations."""
+#: The road "moves fast" where |dz_r| exceeds this fraction of its largest value (chosen: on
+#: the bumps it picks the bumps, on a rough road its peaks).
+FAST_ROAD = 0.1
+
+
+def unsprung_note(data: np.ndarray, metric_start: float) -> str | None:
+    """Why the unsprung estimate departs where it does, with the run's own figures: its RMS
+    error where the road moves fast and elsewhere (None without the road velocity)."""
+    names = data.dtype.names or ()
+    if "road.dz_r" not in names or "plant.acc_us_clean" not in names:
+        return None
+    keep = data["time"] >= metric_start
+    speed = np.abs(data["road.dz_r"][keep])
+    error = (data["observer.acc_us_hat"] - data["plant.acc_us_clean"])[keep]
+    fast = speed > FAST_ROAD * (float(speed.max()) if speed.size else 0.0)
+    if not fast.any() or fast.all():
+        return None
+    rms_fast = float(np.sqrt(np.mean(error[fast] ** 2)))
+    rms_slow = float(np.sqrt(np.mean(error[~fast] ** 2)))
+    return (f"Unsprung estimate vs the clean acceleration, t >= {metric_start:g} s: RMS error "
+            f"{rms_fast:.3g} m/s\u00b2 where the road moves fast (|dz_r| > {FAST_ROAD:g} of its "
+            f"peak), {rms_slow:.3g} m/s\u00b2 elsewhere.\nThe observer does not know the road "
+            "velocity (eq 8 without its road term), which the tyre passes to the unsprung mass "
+            "first: that is where its unsprung estimate can depart.")
+
+
+def acceleration_figure(data: np.ndarray, *, title: str,
+                        metric_start: float | None = None) -> Figure:
+    """Measured (noisy) vs estimated sprung and unsprung accelerations. With ``metric_start``
+    the transient is shaded and left out of the y range, and a note under the figure gives
+    the unsprung estimate's error where the road moves fast and elsewhere
+    (:func:`unsprung_note`)."""
     from matplotlib.figure import Figure
 
     t = data["time"]
-    fig = Figure(figsize=(9, 5), layout="constrained")
+    note = None if metric_start is None else unsprung_note(data, metric_start)
+    fig = Figure(figsize=(9, 5.6 if note else 5), layout="constrained")
     axes = fig.subplots(2, 1, sharex=True)
     for ax, key, label in ((axes[0], "acc_s", r"$\ddot z_s$"),
                            (axes[1], "acc_us", r"$\ddot z_{us}$")):
-        ax.plot(t, data[f"plant.{key}"], lw=0.6, color="0.55", label=f"{label} measured")
-        ax.plot(t, data[f"observer.{key}_hat"], lw=0.9, color="tab:blue",
-                label=f"{label} estimated")
+        # the estimate under the measurement, so that where they part both are seen
+        est, meas = data[f"observer.{key}_hat"], data[f"plant.{key}"]
+        ax.plot(t, est, lw=1.4, color="tab:blue", label=f"{label} estimated")
+        ax.plot(t, meas, lw=0.5, color="k", alpha=0.7, label=f"{label} measured")
+        if metric_start is not None and (t >= metric_start).any():
+            ax.axvspan(t[0], metric_start, color="0.9", label="transient")
+            after = np.concatenate([est[t >= metric_start], meas[t >= metric_start]])
+            pad = 0.08 * (float(np.ptp(after)) or 1.0)
+            ax.set_ylim(float(after.min()) - pad, float(after.max()) + pad)
         ax.set_ylabel(f"{label} [m/s$^2$]")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axes[0].set_title(title, fontsize=10)
-    axes[1].set_xlabel("time [s]")
+    axes[1].set_xlabel("time [s]   (accelerations positive upwards, gravity removed)")
     axes[1].set_xlim(t[0], t[-1])
+    if note:
+        fig.get_layout_engine().set(rect=(0, 0.07, 1, 0.93))  # room for the note below
+        fig.text(0.01, 0.002, note, fontsize=7.5, color="0.25", ha="left", va="bottom")
     return fig
 
 
@@ -79,7 +162,7 @@ def run_figures(data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
     out = Path(out_dir)
     return (save_figure(force_figure(data, title=title, metric_start=metric_start, esr=esr,
                                      nrmse=nrmse), out / f"{name}_force.png"),
-            save_figure(acceleration_figure(data, title=title),
+            save_figure(acceleration_figure(data, title=title, metric_start=metric_start),
                         out / f"{name}_accelerations.png"))
 
 
@@ -117,7 +200,7 @@ class FigureWriter:
             self._pool.submit(_force_png, data, out / f"{name}_force.png", title=title,
                               metric_start=metric_start, esr=esr, nrmse=nrmse),
             self._pool.submit(_accelerations_png, data, out / f"{name}_accelerations.png",
-                              title=title)]
+                              title=title, metric_start=metric_start)]
 
     def close(self) -> list[Path]:
         """Wait for every figure; the paths in submission order."""
@@ -147,8 +230,9 @@ def _force_png(data: np.ndarray, path: Path, **kw: Any) -> Path:
     return save_figure(force_figure(data, **kw), path)
 
 
-def _accelerations_png(data: np.ndarray, path: Path, *, title: str) -> Path:
-    return save_figure(acceleration_figure(data, title=title), path)
+def _accelerations_png(data: np.ndarray, path: Path, *, title: str,
+                       metric_start: float | None = None) -> Path:
+    return save_figure(acceleration_figure(data, title=title, metric_start=metric_start), path)
 
 
 def _import_matplotlib() -> None:

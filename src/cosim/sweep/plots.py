@@ -1,12 +1,17 @@
 """Sweep figures: ESR against each varied parameter, and a heat map for a 2-D grid.
 
-:func:`esr_figure` and :func:`heatmap` return :class:`matplotlib.figure.Figure` objects (no
-pyplot state, no backend chosen); :func:`sweep_figures` writes them as PNG.
+:func:`esr_figure`, :func:`spread_figure` and :func:`heatmap` return
+:class:`matplotlib.figure.Figure` objects (no pyplot state, no backend chosen);
+:func:`sweep_figures` writes them as PNG. Axes carry the parameter's readable name and unit
+(:func:`axis_label`, from the FMU declarations and the design settings). A seed is no physical
+quantity: ESR is never drawn against seed numbers; the spread over the seeds is drawn instead.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import re
 import statistics
 from collections.abc import Sequence
 from pathlib import Path
@@ -22,10 +27,57 @@ from cosim.sweep.spec import Axis, SweepSpec
 Record = dict[str, Any]
 
 
+#: Readable names of the design settings a sweep can vary (their units are the settings').
+_DESIGN_NAMES = {
+    "alpha": "decay rate alpha", "radius": "pole disk radius", "formulation":
+    "disturbance model", "performance": "performance output", "time": "design time",
+    "sample_time": "design sample time", "method": "discrete design method", "mixed_bound":
+    "mixed H-inf bound", "decay": "discrete decay rate", "road_weight": "road weight",
+    "model_error_weight": "model error weight", "bias_weight": "offset weight", "robust_duty":
+    "robust up to duty", "damper_lag": "observer's damper lag", "bias_states": "offset states",
+    "filter_cutoff": "observer's filter cutoff",
+}
+#: The FMU model folder behind each group of scenario parameters.
+_GROUP_MODELS = {"plant": "qov", "model": "qov", "road": "road", "pwm": "pwm",
+                 "observer": "observer"}
+
+
+def is_seed(name: str) -> bool:
+    """A seed parameter (plant.noise_seed, road.iso_seed, pwm.seed): a label, not a value."""
+    return name.rpartition(".")[2].endswith("seed")
+
+
+@functools.cache
+def axis_label(name: str) -> str:
+    """``plant.tau`` -> ``Damper time constant [s] (plant.tau)``: the FMU variable's description
+    up to its first parenthesis, or the design setting's name, with the unit."""
+    group, _, pname = name.partition(".")
+    what, unit = "", ""
+    if group == "design":
+        from cosim.vehicle.design_settings import FIELDS
+
+        what = _DESIGN_NAMES.get(pname, pname.replace("_", " "))
+        unit = FIELDS[pname].unit if pname in FIELDS else ""
+    elif group in _GROUP_MODELS:
+        from cosim.fmu.declaration import load_declaration
+
+        found = [v for v in load_declaration(_GROUP_MODELS[group]).variables
+                 if v.name == pname or (group == "model" and v.param == pname)]
+        if found:
+            what = re.split(r" \(|[;,:]", found[0].description)[0].strip()
+            unit = "" if found[0].unit in (None, "1") else str(found[0].unit)
+    if not what:
+        return name
+    return f"{what}{f' [{unit}]' if unit else ''} ({name})"
+
+
 def sweep_figures(spec: SweepSpec, rows: Sequence[Record], out_dir: Path) -> list[Path]:
-    """Write ``esr_vs_<param>.png`` per varied parameter and ``esr_heatmap.png`` (2-D grid)."""
+    """Write ``esr_vs_<param>.png`` per varied parameter that is not a seed, ``esr_spread.png``
+    when seeds are drawn, and ``esr_heatmap.png`` for a 2-D grid."""
     paths = [save_figure(esr_figure(spec, rows, a), out_dir / f"esr_vs_{_slug(a.name)}.png")
-             for a in spec.axes]
+             for a in spec.axes if not is_seed(a.name)]
+    if any(is_seed(a.name) for a in spec.axes):
+        paths.append(save_figure(spread_figure(spec, rows), out_dir / "esr_spread.png"))
     if len(spec.grid) == 2:
         paths.append(save_figure(heatmap(spec, rows), out_dir / "esr_heatmap.png"))
     return paths
@@ -54,9 +106,10 @@ def esr_figure(spec: SweepSpec, rows: Sequence[Record], axis: Axis) -> Figure:
     if categorical:
         ax.set_xticks(range(len(order)), [str(v) for v in order])
     ax.set_yscale("log")
-    ax.set_xlabel(axis.name)
-    ax.set_ylabel("ESR (eq 20)")
-    ax.set_title(f"{spec.name}: ESR vs {axis.name}", fontsize=10)
+    ax.set_xlabel(axis_label(axis.name))
+    ax.set_ylabel("ESR (eq 20), log scale")
+    ax.set_title(f"{spec.name}: ESR vs {axis_label(axis.name).rsplit(' (', 1)[0]}",
+                 fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return fig
@@ -75,6 +128,32 @@ def _grid_line(ax: Any, ok: Sequence[Record], axis: Axis, order: list[Any], cate
     (line,) = ax.plot(xs, med, marker="o", ms=3.5, lw=1.2, label=label)
     if any(h > m for h, m in zip(hi, med, strict=True)):
         ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+
+
+def spread_figure(spec: SweepSpec, rows: Sequence[Record]) -> Figure:
+    """ESR over the seeded draws: one box per scenario (median, quartiles, 5-95 %), each run a
+    dot, so the spread the seeds cause is read off, not their numbers."""
+    fig = Figure(figsize=(7.5, 4.2), layout="constrained")
+    ax = fig.subplots()
+    seeds = [a.name for a in spec.axes if is_seed(a.name)]
+    data, labels = [], []
+    for sc in spec.scenarios:
+        mine = [r for r in rows if r["scenario"] == sc.name]
+        ok = [r["esr"] for r in mine if r["status"] == "ok" and r["esr"] > 0]
+        n_failed = len(mine) - len(ok)
+        data.append(ok)
+        labels.append(f"{sc.name}\n{len(ok)} runs" + (f", {n_failed} failed" if n_failed
+                                                       else ""))
+    ax.boxplot([d or [math.nan] for d in data], whis=(5, 95), showfliers=False)
+    rng = np.random.default_rng(0)  # horizontal jitter of the dots only (chosen)
+    for k, d in enumerate(data, 1):
+        ax.scatter(k + rng.uniform(-0.15, 0.15, len(d)), d, s=8, alpha=0.5, color="tab:blue")
+    ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+    ax.set_yscale("log")
+    ax.set_ylabel("ESR (eq 20), log scale")
+    ax.set_title(f"{spec.name}: ESR over the draws of {', '.join(seeds)}", fontsize=10)
+    ax.grid(alpha=0.3, which="both", axis="y")
+    return fig
 
 
 def heatmap(spec: SweepSpec, rows: Sequence[Record]) -> Figure:
@@ -97,16 +176,16 @@ def heatmap(spec: SweepSpec, rows: Sequence[Record]) -> Figure:
         ax.set_xticks(range(len(ax_x.values)), [_tick(v) for v in ax_x.values], fontsize=7,
                       rotation=45)
         ax.set_yticks(range(len(ax_y.values)), [_tick(v) for v in ax_y.values], fontsize=7)
-        ax.set_xlabel(ax_x.name)
-        ax.set_ylabel(ax_y.name)
+        ax.set_xlabel(axis_label(ax_x.name), fontsize=8)
+        ax.set_ylabel(axis_label(ax_y.name), fontsize=8)
         ax.set_title(sc.name, fontsize=9)
         if grid.size <= 64:
-            _annotate(ax, grid)
+            _annotate(ax, grid, image.cmap, norm)
     for k in range(n, nrow * ncol):
         axes[k // ncol][k % ncol].axis("off")
     if image is not None and norm is not None:
         fig.colorbar(image, ax=axes, label="median ESR")
-    fig.suptitle(f"{spec.name}: ESR over {ax_y.name} x {ax_x.name}", fontsize=10)
+    fig.suptitle(f"{spec.name}: median ESR over {ax_y.name} x {ax_x.name}", fontsize=10)
     return fig
 
 
@@ -124,10 +203,18 @@ def _esr_grid(rows: Sequence[Record], scenario: str, ax_y: Axis, ax_x: Axis) -> 
     return grid
 
 
-def _annotate(ax: Any, grid: np.ndarray) -> None:
+def text_colour(rgba: Sequence[float]) -> str:
+    """Black on a light cell, white on a dark one (relative luminance, ITU-R BT.709)."""
+    r, g, b = rgba[:3]
+    return "k" if 0.2126 * r + 0.7152 * g + 0.0722 * b > 0.5 else "w"
+
+
+def _annotate(ax: Any, grid: np.ndarray, cmap: Any, norm: Any) -> None:
+    size = 8 if grid.size <= 36 else 7  # pt (chosen: readable at the figure's 110 dpi)
     for (i, j), v in np.ndenumerate(grid):
+        colour = "k" if np.isnan(v) or norm is None else text_colour(cmap(norm(v)))
         ax.text(j, i, "failed" if np.isnan(v) else f"{v:.2g}", ha="center", va="center",
-                fontsize=6, color="k" if np.isnan(v) else "w")
+                fontsize=size, color=colour)
 
 
 def _tick(v: Any) -> str:

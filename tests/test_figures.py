@@ -1,0 +1,79 @@
+"""Figures people read: readable sweep axes with units, readable heat-map values, no ESR
+against seed numbers, and the acceleration figure's note on the unsprung estimate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from cosim.experiments.plots import acceleration_figure, unsprung_note
+from cosim.sweep.plots import axis_label, heatmap, is_seed, sweep_figures, text_colour
+from cosim.sweep.spec import Axis
+
+
+@pytest.mark.parametrize(("name", "label"), [
+    ("plant.tau", "Damper time constant [s] (plant.tau)"),
+    ("design.alpha", "decay rate alpha [1/s] (design.alpha)"),
+    ("road.speed", "Vehicle speed [m/s] (road.speed)"),
+    ("model.m_s", "Sprung mass [kg] (model.m_s)"),
+    ("design.performance", "performance output (design.performance)"),
+])
+def test_sweep_axes_have_readable_names_and_units(name: str, label: str) -> None:
+    assert axis_label(name) == label
+
+
+def test_heatmap_values_are_black_on_light_cells_and_white_on_dark() -> None:
+    assert text_colour((1.0, 1.0, 0.6, 1.0)) == "k"  # viridis's yellow end
+    assert text_colour((0.27, 0.0, 0.33, 1.0)) == "w"  # viridis's purple end
+
+
+def _rows(seed_axis: bool) -> tuple[SimpleNamespace, list[dict[str, object]]]:
+    axes = [Axis("plant.tau", "float", (0.04, 0.06)), Axis("design.alpha", "float", (5.0, 10.0))]
+    if seed_axis:
+        axes.append(Axis("plant.noise_seed", "int", (), ("integers", 0, 1000)))
+    scenarios = [SimpleNamespace(name="test2"), SimpleNamespace(name="test4")]
+    rng = np.random.default_rng(1)
+    rows = []
+    for sc in scenarios:
+        for tau in (0.04, 0.06):
+            for alpha in (5.0, 10.0):
+                for seed in range(6 if seed_axis else 1):
+                    rows.append({"scenario": sc.name, "status": "ok", "plant.tau": tau,
+                                 "design.alpha": alpha, "plant.noise_seed": seed * 97,
+                                 "esr": float(0.01 + 0.01 * rng.random())})
+    spec = SimpleNamespace(name="s", scenarios=scenarios, axes=axes, grid=axes[:2])
+    return spec, rows
+
+
+def test_no_figure_of_esr_against_seed_numbers(tmp_path: Path) -> None:
+    spec, rows = _rows(seed_axis=True)
+    assert is_seed("plant.noise_seed") and is_seed("road.iso_seed") and is_seed("pwm.seed")
+    assert not is_seed("plant.tau")
+    names = {p.name for p in sweep_figures(spec, rows, tmp_path)}  # type: ignore[arg-type]
+    assert names == {"esr_vs_plant_tau.png", "esr_vs_design_alpha.png", "esr_spread.png",
+                     "esr_heatmap.png"}
+    fig = heatmap(spec, rows)  # type: ignore[arg-type]
+    texts = [t for ax in fig.axes for t in ax.texts]
+    assert len(texts) == 8 and all(t.get_fontsize() >= 7 for t in texts)
+    assert "Damper time constant [s]" in fig.axes[0].get_ylabel()
+
+
+def test_acceleration_note_gives_the_runs_own_figures() -> None:
+    t = np.arange(0.0, 3.0, 1e-3)
+    names = ("time", "road.dz_r", "plant.acc_s", "plant.acc_us", "plant.acc_us_clean",
+             "observer.acc_s_hat", "observer.acc_us_hat")
+    data = np.zeros(len(t), dtype=[(n, "f8") for n in names])
+    data["time"] = t
+    bump = (t > 2.0) & (t < 2.1)
+    data["road.dz_r"][bump] = 0.2  # m/s
+    data["plant.acc_us_clean"] = np.sin(40 * t)
+    data["plant.acc_us"] = data["plant.acc_us_clean"]
+    data["observer.acc_us_hat"] = data["plant.acc_us_clean"] + np.where(bump, 2.0, 0.1)
+    note = unsprung_note(data, 1.0)
+    assert note and "RMS error 2 m/s" in note and "0.1 m/s" in note and "road term" in note
+    fig = acceleration_figure(data, title="t", metric_start=1.0)
+    assert any(note.split("\n")[0] in txt.get_text() for txt in fig.texts)
+    assert unsprung_note(data[["time", "plant.acc_us"]], 1.0) is None  # a replay: no road
