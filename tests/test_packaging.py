@@ -223,6 +223,9 @@ def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> N
                  "--no-figures").stdout
     assert "| potholes, fixed PWM, 5 ms |" in rob
     assert (user["work"] / "results" / "robustness" / "robustness.csv").is_file()
+    # the whole loop as one FMU: the installed package's dependency builds the container
+    assert "wrote" in _cosim(user, "export-container", "test2", "Loop.fmu").stdout
+    assert (user["work"] / "Loop.fmu").stat().st_size > 100_000
 
     # every command reused the one default build, in the per-user cache only
     assert [p.name for p in (user["cache"] / "fmus").iterdir()] == [folder.name]

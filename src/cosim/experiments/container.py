@@ -47,7 +47,11 @@ def _start_value(value: float | int | bool) -> str:
 def container_node(system: System, identifier: str) -> object:
     """The fmu-manipulation-toolbox assembly node of ``system``: one embedded FMU per
     instance (``<instance>.fmu``), its links, start values and exposed outputs."""
-    from fmu_manipulation_toolbox.assembly import AssemblyNode
+    try:
+        from fmu_manipulation_toolbox.assembly import AssemblyNode
+    except ImportError:  # a dependency of the package: only a broken install lacks it
+        raise FmuError("export-container needs fmu-manipulation-toolbox (pip install "
+                       "'fmu-manipulation-toolbox>=2.0')") from None
 
     node = AssemblyNode(f"{identifier}.fmu", step_size=system.step, auto_link=False,
                         auto_input=False, auto_output=False, auto_parameter=False)
