@@ -30,8 +30,10 @@ from cosim.vehicle.params import load_parameters
 OK, WARNING, DISCARD, ERROR = 0, 1, 2, 3
 OUTPUTS = {"pwm": ["u"], "road": ["z_r", "dz_r"],
            "qov": ["acc_s", "acc_us", "F_D", "z_def", "t_def", "F_ER"],
-           "observer": ["F_D_hat", "xhat_z_def", "xhat_F_ER", "acc_us_hat"]}
-INPUTS = {"pwm": [], "road": [], "qov": ["z_r", "u"], "observer": ["acc_s", "acc_us", "u"]}
+           "observer": ["F_D_hat", "xhat_z_def", "xhat_F_ER", "acc_us_hat"],
+           "fullcar": ["acc_s_fl", "acc_us_rr", "F_D_fr", "z_def_rl", "theta", "phi"]}
+INPUTS = {"pwm": [], "road": [], "qov": ["z_r", "u"], "observer": ["acc_s", "acc_us", "u"],
+          "fullcar": ["z_r_fl", "u_fl", "z_r_rr", "u_rr"]}
 _UNZIPPED: dict[Path, str] = {}
 
 
@@ -109,7 +111,7 @@ def _drive(h: Host, model: str, t0: float, n: int, dt: float = 1e-3) -> list[lis
     t = t0
     for _ in range(n):
         for j, name in enumerate(INPUTS[model]):
-            value = 0.2 if name == "u" else 0.003 * math.sin(7.0 * t + j)
+            value = 0.2 if name.split("_")[0] == "u" else 0.003 * math.sin(7.0 * t + j)
             assert h.set_real([name], [value]) == OK
         assert h.step(t, dt) == OK
         t += dt
@@ -120,7 +122,7 @@ def _drive(h: Host, model: str, t0: float, n: int, dt: float = 1e-3) -> list[lis
 # ---------------------------------------------------------------- FMU state
 
 
-@pytest.mark.parametrize("model", ["pwm", "road", "qov", "observer"])
+@pytest.mark.parametrize("model", ["pwm", "road", "qov", "observer", "fullcar"])
 def test_fmu_state_roundtrip_bit_for_bit(fmus: dict[str, Path], model: str) -> None:
     with host(fmus[model]) as h:
         assert h.start() == OK
@@ -170,7 +172,7 @@ def test_serialized_state_rejects_corrupt_and_foreign_bytes(fmus: dict[str, Path
 # ---------------------------------------------------------------- instances
 
 
-@pytest.mark.parametrize("model", ["pwm", "road", "qov", "observer"])
+@pytest.mark.parametrize("model", ["pwm", "road", "qov", "observer", "fullcar"])
 def test_two_instances_are_independent(fmus: dict[str, Path], model: str) -> None:
     with host(fmus[model], "a") as a:
         assert a.start() == OK
@@ -236,6 +238,13 @@ def test_u_outside_unit_interval_is_saturated_with_one_warning(fmus: dict[str, P
         ("pwm", {"mode": 3}, "mode"),
         ("pwm", {"hold": 0.0}, "hold"),
         ("qov", {"n_substeps": 0}, "n_substeps"),
+        ("fullcar", {"wheelbase": -0.52}, "wheelbase"),
+        ("fullcar", {"track": 0.0}, "track"),
+        ("fullcar", {"I_xx": 0.0}, "I_xx"),
+        ("fullcar", {"I_yy": -0.56}, "I_yy"),
+        ("fullcar", {"m_s_rl": 0.0}, "m_s_rl"),
+        ("fullcar", {"m_us_fr": -0.25}, "m_us_fr"),
+        ("fullcar", {"tau": 0.0}, "tau"),
     ],
 )
 def test_invalid_parameters_fail_in_exit_initialization(
@@ -343,7 +352,7 @@ def _expect(state: str, action: str) -> tuple[int, str]:
     return OK, after.get(action, state)
 
 
-@pytest.mark.parametrize("model", ["observer", "qov"])
+@pytest.mark.parametrize("model", ["observer", "qov", "fullcar"])
 @settings(max_examples=60, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seq=st.lists(st.sampled_from(ACTIONS), min_size=1, max_size=25))

@@ -50,6 +50,7 @@ int main(int argc, char **argv)
     lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 2; }
     for (i = 3; i < argc; i++) {
+        if (nin == 16 || nout == 64) { fprintf(stderr, "too many variables\n"); return 1; }
         if (argv[i][0] == 'i') in[nin++] = (fmi2ValueReference)atoi(argv[i] + 2);
         else out[nout++] = (fmi2ValueReference)atoi(argv[i] + 2);
     }
@@ -124,7 +125,7 @@ def _args(fmu: Path, dest: Path) -> list[str]:
     return args
 
 
-@pytest.mark.parametrize("model", ["pwm", "road", "qov", "observer"])
+@pytest.mark.parametrize("model", ["pwm", "road", "qov", "observer", "fullcar"])
 def test_c_host_runs_clean_under_valgrind(
     fmus: dict[str, Path], host_exe: Path, tmp_path: Path, model: str
 ) -> None:

@@ -37,6 +37,7 @@ IDENTIFIERS = {
     "road": "RoadProfile",
     "pwm": "PwmSignal",
     "sensor": "SensorChain",
+    "fullcar": "FullVehiclePlant",
 }
 
 __all__ = [

@@ -31,7 +31,7 @@ from cosim.vehicle.params import Parameters
 FMU_SRC = fmu_src_dir()
 
 #: Model folders, in build order.
-MODELS = ("pwm", "road", "qov", "sensor", "observer")
+MODELS = ("pwm", "road", "qov", "sensor", "observer", "fullcar")
 
 TYPES = ("Real", "Integer", "Boolean")
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -56,6 +56,7 @@ UNITS: dict[str, dict[str, int]] = {
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
     "m3": {"m": 3},
+    "kg.m2": {"kg": 1, "m": 2},
 }
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")

@@ -53,6 +53,14 @@ def _damper(p: Parameters, o: Mapping[str, float], s: np.ndarray, z: float, dz: 
             [(f_ctrl - s[4]) / p.tau, 0.0, dzb, 0.0])
 
 
+def damper(p: Parameters, o: Mapping[str, float], s: np.ndarray, z: float, dz: float,
+           u: float) -> tuple[float, float, list[float]]:
+    """(F_D, F_ER, rates of [F_ER, u_eff, z_bw, y_sp]) of QoVPlant's damper for its state
+    vector s (F_ER, u_eff, z_bw, y_sp at s[4], s[6], s[7], s[8]); FullVehiclePlant's dampers
+    are the same (fmu_src/shared/er_damper.h)."""
+    return _damper(p, o, s, z, dz, u)
+
+
 def _tyre(p: Parameters, o: Mapping[str, float], t_def: float) -> float:
     f = -p.k_t * t_def
     return max(f, -(p.m_s + p.m_us) * o["g"]) if o["tyre_liftoff"] == 1 else f
