@@ -15,7 +15,13 @@
  * cos/sin pairs and 16 flops per sinusoid instead of one cos and one sin per sinusoid (terms
  * past iso_count have c_k = 0). A single uniform grid would repeat the road every 1/dn metres;
  * the L random offsets break that exact repetition (a partial self-similarity remains at
- * multiples of 1/(L dn)). cosim/reference.py evaluates the same sum term by term. */
+ * multiples of 1/(L dn)). cosim/reference.py evaluates the same sum term by term.
+ *
+ * Two tracks (a car's left and right wheels): track 1 mixes into each coefficient an
+ * independent phase psi_k, c_k = a_k (g_k e^(j phi_k) + sqrt(1 - g_k^2) e^(j psi_k)), with
+ * g_k^2 = exp(-coherence_decay n_k track_width) the squared coherence with track 0 (the same
+ * seed). Every profile can be delayed: the output at t is the profile at t - delay (a rear
+ * wheel, wheelbase / speed behind the front one). */
 #include "model.h"
 #include "numerics.h"
 
@@ -69,6 +75,12 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
         BAD("invalid parameter profile = %d: must be 1 (bumps), 2 (ISO 8608) or 3 (chirp)",
             i[I_profile]);
     }
+    MODEL_NONNEG(ctx, st, r, delay);
+    if (i[I_track] != 0 && i[I_track] != 1)
+        BAD("invalid parameter track = %d: must be 0 (left: the road of the seed) or 1 (right: "
+            "coherent with it by coherence_decay)", i[I_track]);
+    MODEL_NONNEG(ctx, st, r, coherence_decay);
+    MODEL_NONNEG(ctx, st, r, track_width);
 #undef BAD
     return st;
 }
@@ -103,6 +115,14 @@ ModelStatus model_initialize(ModelData *d, void *ctx)
                 double a = r[R_iso_scale] * sqrt(2.0 * gd * dn);
                 re = a * cos(phi);
                 im = a * sin(phi);
+                if (d->i[I_track] == 1) {
+                    /* the right track: coherence g with the left, the rest independent */
+                    double g = exp(-0.5 * r[R_coherence_decay] * nk * r[R_track_width]);
+                    double psi = 2.0 * COSIM_PI * cosim_uniform(cosim_key(seed, 3, k), 0);
+                    double q = sqrt(1.0 - g * g);
+                    re = a * (g * cos(phi) + q * cos(psi));
+                    im = a * (g * sin(phi) + q * sin(psi));
+                }
             }
             c[2 * ISO_LANES * m + lane] = re;
             c[2 * ISO_LANES * m + ISO_LANES + lane] = im;
@@ -152,7 +172,7 @@ MODEL_STEP_NONE
 ModelStatus model_outputs(ModelData *d, void *ctx)
 {
     double *r = d->r;
-    double t = d->time, z = 0.0, dz = 0.0;
+    double t = d->time - r[R_delay], z = 0.0, dz = 0.0;
     int k;
     (void)ctx;
     if (d->i[I_profile] == 1 && r[R_bump_length] > 0.0) {

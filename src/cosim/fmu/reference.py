@@ -116,12 +116,19 @@ def iso_table(
     n_min: float = 0.02,
     n_max: float = 5.0,
     count: int = 1000,
+    track: int = 0,
+    coherence_decay: float = 4.0 * math.log(2.0),
+    track_width: float = 0.3,
 ) -> np.ndarray:
     """Sinusoid table (amplitude, omega rad/s, phase) of the ISO road, shape (count, 3).
 
     Sinusoid k lies in bin k of the ``count`` equal bins of [n_min, n_max] at the offset s_r of
     its lane r = k mod ISO_LANES: n_k = n_min + (k + s_r) dn, s_r = uniform(key(seed, 1, r)),
     so every lane is a uniform grid (the FMU sums each lane by Horner; here term by term).
+    ``track`` 1 is the right track: each coefficient a_k e^(j phi_k) becomes a_k (g_k e^(j
+    phi_k) + sqrt(1 - g_k^2) e^(j psi_k)), psi_k = 2 pi uniform(key(seed, 3, k)), g_k^2 =
+    exp(-coherence_decay n_k track_width) (RoadProfile's track, coherence_decay,
+    track_width).
     """
     dn = (n_max - n_min) / count
     gd0 = iso_gd0(iso_class)
@@ -132,8 +139,21 @@ def iso_table(
         phi = 2.0 * math.pi * uniform(key(seed, 2, k), 0)
         nk = n_min + (k + jit) * dn
         gd = gd0 * (ISO_N0 / nk) * (ISO_N0 / nk)
-        out[k] = (scale * math.sqrt(2.0 * gd * dn), 2.0 * math.pi * nk * speed, phi)
+        a = scale * math.sqrt(2.0 * gd * dn)
+        if track == 1:
+            g = math.exp(-0.5 * coherence_decay * nk * track_width)
+            psi = 2.0 * math.pi * uniform(key(seed, 3, k), 0)
+            c = a * (g * complex(math.cos(phi), math.sin(phi))
+                     + math.sqrt(1.0 - g * g) * complex(math.cos(psi), math.sin(psi)))
+            a, phi = abs(c), math.atan2(c.imag, c.real)
+        out[k] = (a, 2.0 * math.pi * nk * speed, phi)
     return out
+
+
+def iso_coherence(n: np.ndarray, coherence_decay: float = 4.0 * math.log(2.0),
+                  track_width: float = 0.3) -> np.ndarray:
+    """The squared coherence of RoadProfile's two tracks at n cycles/m."""
+    return np.exp(-coherence_decay * np.asarray(n) * track_width)
 
 
 def iso_road(t: np.ndarray, table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
