@@ -12,6 +12,7 @@ import pytest
 import cosim.data as data
 from cosim.experiments.scenario import SCENARIO_DIR, load_scenario
 from cosim.fmu import FMU_SRC, MODELS
+from cosim.fullcar.scenario import SHIPPED
 from cosim.hil.replay import EXAMPLE, load_recording
 from cosim.sweep.spec import load_spec, shipped_specs
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE
@@ -24,7 +25,8 @@ def test_every_location_is_package_data_on_disk() -> None:
     assert SCENARIO_DIR == data.scenario_dir()
     assert sorted(p.name for p in SCENARIO_DIR.glob("*.toml")) == sorted(
         [f"test{k}.toml" for k in range(1, 7)]
-        + [f"rig_{n}.toml" for n in ("bumps", "potholes", "rough", "tune", "wheelhop")])
+        + [f"rig_{n}.toml" for n in ("bumps", "potholes", "rough", "tune", "wheelhop")]
+        + [f"{n}.toml" for n in SHIPPED])
     assert (data.robustness_dir() / "suite.toml").is_file()
     assert data.paper_table2_file().is_file() and EXAMPLE.is_file()
     assert shipped_specs() == ["design_alpha", "design_outputs", "robustness_tau"]

@@ -423,3 +423,11 @@ class _Reader:
             self.fail(f"design.{name}", expected, got)
 
         return settings_from(dict(sec), base=defaults, fail=fail)
+
+
+def scenario_from_table(path: str | Path, raw: dict[str, Any]) -> Scenario:
+    """Validate a scenario table already read (and perhaps trimmed) by a caller, as
+    :func:`load_scenario` validates a file; errors name ``path`` and the field. The
+    four-corner scenarios (:mod:`cosim.fullcar.scenario`) validate their quarter-car part
+    with it."""
+    return _Reader(Path(path), raw).scenario()

@@ -1,0 +1,176 @@
+"""The four-corner table: ESR and NRMSE of each corner's QoV observer on the car and on the
+corner's matching quarter car, per scenario, and the body's motion; its Markdown and CSV
+forms and the force figure of a car run."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from cosim.design import ObserverDesign
+from cosim.errors import CosimUserError
+from cosim.experiments.experiment import ensure_fmus
+from cosim.fullcar.experiment import (
+    CarResult,
+    body_motion,
+    force,
+    force_hat,
+    run_car,
+    run_quarter_cars,
+)
+from cosim.fullcar.scenario import CarScenario, load_car_scenario, shipped_car_scenarios
+from cosim.fullcar.vehicle import CORNERS
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+
+@dataclass(frozen=True)
+class CornerRow:
+    """One corner of one scenario: the QoV observer on the car and on its quarter car."""
+
+    scenario: str
+    description: str
+    corner: str
+    esr_car: float
+    nrmse_car: float
+    esr_quarter: float  # nan: the corner's wheel rolls on a level road
+    nrmse_quarter: float
+
+    @property
+    def ratio(self) -> float:
+        """ESR on the car over ESR on the quarter car (nan on a level road)."""
+        return self.esr_car / self.esr_quarter if self.esr_quarter > 0 else math.nan
+
+
+@dataclass(frozen=True)
+class ScenarioRun:
+    """A scenario's car run, its corner rows and the body's RMS motion over the window."""
+
+    scenario: CarScenario
+    car: CarResult
+    rows: tuple[CornerRow, ...]
+    body: dict[str, float]  # RMS z_b (m), theta and phi (rad)
+
+
+def run_scenario(scenario: CarScenario, fmus: dict[str, Path] | None = None,
+                 algorithm: str = "gauss-seidel",
+                 designs: Mapping[str, ObserverDesign] | None = None) -> ScenarioRun:
+    """The car with its four QoV observers (each corner's own design unless ``designs``),
+    and each corner's matching quarter car with the same observer."""
+    paths = fmus if fmus is not None else ensure_fmus()
+    car = run_car(scenario, designs=designs, fmus=paths, algorithm=algorithm,
+                  progress=False)
+    quarters = run_quarter_cars(scenario, car.designs, paths, algorithm)
+    rows = []
+    for c in CORNERS:
+        q = quarters[c]
+        rows.append(CornerRow(
+            scenario=scenario.name, description=scenario.description, corner=c,
+            esr_car=car.esr[c], nrmse_car=car.nrmse[c],
+            esr_quarter=q.esr if q is not None else math.nan,
+            nrmse_quarter=q.nrmse if q is not None else math.nan))
+    return ScenarioRun(scenario=scenario, car=car, rows=tuple(rows),
+                       body=body_motion(car.result, scenario.metric_start))
+
+
+def run_table(scenarios: Iterable[str | Path] | None = None, *,
+              algorithm: str = "gauss-seidel",
+              progress: Callable[[str], None] | None = None) -> list[ScenarioRun]:
+    """Every given four-corner scenario (default: the shipped ``car_*``), in order."""
+    names = list(scenarios) if scenarios is not None else shipped_car_scenarios()
+    loaded = [load_car_scenario(n) for n in names]  # every file checked before any run
+    fmus = ensure_fmus()
+    out = []
+    for sc in loaded:
+        if progress is not None:
+            progress(sc.name)
+        out.append(run_scenario(sc, fmus, algorithm))
+    return out
+
+
+def _num(x: float, fmt: str = ".4f") -> str:
+    return "—" if math.isnan(x) else format(x, fmt)
+
+
+def _pct(x: float) -> str:
+    return "—" if math.isnan(x) else f"{100 * x:.2f} %"
+
+
+def format_table(runs: Sequence[ScenarioRun]) -> str:
+    """The Markdown tables: per corner, and the body's motion per scenario."""
+    lines = [
+        "| scenario | corner | ESR quarter car | ESR car | ESR car / quarter car "
+        "| NRMSE quarter car | NRMSE car |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for run in runs:
+        for r in run.rows:
+            ratio = "—" if math.isnan(r.ratio) else f"{r.ratio:.1f}×"
+            lines.append(f"| {r.scenario} | {r.corner} | {_num(r.esr_quarter)} | "
+                         f"{_num(r.esr_car)} | {ratio} | {_pct(r.nrmse_quarter)} | "
+                         f"{_pct(r.nrmse_car)} |")
+    lines += ["", "| scenario | what | RMS heave [mm] | RMS pitch [mrad] | RMS roll [mrad] |",
+              "|---|---|---|---|---|"]
+    for run in runs:
+        b = run.body
+        lines.append(f"| {run.scenario.name} | {run.scenario.description} | "
+                     f"{1e3 * b['z_b']:.3f} | {1e3 * b['theta']:.3f} | {1e3 * b['phi']:.3f} |")
+    return "\n".join(lines)
+
+
+CSV_COLUMNS = ("scenario", "corner", "esr_quarter_car", "esr_car", "esr_ratio",
+               "nrmse_quarter_car", "nrmse_car", "rms_heave_m", "rms_pitch_rad",
+               "rms_roll_rad")
+
+
+def write_table(runs: Sequence[ScenarioRun], out_dir: str | Path) -> tuple[Path, Path]:
+    """Write fullcar.md and fullcar.csv (one row per scenario and corner) in ``out_dir``."""
+    out = Path(out_dir)
+    md, csv_path = out / "fullcar.md", out / "fullcar.csv"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        md.write_text(format_table(runs) + "\n", encoding="utf-8")
+        with csv_path.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(CSV_COLUMNS)
+            for run in runs:
+                for r in run.rows:
+                    w.writerow([r.scenario, r.corner, r.esr_quarter, r.esr_car, r.ratio,
+                                r.nrmse_quarter, r.nrmse_car, run.body["z_b"],
+                                run.body["theta"], run.body["phi"]])
+    except OSError as exc:
+        raise CosimUserError(f"{out}: cannot write the four-corner table ({exc})") from None
+    return md, csv_path
+
+
+def force_figure(run: CarResult) -> Figure:
+    """True and estimated damper force of each observed corner, 2 x 2 (fl fr / rl rr)."""
+    from matplotlib.figure import Figure
+
+    data, sc = run.result.data, run.scenario
+    t = data["time"]
+    fig = Figure(figsize=(11, 6), layout="constrained")
+    axes = np.asarray(fig.subplots(2, 2, sharex=True)).ravel()
+    by_corner = {c: inst for inst, c in run.observers.items()}
+    for ax, c in zip(axes, CORNERS, strict=True):
+        ax.plot(t, data[force(c)], lw=0.9, color="k", label="$F_D$ (car)")
+        if c in by_corner:
+            ax.plot(t, data[force_hat(by_corner[c])], lw=0.8, color="tab:red", alpha=0.85,
+                    label=r"$\hat F_D$ (QoV observer)")
+            ax.set_title(f"{c}: ESR {run.esr[c]:.4f}, NRMSE {100 * run.nrmse[c]:.2f} %",
+                         fontsize=9)
+        ax.axvspan(t[0], sc.metric_start, color="0.9")
+        ax.grid(alpha=0.3)
+        ax.set_ylabel("damper force [N]")
+        ax.legend(loc="upper right", fontsize=7)
+    for ax in axes[2:]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(f"{sc.name}: {sc.description}", fontsize=10)
+    return fig
