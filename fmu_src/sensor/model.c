@@ -38,6 +38,12 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
     MODEL_POS(ctx, st, r, noise_dt);
     MODEL_POS(ctx, st, r, adc_range);
     model_require(ctx, &st, r[R_delay] <= 1.0, "delay", r[R_delay], "<= 1 s");
+    if (d->iw[IW_HEAD] < 0 || d->iw[IW_HEAD] >= RING || d->iw[IW_COUNT] < 0 ||
+        d->iw[IW_COUNT] > RING) { /* a restored state's ring indices */
+        model_log(ctx, MODEL_ERROR, "invalid internal state: ring head %d, count %d (the ring "
+                  "holds %d samples)", d->iw[IW_HEAD], d->iw[IW_COUNT], RING);
+        st = MODEL_ERROR;
+    }
     model_require(ctx, &st, r[R_cutoff] <= 1e6, "cutoff", r[R_cutoff], "<= 1e6 Hz");
     if (i[I_adc_bits] < 1 || i[I_adc_bits] > 32) {
         model_log(ctx, MODEL_ERROR, "invalid parameter adc_bits = %d: must be in [1, 32]",

@@ -203,6 +203,7 @@ static inline int er_substeps(double need, int n_min)
 {
     int n = n_min;
     if (need > (double)ER_MAX_SUBSTEPS) need = ER_MAX_SUBSTEPS;
+    if (n > ER_MAX_SUBSTEPS) n = ER_MAX_SUBSTEPS; /* the validated limit, whatever the state holds */
     if (need > (double)n) n = (int)ceil(need - 1e-9);
     return n < 1 ? 1 : n;
 }

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import math
 import shutil
+from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,6 +26,9 @@ if TYPE_CHECKING:
 
 #: The observer's initial-state parameters, in state order.
 XHAT0 = ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def", "xhat0_dz_us", "xhat0_F_ER")
+#: The observer FMU's inputs.
+INPUTS = ("acc_s", "acc_us", "u")
+
 
 class ObserverStepper:
     """The observer FMU stepped sample by sample: ``start`` at the first, ``step`` after.
@@ -39,6 +44,8 @@ class ObserverStepper:
         from fmpy.fmi1 import FMICallException
         from fmpy.fmi2 import FMU2Slave
 
+        from cosim.master.cosimulation import fmu_callbacks
+
         self.path = Path(fmu)
         try:
             self.md = read_model_description(str(self.path), validate=False)
@@ -50,13 +57,20 @@ class ObserverStepper:
         if missing:
             raise CosimUserError(f"{self.path}: not the observer FMU (no variable {missing[0]})")
         self.params = {**_observer_parameters(design, xhat0), "input_hold": input_hold}
-        self._in = [self.vars[n].valueReference for n in ("acc_s", "acc_us", "u")]
+        #: {input: (min, max)}: the FMU's declared limits of its inputs
+        self.limits = {n: _limits(self.vars[n]) for n in INPUTS}
+        self._in = [self.vars[n].valueReference for n in INPUTS]
         self._out = [self.vars["F_D_hat"].valueReference]
         self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
                               modelIdentifier=self.md.coSimulation.modelIdentifier,
                               instanceName="observer")
         self._fmi_error = FMICallException  # imported once: _call is on the per-sample path
-        self._call("fmi2Instantiate", self._fmu.instantiate)
+        self.log: deque[str] = deque(maxlen=5)  # the FMU's last warnings and errors
+        self._callbacks, self._log_id = fmu_callbacks(self.log)
+        self._call("fmi2Instantiate", self._fmu.instantiate, False, self._callbacks)
+        status_cats = [c.name for c in self.md.logCategories if c.name.startswith("logStatus")]
+        if status_cats:
+            self._call("fmi2SetDebugLogging", self._fmu.setDebugLogging, True, status_cats)
         self.t = math.nan
         self._started = False
 
@@ -85,6 +99,8 @@ class ObserverStepper:
 
     def close(self) -> None:
         """Terminate and free the instance, remove the extracted files (safe twice)."""
+        from cosim.master.cosimulation import release_callbacks
+
         if self._fmu is None:
             return
         try:
@@ -94,6 +110,7 @@ class ObserverStepper:
             pass
         self._fmu.freeInstance()
         self._fmu = None
+        release_callbacks(self._log_id)
         shutil.rmtree(self._dir, ignore_errors=True)
 
     def __enter__(self) -> ObserverStepper:
@@ -103,17 +120,37 @@ class ObserverStepper:
         self.close()
 
     def _set(self, name: str, value: float) -> None:
+        from cosim.master.cosimulation import fmi_integer, fmi_real
+
         v = self.vars[name]
-        setter = self._fmu.setInteger if v.type in ("Integer", "Enumeration") else self._fmu.setReal
-        cast = int if v.type in ("Integer", "Enumeration") else float
-        self._call("fmi2Set" + v.type, setter, [v.valueReference], [cast(value)])
+        if v.type in ("Integer", "Enumeration"):
+            self._call("fmi2SetInteger", self._fmu.setInteger, [v.valueReference],
+                       [fmi_integer(value, f"{self.path.name}: {name}")])
+        else:
+            self._call("fmi2SetReal", self._fmu.setReal, [v.valueReference],
+                       [fmi_real(value, f"{self.path.name}: {name}")])
 
     def _call(self, what: str, fn: Any, *args: Any) -> Any:
         try:
             return fn(*args)
-        except self._fmi_error as exc:
-            raise CosimUserError(f"{self.path.name}: {what} failed at t = {self.t:.6g} s "
-                                 f"({exc})") from None
+        except self._fmi_error:
+            why = self.log[-1] if self.log else "no log message"
+            self.log.clear()
+            raise CosimUserError(f"{self.path.name}: {what} failed at t = {self.t:.6g} s: "
+                                 f"{why}") from None
+
+
+def _limits(v: Any) -> tuple[float, float]:
+    """(min, max) of a model-description variable (fmpy keeps them as text)."""
+    return (-math.inf if v.min is None else float(v.min),
+            math.inf if v.max is None else float(v.max))
+
+
+def input_limits() -> dict[str, tuple[float, float]]:
+    """{input: (min, max)} of the shipped observer's declaration (``variables.toml``)."""
+    from cosim.experiments.scenario import fmu_limits
+
+    return {n: fmu_limits("observer")[n] for n in INPUTS}
 
 
 def observer_parameters(design: ObserverDesign, algorithm: str = "gauss-seidel"
@@ -138,10 +175,21 @@ def _observer_parameters(design: ObserverDesign, xhat0: tuple[float, ...] | None
 
 
 def estimate(stepper: ObserverStepper, time: np.ndarray, acc_s: np.ndarray,
-             acc_us: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """F_D_hat at every sample: start at the first, then one step per sample's dt."""
+             acc_us: np.ndarray, u: np.ndarray,
+             where: Callable[[int], str] | None = None) -> np.ndarray:
+    """F_D_hat at every sample: start at the first, then one step per sample's dt.
+
+    ``where(k)`` names sample k (file and row) in the error of an FMU call that fails on it;
+    the error is then a :class:`CosimUserError` starting with that name.
+    """
     out = np.empty(len(time))
-    out[0] = stepper.start(time[0], acc_s[0], acc_us[0], u[0])
-    for k in range(1, len(time)):
-        out[k] = stepper.step(time[k], acc_s[k], acc_us[k], u[k])
+    k = 0
+    try:
+        out[0] = stepper.start(time[0], acc_s[0], acc_us[0], u[0])
+        for k in range(1, len(time)):
+            out[k] = stepper.step(time[k], acc_s[k], acc_us[k], u[k])
+    except CosimUserError as exc:
+        if where is None:
+            raise
+        raise CosimUserError(f"{where(k)}: {exc}") from None
     return out
