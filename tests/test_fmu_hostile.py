@@ -125,6 +125,9 @@ def test_state_handles_of_another_instance_or_fmu_are_refused(fmus: dict[str, Pa
     ("observer", "tau", 0.0, "tau"),
     ("observer", "input_hold", 7, "input_hold"),
     ("pwm", "mode", 3, "mode"),
+    ("fullcar", "wheelbase", -1.0, "wheelbase"),
+    ("fullcar", "n_substeps", INT_MAX, "n_substeps"),
+    ("road", "delay", -1.0, "delay"),
 ])
 def test_a_crafted_state_with_invalid_parameters_is_refused(
     fmus: dict[str, Path], model: str, name: str, value: float, why: str
@@ -317,10 +320,14 @@ def test_the_readme_limits_are_the_declared_ones() -> None:
         assert limits["observer", name] == (-2000.0, 2000.0)
     for name in ("z_r", "dz_r"):
         assert limits["qov", name] == (-100.0, 100.0)
+        for corner in ("fl", "fr", "rl", "rr"):
+            assert limits["fullcar", f"{name}_{corner}"] == (-100.0, 100.0)
+            assert limits["fullcar", f"u_{corner}"] == (0.0, 1.0)
     for model, prefix in (("observer", "xhat0_"), ("qov", "x0_")):
         for state, bound in (("z_def", 1.0), ("dz_s", 10.0), ("t_def", 1.0),
                              ("dz_us", 10.0), ("F_ER", 1e5)):
             assert limits[model, prefix + state] == (-bound, bound)
-    for model, name in (("qov", "noise_seed"), ("road", "iso_seed"), ("pwm", "seed")):
+    for model, name in (("qov", "noise_seed"), ("road", "iso_seed"), ("pwm", "seed"),
+                        ("fullcar", "noise_seed")):
         assert limits[model, name] == (0, None)
     assert limits["observer", "u"] == limits["qov", "u"] == (0.0, 1.0)
