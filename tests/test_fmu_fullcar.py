@@ -153,7 +153,12 @@ def test_one_corner_moves_the_others(fmus: dict[str, Path], tmp_path: Path) -> N
 def test_vehicle_rejects_inconsistent_geometry() -> None:
     for changes, what in (({"wheelbase": -0.5}, "wheelbase"), ({"I_xx": 0.0}, "I_xx"),
                           ({"m_s": (2.27, 0.0, 2.27, 2.27)}, "m_s_fr"),
-                          ({"m_us": (0.25, 0.25, -1.0, 0.25)}, "m_us_rl")):
+                          ({"m_us": (0.25, 0.25, -1.0, 0.25)}, "m_us_rl"),
+                          ({"m_us": (1e-9, 0.25, 0.25, 0.25)}, "m_us_fl = 1e-09 is implaus"),
+                          ({"m_s": (2.27, 2.27, 2.27, 1e12)}, "m_s_rr = 1e.12 is implaus"),
+                          ({"wheelbase": 1e12}, r"wheelbase = 1e\+12 is implausible: outside "
+                                                r"\[0.01, 100\] m"),
+                          ({"I_yy": 1e-30}, "I_yy = 1e-30 is implausible")):
         with pytest.raises(VehicleError, match=what):
             default_vehicle(**changes)
     with pytest.raises(VehicleError, match="unknown vehicle parameters"):

@@ -100,6 +100,16 @@ def test_bad_car_files_name_the_file_and_field(overrides: dict[str, object],
     assert "car_pitch.toml: field " in str(err.value) and message in str(err.value)
 
 
+def test_implausible_car_values_name_the_file_and_corner() -> None:
+    """Beyond sign, the corner masses take Table 1's plausibility and the geometry its own: a
+    1e-9 kg wheel made the corner's observer design fail with a traceback."""
+    with pytest.raises(ScenarioError, match=r"car_pitch.toml: \[vehicle\] m_us_fl = 1e-09 is "
+                       r"implausible: outside \[0.001, 2000\] kg"):
+        load_car_scenario("car_pitch", {"vehicle.m_us": [1e-9, 0.25, 0.25, 0.25]})
+    with pytest.raises(ScenarioError, match=r"\[vehicle\] wheelbase = 1e\+12 is implausible"):
+        load_car_scenario("car_pitch", {"vehicle.wheelbase": 1e12})
+
+
 def test_iso_car_files_reject_bump_fields() -> None:
     with pytest.raises(ScenarioError, match=r"road\.sides: expected 'both' with an ISO road"):
         load_car_scenario("car_rough", {"road.sides": "left"})

@@ -15,12 +15,16 @@ from typing import Any
 import numpy as np
 
 from cosim.errors import CosimUserError
-from cosim.vehicle.params import Parameters, load_parameters
+from cosim.vehicle.params import PLAUSIBLE, Parameters, load_parameters
 
 #: The corners in the FMU's order: front left, front right, rear left, rear right.
 CORNERS = ("fl", "fr", "rl", "rr")
 #: Geometry parameters of the FMU (m, m, kg m^2, kg m^2).
 GEOMETRY = ("wheelbase", "track", "I_xx", "I_yy")
+#: Plausible geometry (chosen: a 1:100 model to a long truck; inertias over the same span),
+#: SI units; the corner masses take Table 1's plausibility (cosim.vehicle.params.PLAUSIBLE).
+GEOMETRY_PLAUSIBLE = {"wheelbase": (0.01, 100.0), "track": (0.01, 100.0),
+                      "I_xx": (1e-6, 1e7), "I_yy": (1e-6, 1e7)}
 #: Table 1 values every corner shares in the FMU (one parameter each).
 SHARED = ("k_s", "k_t", "k_0", "c_0", "a_vel", "a_disp", "f_c", "tau")
 
@@ -46,11 +50,14 @@ class Vehicle:
             for c, v in zip(CORNERS, values, strict=True):
                 if not (math.isfinite(v) and v > 0.0):
                     raise VehicleError(f"{name}_{c} = {v!r}: a corner mass must be > 0")
+                _plausible(f"{name}_{c}", v, PLAUSIBLE[name], "kg")
         for name in GEOMETRY:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 what = "an inertia" if name.startswith("I_") else "a length"
                 raise VehicleError(f"{name} = {v!r}: {what} must be > 0")
+            _plausible(name, v, GEOMETRY_PLAUSIBLE[name],
+                       "kg m2" if name.startswith("I_") else "m")
 
     @property
     def mass(self) -> float:
@@ -92,6 +99,12 @@ class Vehicle:
         corner i has 1 / m_s,i on the diagonal and nothing off it."""
         x, y = self.positions()
         return 1.0 / self.mass + np.outer(x, x) / self.I_yy + np.outer(y, y) / self.I_xx
+
+
+def _plausible(name: str, value: float, limits: tuple[float, float], unit: str) -> None:
+    lo, hi = limits
+    if not lo <= value <= hi:
+        raise VehicleError(f"{name} = {value:g} is implausible: outside [{lo:g}, {hi:g}] {unit}")
 
 
 def default_vehicle(params: Parameters | None = None, **changes: Any) -> Vehicle:
