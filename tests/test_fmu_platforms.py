@@ -44,6 +44,8 @@ CASES: dict[str, list[dict[str, float]]] = {
     "sensor": [{"filter": 1}, {"filter": 1, "adc": 1, "adc_bits": 12, "delay": 0.002,
                                "noise_std": 0.1}],
     "observer": [{}],
+    "fullcar": [{"road_input": 1}, {"road_input": 1, "damper_model": 2, "damper_lag": 1,
+                                    "tyre_liftoff": 1}],
 }
 
 
