@@ -80,3 +80,27 @@ def test_bad_container_requests_are_one_line(tmp_path: Path,
     assert main(["export-container", "rig_rough", str(tmp_path / "rig.fmu")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "sample_time = scenario.step" in err
+
+
+def test_a_four_corner_scenario_is_one_fmu_too(fmus: dict[str, Path], tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """car_* through the same command: 13 instances (4 roads, 4 PWM, the car, 4 observers),
+    bit for bit the Jacobi master's run."""
+    from cosim.fullcar.command import export_car_container
+    from cosim.fullcar.experiment import car_designs, car_system
+    from cosim.fullcar.scenario import load_car_scenario
+
+    sc = load_car_scenario("car_pitch", SHORT)
+    system = car_system(sc, car_designs(sc), fmus, algorithm="jacobi")
+    assert len(system.components) == 13
+    path = export_car_container(sc, tmp_path / "CarPitch.fmu", fmus)
+    columns = list(system.record)
+    got = simulate_fmu(str(path), stop_time=sc.duration, step_size=sc.step,
+                       output_interval=sc.step, output=columns)
+    with CoSimulation(system, "jacobi") as cosim:
+        ref = cosim.run(progress=False).data
+    for col in columns:
+        np.testing.assert_array_equal(got[col], ref[col], err_msg=col)
+    assert main(["export-container", "car_pitch", str(tmp_path / "c.fmu"), "--params",
+                 "x.toml"]) == EXIT_USAGE
+    assert "four-corner" in capsys.readouterr().err

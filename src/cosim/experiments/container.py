@@ -76,17 +76,30 @@ def export_container(scenario: Scenario, out: str | Path, *,
                      fmus: dict[str, Path] | None = None) -> Path:
     """Write ``scenario`` (with ``design``, default: the scenario's own) as one FMU at
     ``out``; its modelIdentifier is the file's stem. Returns the path written."""
-    from cosim.data.output import atomic_write
     from cosim.experiments.experiment import ensure_fmus, scenario_design, scenario_system
 
+    check_name(out)
+    d = design if design is not None else scenario_design(scenario)
+    system = scenario_system(scenario, d, fmus if fmus is not None else ensure_fmus(),
+                             algorithm="jacobi")
+    return write_container(system, out)
+
+
+def check_name(out: str | Path) -> None:
+    """The container's file must be IDENTIFIER.fmu: its stem is the modelIdentifier."""
     out = Path(out)
     if out.suffix != ".fmu" or not _IDENTIFIER.fullmatch(out.stem):
         raise UsageError(f"{out}: the container's file name must be IDENTIFIER.fmu (letters, "
                          "digits and _, not starting with a digit): the stem is its "
                          "modelIdentifier, the name of its binary")
-    d = design if design is not None else scenario_design(scenario)
-    system = scenario_system(scenario, d, fmus if fmus is not None else ensure_fmus(),
-                             algorithm="jacobi")
+
+
+def write_container(system: System, out: str | Path) -> Path:
+    """Write ``system`` (wired for Jacobi) as one container FMU at ``out``."""
+    from cosim.data.output import atomic_write
+
+    out = Path(out)
+    check_name(out)
     node = container_node(system, out.stem)
     with tempfile.TemporaryDirectory(prefix="cosim-container-") as tmp:
         folder = Path(tmp)

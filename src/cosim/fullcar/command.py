@@ -48,7 +48,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="write no PNG figures")
     add_fmu_dir(p)
     p.set_defaults(handler=_run_table)
-    for name, handler in (("run", _run_car), ("export-ssp", _export_car)):
+    for name, handler in (("run", _run_car), ("export-ssp", _export_car),
+                          ("export-container", _container_car)):
         parser = sub.choices.get(name)
         if parser is not None:
             parser.set_defaults(handler=_dispatch(handler, parser.get_default("handler")))
@@ -165,6 +166,31 @@ def export_car_ssp(scenario: CarScenario, out: str | Path,
     system = car_system(scenario, car_designs(scenario),
                         fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
     return export_ssp(system, out, name=scenario.name, description=scenario.description)
+
+
+def export_car_container(scenario: CarScenario, out: str | Path,
+                         fmus: dict[str, Path] | None = None) -> Path:
+    """The four-corner scenario as one container FMU, wired for Jacobi as for SSP."""
+    from cosim.experiments.container import check_name, write_container
+    from cosim.experiments.experiment import ensure_fmus
+    from cosim.fullcar.experiment import car_designs, car_system
+
+    check_name(out)
+    system = car_system(scenario, car_designs(scenario),
+                        fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
+    return write_container(system, out)
+
+
+def _container_car(args: argparse.Namespace) -> int:
+    _no_params(args)
+    sc = load_car_scenario(args.scenario)
+    if args.design:
+        raise UsageError(f"--design applies to quarter-car scenarios in export-container; "
+                         f"{args.scenario}'s corners each take their own design")
+    path = export_car_container(sc, args.out, fmus_of(args))
+    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU of 13 "
+          "instances: 4 roads, 4 PWM, the car, 4 observers)")
+    return 0
 
 
 def _export_car(args: argparse.Namespace) -> int:
