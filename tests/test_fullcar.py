@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.errors import EXIT_BAD_INPUT, EXIT_USAGE
 from cosim.experiments.scenario import ScenarioError
 from cosim.fullcar.experiment import car_designs, car_system, check_wiring, run_car
 from cosim.fullcar.scenario import (
@@ -233,10 +234,10 @@ def test_cosim_run_takes_a_four_corner_scenario(fmus: dict[str, Path], tmp_path:
     for c in CORNERS:
         assert f"\n  {c} " in text
     assert (out / "car_heave.csv").is_file()
-    assert main(["run", "car_heave", "--realtime"]) == 2
+    assert main(["run", "car_heave", "--realtime"]) == EXIT_USAGE
     err = capsys.readouterr().err
     assert err.startswith("cosim: error: car_heave: --realtime") and err.count("\n") == 1
-    assert main(["fullcar", "nonexistent_car"]) == 2
+    assert main(["fullcar", "nonexistent_car"]) == EXIT_BAD_INPUT
     assert "not found" in capsys.readouterr().err
 
 
