@@ -1,7 +1,8 @@
 """The ``cosim`` command line. Each subcommand is a thin layer over the package's API.
 
-User errors (bad files, refused designs, FMU failures) print one line ``cosim: error: ...`` on
-stderr and exit with code 2; no traceback reaches the user.
+User errors print one line ``cosim: error: ...`` on stderr, and no traceback reaches the user.
+The exit code says what kind of error it was (:mod:`cosim.errors`): 2 a bad command line, 3 a
+bad input, 4 a refused design, 5 an FMU failure, 130 an interrupt.
 
 Interrupts: Ctrl-C (SIGINT) and SIGTERM stop any command the same way, cleanly, and it exits
 with 130. A second signal while it is stopping changes nothing (it is reported, never raised
@@ -22,15 +23,22 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from cosim import __version__
-from cosim.errors import CosimUserError
+from cosim.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_CODES,
+    EXIT_DESIGN,
+    EXIT_FMU,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    CosimUserError,
+    UsageError,
+)
+from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.vehicle.design_settings import FIELDS, ONLY_FOR
 
-#: Exit codes. Issue 10 will split EXIT_USER_ERROR into usage, bad input, infeasible design
-#: and FMU failure; every interrupt is EXIT_INTERRUPTED (128 + SIGINT).
-EXIT_OK = 0
-EXIT_USAGE = 2  # argparse's own code for a bad command line
-EXIT_USER_ERROR = 2
-EXIT_INTERRUPTED = 130
+__all__ = ["EXIT_BAD_INPUT", "EXIT_DESIGN", "EXIT_FMU", "EXIT_INTERRUPTED", "EXIT_OK",
+           "EXIT_USAGE", "main"]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -49,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"cosim: interrupted: {exc}", file=sys.stderr)
                 return EXIT_INTERRUPTED
             print(f"cosim: error: {exc}", file=sys.stderr)
-            return EXIT_USER_ERROR
+            return exc.exit_code
         except KeyboardInterrupt:
             print("cosim: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
@@ -87,6 +95,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="cosim",
         description="H-infinity observer of the force of a semi-active ER damper: LMI design, "
         "FMI 2.0 co-simulation FMUs and the experiments of the source paper.",
+        epilog="exit codes: " + "; ".join(f"{code} {what}" for code, what in EXIT_CODES.items()),
     )
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
@@ -100,7 +109,8 @@ def _parser() -> argparse.ArgumentParser:
 
 
 #: Modules that add their own subcommands through ``register_cli(subparsers)``.
-FEATURE_MODULES = ("cosim.experiments.export", "cosim.hil.bridge", "cosim.hil.rig_emulator",
+FEATURE_MODULES = ("cosim.experiments.export", "cosim.experiments.container",
+                   "cosim.hil.bridge", "cosim.hil.rig_emulator",
                    "cosim.hil.replay", "cosim.sweep.run", "cosim.robustness.command",
                    "cosim.fullcar.command")  # last: it lets run and export-ssp take car_*
 
@@ -117,9 +127,8 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
         "H2 norm, the H-infinity norm or H2 under an H-infinity bound (--method). Options "
         "not given take the [design] defaults of the parameter file.",
     )
-    p.add_argument("--params", metavar="FILE", default=None,
-                   help="parameter TOML file (default: the shipped Table 1 file, "
-                   "inove_1to5.toml)")
+    add_params(p, "Table 1 parameter file (TOML) to design for, whose [design] gives the "
+               "defaults (default: the shipped inove_1to5.toml)")
     for name, f in FIELDS.items():
         flag = "--" + name.replace("_", "-")
         unit = f" [{f.unit}]" if f.unit and f.unit != "1" else ""
@@ -147,14 +156,14 @@ def _run_design(args: argparse.Namespace) -> int:
     given = {k: getattr(args, k) for k in FIELDS if getattr(args, k) is not None}
 
     def fail(name: str, expected: str, got: object) -> None:
-        raise CosimUserError(f"--{name.replace('_', '-')}: expected {expected}, got {got!r}")
+        raise UsageError(f"--{name.replace('_', '-')}: expected {expected}, got {got!r}")
 
     settings = settings_from(given, base=pfile.design, fail=fail)
     for kind, names in ONLY_FOR.items():  # an option the design would ignore is a mistake
         ignored = [n for n in names if n in given and settings.time != kind]
         if ignored:
             flag = "--" + ignored[0].replace("_", "-")
-            raise CosimUserError(f"{flag} applies to {kind} designs only, and this one is "
+            raise UsageError(f"{flag} applies to {kind} designs only, and this one is "
                                  f"{settings.time} (add --time {kind})")
     result = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
     print(format_design(result, source=str(pfile.path)))
@@ -183,6 +192,14 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default: the per-user FMU cache, $COSIM_CACHE_DIR or e.g. "
                    "~/.cache/cosim-er-observer)")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    add_params(p, "Table 1 parameter file (TOML) whose values become the plant's and the "
+               "observer's start values and whose [design] gives the default design "
+               "(default: the shipped inove_1to5.toml)")
+    p.add_argument("--platform", metavar="LIST", default="linux64",
+                   help="binaries to put in each FMU, comma-separated: linux64 (always, "
+                   "the host's gcc), win64 (cross-compiled with mingw-w64); default linux64. "
+                   "A platform whose compiler is missing is reported after the others are "
+                   "built")
     p.set_defaults(handler=_run_build)
 
 
@@ -192,12 +209,28 @@ def _run_build(args: argparse.Namespace) -> int:
     from cosim.design import ObserverDesign
     from cosim.experiments.experiment import default_design
     from cosim.fmu import build_fmus
+    from cosim.fmu.build import (
+        PlatformUnavailable,
+        parse_platforms,
+        unavailable,
+        unavailable_message,
+    )
+    from cosim.vehicle.params import load_parameter_file
 
-    design = ObserverDesign.from_json(args.design) if args.design else default_design()
-    fmus = build_fmus(Path(args.out) if args.out else None,
-                      observer_starts=design.fmu_parameters(), force=args.force)
+    platforms = parse_platforms(args.platform)
+    missing = unavailable(platforms)
+    design = (ObserverDesign.from_json(args.design) if args.design
+              else default_design(args.params))
+    params = load_parameter_file(args.params).params if args.params else None
+    fmus = build_fmus(Path(args.out) if args.out else None, params=params,
+                      observer_starts=design.fmu_parameters(), force=args.force,
+                      platforms=[p for p in platforms if p not in missing])
     for name, path in fmus.items():
         print(f"{name:<9} {path}")
+    if missing:  # the others are built: say what is missing, and fail
+        built = ", ".join(p for p in platforms if p not in missing)
+        raise PlatformUnavailable(f"{unavailable_message(missing)} (the FMUs above hold "
+                                  f"{built} only)")
     return 0
 
 
@@ -217,6 +250,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="co-simulation scheme (default gauss-seidel; jacobi is libcosim's)")
     p.add_argument("--design", metavar="JSON", default=None,
                    help="use this design record instead of designing from the scenario")
+    add_params(p)
+    add_fmu_dir(p)
     p.add_argument("--realtime", type=float, nargs="?", const=1.0, default=None,
                    metavar="FACTOR",
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
@@ -236,18 +271,18 @@ def _run_run(args: argparse.Namespace) -> int:
 
     from cosim.data.output import output_folder
     from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import ensure_fmus, scenario_design
-    from cosim.experiments.scenario import load_scenario
+    from cosim.experiments.experiment import scenario_design
+    from cosim.experiments.options import fmus_of, scenario_of
 
     if args.realtime is not None:
         from cosim.hil.realtime import check_factor
 
         check_factor(args.realtime)
-    sc = load_scenario(args.scenario)
+    sc = scenario_of(args.scenario, args.params)
     out = output_folder(Path(args.out) if args.out else Path("results") / sc.name)
     design = (ObserverDesign.from_json(args.design) if args.design
               else scenario_design(sc))
-    fmus = ensure_fmus()
+    fmus = fmus_of(args)
     # the figure workers start now and import matplotlib while this process runs (after a
     # paced run only: they would take a core from it)
     figures = [_figure_writer()] if args.figures and args.realtime is None else []
@@ -334,6 +369,9 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", metavar="DIR", default="results/table2",
                    help="output folder (default: results/table2)")
+    add_params(p, "Table 1 parameter file (TOML) for all six tests (default: the shipped "
+               "inove_1to5.toml)")
+    add_fmu_dir(p)
     _add_no_figures(p)
     p.set_defaults(handler=_run_table2)
 
@@ -341,12 +379,14 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
 def _run_table2(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from cosim.experiments.options import fmus_of
     from cosim.experiments.table2 import format_table2, run_table2
 
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)
 
-    rows, refused = run_table2(Path(args.out), progress=progress, figures=args.figures)
+    rows, refused = run_table2(Path(args.out), progress=progress, figures=args.figures,
+                               fmus=fmus_of(args), params=args.params)
     print(format_table2(rows, refused))
     print(f"\nwrote {Path(args.out) / 'table2.md'}, table2.csv"
           + (" and figures" if args.figures else ""))

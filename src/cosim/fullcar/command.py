@@ -14,7 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, UsageError
+from cosim.experiments.options import add_fmu_dir, fmus_of
 from cosim.fullcar.scenario import CarScenario, is_car_scenario, load_car_scenario
 
 if TYPE_CHECKING:
@@ -45,8 +46,10 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="co-simulation scheme (default gauss-seidel)")
     p.add_argument("--no-figures", dest="figures", action="store_false",
                    help="write no PNG figures")
+    add_fmu_dir(p)
     p.set_defaults(handler=_run_table)
-    for name, handler in (("run", _run_car), ("export-ssp", _export_car)):
+    for name, handler in (("run", _run_car), ("export-ssp", _export_car),
+                          ("export-container", _container_car)):
         parser = sub.choices.get(name)
         if parser is not None:
             parser.set_defaults(handler=_dispatch(handler, parser.get_default("handler")))
@@ -72,7 +75,8 @@ def _run_table(args: argparse.Namespace) -> int:
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)
 
-    runs = run_table(args.scenarios or None, algorithm=args.algorithm, progress=progress)
+    runs = run_table(args.scenarios or None, algorithm=args.algorithm, progress=progress,
+                     fmus=fmus_of(args))
     out = Path(args.out)
     md, csv_path = write_table(runs, out)
     print(format_table(runs))
@@ -98,17 +102,25 @@ def _designs(args: argparse.Namespace) -> dict[str, ObserverDesign] | None:
     return dict.fromkeys(OBSERVERS, ObserverDesign.from_json(args.design))
 
 
+def _no_params(args: argparse.Namespace) -> None:
+    """--params replaces a quarter-car scenario's Table 1 file; a four-corner scenario's
+    corners come from its own [vehicle] table, so the option would be ignored: refuse it."""
+    if getattr(args, "params", None):
+        raise UsageError(f"--params applies to quarter-car scenarios; {args.scenario} is a "
+                         "four-corner one, whose corners its [vehicle] table sets")
+
+
 def _run_car(args: argparse.Namespace) -> int:
-    from cosim.experiments.experiment import ensure_fmus
     from cosim.fullcar.table import force_figure, run_scenario
     from cosim.master import CosimError
 
     if args.realtime is not None:
-        raise CosimUserError(f"{args.scenario}: --realtime paces quarter-car scenarios only; "
-                             "a four-corner run is offline")
+        raise UsageError(f"{args.scenario}: --realtime paces quarter-car scenarios only; "
+                         "a four-corner run is offline")
+    _no_params(args)
     sc = load_car_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("results") / sc.name
-    fmus = ensure_fmus()
+    fmus = fmus_of(args)
     designs = _designs(args)
     try:
         run = run_scenario(sc, fmus, args.algorithm, designs)
@@ -143,20 +155,48 @@ def _run_car(args: argparse.Namespace) -> int:
     return 0
 
 
-def export_car_ssp(scenario: CarScenario, out: str | Path) -> Path:
+def export_car_ssp(scenario: CarScenario, out: str | Path,
+                   fmus: dict[str, Path] | None = None) -> Path:
     """The four-corner scenario as an SSP 1.0 package, wired for Jacobi (SSP runners are
     Jacobi masters: the observers hold their samples, input_hold 0)."""
     from cosim.experiments.experiment import ensure_fmus
     from cosim.fullcar.experiment import car_designs, car_system
     from cosim.master.ssp import export_ssp
 
-    system = car_system(scenario, car_designs(scenario), ensure_fmus(), algorithm="jacobi")
+    system = car_system(scenario, car_designs(scenario),
+                        fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
     return export_ssp(system, out, name=scenario.name, description=scenario.description)
 
 
-def _export_car(args: argparse.Namespace) -> int:
+def export_car_container(scenario: CarScenario, out: str | Path,
+                         fmus: dict[str, Path] | None = None) -> Path:
+    """The four-corner scenario as one container FMU, wired for Jacobi as for SSP."""
+    from cosim.experiments.container import check_name, write_container
+    from cosim.experiments.experiment import ensure_fmus
+    from cosim.fullcar.experiment import car_designs, car_system
+
+    check_name(out)
+    system = car_system(scenario, car_designs(scenario),
+                        fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
+    return write_container(system, out)
+
+
+def _container_car(args: argparse.Namespace) -> int:
+    _no_params(args)
     sc = load_car_scenario(args.scenario)
-    path = export_car_ssp(sc, args.out)
+    if args.design:
+        raise UsageError(f"--design applies to quarter-car scenarios in export-container; "
+                         f"{args.scenario}'s corners each take their own design")
+    path = export_car_container(sc, args.out, fmus_of(args))
+    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU of 13 "
+          "instances: 4 roads, 4 PWM, the car, 4 observers)")
+    return 0
+
+
+def _export_car(args: argparse.Namespace) -> int:
+    _no_params(args)
+    sc = load_car_scenario(args.scenario)
+    path = export_car_ssp(sc, args.out, fmus_of(args))
     print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, 13 FMU instances: "
           "4 roads, 4 PWM, the car, 4 observers)")
     return 0

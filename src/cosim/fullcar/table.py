@@ -82,11 +82,13 @@ def run_scenario(scenario: CarScenario, fmus: dict[str, Path] | None = None,
 
 def run_table(scenarios: Iterable[str | Path] | None = None, *,
               algorithm: str = "gauss-seidel",
-              progress: Callable[[str], None] | None = None) -> list[ScenarioRun]:
-    """Every given four-corner scenario (default: the shipped ``car_*``), in order."""
+              progress: Callable[[str], None] | None = None,
+              fmus: dict[str, Path] | None = None) -> list[ScenarioRun]:
+    """Every given four-corner scenario (default: the shipped ``car_*``), in order, with
+    ``fmus`` as they are (default: the cached default build)."""
     names = list(scenarios) if scenarios is not None else shipped_car_scenarios()
     loaded = [load_car_scenario(n) for n in names]  # every file checked before any run
-    fmus = ensure_fmus()
+    fmus = fmus if fmus is not None else ensure_fmus()
     out = []
     for sc in loaded:
         if progress is not None:
