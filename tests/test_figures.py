@@ -53,8 +53,8 @@ def test_no_figure_of_esr_against_seed_numbers(tmp_path: Path) -> None:
     assert is_seed("plant.noise_seed") and is_seed("road.iso_seed") and is_seed("pwm.seed")
     assert not is_seed("plant.tau")
     names = {p.name for p in sweep_figures(spec, rows, tmp_path)}  # type: ignore[arg-type]
-    assert names == {"esr_vs_plant_tau.png", "esr_vs_design_alpha.png", "esr_spread.png",
-                     "esr_heatmap.png"}
+    assert names == {"sweep_esr_vs_plant_tau.png", "sweep_esr_vs_design_alpha.png",
+                     "sweep_esr_spread.png", "sweep_esr_heatmap.png"}
     fig = heatmap(spec, rows)  # type: ignore[arg-type]
     texts = [t for ax in fig.axes for t in ax.texts]
     assert len(texts) == 8 and all(t.get_fontsize() >= 7 for t in texts)

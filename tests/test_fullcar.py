@@ -24,7 +24,7 @@ from cosim.fullcar.scenario import (
     load_car_scenario,
     shipped_car_scenarios,
 )
-from cosim.fullcar.table import ScenarioRun, format_table, run_table
+from cosim.fullcar.table import ScenarioRun, format_table, run_table, write_table
 from cosim.fullcar.vehicle import CORNERS
 from cosim.master import Component, CoSimulation, System, SystemDefinitionError, simulate
 
@@ -168,6 +168,16 @@ def test_the_quarter_car_assumption_costs_what_the_readme_says(
                                                              ("fl", "rl"))):
         for c in corners:
             assert math.isnan(rows[scen, c].esr_quarter) and rows[scen, c].esr_car > 0.2
+
+
+def test_the_table_files_follow_the_naming_rule(table: list[ScenarioRun],
+                                                tmp_path: Path) -> None:
+    md, csv_path = write_table(table, tmp_path)
+    assert (md.name, csv_path.name) == ("fullcar.md", "fullcar.csv")
+    header = csv_path.read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert [c for c in header if "esr" in c or "nrmse" in c] == [
+        "esr_quarter_car", "esr_car", "esr_ratio", "nrmse_quarter_car", "nrmse_car"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fullcar.csv", "fullcar.md"]
 
 
 def test_readme_quotes_the_table(table: list[ScenarioRun]) -> None:

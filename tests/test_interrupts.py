@@ -67,7 +67,7 @@ def _sweep(tmp_path: Path, fmus: dict[str, Path]) -> tuple[subprocess.Popen[str]
                              "--workers", "2", "--out", str(out), "--fmu-dir", str(fmu_dir),
                              "--no-plots"], env={**os.environ, "PYTHONPATH": str(SRC)},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    csv_path = out / "results.csv"
+    csv_path = out / "sweep.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         if csv_path.exists() and csv_path.read_text().count("\n") >= 3:

@@ -89,9 +89,13 @@ def test_suite_case_report_and_targets(fmus: dict[str, Path], tmp_path: Path) ->
     res = evaluate(prepare(case, fmus), specs, fmus)
     assert set(res.esr) == {"default", "kalman"} and not res.errors
     assert all(0.0 < v < 1.0 for v in res.esr.values())
+    suite = replace(suite, figure_cases=(case.name,))
     written = write_report(suite, [res], tmp_path, figures=True)
-    assert {p.name for p in written} >= {"robustness.md", "robustness.csv",
-                                         "robustness_esr.png"}
+    slug = "".join(c if c.isalnum() else "_" for c in case.name).strip("_")
+    # the README's naming rule: <command>.md/.csv, <command>_esr*.png, <run>_force.png
+    assert {p.name for p in written} == {"robustness.md", "robustness.csv",
+                                         "robustness_esr.png", f"{slug}_force.png"}
+    assert not list(tmp_path.glob(".*.tmp"))  # written atomically, nothing left over
     md = (tmp_path / "robustness.md").read_text(encoding="utf-8")
     assert case.name in md and "| case | default |" in md
     rows = list(csv.DictReader((tmp_path / "robustness.csv").open(encoding="utf-8")))

@@ -157,13 +157,13 @@ def test_serial_sweep_records_failures_and_goes_on(small: Any) -> None:
         else:
             assert "plant" in r["error"] and "fmi2" in r["error"]
     out = res.out_dir
-    assert (out / "results.parquet").exists() and (out / "summary.md").exists()
+    assert (out / "sweep.parquet").exists() and (out / "sweep.md").exists()
     assert json.loads((out / "sweep.json").read_text())["cosim"] == cosim.__version__
     assert isinstance(esr_figure(res.spec, rows, res.spec.axes[0]), Figure)
     assert isinstance(heatmap(res.spec, rows), Figure)
-    assert (out / "esr_heatmap.png").stat().st_size > 5_000
-    assert (out / "esr_vs_plant_tau.png").exists()
-    with (out / "results.csv").open() as fh:
+    assert (out / "sweep_esr_heatmap.png").stat().st_size > 5_000
+    assert (out / "sweep_esr_vs_plant_tau.png").exists()
+    with (out / "sweep.csv").open() as fh:
         assert [int(r["row"]) for r in csv.DictReader(fh)] == list(range(24))
 
 
@@ -233,7 +233,7 @@ def test_interrupt_then_resume(tmp_path: Path, fmus: dict[str, Path],
     out = tmp_path / "out"
     with pytest.raises(KeyboardInterrupt):
         run_sweep(spec, out, workers=1, fmus=fmus, progress=False, plots=False)
-    with (out / "results.csv").open("a") as fh:
+    with (out / "sweep.csv").open("a") as fh:
         fh.write("7,test2,7,12")  # a line cut short by a killed process
     monkeypatch.setattr("cosim.sweep.run.serial", real_serial)
     with pytest.raises(Exception, match="--resume"):
@@ -255,7 +255,7 @@ def test_ctrl_c_in_the_cli_keeps_finished_rows(tmp_path: Path, fmus: dict[str, P
                              "--workers", "2", "--out", str(out),
                              "--fmu-dir", str(fmu_dir)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    csv_path = out / "results.csv"
+    csv_path = out / "sweep.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
         if csv_path.exists() and csv_path.read_text().count("\n") >= 3:

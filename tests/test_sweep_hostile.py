@@ -60,12 +60,12 @@ def test_a_silent_dask_scheduler_fails_within_the_connect_timeout(
 def test_a_value_parquet_cannot_hold_skips_parquet_not_the_sweep(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A sweep with noise_seed = 1e300 crashed the parquet writer, and --resume the same way:
-    it could never finish. The spec reader refuses such a seed now; an old results.csv that
+    it could never finish. The spec reader refuses such a seed now; an old sweep.csv that
     holds one still finishes, with the CSV as the record."""
     rows = [{"row": 0, "seed": 10**300, "esr": 0.1}, {"row": 1, "seed": 3, "esr": math.nan}]
-    path = tmp_path / "results.parquet"
+    path = tmp_path / "sweep.parquet"
     assert write_parquet(rows, {"row": "int", "seed": "int", "esr": "float"}, path) is None
-    assert "results.csv holds every row" in capsys.readouterr().err
+    assert "sweep.csv holds every row" in capsys.readouterr().err
     assert not path.exists()
     assert write_parquet(rows[1:], {"row": "int", "seed": "int", "esr": "float"}, path) == path
 

@@ -9,12 +9,12 @@ import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
+from cosim.data.output import atomic_write, write_text
 from cosim.design import ObserverDesign
-from cosim.errors import CosimUserError
 from cosim.experiments.experiment import ensure_fmus
 from cosim.fullcar.experiment import (
     CarResult,
@@ -133,22 +133,21 @@ CSV_COLUMNS = ("scenario", "corner", "esr_quarter_car", "esr_car", "esr_ratio",
 
 
 def write_table(runs: Sequence[ScenarioRun], out_dir: str | Path) -> tuple[Path, Path]:
-    """Write fullcar.md and fullcar.csv (one row per scenario and corner) in ``out_dir``."""
+    """Write fullcar.md and fullcar.csv (one row per scenario and corner) in ``out_dir``,
+    each atomically (a temporary file renamed when complete)."""
     out = Path(out_dir)
-    md, csv_path = out / "fullcar.md", out / "fullcar.csv"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        md.write_text(format_table(runs) + "\n", encoding="utf-8")
-        with csv_path.open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(CSV_COLUMNS)
-            for run in runs:
-                for r in run.rows:
-                    w.writerow([r.scenario, r.corner, r.esr_quarter, r.esr_car, r.ratio,
-                                r.nrmse_quarter, r.nrmse_car, run.body["z_b"],
-                                run.body["theta"], run.body["phi"]])
-    except OSError as exc:
-        raise CosimUserError(f"{out}: cannot write the four-corner table ({exc})") from None
+
+    def table(fh: IO[str]) -> None:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for run in runs:
+            for r in run.rows:
+                w.writerow([r.scenario, r.corner, r.esr_quarter, r.esr_car, r.ratio,
+                            r.nrmse_quarter, r.nrmse_car, run.body["z_b"],
+                            run.body["theta"], run.body["phi"]])
+
+    md = write_text(out / "fullcar.md", format_table(runs) + "\n", what="four-corner table")
+    csv_path = atomic_write(out / "fullcar.csv", table, what="four-corner table")
     return md, csv_path
 
 

@@ -9,7 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cosim.errors import CosimUserError, UsageError
+from cosim.data.output import write_text
+from cosim.errors import UsageError
 from cosim.experiments.options import add_fmu_dir
 
 if TYPE_CHECKING:
@@ -87,11 +88,7 @@ def _tune(suite: Suite, fmus: dict[str, Path], names: list[str], out: Path,
                                  f"{[e.name for e in suite.estimators]}")
     points = tune(suite, fmus, names, progress=progress)
     text = format_tuning(suite, points)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "tuning.md").write_text(text + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise CosimUserError(f"{out}: cannot write tuning.md ({exc})") from None
+    write_text(out / "tuning.md", text + "\n", what="tuning table")
     print(text)
     for n in names:
         b = best(points, n)

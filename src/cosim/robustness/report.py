@@ -5,11 +5,11 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
 
-from cosim.errors import CosimUserError
+from cosim.data.output import atomic_write, write_text
 from cosim.robustness.run import CaseResult
 from cosim.robustness.spec import Suite
 
@@ -87,23 +87,21 @@ def format_report(suite: Suite, results: list[CaseResult]) -> str:
 
 def write_report(suite: Suite, results: list[CaseResult], out: Path,
                  figures: bool = True) -> list[Path]:
-    """Write robustness.md, robustness.csv and (optionally) the figures into ``out``."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        md = out / "robustness.md"
-        md.write_text(format_report(suite, results) + "\n", encoding="utf-8")
-        path = out / "robustness.csv"
-        with path.open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(["case", "scenario", "base", "removed", "estimator", "esr", "nrmse",
-                        "liftoff", "clipped", "error"])
-            for r in results:
-                for e in suite.estimators:
-                    w.writerow([r.case.name, r.case.scenario, r.case.base, r.case.removed,
-                                e.name, r.esr.get(e.name, ""), r.nrmse.get(e.name, ""),
-                                r.liftoff, r.clipped, r.errors.get(e.name, "")])
-    except OSError as exc:
-        raise CosimUserError(f"{out}: cannot write the robustness report ({exc})") from None
+    """Write robustness.md, robustness.csv and (optionally) the figures into ``out``, each
+    atomically (a temporary file renamed when complete)."""
+    def table(fh: IO[str]) -> None:
+        w = csv.writer(fh)
+        w.writerow(["case", "scenario", "base", "removed", "estimator", "esr", "nrmse",
+                    "liftoff", "clipped", "error"])
+        for r in results:
+            for e in suite.estimators:
+                w.writerow([r.case.name, r.case.scenario, r.case.base, r.case.removed,
+                            e.name, r.esr.get(e.name, ""), r.nrmse.get(e.name, ""),
+                            r.liftoff, r.clipped, r.errors.get(e.name, "")])
+
+    md = write_text(out / "robustness.md", format_report(suite, results) + "\n",
+                    what="robustness report")
+    path = atomic_write(out / "robustness.csv", table, what="robustness table")
     written = [md, path]
     if figures:
         written += write_figures(suite, results, out)
@@ -118,7 +116,7 @@ def write_figures(suite: Suite, results: list[CaseResult], out: Path) -> list[Pa
     for r in results:
         if r.case.name in suite.figure_cases:
             slug = "".join(c if c.isalnum() else "_" for c in r.case.name).strip("_")
-            written.append(save_figure(trace_figure(suite, r), out / f"trace_{slug}.png"))
+            written.append(save_figure(trace_figure(suite, r), out / f"{slug}_force.png"))
     return written
 
 

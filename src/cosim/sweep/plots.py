@@ -72,14 +72,15 @@ def axis_label(name: str) -> str:
 
 
 def sweep_figures(spec: SweepSpec, rows: Sequence[Record], out_dir: Path) -> list[Path]:
-    """Write ``esr_vs_<param>.png`` per varied parameter that is not a seed, ``esr_spread.png``
-    when seeds are drawn, and ``esr_heatmap.png`` for a 2-D grid."""
-    paths = [save_figure(esr_figure(spec, rows, a), out_dir / f"esr_vs_{_slug(a.name)}.png")
+    """Write ``sweep_esr_vs_<param>.png`` per varied parameter that is not a seed,
+    ``sweep_esr_spread.png`` when seeds are drawn, and ``sweep_esr_heatmap.png`` for a 2-D
+    grid."""
+    paths = [save_figure(esr_figure(spec, rows, a), out_dir / f"sweep_esr_vs_{_slug(a.name)}.png")
              for a in spec.axes if not is_seed(a.name)]
     if any(is_seed(a.name) for a in spec.axes):
-        paths.append(save_figure(spread_figure(spec, rows), out_dir / "esr_spread.png"))
+        paths.append(save_figure(spread_figure(spec, rows), out_dir / "sweep_esr_spread.png"))
     if len(spec.grid) == 2:
-        paths.append(save_figure(heatmap(spec, rows), out_dir / "esr_heatmap.png"))
+        paths.append(save_figure(heatmap(spec, rows), out_dir / "sweep_esr_heatmap.png"))
     return paths
 
 

@@ -3,10 +3,10 @@
 The spec (:mod:`cosim.sweep.spec`) names base scenarios and the parameters to vary; it is
 expanded into rows, each fully determined by its values. The rows run serially, in a local
 process pool (default: one worker per core) or on a Dask distributed cluster
-(:mod:`cosim.sweep.executors`); each finished row is appended to ``results.csv`` at once
+(:mod:`cosim.sweep.executors`); each finished row is appended to ``sweep.csv`` at once
 (:mod:`cosim.sweep.table`), so an interrupted sweep loses no finished row and ``--resume``
 computes only the missing ones. At the end the table is sorted by row and written as parquet
-too (with pyarrow), with ``summary.md``, ``sweep.json`` and the figures
+too (with pyarrow), with ``sweep.md``, ``sweep.json`` and the figures
 (:mod:`cosim.sweep.plots`).
 """
 
@@ -66,7 +66,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
               scheduler: str | None = None, resume: bool = False, overwrite: bool = False,
               fmus: Mapping[str, Path] | None = None, progress: bool | None = None,
               plots: bool = True, connect_timeout: float = CONNECT_TIMEOUT) -> SweepResult:
-    """Run every row of ``spec`` not already in ``out_dir/results.csv``.
+    """Run every row of ``spec`` not already in ``out_dir/sweep.csv``.
 
     ``workers`` 1 runs serially in this process, N > 1 in a pool of N processes (default:
     the cores); ``scheduler`` (``tcp://host:port``) runs on that Dask cluster instead,
@@ -82,7 +82,7 @@ def _run_sweep(spec: SweepSpec, out: Path, workers: int | None, scheduler: str |
                resume: bool, overwrite: bool, fmus: Mapping[str, Path] | None,
                progress: bool | None, plots: bool, connect_timeout: float) -> SweepResult:
     tasks = expand(spec)
-    table = ResultTable(out / "results.csv", columns(spec))
+    table = ResultTable(out / "sweep.csv", columns(spec))
     done = table.open(resume=resume, overwrite=overwrite, keys={t.key for t in tasks})
     try:
         todo = [t for t in tasks if t.key not in done]
@@ -147,7 +147,7 @@ def record(spec: SweepSpec, task: Task, outcome: Outcome) -> Record:
 def _reports(res: SweepResult, plots: bool) -> list[Path]:
     out = res.out_dir
     files = []
-    summary = out / "summary.md"
+    summary = out / "sweep.md"
     write_text(summary, summary_markdown(res.spec, res.rows), what="sweep summary")
     files.append(summary)
     meta = out / "sweep.json"
@@ -230,8 +230,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "sweep",
         help="parameter sweeps and Monte Carlo runs: one tidy table, plots, resumable",
         description="Run every row of a sweep spec (base scenarios x grid x seeded random "
-        "draws) and write results.csv (and results.parquet with pyarrow), one row per run "
-        "with the varied values, ESR, NRMSE, status, error and wall time; summary.md; "
+        "draws) and write sweep.csv (and sweep.parquet with pyarrow), one row per run "
+        "with the varied values, ESR, NRMSE, status, error and wall time; sweep.md; "
         "ESR plots. Rows are written as they finish: after Ctrl-C, --resume runs only "
         "the missing rows. Results are identical bit for bit whatever the executor.",
     )
@@ -251,9 +251,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default: results/sweeps/SPEC)")
     add_fmu_dir(p)
     p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted sweep: skip rows already in DIR/results.csv")
+                   help="continue an interrupted sweep: skip rows already in DIR/sweep.csv")
     p.add_argument("--overwrite", action="store_true",
-                   help="discard an existing DIR/results.csv and start again")
+                   help="discard an existing DIR/sweep.csv and start again")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.add_argument("--dry-run", action="store_true",
                    help="validate the spec and print the number of runs, run nothing")
@@ -288,9 +288,9 @@ def _run_cli(args: argparse.Namespace) -> int:
                         resume=args.resume, overwrite=args.overwrite, fmus=fmus,
                         plots=not args.no_plots, connect_timeout=args.connect_timeout)
     except KeyboardInterrupt:
-        raise Interrupted(f"finished rows are in {out / 'results.csv'} (continue with "
+        raise Interrupted(f"finished rows are in {out / 'sweep.csv'} (continue with "
                           "--resume)") from None
-    print((out / "summary.md").read_text(encoding="utf-8"))
+    print((out / "sweep.md").read_text(encoding="utf-8"))
     print(f"{res.computed} runs now ({res.executor}), {res.skipped} resumed, {res.failed} "
           f"failed, {res.elapsed:.1f} s")
     for path in res.files:

@@ -42,7 +42,7 @@ def columns(spec: SweepSpec) -> dict[str, str]:
 
 
 class ResultTable:
-    """results.csv of a sweep, appended and flushed after every finished row."""
+    """sweep.csv of a sweep, appended and flushed after every finished row."""
 
     def __init__(self, path: Path, kinds: Mapping[str, str]) -> None:
         self.path = path
@@ -152,7 +152,7 @@ def write_parquet(rows: Sequence[Record], kinds: Mapping[str, str], path: Path) 
     """The same table as parquet, when pyarrow is installed (NaN indices become nulls).
 
     Written atomically. A value parquet cannot hold (an integer beyond 64 bits in an old
-    results.csv) skips the parquet file with a warning: results.csv holds every row anyway.
+    sweep.csv) skips the parquet file with a warning: sweep.csv holds every row anyway.
     """
     try:
         import pyarrow as pa
@@ -216,7 +216,7 @@ def summary_markdown(spec: SweepSpec, rows: Sequence[Record]) -> str:
         parts += ["## Failed runs", ""]
         parts += [f"- row {r['row']} ({_describe(spec, r)}): {r['error']}" for r in failures[:20]]
         if len(failures) > 20:
-            parts.append(f"- ... and {len(failures) - 20} more (see results.csv)")
+            parts.append(f"- ... and {len(failures) - 20} more (see sweep.csv)")
     return "\n".join(parts).rstrip() + "\n"
 
 
