@@ -61,8 +61,8 @@ def _observer_variants() -> dict[str, dict[str, float | int]]:
 
 
 CASES = {"pwm": ("pwm", {}), "road": ("road", {}), "qov": ("qov", {}),
-         "sensor": ("sensor", {}), **{k: ("observer", p) for k, p in
-                                      _observer_variants().items()}}
+         "sensor": ("sensor", {}), "fullcar": ("fullcar", {}),
+         **{k: ("observer", p) for k, p in _observer_variants().items()}}
 
 
 @pytest.mark.parametrize("case", list(CASES))

@@ -24,14 +24,14 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data import fmu_src_dir
-from cosim.errors import CosimUserError
+from cosim.errors import FmuError
 from cosim.vehicle.params import Parameters
 
 #: Folder holding the C sources of the FMUs.
 FMU_SRC = fmu_src_dir()
 
 #: Model folders, in build order.
-MODELS = ("pwm", "road", "qov", "sensor", "observer")
+MODELS = ("pwm", "road", "qov", "sensor", "observer", "fullcar")
 
 TYPES = ("Real", "Integer", "Boolean")
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -56,6 +56,7 @@ UNITS: dict[str, dict[str, int]] = {
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
     "m3": {"m": 3},
+    "kg.m2": {"kg": 1, "m": 2},
 }
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -65,7 +66,7 @@ _KEYS = {
 }
 
 
-class DeclarationError(CosimUserError, ValueError):
+class DeclarationError(FmuError, ValueError):
     """A variables.toml is invalid; the message names the file and the variable."""
 
 

@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cosim.data import recording_dir
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, UsageError
+from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.experiments.sampled import ObserverStepper, estimate, input_limits
 
 if TYPE_CHECKING:
@@ -81,10 +82,10 @@ def parse_columns(text: str | None) -> dict[str, str]:
     for item in text.split(","):
         key, sep, value = (s.strip() for s in item.partition("="))
         if not sep or not key or not value:
-            raise ReplayError(f"--columns: {item.strip()!r} is not FIELD=COLUMN "
+            raise UsageError(f"--columns: {item.strip()!r} is not FIELD=COLUMN "
                               f"(fields: {', '.join(FIELDS)})")
         if key not in FIELDS:
-            raise ReplayError(f"--columns: unknown field {key!r} (fields: {', '.join(FIELDS)})")
+            raise UsageError(f"--columns: unknown field {key!r} (fields: {', '.join(FIELDS)})")
         mapping[key] = value
     return mapping
 
@@ -265,12 +266,12 @@ def observer_fmu(fmu_dir: str | Path | None) -> Path:
     return fmus_in(fmu_dir, ("observer",))["observer"]
 
 
-def load_design(path: str | None) -> ObserverDesign:
-    """A design record (re-verified), or the default design of the parameter file."""
-    from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import default_design
+def load_design(path: str | None, params: str | None = None) -> ObserverDesign:
+    """A design record (re-verified), or the default design of the parameter file
+    ``params`` (default: the shipped one)."""
+    from cosim.experiments.options import design_of
 
-    return ObserverDesign.from_json(path) if path else default_design()
+    return design_of(path, params)
 
 
 # --------------------------------------------------------------------------- example data
@@ -284,7 +285,7 @@ def make_example_recording(path: str | Path, *, scenario: str = "test5",
     with ``path="models/example_recording.csv"``.
 
     The scenario's road, PWM and QoVPlant FMUs run for ``duration`` s at the scenario's 1 ms
-    step (sensor noise of decision 5 on). Each sample after the first is kept with
+    step (the plant's sensor noise on, eq 7 dC). Each sample after the first is kept with
     probability ``keep`` (seeded), so the time steps are 1, 2, 3 ... ms as from a logger that
     drops samples. Columns: time, acc_s, acc_us (noisy, m/s2), u (duty), F_D (the plant's
     true damper force, standing in for a load cell), 9 significant digits.
@@ -339,9 +340,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="seconds after the first sample left out of ESR/NRMSE (default 1)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/replay/<DATA name>)")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the HinfObserver.fmu in this folder as is "
-                   "(default: the build in the FMU cache)")
+    add_params(p, "Table 1 parameter file (TOML) whose default design is used when no "
+               "--design is given (default: the shipped inove_1to5.toml)")
+    add_fmu_dir(p)
     p.set_defaults(handler=_run_replay)
 
 
@@ -354,7 +355,7 @@ def _run_replay(args: argparse.Namespace) -> int:
     check_positive(args.transient, "--transient", zero=True)
     rec = load_recording(args.data, parse_columns(args.columns),
                          skip_bad_rows=args.skip_bad_rows)
-    design = load_design(args.design)
+    design = load_design(args.design, args.params)
     out = output_folder(Path(args.out) if args.out else Path("results") / "replay" /
                         rec.path.stem)
     try:

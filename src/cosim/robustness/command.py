@@ -9,7 +9,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from cosim.errors import CosimUserError
+from cosim.data.output import write_text
+from cosim.errors import UsageError
+from cosim.experiments.options import add_fmu_dir
 
 if TYPE_CHECKING:
     from cosim.robustness.spec import Suite
@@ -39,20 +41,18 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tune", metavar="NAME", nargs="*", default=None,
                    help="tune the noise settings of these estimators (default: every "
                    "estimator with noise settings) on the tuning case, print the grid")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="build the FMUs into this folder, or use those there if up to date "
-                   "(default: the per-user FMU cache)")
+    add_fmu_dir(p)
     p.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from cosim.experiments.experiment import ensure_fmus
+    from cosim.experiments.options import fmus_of
     from cosim.robustness.report import format_report, write_report
     from cosim.robustness.run import run_suite
     from cosim.robustness.spec import load_suite
 
     suite = load_suite(args.suite)
-    fmus = ensure_fmus(args.fmu_dir)
+    fmus = fmus_of(args)
     out = Path(args.out)
 
     def progress(msg: str) -> None:
@@ -64,7 +64,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.cases:
         cases = tuple(c for c in cases if fnmatch.fnmatch(c.name, args.cases))
         if not cases:
-            raise CosimUserError(f"--cases {args.cases!r} matches no case; cases: "
+            raise UsageError(f"--cases {args.cases!r} matches no case; cases: "
                                  f"{[c.name for c in suite.cases]}")
     results = run_suite(suite, fmus, cases, progress)
     written = write_report(suite, results, out, figures=not args.no_figures)
@@ -84,15 +84,11 @@ def _tune(suite: Suite, fmus: dict[str, Path], names: list[str], out: Path,
     names = names or tunable
     for n in names:
         if n not in [e.name for e in suite.estimators]:
-            raise CosimUserError(f"--tune: no estimator {n!r}; estimators: "
+            raise UsageError(f"--tune: no estimator {n!r}; estimators: "
                                  f"{[e.name for e in suite.estimators]}")
     points = tune(suite, fmus, names, progress=progress)
     text = format_tuning(suite, points)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "tuning.md").write_text(text + "\n", encoding="utf-8")
-    except OSError as exc:
-        raise CosimUserError(f"{out}: cannot write tuning.md ({exc})") from None
+    write_text(out / "tuning.md", text + "\n", what="tuning table")
     print(text)
     for n in names:
         b = best(points, n)
