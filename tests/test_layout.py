@@ -1,7 +1,7 @@
 """The package layout: packages by concern, and data flowing one way between them.
 
 parameters (vehicle) -> design -> FMU build -> master -> experiments -> estimators ->
-hil, sweep, robustness -> cli.
+hil, sweep, robustness -> identify -> cli.
 A module may import from its own package and from the layers before its own, never after,
 and never another module's underscore names.
 """
@@ -25,6 +25,7 @@ LAYERS = (
     ("cosim.experiments",),
     ("cosim.estimators",),
     ("cosim.hil", "cosim.sweep", "cosim.robustness"),
+    ("cosim.identify",),
     ("cosim.cli",),
 )
 PACKAGES = [name for layer in LAYERS for name in layer if name not in ("cosim.errors",

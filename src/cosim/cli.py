@@ -56,7 +56,8 @@ def _parser() -> argparse.ArgumentParser:
 
 #: Modules that add their own subcommands through ``register_cli(subparsers)``.
 FEATURE_MODULES = ("cosim.experiments.export", "cosim.hil.bridge", "cosim.hil.rig_emulator",
-                   "cosim.hil.replay", "cosim.sweep.run", "cosim.robustness.command")
+                   "cosim.hil.replay", "cosim.sweep.run", "cosim.robustness.command",
+                   "cosim.identify.command")
 
 
 def _add_design(sub: argparse._SubParsersAction) -> None:

@@ -56,20 +56,30 @@ class Recording:
     force: np.ndarray | None
     skipped: int = 0
     reasons: list[str] = field(default_factory=list)  # the first few skip reasons
+    extra: dict[str, np.ndarray] = field(default_factory=dict)  # fields beyond FIELDS
+
+    def column(self, name: str) -> np.ndarray | None:
+        """A logical field's samples (``F_D`` is :attr:`force`), None when not recorded."""
+        if name == "F_D":
+            return self.force
+        if name in FIELDS:
+            return getattr(self, name)
+        return self.extra.get(name)
 
 
-def parse_columns(text: str | None) -> dict[str, str]:
-    """``time=t,acc_s=a1,...`` -> {field: CSV column}; fields not given keep their names."""
-    mapping = {f: f for f in FIELDS}
+def parse_columns(text: str | None, fields: tuple[str, ...] = FIELDS) -> dict[str, str]:
+    """``time=t,acc_s=a1,...`` -> {field: CSV column}; fields not given keep their names.
+    ``fields``: the logical fields a command reads (replay's :data:`FIELDS` by default)."""
+    mapping = {f: f for f in fields}
     if not text:
         return mapping
     for item in text.split(","):
         key, sep, value = (s.strip() for s in item.partition("="))
         if not sep or not key or not value:
             raise ReplayError(f"--columns: {item.strip()!r} is not FIELD=COLUMN "
-                              f"(fields: {', '.join(FIELDS)})")
-        if key not in FIELDS:
-            raise ReplayError(f"--columns: unknown field {key!r} (fields: {', '.join(FIELDS)})")
+                              f"(fields: {', '.join(fields)})")
+        if key not in fields:
+            raise ReplayError(f"--columns: unknown field {key!r} (fields: {', '.join(fields)})")
         mapping[key] = value
     return mapping
 
@@ -83,16 +93,26 @@ def recording_path(name_or_path: str | Path) -> Path:
 
 
 def load_recording(path: str | Path, columns: Mapping[str, str] | None = None, *,
-                   skip_bad_rows: bool = False, force_required: bool | None = None
-                   ) -> Recording:
+                   skip_bad_rows: bool = False, force_required: bool | None = None,
+                   required: tuple[str, ...] = ()) -> Recording:
     """Read and check a recording (a file, or a shipped one by name); see the module
-    docstring for the rules."""
+    docstring for the rules.
+
+    ``columns`` maps each logical field to its CSV column (:func:`parse_columns`); fields
+    beyond :data:`FIELDS` land in :attr:`Recording.extra` when their column exists. The
+    fields of :data:`REQUIRED` and ``required`` must exist; so must F_D when
+    ``force_required`` (default: when its column was mapped to another name) and any other
+    field mapped to another name.
+    """
     path = recording_path(path)
     mapping = dict(columns) if columns is not None else parse_columns(None)
     want_force = force_required if force_required is not None else mapping["F_D"] != "F_D"
+    must = {*REQUIRED, *required, *(f for f, c in mapping.items() if f != c and f != "F_D")}
+    if want_force:
+        must.add("F_D")
     try:
         with path.open(newline="", encoding="utf-8") as fh:
-            return _Reader(path, mapping, skip_bad_rows, want_force).read(fh)
+            return _Reader(path, mapping, skip_bad_rows, must).read(fh)
     except FileNotFoundError:
         raise ReplayError(f"{path}: recording not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -104,8 +124,8 @@ class _BadRow(Exception):
 
 
 class _Reader:
-    def __init__(self, path: Path, mapping: dict[str, str], skip: bool, want_force: bool) -> None:
-        self.path, self.mapping, self.skip, self.want_force = path, mapping, skip, want_force
+    def __init__(self, path: Path, mapping: dict[str, str], skip: bool, must: set[str]) -> None:
+        self.path, self.mapping, self.skip, self.must = path, mapping, skip, must
         self.rows: list[list[float]] = []
         self.skipped = 0
         self.reasons: list[str] = []
@@ -135,11 +155,11 @@ class _Reader:
 
     def _indices(self, header: list[str], line: int) -> dict[str, int]:
         index = {}
-        for f in FIELDS:
+        for f in self.mapping:
             name = self.mapping[f]
             if name in header:
                 index[f] = header.index(name)
-            elif f in REQUIRED or self.want_force:
+            elif f in self.must:
                 raise ReplayError(f"{self.path}: row {line}: missing column {name!r} for {f} "
                                   f"(header has: {', '.join(header)}; map it with --columns "
                                   f"{f}=NAME)")
@@ -172,7 +192,8 @@ class _Reader:
         data = np.array(self.rows)
         col = {f: data[:, j] for j, f in enumerate(index)}
         return Recording(self.path, col["time"], col["acc_s"], col["acc_us"], col["u"],
-                         col.get("F_D"), self.skipped, self.reasons)
+                         col.get("F_D"), self.skipped, self.reasons,
+                         {f: v for f, v in col.items() if f not in FIELDS})
 
 
 # --------------------------------------------------------------------------- replay

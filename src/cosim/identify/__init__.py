@@ -1,0 +1,17 @@
+"""Identification of the damper from a rig recording (``cosim identify``).
+
+- :mod:`cosim.identify.plant` — the QoVPlant FMU stepped over a recording's road and duty;
+- :mod:`cosim.identify.models` — the damper structures a fit can take (tanh, tanh with the lag
+  on the field, Bouc-Wen, Spencer) and what each fits;
+- :mod:`cosim.identify.fit` — the recording's checks and split, the output-error least-squares
+  fit, standard errors, correlations, identifiability warnings, the ranking;
+- :mod:`cosim.identify.report` — the parameter file, the report, the residual figure;
+- :mod:`cosim.identify.example` — recordings made by the package's own plant (the shipped
+  ``identify_example.csv``);
+- :mod:`cosim.identify.command` — the CLI.
+
+It reads recordings as ``cosim replay`` does (:mod:`cosim.hil.replay`), scores with
+:mod:`cosim.experiments.metrics` and writes parameter files that
+:func:`~cosim.vehicle.params.load_parameter_file` reads, so the result drives ``cosim design
+--params``, ``cosim build --design`` and ``cosim replay --design`` unchanged.
+"""

@@ -1,0 +1,161 @@
+"""``cosim identify``: a recording in, an identified parameter file (and its report) out."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+from cosim.identify.models import CANDIDATES
+
+#: The candidates fitted without ``--model``: the observer's two structures. ``all`` adds the
+#: hysteretic ones (stiff: minutes instead of seconds on the shipped example).
+DEFAULT_MODELS = ("tanh", "tanh-field")
+
+
+def register_cli(sub: argparse._SubParsersAction) -> None:
+    """Add ``cosim identify``."""
+    p = sub.add_parser(
+        "identify", help="identify the damper (and vehicle) parameters from a rig recording",
+        description="Fit the damper's parameters to a recording by least squares on the "
+        "simulated model output: the package's quarter car (the QoVPlant FMU) is driven by "
+        "the recorded road displacement and duty, and its damper force, deflection and "
+        "accelerations are compared with the measured ones. Each damper model of --model is "
+        "fitted and ranked by its error on the validation part (the end of the recording, "
+        "which the fit does not see). Writes a parameter file for `cosim design --params` "
+        "with the best tanh fit's values, their standard errors and correlations, a report, "
+        "a residual figure and the validation part as a recording for `cosim replay`. Bad "
+        "recordings and failed fits are errors naming the file (and row and column).")
+    p.add_argument("data", metavar="RECORDING",
+                   help="recording CSV with a header row (or a shipped one by name: "
+                   "identify_example)")
+    p.add_argument("--out", metavar="ID.toml", required=True,
+                   help="the parameter file to write; the report, figure and validation part "
+                   "go beside it as ID_report.md, ID_residuals.png and ID_validation.csv")
+    p.add_argument("--params", metavar="BASE.toml", default=None,
+                   help="parameter file of the start values, of what is not fitted and of the "
+                   "[design] table (default: the shipped Table 1 file)")
+    p.add_argument("--model", metavar="M[,M...]", default=",".join(DEFAULT_MODELS),
+                   help=f"damper models to fit and rank: {', '.join(CANDIDATES)}, or all "
+                   f"(default: {','.join(DEFAULT_MODELS)}, the observer's two structures)")
+    p.add_argument("--fit-vehicle", action="store_true",
+                   help="fit the masses and stiffnesses m_s, m_us, k_s, k_t too")
+    p.add_argument("--columns", metavar="MAP", default=None,
+                   help="FIELD=COLUMN pairs, comma separated, for fields whose column has "
+                   "another name: time, acc_s, acc_us, u, z_r (the road displacement under the "
+                   "wheel, the rig actuator's position; required), F_D (load cell) and z_def "
+                   "(LVDT; one of the two required), e.g. z_r=actuator,F_D=load_cell")
+    p.add_argument("--outputs", metavar="CH[,CH...]", default=None,
+                   help="measured channels the fit compares: F_D, z_def, acc_s, acc_us "
+                   "(default: all the recording has)")
+    p.add_argument("--validation", type=float, default=0.3, metavar="FRACTION",
+                   help="fraction of the recording at its end kept for validation (default 0.3)")
+    p.add_argument("--transient", type=float, default=1.0, metavar="S",
+                   help="seconds at the start left out of the fit: the simulated plant starts "
+                   "at rest (default 1)")
+    p.add_argument("--skip-bad-rows", action="store_true",
+                   help="skip and count rows with bad cells or non-increasing time")
+    p.add_argument("--fmu-dir", metavar="DIR", default=None,
+                   help="use the QoVPlant.fmu in this folder (default: the build in the FMU "
+                   "cache)")
+    p.add_argument("--no-figure", dest="figure", action="store_false",
+                   help="write no residual figure")
+    p.set_defaults(handler=_run_identify)
+
+
+def _models(text: str) -> tuple[str, ...]:
+    names = tuple(m.strip() for m in text.split(",") if m.strip())
+    return tuple(CANDIDATES) if names == ("all",) else names
+
+
+def _run_identify(args: argparse.Namespace) -> int:
+    from cosim.data.tomlfile import read_toml
+    from cosim.errors import ParameterError
+    from cosim.experiments.experiment import fmus_in
+    from cosim.hil.replay import load_recording, parse_columns, recording_path
+    from cosim.identify.fit import FIELDS, IdentificationError, identify, prepare
+    from cosim.vehicle.params import DEFAULT_PARAMS_FILE, load_parameter_file
+
+    out = Path(args.out)
+    if out.suffix != ".toml":
+        raise IdentificationError(f"--out: {out} is not a .toml file name")
+    base = load_parameter_file(args.params)
+    base_path = Path(args.params) if args.params else DEFAULT_PARAMS_FILE
+    base_raw = read_toml(base_path, "parameter file", ParameterError)
+    path = recording_path(args.data)
+    rec = load_recording(path, parse_columns(args.columns, FIELDS),
+                         skip_bad_rows=args.skip_bad_rows, required=("z_r",))
+    data = prepare(rec, validation=args.validation, transient=args.transient,
+                   outputs=args.outputs.split(",") if args.outputs else None)
+    fmu = fmus_in(args.fmu_dir, ("qov",))["qov"]
+
+    def progress(model: str) -> None:
+        print(f"  fitting {model}", file=sys.stderr, flush=True)
+
+    ident = identify(data, base.params, fmu, models=_models(args.model),
+                     fit_vehicle=args.fit_vehicle, progress=progress)
+    _write(ident, rec, out, base_raw, base_path, path, args.figure)
+    return 0
+
+
+def _write(ident, rec, out: Path, base_raw, base_path: Path, path: Path, figure: bool) -> None:
+    """Everything is made in a temporary folder beside ``out`` and checked first (the
+    parameter file must load); only then are the files moved into place."""
+    from cosim.errors import CosimUserError, ParameterError
+    from cosim.identify.report import (
+        format_report,
+        parameter_file_text,
+        residual_figure,
+        validation_rows,
+    )
+    from cosim.master.results import write_csv
+    from cosim.vehicle.params import load_parameter_file
+
+    stem = out.with_suffix("")
+    targets = {"toml": out, "report": Path(f"{stem}_report.md"),
+               "validation": Path(f"{stem}_validation.csv")}
+    if figure:
+        targets["figure"] = Path(f"{stem}_residuals.png")
+    report = format_report(ident, path)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".identify-", dir=out.parent))
+    except OSError as exc:
+        raise CosimUserError(f"--out: cannot write into {out.parent} ({exc})") from None
+    try:
+        made = {k: tmp / p.name for k, p in targets.items()}
+        made["toml"].write_text(parameter_file_text(ident, base_raw, base_path, path),
+                                encoding="utf-8")
+        try:
+            load_parameter_file(made["toml"])
+        except ParameterError as exc:  # a bug, never the user's: say so, write nothing
+            raise CosimUserError(f"{out}: the identified parameter file does not load "
+                                 f"({exc}); nothing written") from None
+        made["report"].write_text(f"# Identification from {path.name}\n\n```\n{report}\n```\n",
+                                  encoding="utf-8")
+        write_csv(validation_rows(ident, rec), made["validation"])
+        if figure:
+            from cosim.experiments.plots import save_figure
+
+            save_figure(residual_figure(ident, f"identification from {path.name}"),
+                        made["figure"])
+        for k, p in made.items():
+            os.replace(p, targets[k])
+    except OSError as exc:
+        raise CosimUserError(f"{out}: cannot write the identification ({exc})") from None
+    finally:
+        for p in tmp.iterdir():
+            p.unlink()
+        tmp.rmdir()
+    print(report)
+    print("")
+    for p in targets.values():
+        print(f"  wrote       {p}")
+    design = Path(f"{stem}_design.json")
+    fmus = Path(f"{stem}_fmus")
+    print("\nnext: design, build and validate the observer on the validation part:")
+    print(f"  cosim design --params {out} --json {design}")
+    print(f"  cosim build --design {design} --out {fmus}")
+    print(f"  cosim replay {targets['validation']} --design {design} --fmu-dir {fmus}")

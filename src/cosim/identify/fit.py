@@ -1,0 +1,396 @@
+"""Output-error identification of the damper (and optionally the vehicle) from a recording.
+
+The quarter car is simulated as the rig moved it (:mod:`cosim.identify.plant`: the QoVPlant
+FMU driven by the recorded road and duty) and its outputs are compared with the measured
+ones: the damper force (a load cell, ``F_D``), the deflection (an LVDT, ``z_def``) and the
+two accelerations. Each channel's residual is divided by its noise level, so the channels
+weigh by what they tell; the levels are the residuals' RMS of a first fit in which every
+channel counts by its own spread (a second fit from there uses them). scipy's
+``least_squares`` (trust-region reflective) adjusts the logarithms of the parameters, which
+keeps them positive and the steps relative.
+
+The fit sees the first part of the recording, after a transient (the plant starts at rest on
+the first sample: a recording that starts in motion needs the transient to forget that); the
+last part, the validation part, is simulated on from there and scored only (NRMSE of eq 21,
+ESR of eq 20, simulated against measured).
+
+Standard errors come from the Jacobian J of the weighted residuals at the optimum,
+cov = (J^T J)^-1 s^2 with s^2 the residual variance per degree of freedom, mapped from the
+logarithms to the values (sigma_p = p sigma_log p); the correlations from the same matrix. A
+parameter whose relative standard error is large, a pair whose correlation is near +-1 and a
+direction of (numerically) zero sensitivity are reported as not determined by the data.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cosim.errors import CosimUserError
+from cosim.experiments.metrics import esr, nrmse
+from cosim.hil.replay import Recording
+from cosim.identify.models import (
+    CANDIDATES,
+    RANKING_DIFF_STEP,
+    RANKING_TOLERANCE,
+    VEHICLE_PARAMETERS,
+    Candidate,
+)
+from cosim.identify.plant import OUTPUTS, PlantSimulator, SimulationError
+from cosim.vehicle.params import Parameters
+
+#: The logical fields of an identification recording (``--columns`` maps them): replay's,
+#: plus the road displacement under the wheel (required) and the LVDT's deflection.
+FIELDS = ("time", "acc_s", "acc_us", "u", "F_D", "z_r", "z_def")
+#: Measured channels that can enter the residual, and the plant output each is compared with.
+CHANNELS = {"F_D": "F_D", "z_def": "z_def", "acc_s": "acc_s_clean", "acc_us": "acc_us_clean"}
+#: Channels that measure the damper: a recording needs one of them.
+DAMPER_CHANNELS = ("F_D", "z_def")
+UNITS = {"F_D": "N", "z_def": "m", "acc_s": "m/s2", "acc_us": "m/s2"}
+
+#: Least lengths: the fit part after the transient, and the validation part, s.
+MIN_FIT_SECONDS = 1.0
+MIN_VALIDATION_SECONDS = 0.5
+MIN_SAMPLES = 200
+#: A relative standard error above this, or a correlation above this in magnitude, is reported.
+MAX_RELATIVE_ERROR = 0.5
+MAX_CORRELATION = 0.98
+#: Least squares: evaluations before "did not converge", tolerances, finite-difference step.
+MAX_EVALUATIONS = 100
+#: The hysteretic (ranking) fits: seconds of the fit part they see, evaluations they get.
+RANKING_SECONDS = 3.0
+RANKING_EVALUATIONS = 25
+TOLERANCE = 1e-10
+DIFF_STEP = 1e-6
+
+
+class IdentificationError(CosimUserError, ValueError):
+    """A recording cannot be identified from, or a fit failed; the message names the file."""
+
+
+@dataclass(frozen=True)
+class Data:
+    """A recording checked for identification, split into its fit and validation parts."""
+
+    path: Path
+    time: np.ndarray
+    z_r: np.ndarray
+    u: np.ndarray
+    measured: dict[str, np.ndarray]  # channel -> samples, the channels of the residual
+    n_fit: int  # samples [0, n_fit) are the fit part, [n_fit, n) the validation part
+    first: int  # first sample of the fit part's residual (after the transient)
+
+    @property
+    def primary(self) -> str:
+        """The channel the candidates are ranked by: the force when measured, else the
+        deflection."""
+        return next(c for c in DAMPER_CHANNELS if c in self.measured)
+
+    @property
+    def validation_start(self) -> float:
+        return float(self.time[self.n_fit])
+
+
+def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
+            outputs: Sequence[str] | None = None) -> Data:
+    """Check a recording (loaded with :data:`FIELDS`) for identification and split it.
+
+    Raises :class:`IdentificationError` naming the file for: no road column, neither force nor
+    deflection, too short a recording, a duty or a road that never varies in the fit part.
+    """
+    src = rec.path
+    z_r = rec.column("z_r")
+    if z_r is None:
+        raise IdentificationError(f"{src}: missing column for z_r, the road displacement "
+                                  "under the wheel (the rig actuator's position), which drives "
+                                  "the simulated quarter car (map it with --columns z_r=NAME)")
+    if not 0.05 <= validation <= 0.8:
+        raise IdentificationError(f"--validation: a fraction in [0.05, 0.8], got {validation!r}")
+    if transient < 0:
+        raise IdentificationError(f"--transient: a time >= 0 s, got {transient!r}")
+    present = [c for c in CHANNELS if rec.column(c) is not None]
+    chosen = list(outputs) if outputs else present
+    for c in chosen:
+        if c not in CHANNELS:
+            raise IdentificationError(f"--outputs: unknown channel {c!r} (channels: "
+                                      f"{', '.join(CHANNELS)})")
+        if c not in present:
+            raise IdentificationError(f"{src}: --outputs names {c}, which the recording has "
+                                      "no column for")
+    if not any(c in chosen for c in DAMPER_CHANNELS):
+        raise IdentificationError(f"{src}: no measured damper force (F_D, a load cell) or "
+                                  "deflection (z_def, an LVDT) to fit the damper to (map the "
+                                  "columns with --columns F_D=NAME,z_def=NAME)")
+    t = rec.time
+    duration = float(t[-1] - t[0])
+    t_val = float(t[0]) + (1.0 - validation) * duration
+    n_fit = int(np.searchsorted(t, t_val))
+    first = int(np.searchsorted(t, t[0] + transient - 1e-12))
+    need = (transient + MIN_FIT_SECONDS) / (1.0 - validation)
+    need = max(need, MIN_VALIDATION_SECONDS / validation)
+    if (duration < need - 1e-9 or n_fit - first < MIN_SAMPLES
+            or len(t) - n_fit < MIN_SAMPLES // 2):
+        raise IdentificationError(
+            f"{src}: too short to identify from: {duration:.3g} s in {len(t)} samples; needs at "
+            f"least {need:.3g} s ({transient:g} s transient and {MIN_FIT_SECONDS:g} s to fit, "
+            f"{validation:.0%} of it kept for validation, >= {MIN_VALIDATION_SECONDS:g} s) and "
+            f"{MIN_SAMPLES} samples to fit")
+    u_fit = rec.u[:n_fit]
+    if float(np.ptp(u_fit)) < 1e-6:
+        raise IdentificationError(
+            f"{src}: the duty u never varies in the fit part (always {u_fit[0]:g}): the "
+            "yield force f_c and the damper's lag cannot be told apart from the motion alone; "
+            "record with a varying duty (e.g. the random PWM of section 4.1)")
+    if float(np.ptp(z_r[:n_fit])) == 0.0:
+        raise IdentificationError(f"{src}: the road z_r never moves in the fit part: nothing "
+                                  "excites the damper")
+    measured = {c: np.asarray(rec.column(c), dtype=float) for c in CHANNELS if c in chosen}
+    return Data(src, t, np.asarray(z_r, dtype=float), rec.u, measured, n_fit, first)
+
+
+@dataclass(frozen=True)
+class Fit:
+    """One candidate's fit: the values, their standard errors and correlations, the scores."""
+
+    candidate: Candidate
+    names: tuple[str, ...]  # fitted parameters, FMU names
+    start: dict[str, float]  # start values
+    values: dict[str, float]  # fitted values
+    std_errors: dict[str, float]  # standard errors (inf: not determined)
+    correlation: np.ndarray  # correlations of the fitted parameters, in ``names`` order
+    condition: float  # condition number of the weighted Jacobian (log parameters)
+    sigma: dict[str, float]  # channel -> noise level the residual was weighted by
+    fit_nrmse: dict[str, float]  # channel -> NRMSE on the fit part (after the transient)
+    validation_nrmse: dict[str, float]  # channel -> NRMSE on the validation part
+    validation_esr: dict[str, float]  # channel -> ESR on the validation part
+    simulated: np.ndarray  # plant OUTPUTS over the whole recording, fitted values
+    plant: dict[str, float | int]  # every plant parameter of the fitted model
+    evaluations: int
+    warnings: list[str] = field(default_factory=list)
+
+    def score(self, channel: str) -> float:
+        return self.validation_nrmse[channel]
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Every candidate's fit, ranked by the validation NRMSE of the primary channel."""
+
+    data: Data
+    base: Parameters
+    fits: list[Fit]  # best first
+    fit_vehicle: bool
+
+    @property
+    def best(self) -> Fit:
+        """The best fit the observer can carry (a tanh damper)."""
+        return next(f for f in self.fits if f.candidate.observer)
+
+    def parameters(self) -> Parameters:
+        """The base parameter set with the best observer fit's values."""
+        v = self.best.values
+        from dataclasses import replace
+
+        return replace(self.base, **{k: v[k] for k in v})
+
+
+def identify(data: Data, base: Parameters, fmu: str | Path, *,
+             models: Sequence[str] = tuple(CANDIDATES), fit_vehicle: bool = False,
+             progress: Callable[[str], None] | None = None) -> Identification:
+    """Fit every candidate of ``models`` to ``data``, starting from ``base``; rank them.
+
+    The tanh candidates (the observer's) come first, each to convergence; the hysteretic
+    ones after them, weighted by the noise levels the first tanh fit found (see
+    :func:`fit_candidate`). Raises :class:`IdentificationError` for an unknown model, no tanh
+    candidate, or a tanh fit that does not converge.
+    """
+    for m in models:
+        if m not in CANDIDATES:
+            raise IdentificationError(f"--model: unknown damper model {m!r} (models: "
+                                      f"{', '.join(CANDIDATES)}, or all)")
+    if not any(CANDIDATES[m].observer for m in models):
+        raise IdentificationError("--model: name tanh or tanh-field too: the observer, and so "
+                                  "the parameter file, carries the tanh damper")
+    order = sorted(dict.fromkeys(models), key=lambda m: not CANDIDATES[m].observer)
+    fits: list[Fit] = []
+    with PlantSimulator(fmu) as sim:
+        for m in order:
+            if progress:
+                progress(m)
+            sigma = fits[0].sigma if fits else None
+            fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma))
+    fits.sort(key=lambda f: (not math.isfinite(f.score(data.primary)), f.score(data.primary)))
+    return Identification(data, base, fits, fit_vehicle)
+
+
+def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candidate,
+                  fit_vehicle: bool = False, sigma: dict[str, float] | None = None) -> Fit:
+    """The output-error fit of one candidate.
+
+    A tanh candidate (the observer's) is fitted twice, to :data:`TOLERANCE`: each channel
+    weighted by its spread, then by the first fit's residual RMS, and must converge. A
+    hysteretic one, which only ranks, is fitted once with ``sigma`` (the noise levels of the
+    tanh fit), on at most :data:`RANKING_SECONDS` of the fit part, to
+    :data:`~cosim.identify.models.RANKING_TOLERANCE` and within :data:`RANKING_EVALUATIONS`;
+    one that stops there is kept with a warning that says so (its validation error is then
+    what it reached, an upper bound of what the structure can do).
+    """
+    from scipy.optimize import least_squares
+
+    fixed = cand.plant_values(base)
+    names = cand.free + (VEHICLE_PARAMETERS if fit_vehicle else ())
+    start = {n: float(fixed[n]) for n in names}
+    for n, v in start.items():
+        if not v > 0:
+            raise IdentificationError(f"--params: the start value of {n} is {v!r}; the fit "
+                                      "needs positive start values")
+    p0 = np.array([start[n] for n in names])
+    first = data.first
+    nf = data.n_fit
+    if not cand.observer:
+        nf = min(nf, int(np.searchsorted(data.time, data.time[first] + RANKING_SECONDS)))
+    cols = {c: OUTPUTS.index(CHANNELS[c]) for c in data.measured}
+    meas = {c: v[first:nf] for c, v in data.measured.items()}
+    sl = slice(0, nf)
+
+    def plant(x: np.ndarray) -> dict[str, float | int]:
+        out = {**fixed, **dict(zip(names, (p0 * np.exp(x)).tolist(), strict=True))}
+        for name, src in cand.tied:
+            out[name] = float(fixed[name]) * out[src] / float(fixed[src])
+        return out
+
+    def simulate(x: np.ndarray, part: slice) -> np.ndarray:
+        return sim.run(plant(x), data.time[part], data.z_r[part], data.u[part])
+
+    def residual(x: np.ndarray, sigma: dict[str, float]) -> np.ndarray:
+        try:
+            out = simulate(x, sl)[first:]
+        except SimulationError:
+            out = np.full((nf - first, len(OUTPUTS)), np.nan)
+        r = np.concatenate([(out[:, cols[c]] - meas[c]) / sigma[c] for c in meas])
+        return r if np.all(np.isfinite(r)) else np.full(r.shape, 1e10)
+
+    spread = {c: max(float(np.std(v)), 1e-300) for c, v in meas.items()}
+    x = np.zeros(len(names))
+    evaluations = 0
+    warnings: list[str] = []
+    if cand.observer:
+        passes = [(spread, TOLERANCE, DIFF_STEP, MAX_EVALUATIONS), (None, TOLERANCE,
+                                                                    DIFF_STEP, MAX_EVALUATIONS)]
+    else:
+        passes = [(sigma or spread, RANKING_TOLERANCE, RANKING_DIFF_STEP, RANKING_EVALUATIONS)]
+    res = None
+    weights = spread
+    for given, tol, step, budget in passes:
+        weights = given if given is not None else weights
+        try:
+            res = least_squares(residual, x, args=(weights,), method="trf", diff_step=step,
+                                ftol=tol, xtol=tol, gtol=tol, max_nfev=budget)
+        except SimulationError as exc:
+            raise IdentificationError(f"{data.path}: the {cand.name} fit failed: {exc}") from None
+        evaluations += res.nfev
+        if not np.all(np.isfinite(res.x)) or (res.status <= 0 and cand.observer):
+            raise IdentificationError(
+                f"{data.path}: the {cand.name} fit did not converge in {evaluations} "
+                f"evaluations (cost {res.cost:.4g}): the recording may not excite the damper "
+                f"enough, or the start values (--params) are too far off; leave the model out "
+                f"with --model")
+        if res.status <= 0:
+            warnings.append(f"the fit stopped after {evaluations} evaluations without "
+                            "converging: its scores are what it reached, not the best the "
+                            f"{cand.name} structure can do")
+        x = res.x
+        out = simulate(x, sl)[first:]
+        rms = {c: float(np.sqrt(np.mean((out[:, cols[c]] - meas[c]) ** 2))) for c in meas}
+        # floor: a noise-free channel weighs as if its noise were 1e-9 of its spread
+        weights = {c: max(rms[c], 1e-9 * spread[c]) for c in meas}
+    assert res is not None
+    values = p0 * np.exp(x)
+    cov, cond, dead = _covariance(res.jac, res.fun, len(names))
+    se_log = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    se = values * se_log
+    se[dead] = math.inf
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se_log, se_log)
+    corr[dead, :] = np.nan
+    corr[:, dead] = np.nan
+    np.fill_diagonal(corr, 1.0)
+    full = sim.run(plant(x), data.time, data.z_r, data.u)
+    fit_nrmse, val_nrmse, val_esr = {}, {}, {}
+    n_fit = data.n_fit
+    for c, col in cols.items():
+        m = data.measured[c]
+        fit_nrmse[c] = _safe(nrmse, full[first:n_fit, col], m[first:n_fit])
+        val_nrmse[c] = _safe(nrmse, full[n_fit:, col], m[n_fit:])
+        val_esr[c] = _safe(esr, full[n_fit:, col], m[n_fit:])
+    values_d = dict(zip(names, values.tolist(), strict=True))
+    se_d = dict(zip(names, se.tolist(), strict=True))
+    warnings += _warnings(names, values_d, se_d, corr, dead)
+    warnings += _whiteness(cand.name, out, cols, meas, spread)
+    return Fit(cand, names, start, values_d, se_d, corr, cond, weights, fit_nrmse, val_nrmse,
+               val_esr, full, plant(x), evaluations, warnings)
+
+
+def _safe(metric: Callable[[np.ndarray, np.ndarray], float], est: np.ndarray,
+          act: np.ndarray) -> float:
+    try:
+        return metric(est, act)
+    except CosimUserError:  # a constant channel (e.g. no motion in the validation part)
+        return math.nan
+
+
+def _covariance(jac: np.ndarray, fun: np.ndarray, n: int
+                ) -> tuple[np.ndarray, float, np.ndarray]:
+    """(cov of the log parameters, condition number, mask of undetermined parameters)."""
+    dof = max(len(fun) - n, 1)
+    s2 = float(fun @ fun) / dof
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tol = sv[0] * max(jac.shape) * np.finfo(float).eps if sv.size and sv[0] > 0 else 0.0
+    keep = sv > tol
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    inv = (vt[keep].T / sv[keep] ** 2) @ vt[keep]
+    # a parameter is undetermined when it has a component along a null direction
+    dead = np.zeros(n, dtype=bool)
+    if not keep.all():
+        dead = np.any(np.abs(vt[~keep]) > 1e-3, axis=0)
+    return inv * s2, cond, dead
+
+
+def _warnings(names: Sequence[str], values: dict[str, float], se: dict[str, float],
+              corr: np.ndarray, dead: np.ndarray) -> list[str]:
+    out = []
+    for i, n in enumerate(names):
+        if dead[i]:
+            out.append(f"{n}: not determined by the data (the outputs do not change with it, "
+                       "alone or with the others)")
+        elif se[n] > MAX_RELATIVE_ERROR * abs(values[n]):
+            out.append(f"{n}: poorly determined (standard error {se[n] / abs(values[n]):.0%} "
+                       "of its value)")
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            r = corr[i, j]
+            if np.isfinite(r) and abs(r) > MAX_CORRELATION:
+                out.append(f"{names[i]} and {names[j]}: confounded (correlation {r:+.3f}): the "
+                           "data determine a combination of the two, not each")
+    return out
+
+
+def _whiteness(model: str, out: np.ndarray, cols: dict[str, int],
+               meas: dict[str, np.ndarray], spread: dict[str, float]) -> list[str]:
+    """A warning per channel whose residual is far from white: the standard errors assume it."""
+    warn = []
+    for c, col in cols.items():
+        r = out[:, col] - meas[c]
+        if float(np.std(r)) < 1e-6 * spread[c]:
+            continue  # noise-free: nothing to judge
+        r = r - r.mean()
+        rho = float(r[1:] @ r[:-1] / (r @ r))
+        if rho > 0.5:
+            warn.append(f"residual of {c}: correlated from sample to sample (lag-1 "
+                        f"autocorrelation {rho:.2f}): the {model} model misses part of what the "
+                        "damper does, and the standard errors are optimistic")
+    return warn
