@@ -109,7 +109,7 @@ static inline void cosim_balance(int n, double *a, double *d)
                 c += fabs(a[j * n + i]);
                 r += fabs(a[i * n + j]);
             }
-            if (c == 0.0 || r == 0.0) continue;
+            if (c == 0.0 || r == 0.0 || !isfinite(c + r)) continue;
             g = r / 2.0;
             s = c + r;
             while (c < g) { f *= 2.0; c *= 4.0; }
@@ -166,6 +166,8 @@ static inline int cosim_expm_balanced(int n, const double *a, double *e)
     double b[COSIM_EXPM_MAX * COSIM_EXPM_MAX], d[COSIM_EXPM_MAX];
     int i, j;
     if (n < 1 || n > COSIM_EXPM_MAX) return -1;
+    for (i = 0; i < n * n; i++)
+        if (!isfinite(a[i])) return -1; /* e.g. A h overflowing for an absurd step h */
     memcpy(b, a, sizeof(double) * (size_t)(n * n));
     cosim_balance(n, b, d);
     if (cosim_expm(n, b, e) != 0) return -1;

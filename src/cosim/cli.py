@@ -2,21 +2,35 @@
 
 User errors (bad files, refused designs, FMU failures) print one line ``cosim: error: ...`` on
 stderr and exit with code 2; no traceback reaches the user.
+
+Interrupts: Ctrl-C (SIGINT) and SIGTERM stop any command the same way, cleanly, and it exits
+with 130. A second signal while it is stopping changes nothing (it is reported, never raised
+into the cleanup, so it cannot leave it half done or hanging); a third one exits at once.
+Once the command has stopped, further signals are ignored until the process has exited.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from cosim import __version__
 from cosim.errors import CosimUserError
-from cosim.vehicle.design_settings import FIELDS
+from cosim.vehicle.design_settings import FIELDS, ONLY_FOR
 
+#: Exit codes. Issue 10 will split EXIT_USER_ERROR into usage, bad input, infeasible design
+#: and FMU failure; every interrupt is EXIT_INTERRUPTED (128 + SIGINT).
+EXIT_OK = 0
+EXIT_USAGE = 2  # argparse's own code for a bad command line
 EXIT_USER_ERROR = 2
+EXIT_INTERRUPTED = 130
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -25,16 +39,47 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not hasattr(args, "handler"):
         parser.print_help()
-        return EXIT_USER_ERROR
+        return EXIT_USAGE
     handler: Callable[[argparse.Namespace], int] = args.handler
+    with _interrupts():
+        try:
+            return handler(args)
+        except CosimUserError as exc:
+            if getattr(exc, "interrupted", False):  # the master stopped by Ctrl-C
+                print(f"cosim: interrupted: {exc}", file=sys.stderr)
+                return EXIT_INTERRUPTED
+            print(f"cosim: error: {exc}", file=sys.stderr)
+            return EXIT_USER_ERROR
+        except KeyboardInterrupt:
+            print("cosim: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+
+
+@contextlib.contextmanager
+def _interrupts() -> Iterator[None]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt once; later ones never raise again."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    count = [0]
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        count[0] += 1
+        if count[0] == 1:
+            raise KeyboardInterrupt
+        if count[0] == 2:  # not raised: the cleanup of the first one goes on
+            os.write(2, b"cosim: already stopping (one more signal exits at once)\n")
+        else:
+            os._exit(EXIT_INTERRUPTED)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return handler(args)
-    except CosimUserError as exc:
-        print(f"cosim: error: {exc}", file=sys.stderr)
-        return EXIT_USER_ERROR
-    except KeyboardInterrupt:
-        print("cosim: interrupted", file=sys.stderr)
-        return 130
+        yield
+    finally:
+        for sig, handler in old.items():
+            # After a signal the process is on its way out, with 130: a late one must not kill
+            # it in the interpreter's exit (which restores the default handlers, not SIG_IGN).
+            signal.signal(sig, signal.SIG_IGN if count[0] else handler)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -105,6 +150,12 @@ def _run_design(args: argparse.Namespace) -> int:
         raise CosimUserError(f"--{name.replace('_', '-')}: expected {expected}, got {got!r}")
 
     settings = settings_from(given, base=pfile.design, fail=fail)
+    for kind, names in ONLY_FOR.items():  # an option the design would ignore is a mistake
+        ignored = [n for n in names if n in given and settings.time != kind]
+        if ignored:
+            flag = "--" + ignored[0].replace("_", "-")
+            raise CosimUserError(f"{flag} applies to {kind} designs only, and this one is "
+                                 f"{settings.time} (add --time {kind})")
     result = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
     print(format_design(result, source=str(pfile.path)))
     if args.json:
@@ -119,8 +170,9 @@ def _run_design(args: argparse.Namespace) -> int:
 def _add_build(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "build",
-        help="build the four FMI 2.0 co-simulation FMUs",
-        description="Compile and package HinfObserver, QoVPlant, RoadProfile and PwmSignal "
+        help="build the five FMI 2.0 co-simulation FMUs",
+        description="Compile and package HinfObserver, QoVPlant, RoadProfile, PwmSignal and "
+        "SensorChain "
         "(.fmu with linux64 binary, sources/, documentation and a reference result). The "
         "observer's gain start values come from --design, else from the default design "
         "(the one `cosim design` prints). Cached: only stale FMUs are rebuilt.",
@@ -182,23 +234,41 @@ def _add_no_figures(p: argparse.ArgumentParser) -> None:
 def _run_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from cosim.data.output import output_folder
     from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import ensure_fmus, run_experiment, scenario_design
+    from cosim.experiments.experiment import ensure_fmus, scenario_design
     from cosim.experiments.scenario import load_scenario
-    from cosim.master import CosimError
 
     if args.realtime is not None:
-        from cosim.hil.realtime import check_factor, run_paced
+        from cosim.hil.realtime import check_factor
 
         check_factor(args.realtime)
     sc = load_scenario(args.scenario)
-    out = Path(args.out) if args.out else Path("results") / sc.name
+    out = output_folder(Path(args.out) if args.out else Path("results") / sc.name)
     design = (ObserverDesign.from_json(args.design) if args.design
               else scenario_design(sc))
     fmus = ensure_fmus()
     # the figure workers start now and import matplotlib while this process runs (after a
     # paced run only: they would take a core from it)
-    figures = _figure_writer() if args.figures and args.realtime is None else None
+    figures = [_figure_writer()] if args.figures and args.realtime is None else []
+    try:
+        return _run_and_write(args, sc, out, design, fmus, figures)
+    except BaseException:  # a failure or an interrupt: the figure workers stop at once
+        for writer in figures:
+            writer.abandon()
+        raise
+
+
+def _run_and_write(args: argparse.Namespace, sc: Any, out: Any, design: Any, fmus: Any,
+                   figures: list[Any]) -> int:
+    """The run of `cosim run` and its files: what was computed is kept whatever happens.
+    ``figures`` holds the figure writer, when one is started (here after a paced run)."""
+    from cosim.data.output import folder_lock
+    from cosim.experiments.experiment import ScoreError, run_experiment
+    from cosim.master import CosimError
+
+    if args.realtime is not None:
+        from cosim.hil.realtime import run_paced
     pacer = None
     try:
         if args.realtime is None:
@@ -207,19 +277,30 @@ def _run_run(args: argparse.Namespace) -> int:
             res, pacer = run_paced(sc, design, fmus, args.algorithm, args.realtime,
                                    warn=lambda msg: print(f"cosim: warning: {msg}",
                                                           file=sys.stderr, flush=True))
-    except CosimError as exc:
+    except CosimError as exc:  # what was computed is kept, and the error says where
         if exc.result is not None and len(exc.result.data):
-            path = exc.result.to_csv(out / f"{sc.name}_partial.csv")
-            print(f"partial results ({exc.result.steps} steps) written to {path}",
-                  file=sys.stderr)
+            with folder_lock(out):
+                path = exc.result.to_csv(out / f"{sc.name}_partial.csv")
+            exc.args = (f"{exc}; partial results ({exc.result.steps} steps) written to "
+                        f"{path}",)
         raise
-    if args.figures and figures is None:
-        figures = _figure_writer()
-    if figures is not None:
-        figures.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
-                       metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
-    csv_path = res.result.to_csv(out / f"{sc.name}.csv")
-    pngs = figures.close() if figures is not None else []
+    except ScoreError as exc:
+        with folder_lock(out):
+            path = exc.result.to_csv(out / f"{sc.name}.csv")
+        raise CosimUserError(f"{exc}; the run's results are in {path}") from None
+    if args.figures and not figures:
+        figures.append(_figure_writer())
+    with folder_lock(out):  # the CSV and the figures of one run, never of two
+        for writer in figures:
+            writer.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
+                          metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+        csv_path = res.result.to_csv(out / f"{sc.name}.csv")
+        pngs = figures[0].close() if figures else []
+        lateness = None
+        if pacer is not None:
+            from cosim.master.results import write_csv
+
+            lateness = write_csv(pacer.series(0.0, sc.step), out / f"{sc.name}_lateness.csv")
     print(f"{sc.name}: {sc.description}")
     print(f"  design      {design.label()}")
     print(f"  run         {res.result.steps} steps of {sc.step:g} s, {args.algorithm}, "
@@ -227,12 +308,10 @@ def _run_run(args: argparse.Namespace) -> int:
     print(f"  ESR         {res.esr:.4f}      (eq 20, t >= {sc.metric_start:g} s)")
     print(f"  NRMSE       {100 * res.nrmse:.2f} %    (eq 21)")
     written = [csv_path, *pngs]
-    if pacer is not None:
-        from cosim.master.results import write_csv
-
+    if pacer is not None and lateness is not None:
         for line in pacer.stats().summary().splitlines():
             print(f"  {line}")
-        written.append(write_csv(pacer.series(0.0, sc.step), out / f"{sc.name}_lateness.csv"))
+        written.append(lateness)
     for path in written:
         print(f"  wrote       {path}")
     return 0

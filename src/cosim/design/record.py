@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim.data.output import read_text, write_text
 from cosim.errors import DesignError
 from cosim.vehicle.design_settings import DesignSettings, settings_from
 from cosim.vehicle.observer_model import all_gain_names, gain_names
@@ -120,7 +121,7 @@ class ObserverDesign:
         """Serialise to JSON (floats written with full precision: the round trip is exact)."""
         text = json.dumps(self.to_dict(), indent=2)
         if path is not None:
-            Path(path).write_text(text + "\n", encoding="utf-8")
+            write_text(path, text + "\n", what="design record")
         return text
 
     @classmethod
@@ -128,6 +129,9 @@ class ObserverDesign:
         """Rebuild a design record (versions 1 and 2) and re-verify it."""
         from cosim.design.verify import verify
 
+        if not isinstance(data, dict):
+            raise DesignError(f"{source}: not a design record: expected a JSON object, got "
+                              f"a {type(data).__name__}")
         design = _parse(data, source)
         verify(design)
         return design
@@ -136,12 +140,9 @@ class ObserverDesign:
     def from_json(cls, path: str | Path) -> ObserverDesign:
         """Read a design record written by :meth:`to_json` (re-verified)."""
         try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
+            data = json.loads(read_text(path))
+        except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError too
             raise DesignError(f"{path}: cannot read design record ({exc})") from None
-        if not isinstance(data, dict):
-            raise DesignError(f"{path}: not a design record (a JSON object is expected, got "
-                              f"{type(data).__name__})")
         return cls.from_dict(data, str(path))
 
 
@@ -173,7 +174,7 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
         )
     except KeyError as exc:
         raise DesignError(f"{source}: design record has no field {exc}") from None
-    except (TypeError, ValueError, AttributeError) as exc:
+    except (TypeError, ValueError, AttributeError, OverflowError) as exc:
         raise DesignError(f"{source}: malformed design record ({exc})") from None
 
 

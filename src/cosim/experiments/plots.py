@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cosim.errors import CosimUserError
+from cosim.data.output import atomic_write
+from cosim.data.processes import init_worker, stop_workers
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -86,14 +87,9 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG at ``path`` (folders created), with the Agg renderer."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    path = Path(path)
     FigureCanvasAgg(fig)  # attaches itself to fig: no pyplot, no global backend
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-    except OSError as exc:
-        raise CosimUserError(f"{path}: cannot write figure ({exc})") from None
-    return path
+    return atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), binary=True,
+                        what="figure")
 
 
 class FigureWriter:
@@ -106,7 +102,8 @@ class FigureWriter:
     def __init__(self, workers: int | None = None) -> None:
         method = "fork" if sys.platform.startswith("linux") else "spawn"
         n = max(1, workers or os.cpu_count() or 1)
-        self._pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context(method))
+        self._pool = ProcessPoolExecutor(n, mp_context=multiprocessing.get_context(method),
+                                         initializer=init_worker, initargs=(os.getpid(),))
         for _ in range(n):  # starts the workers now
             self._pool.submit(_import_matplotlib)
         self._jobs: list[Future[Path]] = []
@@ -133,11 +130,17 @@ class FigureWriter:
     def __enter__(self) -> FigureWriter:
         return self
 
+    def abandon(self) -> None:
+        """Stop the workers now, leaving any figure unwritten (after a failure or an
+        interrupt)."""
+        stop_workers(self._pool)
+        self._jobs = []
+
     def __exit__(self, *exc: object) -> None:
         if exc[0] is None:
             self.close()
         else:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self.abandon()
 
 
 def _force_png(data: np.ndarray, path: Path, **kw: Any) -> Path:

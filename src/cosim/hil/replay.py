@@ -2,9 +2,12 @@
 
 - The per-sample stepping (:class:`~cosim.experiments.sampled.ObserverStepper`, shared with
   the UDP bridge and the sampled experiments) lives in :mod:`cosim.experiments.sampled`.
-- :func:`load_recording` reads a CSV (header row, ``#`` comment lines allowed) and checks every
-  cell; an error names the file, the row (the file's line number, header included) and the
-  column. ``skip_bad_rows`` skips and counts bad rows instead.
+- :func:`load_recording` reads a CSV (header row, ``#`` comment lines allowed, a UTF-8
+  byte-order mark too) and checks every cell: a number, finite, time increasing, and the
+  observer's inputs inside the FMU's declared limits (its plausibility limits: accelerations
+  within +-2000 m/s2, the duty u in [0, 1]); an error names the file, the row (the file's
+  line number, header included) and the column. ``skip_bad_rows`` skips and counts bad rows
+  instead. An FMU failure during the replay names the row too.
 - :func:`make_example_recording` regenerates the shipped ``example_recording.csv`` (in a
   checkout, ``models/example_recording.csv``) from our own plant, road and PWM FMUs (sensor
   noise on).
@@ -24,7 +27,7 @@ import numpy as np
 
 from cosim.data import recording_dir
 from cosim.errors import CosimUserError
-from cosim.experiments.sampled import ObserverStepper, estimate
+from cosim.experiments.sampled import ObserverStepper, estimate, input_limits
 
 if TYPE_CHECKING:
     from cosim.design import ObserverDesign
@@ -38,7 +41,13 @@ _MAX_REASONS = 5
 
 
 class ReplayError(CosimUserError, ValueError):
-    """A recording or a column mapping is invalid; the message names file, row and column."""
+    """A recording or a column mapping is invalid; the message names file, row and column.
+
+    ``data`` holds the estimate when it was computed but could not be scored."""
+
+    def __init__(self, message: str, data: np.ndarray | None = None) -> None:
+        super().__init__(message)
+        self.data = data
 
 
 # --------------------------------------------------------------------------- recordings
@@ -56,7 +65,13 @@ class Recording:
     force: np.ndarray | None
     skipped: int = 0
     reasons: list[str] = field(default_factory=list)  # the first few skip reasons
+    lines: np.ndarray | None = None  # the file's line number of each sample
     extra: dict[str, np.ndarray] = field(default_factory=dict)  # fields beyond FIELDS
+
+    def row(self, k: int) -> str:
+        """Where sample k is: the file and its row (line number)."""
+        line = int(self.lines[k]) if self.lines is not None else k + 2
+        return f"{self.path}: row {line}"
 
     def column(self, name: str) -> np.ndarray | None:
         """A logical field's samples (``F_D`` is :attr:`force`), None when not recorded."""
@@ -94,9 +109,11 @@ def recording_path(name_or_path: str | Path) -> Path:
 
 def load_recording(path: str | Path, columns: Mapping[str, str] | None = None, *,
                    skip_bad_rows: bool = False, force_required: bool | None = None,
+                   limits: Mapping[str, tuple[float, float]] | None = None,
                    required: tuple[str, ...] = ()) -> Recording:
     """Read and check a recording (a file, or a shipped one by name); see the module
-    docstring for the rules.
+    docstring for the rules. ``limits`` ({field: (min, max)}) default to the observer FMU's
+    declared input limits (:func:`input_limits`).
 
     ``columns`` maps each logical field to its CSV column (:func:`parse_columns`); fields
     beyond :data:`FIELDS` land in :attr:`Recording.extra` when their column exists. The
@@ -110,9 +127,12 @@ def load_recording(path: str | Path, columns: Mapping[str, str] | None = None, *
     must = {*REQUIRED, *required, *(f for f, c in mapping.items() if f != c and f != "F_D")}
     if want_force:
         must.add("F_D")
+    bounds = dict(limits) if limits is not None else input_limits()
+    if path.exists() and (path.is_char_device() or path.is_block_device()):
+        raise ReplayError(f"{path}: not a recording (a device, not a file)")
     try:
-        with path.open(newline="", encoding="utf-8") as fh:
-            return _Reader(path, mapping, skip_bad_rows, must).read(fh)
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            return _Reader(path, mapping, skip_bad_rows, must, bounds).read(fh)
     except FileNotFoundError:
         raise ReplayError(f"{path}: recording not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -124,14 +144,23 @@ class _BadRow(Exception):
 
 
 class _Reader:
-    def __init__(self, path: Path, mapping: dict[str, str], skip: bool, must: set[str]) -> None:
+    def __init__(self, path: Path, mapping: dict[str, str], skip: bool, must: set[str],
+                 limits: dict[str, tuple[float, float]]) -> None:
         self.path, self.mapping, self.skip, self.must = path, mapping, skip, must
+        self.limits = limits
         self.rows: list[list[float]] = []
+        self.lines: list[int] = []
         self.skipped = 0
         self.reasons: list[str] = []
 
     def read(self, fh: Any) -> Recording:
         reader = csv.reader(fh)
+        try:
+            return self._read(reader)
+        except csv.Error as exc:  # a NUL byte, a cell beyond the csv module's field limit
+            raise ReplayError(f"{self.path}: row {reader.line_num}: not CSV ({exc})") from None
+
+    def _read(self, reader: Any) -> Recording:
         header = self._header(reader)
         index = self._indices(header, reader.line_num)
         for cells in reader:
@@ -139,6 +168,7 @@ class _Reader:
                 continue
             try:
                 self.rows.append(self._row(cells, index, reader.line_num))
+                self.lines.append(reader.line_num)
             except _BadRow as exc:
                 if not self.skip:
                     raise ReplayError(str(exc)) from None
@@ -178,6 +208,11 @@ class _Reader:
                 raise _BadRow(f"{where}: not a number ({cells[i].strip()!r})") from None
             if not math.isfinite(v):
                 raise _BadRow(f"{where}: {cells[i].strip()} is not a finite number")
+            lo, hi = self.limits.get(f, (-math.inf, math.inf))
+            if not lo <= v <= hi:
+                raise _BadRow(f"{where}: {cells[i].strip()} is outside [{lo:g}, {hi:g}], the "
+                              f"observer FMU's limits of {f}" + (" (a duty cycle; in %?)"
+                                                                  if f == "u" else ""))
             values.append(v)
         if self.rows and values[0] <= self.rows[-1][0]:
             raise _BadRow(f"{self.path}: row {line}, column {self.mapping['time']!r}: time "
@@ -192,7 +227,7 @@ class _Reader:
         data = np.array(self.rows)
         col = {f: data[:, j] for j, f in enumerate(index)}
         return Recording(self.path, col["time"], col["acc_s"], col["acc_us"], col["u"],
-                         col.get("F_D"), self.skipped, self.reasons,
+                         col.get("F_D"), self.skipped, self.reasons, np.array(self.lines),
                          {f: v for f, v in col.items() if f not in FIELDS})
 
 
@@ -216,7 +251,7 @@ def replay(rec: Recording, design: ObserverDesign, fmu: str | Path, transient: f
     from cosim.experiments.metrics import esr, nrmse, window
 
     with ObserverStepper(fmu, design, xhat0) as stepper:
-        f_hat = estimate(stepper, rec.time, rec.acc_s, rec.acc_us, rec.u)
+        f_hat = estimate(stepper, rec.time, rec.acc_s, rec.acc_us, rec.u, rec.row)
     names = ["time", "acc_s", "acc_us", "u"] + (["F_D"] if rec.force is not None else [])
     data = np.zeros(len(rec.time), dtype=[(n, "f8") for n in [*names, "F_D_hat"]])
     for n in names:
@@ -228,9 +263,12 @@ def replay(rec: Recording, design: ObserverDesign, fmu: str | Path, transient: f
     mask = window(rec.time, start)
     if np.count_nonzero(mask) < 2:
         raise ReplayError(f"{rec.path}: fewer than 2 samples after the {transient:g} s "
-                          "transient (use a shorter --transient)")
-    return ReplayResult(rec, data, start, esr(f_hat[mask], rec.force[mask]),
-                        nrmse(f_hat[mask], rec.force[mask]))
+                          "transient (use a shorter --transient)", data)
+    try:
+        indices = esr(f_hat[mask], rec.force[mask]), nrmse(f_hat[mask], rec.force[mask])
+    except CosimUserError as exc:
+        raise ReplayError(f"{rec.path}: {exc}", data) from None
+    return ReplayResult(rec, data, start, *indices)
 
 
 def figure_data(data: np.ndarray) -> np.ndarray:
@@ -330,14 +368,24 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_replay(args: argparse.Namespace) -> int:
+    from cosim.data.output import output_folder
     from cosim.experiments.plots import force_figure, save_figure
+    from cosim.hil.protocol import check_positive
     from cosim.master.results import write_csv
 
+    check_positive(args.transient, "--transient", zero=True)
     rec = load_recording(args.data, parse_columns(args.columns),
                          skip_bad_rows=args.skip_bad_rows)
     design = load_design(args.design)
-    res = replay(rec, design, observer_fmu(args.fmu_dir), transient=args.transient)
-    out = Path(args.out) if args.out else Path("results") / "replay" / rec.path.stem
+    out = output_folder(Path(args.out) if args.out else Path("results") / "replay" /
+                        rec.path.stem)
+    try:
+        res = replay(rec, design, observer_fmu(args.fmu_dir), transient=args.transient)
+    except ReplayError as exc:
+        if exc.data is None:
+            raise
+        path = write_csv(exc.data, out / f"{rec.path.stem}_estimate.csv")
+        raise ReplayError(f"{exc}; the estimate is in {path}") from None
     written = [write_csv(res.data, out / f"{rec.path.stem}_estimate.csv")]
     _print_replay(res)
     if res.esr is not None:

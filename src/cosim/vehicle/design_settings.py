@@ -34,6 +34,11 @@ FORMULATIONS = ("separate", "paper")
 PERFORMANCES = ("force", "states")
 TIMES = ("continuous", "discrete")
 METHODS = ("hinf", "h2", "mixed")
+#: The settings only one kind of design reads (the others apply to both).
+ONLY_FOR = {
+    "continuous": ("alpha", "radius", "formulation", "performance"),
+    "discrete": ("sample_time", "method", "mixed_bound", "decay", "robust_duty"),
+}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,48 @@
+"""Worker processes of the package (sweep pools, figure writers): how they meet signals.
+
+The parent handles Ctrl-C and SIGTERM and stops its workers (:func:`stop_workers`); a worker
+ignores SIGINT (a terminal sends it to the whole process group), takes SIGTERM by default, and
+on Linux dies with its parent, even when the parent was killed by SIGKILL, so no worker lives
+on with PPID 1 holding the parent's stdout and stderr open.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+
+def init_worker(parent: int) -> None:
+    """The initializer of a worker process of ``parent`` (its pid)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before the prctl
+        os._exit(1)
+
+
+def stop_workers(pool: ProcessPoolExecutor, grace: float = 2.0) -> None:
+    """Stop the pool's workers now (SIGTERM, SIGKILL after ``grace`` s) and shut it down:
+    an interrupted caller never waits for running jobs, and never hangs on its workers."""
+    procs = list(getattr(pool, "_processes", {}).values())  # the stdlib has no public handle
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + grace
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+    pool.shutdown(wait=False, cancel_futures=True)
