@@ -7,8 +7,13 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from cosim.identify.models import CANDIDATES
+
+if TYPE_CHECKING:
+    from cosim.hil.replay import Recording
+    from cosim.identify.fit import Identification
 
 #: The candidates fitted without ``--model``: the observer's two structures. ``all`` adds the
 #: hysteretic ones (stiff: minutes instead of seconds on the shipped example).
@@ -55,6 +60,9 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--transient", type=float, default=1.0, metavar="S",
                    help="seconds at the start left out of the fit: the simulated plant starts "
                    "at rest (default 1)")
+    p.add_argument("--max-evaluations", type=int, default=None, metavar="N",
+                   help="model evaluations per least-squares pass before a tanh fit counts as "
+                   "not converged (default 100)")
     p.add_argument("--skip-bad-rows", action="store_true",
                    help="skip and count rows with bad cells or non-increasing time")
     p.add_argument("--fmu-dir", metavar="DIR", default=None,
@@ -71,16 +79,26 @@ def _models(text: str) -> tuple[str, ...]:
 
 
 def _run_identify(args: argparse.Namespace) -> int:
+    from cosim.data.output import output_folder
     from cosim.data.tomlfile import read_toml
     from cosim.errors import ParameterError
     from cosim.experiments.experiment import fmus_in
     from cosim.hil.replay import load_recording, parse_columns, recording_path
-    from cosim.identify.fit import FIELDS, IdentificationError, identify, prepare
+    from cosim.identify.fit import (
+        FIELDS,
+        MAX_EVALUATIONS,
+        IdentificationError,
+        identify,
+        prepare,
+    )
     from cosim.vehicle.params import DEFAULT_PARAMS_FILE, load_parameter_file
 
     out = Path(args.out)
     if out.suffix != ".toml":
         raise IdentificationError(f"--out: {out} is not a .toml file name")
+    if out.is_dir():
+        raise IdentificationError(f"--out: {out} is a folder, not a .toml file name")
+    output_folder(out.parent, "the identification")  # a bad --out fails before the work
     base = load_parameter_file(args.params)
     base_path = Path(args.params) if args.params else DEFAULT_PARAMS_FILE
     base_raw = read_toml(base_path, "parameter file", ParameterError)
@@ -95,23 +113,20 @@ def _run_identify(args: argparse.Namespace) -> int:
         print(f"  fitting {model}", file=sys.stderr, flush=True)
 
     ident = identify(data, base.params, fmu, models=_models(args.model),
-                     fit_vehicle=args.fit_vehicle, progress=progress)
+                     fit_vehicle=args.fit_vehicle, progress=progress,
+                     max_evaluations=(MAX_EVALUATIONS if args.max_evaluations is None
+                                      else args.max_evaluations))
     _write(ident, rec, out, base_raw, base_path, path, args.figure)
     return 0
 
 
-def _write(ident, rec, out: Path, base_raw, base_path: Path, path: Path, figure: bool) -> None:
-    """Everything is made in a temporary folder beside ``out`` and checked first (the
-    parameter file must load); only then are the files moved into place."""
-    from cosim.errors import CosimUserError, ParameterError
-    from cosim.identify.report import (
-        format_report,
-        parameter_file_text,
-        residual_figure,
-        validation_rows,
-    )
-    from cosim.master.results import write_csv
-    from cosim.vehicle.params import load_parameter_file
+def _write(ident: Identification, rec: Recording, out: Path, base_raw: dict[str, Any],
+           base_path: Path, path: Path, figure: bool) -> None:
+    """Write the parameter file, the report, the validation part and the figure. Everything
+    is made in a temporary folder beside ``out`` and checked first (the parameter file must
+    load); only then are the files moved into place, under the folder's lock."""
+    from cosim.data.output import folder_lock
+    from cosim.identify.report import format_report
 
     stem = out.with_suffix("")
     targets = {"toml": out, "report": Path(f"{stem}_report.md"),
@@ -119,8 +134,29 @@ def _write(ident, rec, out: Path, base_raw, base_path: Path, path: Path, figure:
     if figure:
         targets["figure"] = Path(f"{stem}_residuals.png")
     report = format_report(ident, path)
+    with folder_lock(out.parent):  # the files of one identification, never of two
+        _move_into_place(ident, rec, out, targets, report, base_raw, base_path, path)
+    print(report)
+    print("")
+    for p in targets.values():
+        print(f"  wrote       {p}")
+    design = Path(f"{stem}_design.json")
+    fmus = Path(f"{stem}_fmus")
+    print("\nnext: design, build and validate the observer on the validation part:")
+    print(f"  cosim design --params {out} --method mixed --json {design}")
+    print(f"  cosim build --design {design} --out {fmus}")
+    print(f"  cosim replay {targets['validation']} --design {design} --fmu-dir {fmus}")
+
+
+def _move_into_place(ident: Identification, rec: Recording, out: Path,
+                     targets: dict[str, Path], report: str, base_raw: dict[str, Any],
+                     base_path: Path, path: Path) -> None:
+    from cosim.errors import CosimUserError, ParameterError
+    from cosim.identify.report import parameter_file_text, residual_figure, validation_rows
+    from cosim.master.results import write_csv
+    from cosim.vehicle.params import load_parameter_file
+
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=".identify-", dir=out.parent))
     except OSError as exc:
         raise CosimUserError(f"--out: cannot write into {out.parent} ({exc})") from None
@@ -136,7 +172,7 @@ def _write(ident, rec, out: Path, base_raw, base_path: Path, path: Path, figure:
         made["report"].write_text(f"# Identification from {path.name}\n\n```\n{report}\n```\n",
                                   encoding="utf-8")
         write_csv(validation_rows(ident, rec), made["validation"])
-        if figure:
+        if "figure" in made:
             from cosim.experiments.plots import save_figure
 
             save_figure(residual_figure(ident, f"identification from {path.name}"),
@@ -149,13 +185,3 @@ def _write(ident, rec, out: Path, base_raw, base_path: Path, path: Path, figure:
         for p in tmp.iterdir():
             p.unlink()
         tmp.rmdir()
-    print(report)
-    print("")
-    for p in targets.values():
-        print(f"  wrote       {p}")
-    design = Path(f"{stem}_design.json")
-    fmus = Path(f"{stem}_fmus")
-    print("\nnext: design, build and validate the observer on the validation part:")
-    print(f"  cosim design --params {out} --json {design}")
-    print(f"  cosim build --design {design} --out {fmus}")
-    print(f"  cosim replay {targets['validation']} --design {design} --fmu-dir {fmus}")

@@ -43,15 +43,16 @@ def rig_recording(scenario: str = "test5", *, duration: float = 8.0,
     :data:`~cosim.identify.fit.FIELDS` (z_def omitted when ``lvdt`` is None).
 
     ``noise`` False: the plant's accelerations without noise and no load-cell or LVDT noise
-    (a noise-free recording). Otherwise the plant's sensor noise (its seed is the scenario's)
-    and white noise of std ``load_cell`` N and ``lvdt`` m, drawn with ``seed``.
+    (a noise-free recording). Otherwise the plant's sensor noise (the plant's ``noise_seed``
+    is ``seed``, unless ``plant`` gives one) and white noise of std ``load_cell`` N and
+    ``lvdt`` m, drawn with ``seed``.
     """
     from cosim.experiments.experiment import PHYSICS, ensure_fmus
     from cosim.experiments.scenario import load_scenario
     from cosim.master import Component, CoSimulation, System
 
     sc = replace(load_scenario(scenario), duration=duration)
-    params = {**sc.plant, **(plant or {})}
+    params = {**sc.plant, "noise_seed": seed, **(plant or {})}
     if not noise:
         params.update(noise_std_s=0.0, noise_std_us=0.0)
     paths = fmus if fmus is not None else ensure_fmus()
@@ -77,7 +78,7 @@ def rig_recording(scenario: str = "test5", *, duration: float = 8.0,
 
 
 def make_identification_recording(path: str | Path, *, scenario: str = "test5",
-                                  duration: float = 8.0, seed: int = 2026,
+                                  duration: float = 7.0, seed: int = 2026,
                                   fmus: dict[str, Path] | None = None) -> Path:
     """Write an identification recording like the shipped one (:data:`EXAMPLE`). To
     regenerate the shipped file, run it in a checkout with
@@ -86,7 +87,8 @@ def make_identification_recording(path: str | Path, *, scenario: str = "test5",
     The scenario's road (test5: ISO 8608 class C at 1:5, 10 m/s), its random PWM (held
     0.5 s) and the QoVPlant FMU with :data:`EXAMPLE_DAMPER` in place of Table 1's damper run
     for ``duration`` s at 1 ms; the plant's sensor noise is on; the load cell and the LVDT get
-    :data:`LOAD_CELL_NOISE` and :data:`LVDT_NOISE` (seeded). 10 significant digits.
+    :data:`LOAD_CELL_NOISE` and :data:`LVDT_NOISE` (seeded). 6 significant digits: their
+    rounding is far below every channel's noise.
     """
     data = rig_recording(scenario, duration=duration, plant=EXAMPLE_DAMPER, seed=seed,
                          fmus=fmus)
@@ -103,5 +105,5 @@ def make_identification_recording(path: str | Path, *, scenario: str = "test5",
                  " (the actuator's position); u: the duty\n")
         w = csv.writer(fh)
         w.writerow(data.dtype.names)
-        w.writerows([[f"{v:.10g}" for v in row] for row in data.tolist()])
+        w.writerows([[f"{v:.6g}" for v in row] for row in data.tolist()])
     return path

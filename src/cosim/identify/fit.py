@@ -7,7 +7,8 @@ two accelerations. Each channel's residual is divided by its noise level, so the
 weigh by what they tell; the levels are the residuals' RMS of a first fit in which every
 channel counts by its own spread (a second fit from there uses them). scipy's
 ``least_squares`` (trust-region reflective) adjusts the logarithms of the parameters, which
-keeps them positive and the steps relative.
+keeps them positive and the steps relative, each within a factor :data:`BOUND_FACTOR` of its
+start value.
 
 The fit sees the first part of the recording, after a transient (the plant starts at rest on
 the first sample: a recording that starts in motion needs the transient to forget that); the
@@ -59,13 +60,19 @@ MIN_SAMPLES = 200
 #: A relative standard error above this, or a correlation above this in magnitude, is reported.
 MAX_RELATIVE_ERROR = 0.5
 MAX_CORRELATION = 0.98
-#: Least squares: evaluations before "did not converge", tolerances, finite-difference step.
+#: Least squares: evaluations of a pass before "did not converge" (chosen: a tanh fit of the
+#: shipped example converges in under 20), tolerances, finite-difference step.
 MAX_EVALUATIONS = 100
 #: The hysteretic (ranking) fits: seconds of the fit part they see, evaluations they get.
 RANKING_SECONDS = 3.0
 RANKING_EVALUATIONS = 25
 TOLERANCE = 1e-10
 DIFF_STEP = 1e-6
+#: Each parameter is searched within [start / BOUND_FACTOR, start * BOUND_FACTOR] (chosen: an
+#: order of magnitude either way; unbounded, a wrong structure drives a_vel to 1e40, where the
+#: tanh is a sign function and the plant's sub-steps take minutes a simulation). A value
+#: that ends on a bound is reported.
+BOUND_FACTOR = 10.0
 
 
 class IdentificationError(CosimUserError, ValueError):
@@ -200,14 +207,17 @@ class Identification:
 
 def identify(data: Data, base: Parameters, fmu: str | Path, *,
              models: Sequence[str] = tuple(CANDIDATES), fit_vehicle: bool = False,
-             progress: Callable[[str], None] | None = None) -> Identification:
+             progress: Callable[[str], None] | None = None,
+             max_evaluations: int = MAX_EVALUATIONS) -> Identification:
     """Fit every candidate of ``models`` to ``data``, starting from ``base``; rank them.
 
     The tanh candidates (the observer's) come first, each to convergence; the hysteretic
     ones after them, weighted by the noise levels the first tanh fit found (see
     :func:`fit_candidate`). Raises :class:`IdentificationError` for an unknown model, no tanh
-    candidate, or a tanh fit that does not converge.
+    candidate, or a tanh fit that does not converge within ``max_evaluations`` per pass.
     """
+    if max_evaluations < 1:
+        raise IdentificationError(f"--max-evaluations: a count >= 1, got {max_evaluations!r}")
     for m in models:
         if m not in CANDIDATES:
             raise IdentificationError(f"--model: unknown damper model {m!r} (models: "
@@ -222,13 +232,15 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
             if progress:
                 progress(m)
             sigma = fits[0].sigma if fits else None
-            fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma))
+            fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma,
+                                      max_evaluations))
     fits.sort(key=lambda f: (not math.isfinite(f.score(data.primary)), f.score(data.primary)))
     return Identification(data, base, fits, fit_vehicle)
 
 
 def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candidate,
-                  fit_vehicle: bool = False, sigma: dict[str, float] | None = None) -> Fit:
+                  fit_vehicle: bool = False, sigma: dict[str, float] | None = None,
+                  max_evaluations: int = MAX_EVALUATIONS) -> Fit:
     """The output-error fit of one candidate.
 
     A tanh candidate (the observer's) is fitted twice, to :data:`TOLERANCE`: each channel
@@ -260,7 +272,9 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     def plant(x: np.ndarray) -> dict[str, float | int]:
         out = {**fixed, **dict(zip(names, (p0 * np.exp(x)).tolist(), strict=True))}
         for name, src in cand.tied:
-            out[name] = float(fixed[name]) * out[src] / float(fixed[src])
+            # the ratio first: 1.0 keeps the two equal to the last bit (the plant refuses
+            # |gamma| > beta)
+            out[name] = out[src] * (float(fixed[name]) / float(fixed[src]))
         return out
 
     def simulate(x: np.ndarray, part: slice) -> np.ndarray:
@@ -275,12 +289,13 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         return r if np.all(np.isfinite(r)) else np.full(r.shape, 1e10)
 
     spread = {c: max(float(np.std(v)), 1e-300) for c, v in meas.items()}
+    bound = math.log(BOUND_FACTOR)
     x = np.zeros(len(names))
     evaluations = 0
     warnings: list[str] = []
     if cand.observer:
-        passes = [(spread, TOLERANCE, DIFF_STEP, MAX_EVALUATIONS), (None, TOLERANCE,
-                                                                    DIFF_STEP, MAX_EVALUATIONS)]
+        passes = [(spread, TOLERANCE, DIFF_STEP, max_evaluations),
+                  (None, TOLERANCE, DIFF_STEP, max_evaluations)]
     else:
         passes = [(sigma or spread, RANKING_TOLERANCE, RANKING_DIFF_STEP, RANKING_EVALUATIONS)]
     res = None
@@ -289,7 +304,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         weights = given if given is not None else weights
         try:
             res = least_squares(residual, x, args=(weights,), method="trf", diff_step=step,
-                                ftol=tol, xtol=tol, gtol=tol, max_nfev=budget)
+                                ftol=tol, xtol=tol, gtol=tol, max_nfev=budget,
+                                bounds=(np.full(len(x), -bound), np.full(len(x), bound)))
         except SimulationError as exc:
             raise IdentificationError(f"{data.path}: the {cand.name} fit failed: {exc}") from None
         evaluations += res.nfev
@@ -297,8 +313,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
             raise IdentificationError(
                 f"{data.path}: the {cand.name} fit did not converge in {evaluations} "
                 f"evaluations (cost {res.cost:.4g}): the recording may not excite the damper "
-                f"enough, or the start values (--params) are too far off; leave the model out "
-                f"with --model")
+                f"enough, or the start values (--params) are too far off (allow more with "
+                f"--max-evaluations, or leave the model out with --model)")
         if res.status <= 0:
             warnings.append(f"the fit stopped after {evaluations} evaluations without "
                             "converging: its scores are what it reached, not the best the "
@@ -329,6 +345,10 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         val_esr[c] = _safe(esr, full[n_fit:, col], m[n_fit:])
     values_d = dict(zip(names, values.tolist(), strict=True))
     se_d = dict(zip(names, se.tolist(), strict=True))
+    warnings += [f"{n}: at the bound of the search ({values_d[n]:.6g}, {BOUND_FACTOR:g} times "
+                 f"or 1/{BOUND_FACTOR:g} of its start {start[n]:g}): the data want a value "
+                 "further off, or this structure does not fit them (start elsewhere with "
+                 "--params)" for i, n in enumerate(names) if abs(x[i]) > 0.999 * bound]
     warnings += _warnings(names, values_d, se_d, corr, dead)
     warnings += _whiteness(cand.name, out, cols, meas, spread)
     return Fit(cand, names, start, values_d, se_d, corr, cond, weights, fit_nrmse, val_nrmse,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ctypes
 import shutil
+from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,8 @@ class PlantSimulator:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
+        from cosim.master.cosimulation import fmu_callbacks
+
         self.path = Path(fmu)
         try:
             md = read_model_description(str(self.path), validate=False)
@@ -56,7 +59,11 @@ class PlantSimulator:
         self._fmu: Any = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
                                    modelIdentifier=md.coSimulation.modelIdentifier,
                                    instanceName="identify")
-        self._fmu.instantiate()
+        # the FMU's messages (a refused parameter set) go to this log, not the terminal: the
+        # fit tries such sets and steps back; an error quotes the last one
+        self.log: deque[str] = deque(maxlen=20)
+        self._callbacks, self._log_id = fmu_callbacks(self.log)
+        self._fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
         fns = {k: ctypes.cast(v, ctypes.c_void_p).value for k, v in self._fmu._functions.items()}
         self._set = _SETTER(fns["fmi2SetReal"])
         self._get = _SETTER(fns["fmi2GetReal"])
@@ -95,7 +102,7 @@ class PlantSimulator:
             self._started = True
         except FMICallException as exc:
             raise SimulationError(f"{self.path.name}: the plant refused the parameters "
-                                  f"({exc})") from None
+                                  f"({self._last(exc)})") from None
         self._loop(out, time, dz_r, np.asarray(u, dtype=float))
         return out
 
@@ -115,7 +122,12 @@ class PlantSimulator:
             if (setr(c, ivr, 2, inbuf) or step(c, t[k - 1], t[k] - t[k - 1], 1)
                     or getr(c, ovr, no, base + 8 * no * k)):
                 raise SimulationError(f"{self.path.name}: the plant failed in the step to "
-                                      f"t = {t[k]:.6g} s")
+                                      f"t = {t[k]:.6g} s ({self._last('no message')})")
+
+    def _last(self, default: object) -> str:
+        """The FMU's last error message (or ``default``)."""
+        errors = [m for m in self.log if m.startswith("[ERROR]") and "see above" not in m]
+        return errors[-1].removeprefix("[ERROR] ") if errors else str(default)
 
     def close(self) -> None:
         """Free the instance and remove the extracted files (safe twice)."""
@@ -128,6 +140,9 @@ class PlantSimulator:
             pass
         self._fmu.freeInstance()
         self._fmu = None
+        from cosim.master.cosimulation import release_callbacks
+
+        release_callbacks(self._log_id)
         shutil.rmtree(self._dir, ignore_errors=True)
 
     def __enter__(self) -> PlantSimulator:

@@ -1,0 +1,193 @@
+"""``cosim identify``: recovery of known dampers, coverage of the standard errors, the chain to
+a verified design and a replay, the ranking of damper structures, and bad recordings."""
+
+from __future__ import annotations
+
+import csv
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from cosim.hil.replay import Recording, load_recording, parse_columns
+from cosim.identify.example import EXAMPLE, EXAMPLE_DAMPER, rig_recording
+from cosim.identify.fit import FIELDS, identify, prepare
+from cosim.vehicle.dampers import plant_defaults
+from cosim.vehicle.params import load_parameter_file, load_parameters
+
+BASE = load_parameters()
+
+
+def _recording(data: np.ndarray, path: Path = Path("memory.csv")) -> Recording:
+    extra = {n: data[n] for n in ("z_r", "z_def") if n in data.dtype.names}
+    return Recording(path, data["time"], data["acc_s"], data["acc_us"], data["u"],
+                     data["F_D"], extra=extra)
+
+
+def _write(data: np.ndarray, path: Path) -> Path:
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(data.dtype.names)
+        w.writerows([[repr(v) for v in row] for row in data.tolist()])
+    return path
+
+
+@pytest.fixture(scope="module")
+def short_csv(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
+    """A 3.5 s noisy recording of the example's damper, written as a file."""
+    data = rig_recording(duration=3.5, plant=EXAMPLE_DAMPER, seed=11, fmus=fmus)
+    return _write(data, tmp_path_factory.mktemp("identify") / "rig.csv")
+
+
+def test_noise_free_recording_is_recovered_to_1e_6(fmus: dict[str, Path]) -> None:
+    data = rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, noise=False, fmus=fmus)
+    ident = identify(prepare(_recording(data)), BASE, fmus["qov"], models=("tanh",))
+    fit = ident.best
+    assert fit.names == tuple(EXAMPLE_DAMPER)
+    for name, true in EXAMPLE_DAMPER.items():
+        start = getattr(BASE, name)
+        assert abs(start / true - 1) > 0.05  # the fit starts from Table 1, far from the truth
+        assert abs(fit.values[name] / true - 1) < 1e-6, name
+    assert fit.validation_nrmse["F_D"] < 1e-6 and not fit.warnings
+
+
+def test_noisy_standard_errors_cover_the_truth(fmus: dict[str, Path]) -> None:
+    """>= 80 % of the 2-sigma intervals over 5 seeds x 6 parameters hold the true value (the
+    benchmark ``benchmarks/identify.py`` counts over more seeds)."""
+    inside, total = 0, 0
+    for seed in range(1, 6):
+        data = rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, seed=seed, fmus=fmus)
+        fit = identify(prepare(_recording(data)), BASE, fmus["qov"], models=("tanh",)).best
+        for name, true in EXAMPLE_DAMPER.items():
+            se = fit.std_errors[name]
+            assert 0 < se < 0.2 * true, name  # finite, and the data do determine it
+            inside += abs(fit.values[name] - true) <= 2 * se
+            total += 1
+        assert 0.15 < fit.sigma["F_D"] < 0.25  # the load cell's 0.2 N, found from the residual
+    assert inside / total >= 0.8, f"{inside} of {total} intervals hold the truth"
+
+
+def test_identify_design_build_replay(tmp_path: Path, short_csv: Path, fmus: dict[str, Path],
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "id.toml"
+    assert main(["identify", str(short_csv), "--out", str(out), "--transient", "0.5",
+                 "--no-figure"]) == 0
+    printed = capsys.readouterr().out
+    assert "cosim design --params" in printed and "| 1 | tanh (observer's) |" in printed
+    raw = tomllib.loads(out.read_text())
+    ident = raw["identification"]
+    assert ident["model"] == "tanh" and ident["fitted"] == list(EXAMPLE_DAMPER)
+    assert len(ident["correlation"]["matrix"]) == 6
+    for name, true in EXAMPLE_DAMPER.items():
+        entry = raw["damper"][name]
+        assert entry["std_error"] > 0
+        assert abs(entry["value"] - true) < 5 * entry["std_error"], name
+    assert raw["design"]["damper_lag"]["value"] == "force"
+    assert load_parameter_file(out).params.f_c == raw["damper"]["f_c"]["value"]
+    assert (tmp_path / "id_report.md").is_file()
+    assert not (tmp_path / "id_residuals.png").exists()
+    validation = load_recording(tmp_path / "id_validation.csv", force_required=True)
+    assert validation.time[0] == pytest.approx(ident["validation_part"][0])
+
+    design = tmp_path / "id_design.json"
+    assert main(["design", "--params", str(out), "--method", "mixed", "--json",
+                 str(design)]) == 0
+    assert "PASSED" in capsys.readouterr().out
+    assert main(["replay", str(tmp_path / "id_validation.csv"), "--design", str(design),
+                 "--transient", "0.3", "--out", str(tmp_path / "replay")]) == 0
+    printed = capsys.readouterr().out
+    esr = float(printed.split("ESR")[1].split()[0])
+    assert 0 < esr < 0.05, printed
+
+
+def test_ranking_finds_the_hysteretic_damper(fmus: dict[str, Path]) -> None:
+    """A recording made with the Bouc-Wen damper ranks bouc-wen above the tanh; the
+    parameter file still takes the tanh (the observer's)."""
+    plant = {**plant_defaults(BASE), "damper_model": 1, "damper_lag": 1}
+    data = rig_recording(duration=2.5, plant=plant, seed=3, fmus=fmus)
+    ident = identify(prepare(_recording(data), transient=0.5), BASE, fmus["qov"],
+                     models=("tanh", "bouc-wen"))
+    assert [f.candidate.name for f in ident.fits] == ["bouc-wen", "tanh"]
+    bw, tanh = ident.fits
+    assert bw.validation_nrmse["F_D"] < 0.5 * tanh.validation_nrmse["F_D"]
+    assert ident.best is tanh
+
+
+def test_shipped_example_is_what_the_readme_says() -> None:
+    text = EXAMPLE.read_text()
+    assert text.startswith("# made by cosim.identify.example.make_identification_recording")
+    assert "NOT Table 1's" in text
+    rec = load_recording(EXAMPLE, parse_columns(None, FIELDS), required=("z_r", "z_def"))
+    assert rec.time[-1] == pytest.approx(7.0) and rec.force is not None
+    assert EXAMPLE.stat().st_size < 500_000
+
+
+def _error(stderr: str) -> str:
+    """The one line of the error, after the progress lines ("  fitting tanh")."""
+    lines = [line for line in stderr.splitlines() if not line.startswith("  fitting ")]
+    assert len(lines) == 1 and lines[0].startswith("cosim: error: "), stderr
+    return lines[0]
+
+
+def _bad(tmp_path: Path, good: Path, edit: str) -> tuple[Path, list[str]]:
+    """A copy of the good recording with one defect, and extra CLI arguments."""
+    lines = good.read_text().splitlines()
+    args: list[str] = []
+    if edit == "missing":
+        lines = [",".join(c for c in line.split(",")[:-2]) for line in lines]  # no z_r, z_def
+    elif edit == "text":
+        cells = lines[40].split(",")
+        cells[3] = "high"
+        lines[40] = ",".join(cells)
+    elif edit == "time":
+        cells = lines[100].split(",")
+        cells[0] = "0.01"
+        lines[100] = ",".join(cells)
+    elif edit == "short":
+        lines = lines[:1200]
+    elif edit == "duty":
+        header = lines[0].split(",")
+        j = header.index("u")
+        lines = [lines[0]] + [",".join("0.2" if i == j else c for i, c in
+                                       enumerate(line.split(","))) for line in lines[1:]]
+    elif edit == "converge":
+        args = ["--max-evaluations", "1"]
+    path = tmp_path / "bad.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path, args
+
+
+@pytest.mark.parametrize("edit, expect", [
+    ("missing", "missing column 'z_r' for z_r"),
+    ("text", "row 41, column 'u': not a number ('high')"),
+    ("time", "row 101, column 'time': time 0.01 does not increase"),
+    ("short", "too short to identify from"),
+    ("duty", "the duty u never varies"),
+    ("converge", "the tanh fit did not converge"),
+])
+def test_bad_recordings_fail_clearly(tmp_path: Path, short_csv: Path, edit: str, expect: str,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    path, args = _bad(tmp_path, short_csv, edit)
+    out = tmp_path / "out" / "id.toml"
+    assert main(["identify", str(path), "--out", str(out), *args]) == 2
+    err = _error(capsys.readouterr().err)
+    assert expect in err and str(path) in err, err
+    assert not out.parent.exists() or not any(out.parent.iterdir())  # nothing written
+
+
+def test_bad_options_fail_before_the_work(tmp_path: Path, short_csv: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    cases = [(["--out", str(tmp_path / "id.txt")], "not a .toml file name"),
+             (["--out", str(tmp_path)], "is a folder"),
+             (["--out", str(tmp_path / "id.toml"), "--model", "magic"], "unknown damper model"),
+             (["--out", str(tmp_path / "id.toml"), "--model", "bouc-wen"], "name tanh"),
+             (["--out", str(tmp_path / "id.toml"), "--columns", "z_r=actuator"],
+              "missing column 'actuator' for z_r"),
+             (["--out", str(tmp_path / "id.toml"), "--outputs", "acc_s"], "no measured damper"),
+             (["--out", str(tmp_path / "id.toml"), "--validation", "0.95"], "--validation")]
+    for args, expect in cases:
+        assert main(["identify", str(short_csv), *args]) == 2, args
+        assert expect in _error(capsys.readouterr().err), args
+    assert not (tmp_path / "id.toml").exists()
