@@ -180,13 +180,14 @@ def test_bad_recordings_fail_clearly(tmp_path: Path, short_csv: Path, edit: str,
 def test_bad_options_fail_before_the_work(tmp_path: Path, short_csv: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     cases = [(["--out", str(tmp_path / "id.txt")], "not a .toml file name"),
-             (["--out", str(tmp_path)], "is a folder"),
+             (["--out", str(tmp_path / "folder.toml")], "is a folder"),
              (["--out", str(tmp_path / "id.toml"), "--model", "magic"], "unknown damper model"),
              (["--out", str(tmp_path / "id.toml"), "--model", "bouc-wen"], "name tanh"),
              (["--out", str(tmp_path / "id.toml"), "--columns", "z_r=actuator"],
               "missing column 'actuator' for z_r"),
              (["--out", str(tmp_path / "id.toml"), "--outputs", "acc_s"], "no measured damper"),
              (["--out", str(tmp_path / "id.toml"), "--validation", "0.95"], "--validation")]
+    (tmp_path / "folder.toml").mkdir()
     for args, expect in cases:
         assert main(["identify", str(short_csv), *args]) == 2, args
         assert expect in _error(capsys.readouterr().err), args
