@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.experiments.plots import save_figure
 from cosim.hil.replay import Recording, load_recording, parse_columns
 from cosim.identify.example import EXAMPLE, EXAMPLE_DAMPER, rig_recording
 from cosim.identify.fit import FIELDS, identify, prepare
+from cosim.identify.report import format_report, residual_figure
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.params import load_parameter_file, load_parameters
 
@@ -51,6 +53,18 @@ def test_noise_free_recording_is_recovered_to_1e_6(fmus: dict[str, Path]) -> Non
         assert abs(start / true - 1) > 0.05  # the fit starts from Table 1, far from the truth
         assert abs(fit.values[name] / true - 1) < 1e-6, name
     assert fit.validation_nrmse["F_D"] < 1e-6 and not fit.warnings
+
+
+def test_noise_free_vehicle_is_recovered_too(fmus: dict[str, Path]) -> None:
+    """--fit-vehicle: the masses and stiffnesses with the damper (two of them off Table 1)."""
+    truth = {**EXAMPLE_DAMPER, "m_s": 1.1 * BASE.m_s, "k_t": 0.9 * BASE.k_t}
+    data = rig_recording(duration=3.0, plant=truth, noise=False, fmus=fmus)
+    fit = identify(prepare(_recording(data)), BASE, fmus["qov"], models=("tanh",),
+                   fit_vehicle=True).best
+    assert fit.names == (*EXAMPLE_DAMPER, "m_s", "m_us", "k_s", "k_t")
+    for name in fit.names:
+        true = truth.get(name, getattr(BASE, name))
+        assert abs(fit.values[name] / true - 1) < 1e-6, name
 
 
 def test_noisy_standard_errors_cover_the_truth(fmus: dict[str, Path]) -> None:
@@ -102,9 +116,9 @@ def test_identify_design_build_replay(tmp_path: Path, short_csv: Path, fmus: dic
     assert 0 < esr < 0.05, printed
 
 
-def test_ranking_finds_the_hysteretic_damper(fmus: dict[str, Path]) -> None:
+def test_ranking_finds_the_hysteretic_damper(tmp_path: Path, fmus: dict[str, Path]) -> None:
     """A recording made with the Bouc-Wen damper ranks bouc-wen above the tanh; the
-    parameter file still takes the tanh (the observer's)."""
+    parameter file still takes the tanh (the observer's), and the report says so."""
     plant = {**plant_defaults(BASE), "damper_model": 1, "damper_lag": 1}
     data = rig_recording(duration=2.5, plant=plant, seed=3, fmus=fmus)
     ident = identify(prepare(_recording(data), transient=0.5), BASE, fmus["qov"],
@@ -113,6 +127,11 @@ def test_ranking_finds_the_hysteretic_damper(fmus: dict[str, Path]) -> None:
     bw, tanh = ident.fits
     assert bw.validation_nrmse["F_D"] < 0.5 * tanh.validation_nrmse["F_D"]
     assert ident.best is tanh
+    assert any("misses part of what the damper does" in w for w in tanh.warnings)
+    assert "note: the bouc-wen model predicts the validation part better" in format_report(
+        ident, Path("bw.csv"))
+    figure = save_figure(residual_figure(ident, "bw"), tmp_path / "residuals.png")
+    assert figure.stat().st_size > 10_000
 
 
 def test_shipped_example_is_what_the_readme_says() -> None:
@@ -141,6 +160,13 @@ def _bad(tmp_path: Path, good: Path, edit: str) -> tuple[Path, list[str]]:
         cells = lines[40].split(",")
         cells[3] = "high"
         lines[40] = ",".join(cells)
+    elif edit == "nan":
+        cells = lines[60].split(",")
+        cells[4] = "nan"
+        lines[60] = ",".join(cells)
+    elif edit == "road":
+        lines = [lines[0]] + [",".join([*line.split(",")[:5], "0.001", line.split(",")[6]])
+                              for line in lines[1:]]
     elif edit == "time":
         cells = lines[100].split(",")
         cells[0] = "0.01"
@@ -162,6 +188,8 @@ def _bad(tmp_path: Path, good: Path, edit: str) -> tuple[Path, list[str]]:
 @pytest.mark.parametrize("edit, expect", [
     ("missing", "missing column 'z_r' for z_r"),
     ("text", "row 41, column 'u': not a number ('high')"),
+    ("nan", "row 61, column 'F_D': nan is not a finite number"),
+    ("road", "the road z_r never moves"),
     ("time", "row 101, column 'time': time 0.01 does not increase"),
     ("short", "too short to identify from"),
     ("duty", "the duty u never varies"),
