@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +54,7 @@ def test_noise_free_recording_is_recovered_to_1e_6(fmus: dict[str, Path]) -> Non
         assert abs(start / true - 1) > 0.05  # the fit starts from Table 1, far from the truth
         assert abs(fit.values[name] / true - 1) < 1e-6, name
     assert fit.validation_nrmse["F_D"] < 1e-6 and not fit.warnings
+    assert ident.parameters().tau == fit.values["tau"] and ident.parameters().m_s == BASE.m_s
 
 
 def test_noise_free_vehicle_is_recovered_too(fmus: dict[str, Path]) -> None:
@@ -81,6 +83,19 @@ def test_noisy_standard_errors_cover_the_truth(fmus: dict[str, Path]) -> None:
             total += 1
         assert 0.15 < fit.sigma["F_D"] < 0.25  # the load cell's 0.2 N, found from the residual
     assert inside / total >= 0.8, f"{inside} of {total} intervals hold the truth"
+
+
+def test_standard_errors_do_not_depend_on_the_start(fmus: dict[str, Path]) -> None:
+    """From Table 1 or from the optimum, the same fit and the same standard errors (the
+    Jacobian is taken anew at the optimum)."""
+    data = prepare(_recording(rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, seed=7,
+                                            fmus=fmus)))
+    first = identify(data, BASE, fmus["qov"], models=("tanh",)).best
+    again = identify(data, replace(BASE, **first.values), fmus["qov"], models=("tanh",)).best
+    for name in first.names:
+        # the same optimum, to a small part of its standard error (the weights settle to 5 %)
+        assert abs(again.values[name] - first.values[name]) < 0.05 * first.std_errors[name]
+        assert again.std_errors[name] == pytest.approx(first.std_errors[name], rel=0.02), name
 
 
 def test_identify_design_build_replay(tmp_path: Path, short_csv: Path, fmus: dict[str, Path],

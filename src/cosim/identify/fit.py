@@ -5,7 +5,8 @@ FMU driven by the recorded road and duty) and its outputs are compared with the 
 ones: the damper force (a load cell, ``F_D``), the deflection (an LVDT, ``z_def``) and the
 two accelerations. Each channel's residual is divided by its noise level, so the channels
 weigh by what they tell; the levels are the residuals' RMS of a first fit in which every
-channel counts by its own spread (a second fit from there uses them). scipy's
+channel counts by its own spread, and the fit is repeated with the levels of the one before
+until they settle (within :data:`WEIGHT_TOLERANCE`). scipy's
 ``least_squares`` (trust-region reflective) adjusts the logarithms of the parameters, which
 keeps them positive and the steps relative, each within a factor :data:`BOUND_FACTOR` of its
 start value.
@@ -68,6 +69,11 @@ RANKING_SECONDS = 3.0
 RANKING_EVALUATIONS = 25
 TOLERANCE = 1e-10
 DIFF_STEP = 1e-6
+#: Reweighted passes after the first (at most), and the relative change of every channel's
+#: noise level that ends them (chosen: the standard errors scale with the weights, 5 % is
+#: below what a few seeds can tell).
+MAX_REWEIGHTS = 4
+WEIGHT_TOLERANCE = 0.05
 #: Each parameter is searched within [start / BOUND_FACTOR, start * BOUND_FACTOR] (chosen: an
 #: order of magnitude either way; unbounded, a wrong structure drives a_vel to 1e40, where the
 #: tanh is a sign function and the plant's sub-steps take minutes a simulation). A value
@@ -243,8 +249,9 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
                   max_evaluations: int = MAX_EVALUATIONS) -> Fit:
     """The output-error fit of one candidate.
 
-    A tanh candidate (the observer's) is fitted twice, to :data:`TOLERANCE`: each channel
-    weighted by its spread, then by the first fit's residual RMS, and must converge. A
+    A tanh candidate (the observer's) is fitted to :data:`TOLERANCE` with each channel
+    weighted by its spread, then again by the residual RMS of the fit before, until those
+    settle (at most :data:`MAX_REWEIGHTS` times); every pass must converge. A
     hysteretic one, which only ranks, is fitted once with ``sigma`` (the noise levels of the
     tanh fit), on at most :data:`RANKING_SECONDS` of the fit part, to
     :data:`~cosim.identify.models.RANKING_TOLERANCE` and within :data:`RANKING_EVALUATIONS`;
@@ -294,14 +301,14 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     evaluations = 0
     warnings: list[str] = []
     if cand.observer:
-        passes = [(spread, TOLERANCE, DIFF_STEP, max_evaluations),
-                  (None, TOLERANCE, DIFF_STEP, max_evaluations)]
+        passes = [(spread, TOLERANCE, DIFF_STEP, max_evaluations)]
+        passes += [(None, TOLERANCE, DIFF_STEP, max_evaluations)] * MAX_REWEIGHTS
     else:
         passes = [(sigma or spread, RANKING_TOLERANCE, RANKING_DIFF_STEP, RANKING_EVALUATIONS)]
     res = None
     weights = spread
     for given, tol, step, budget in passes:
-        weights = given if given is not None else weights
+        used = weights = given if given is not None else weights
         try:
             res = least_squares(residual, x, args=(weights,), method="trf", diff_step=step,
                                 ftol=tol, xtol=tol, gtol=tol, max_nfev=budget,
@@ -324,9 +331,22 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         rms = {c: float(np.sqrt(np.mean((out[:, cols[c]] - meas[c]) ** 2))) for c in meas}
         # floor: a noise-free channel weighs as if its noise were 1e-9 of its spread
         weights = {c: max(rms[c], 1e-9 * spread[c]) for c in meas}
+        if given is None and all(abs(weights[c] / used[c] - 1) < WEIGHT_TOLERANCE
+                                 for c in meas):
+            break  # the noise levels the fit was weighted by are the residuals' own
     assert res is not None
     values = p0 * np.exp(x)
-    cov, cond, dead = _covariance(res.jac, res.fun, len(names))
+    # the Jacobian anew at the optimum, by central differences: least_squares' own res.jac
+    # can be one from an earlier iterate (a fit started at the optimum reported standard
+    # errors up to 8x too small)
+    h = step
+    fun = residual(x, weights)
+    jac = np.empty((len(fun), len(x)))
+    for j in range(len(x)):
+        e = np.zeros(len(x))
+        e[j] = h
+        jac[:, j] = (residual(x + e, weights) - residual(x - e, weights)) / (2 * h)
+    cov, cond, dead = _covariance(jac, fun, len(names))
     se_log = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     se = values * se_log
     se[dead] = math.inf

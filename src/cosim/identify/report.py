@@ -79,7 +79,9 @@ def parameter_file_text(ident: Identification, base_raw: dict[str, Any], base_pa
         for n in names:
             entry = base_raw[section][n]
             value = best.values.get(n, float(getattr(ident.base, n)))
-            desc = str(entry["description"])
+            # a base file that is itself identified: its own note goes, this one replaces it
+            desc = str(entry["description"]).split("; identified from ")[0]
+            desc = desc.split("; not fitted (from ")[0]
             table: dict[str, Any] = {"value": float(value), "unit": entry["unit"]}
             if n in best.values:
                 table["std_error"] = best.std_errors[n]
@@ -97,7 +99,8 @@ def parameter_file_text(ident: Identification, base_raw: dict[str, Any], base_pa
         entry = dict(entry)
         if name == "damper_lag":
             entry["value"] = best.candidate.damper_lag
-            entry["description"] = (f"{entry['description']}; set by cosim identify: the "
+            entry["description"] = (f"{str(entry['description']).split('; set by')[0]}; "
+                                    f"set by cosim identify: the "
                                     f"{best.candidate.name} fit, tau on the "
                                     f"{best.candidate.damper_lag}")
         lines.append(f"{name} = {toml_value(entry)}")
