@@ -57,6 +57,19 @@ def test_noise_free_recording_is_recovered_to_1e_6(fmus: dict[str, Path]) -> Non
     assert ident.parameters().tau == fit.values["tau"] and ident.parameters().m_s == BASE.m_s
 
 
+def test_an_lvdt_without_a_load_cell_is_enough(fmus: dict[str, Path]) -> None:
+    """No force column: the deflection and the accelerations determine the damper, and the
+    ranking goes by the deflection."""
+    data = rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, noise=False, fmus=fmus)
+    rec = Recording(Path("lvdt.csv"), data["time"], data["acc_s"], data["acc_us"], data["u"],
+                    None, extra={"z_r": data["z_r"], "z_def": data["z_def"]})
+    prepared = prepare(rec)
+    assert prepared.primary == "z_def" and "F_D" not in prepared.measured
+    fit = identify(prepared, BASE, fmus["qov"], models=("tanh",)).best
+    for name, true in EXAMPLE_DAMPER.items():
+        assert abs(fit.values[name] / true - 1) < 1e-6, name
+
+
 def test_noise_free_vehicle_is_recovered_too(fmus: dict[str, Path]) -> None:
     """--fit-vehicle: the masses and stiffnesses with the damper (two of them off Table 1)."""
     truth = {**EXAMPLE_DAMPER, "m_s": 1.1 * BASE.m_s, "k_t": 0.9 * BASE.k_t}
