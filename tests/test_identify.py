@@ -242,7 +242,10 @@ def test_bad_options_fail_before_the_work(tmp_path: Path, short_csv: Path,
              (["--out", str(tmp_path / "id.toml"), "--columns", "z_r=actuator"],
               "missing column 'actuator' for z_r"),
              (["--out", str(tmp_path / "id.toml"), "--outputs", "acc_s"], "no measured damper"),
-             (["--out", str(tmp_path / "id.toml"), "--validation", "0.95"], "--validation")]
+             (["--out", str(tmp_path / "id.toml"), "--validation", "0.95"], "--validation"),
+             (["--out", str(tmp_path / "id.toml"), "--transient", "nan"], "--transient"),
+             (["--out", str(tmp_path / "id.toml"), "--max-evaluations", "0"],
+              "--max-evaluations")]
     (tmp_path / "folder.toml").mkdir()
     for args, expect in cases:
         assert main(["identify", str(short_csv), *args]) == 2, args

@@ -123,7 +123,7 @@ def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
                                   "the simulated quarter car (map it with --columns z_r=NAME)")
     if not 0.05 <= validation <= 0.8:
         raise IdentificationError(f"--validation: a fraction in [0.05, 0.8], got {validation!r}")
-    if transient < 0:
+    if not 0 <= transient < math.inf:
         raise IdentificationError(f"--transient: a time >= 0 s, got {transient!r}")
     present = [c for c in CHANNELS if rec.column(c) is not None]
     chosen = list(outputs) if outputs else present
