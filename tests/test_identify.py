@@ -14,7 +14,12 @@ import pytest
 from cosim.cli import main
 from cosim.experiments.plots import save_figure
 from cosim.hil.replay import Recording, load_recording, parse_columns
-from cosim.identify.example import EXAMPLE, EXAMPLE_DAMPER, rig_recording
+from cosim.identify.example import (
+    EXAMPLE,
+    EXAMPLE_DAMPER,
+    make_identification_recording,
+    rig_recording,
+)
 from cosim.identify.fit import FIELDS, identify, prepare
 from cosim.identify.report import format_report, residual_figure
 from cosim.vehicle.dampers import plant_defaults
@@ -160,6 +165,15 @@ def test_ranking_finds_the_hysteretic_damper(tmp_path: Path, fmus: dict[str, Pat
         ident, Path("bw.csv"))
     figure = save_figure(residual_figure(ident, "bw"), tmp_path / "residuals.png")
     assert figure.stat().st_size > 10_000
+
+
+def test_shipped_example_is_regenerated_from_the_plant(tmp_path: Path,
+                                                       fmus: dict[str, Path]) -> None:
+    """Its first second, made again by make_identification_recording, to the digit."""
+    path = make_identification_recording(tmp_path / "ex.csv", duration=1.0, fmus=fmus)
+    made = path.read_text().splitlines()[3:]
+    assert len(made) == 1001
+    assert made == EXAMPLE.read_text().splitlines()[3:3 + len(made)]
 
 
 def test_shipped_example_is_what_the_readme_says() -> None:

@@ -69,11 +69,12 @@ def rig_recording(scenario: str = "test5", *, duration: float = 8.0,
     out["time"] = res["time"]
     out["acc_s"], out["acc_us"], out["u"] = res["plant.acc_s"], res["plant.acc_us"], res["pwm.u"]
     out["z_r"] = res["plant.z_us"] - res["plant.t_def"]  # the road under the tyre
-    rng = np.random.default_rng(seed)
+    # one row of draws per sample: a shorter recording is the start of a longer one
+    draws = np.random.default_rng(seed).standard_normal((len(out), 2))
     scale = 1.0 if noise else 0.0
-    out["F_D"] = res["plant.F_D"] + scale * load_cell * rng.standard_normal(len(out))
+    out["F_D"] = res["plant.F_D"] + scale * load_cell * draws[:, 0]
     if lvdt is not None:
-        out["z_def"] = res["plant.z_def"] + scale * lvdt * rng.standard_normal(len(out))
+        out["z_def"] = res["plant.z_def"] + scale * lvdt * draws[:, 1]
     return out
 
 
