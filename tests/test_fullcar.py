@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.errors import EXIT_BAD_INPUT, EXIT_USAGE
 from cosim.experiments.scenario import ScenarioError
 from cosim.fullcar.experiment import car_designs, car_system, check_wiring, run_car
 from cosim.fullcar.scenario import (
@@ -23,7 +24,7 @@ from cosim.fullcar.scenario import (
     load_car_scenario,
     shipped_car_scenarios,
 )
-from cosim.fullcar.table import ScenarioRun, format_table, run_table
+from cosim.fullcar.table import ScenarioRun, format_table, run_table, write_table
 from cosim.fullcar.vehicle import CORNERS
 from cosim.master import Component, CoSimulation, System, SystemDefinitionError, simulate
 
@@ -169,6 +170,16 @@ def test_the_quarter_car_assumption_costs_what_the_readme_says(
             assert math.isnan(rows[scen, c].esr_quarter) and rows[scen, c].esr_car > 0.2
 
 
+def test_the_table_files_follow_the_naming_rule(table: list[ScenarioRun],
+                                                tmp_path: Path) -> None:
+    md, csv_path = write_table(table, tmp_path)
+    assert (md.name, csv_path.name) == ("fullcar.md", "fullcar.csv")
+    header = csv_path.read_text(encoding="utf-8").splitlines()[0].split(",")
+    assert [c for c in header if "esr" in c or "nrmse" in c] == [
+        "esr_quarter_car", "esr_car", "esr_ratio", "nrmse_quarter_car", "nrmse_car"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fullcar.csv", "fullcar.md"]
+
+
 def test_readme_quotes_the_table(table: list[ScenarioRun]) -> None:
     text = README.read_text(encoding="utf-8")
     for line in format_table(table).splitlines():
@@ -233,10 +244,10 @@ def test_cosim_run_takes_a_four_corner_scenario(fmus: dict[str, Path], tmp_path:
     for c in CORNERS:
         assert f"\n  {c} " in text
     assert (out / "car_heave.csv").is_file()
-    assert main(["run", "car_heave", "--realtime"]) == 2
+    assert main(["run", "car_heave", "--realtime"]) == EXIT_USAGE
     err = capsys.readouterr().err
     assert err.startswith("cosim: error: car_heave: --realtime") and err.count("\n") == 1
-    assert main(["fullcar", "nonexistent_car"]) == 2
+    assert main(["fullcar", "nonexistent_car"]) == EXIT_BAD_INPUT
     assert "not found" in capsys.readouterr().err
 
 

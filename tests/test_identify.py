@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.errors import EXIT_BAD_INPUT, EXIT_USAGE
 from cosim.experiments.plots import save_figure
 from cosim.hil.replay import Recording, load_recording, parse_columns
 from cosim.identify.example import (
@@ -241,7 +242,7 @@ def test_bad_recordings_fail_clearly(tmp_path: Path, short_csv: Path, edit: str,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     path, args = _bad(tmp_path, short_csv, edit)
     out = tmp_path / "out" / "id.toml"
-    assert main(["identify", str(path), "--out", str(out), *args]) == 2
+    assert main(["identify", str(path), "--out", str(out), *args]) == EXIT_BAD_INPUT
     err = _error(capsys.readouterr().err)
     assert expect in err and str(path) in err, err
     assert not out.parent.exists() or not any(out.parent.iterdir())  # nothing written
@@ -249,19 +250,22 @@ def test_bad_recordings_fail_clearly(tmp_path: Path, short_csv: Path, edit: str,
 
 def test_bad_options_fail_before_the_work(tmp_path: Path, short_csv: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
-    cases = [(["--out", str(tmp_path / "id.txt")], "not a .toml file name"),
-             (["--out", str(tmp_path / "folder.toml")], "is a folder"),
-             (["--out", str(tmp_path / "id.toml"), "--model", "magic"], "unknown damper model"),
-             (["--out", str(tmp_path / "id.toml"), "--model", "bouc-wen"], "name tanh"),
-             (["--out", str(tmp_path / "id.toml"), "--columns", "z_r=actuator"],
-              "missing column 'actuator' for z_r"),
-             (["--out", str(tmp_path / "id.toml"), "--outputs", "acc_s"], "no measured damper"),
-             (["--out", str(tmp_path / "id.toml"), "--validation", "0.95"], "--validation"),
-             (["--out", str(tmp_path / "id.toml"), "--transient", "nan"], "--transient"),
-             (["--out", str(tmp_path / "id.toml"), "--max-evaluations", "0"],
-              "--max-evaluations")]
+    out = str(tmp_path / "id.toml")
+    usage, bad = EXIT_USAGE, EXIT_BAD_INPUT
+    cases = [(["--out", str(tmp_path / "id.txt")], "not a .toml file name", usage),
+             (["--out", str(tmp_path / "folder.toml")], "is a folder", usage),
+             (["--out", out, "--model", "magic"], "unknown damper model", usage),
+             (["--out", out, "--model", "bouc-wen"], "name tanh", usage),
+             (["--out", out, "--columns", "speed=v"], "unknown field 'speed'", usage),
+             (["--out", out, "--columns", "z_r=actuator"], "missing column 'actuator' for z_r",
+              bad),
+             (["--out", out, "--outputs", "acc_s"], "no measured damper", bad),
+             (["--out", out, "--outputs", "F_D,strain"], "unknown channel 'strain'", usage),
+             (["--out", out, "--validation", "0.95"], "--validation", usage),
+             (["--out", out, "--transient", "nan"], "--transient", usage),
+             (["--out", out, "--max-evaluations", "0"], "--max-evaluations", usage)]
     (tmp_path / "folder.toml").mkdir()
-    for args, expect in cases:
-        assert main(["identify", str(short_csv), *args]) == 2, args
+    for args, expect, code in cases:
+        assert main(["identify", str(short_csv), *args]) == code, args
         assert expect in _error(capsys.readouterr().err), args
     assert not (tmp_path / "id.toml").exists()

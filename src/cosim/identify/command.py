@@ -81,13 +81,12 @@ def _models(text: str) -> tuple[str, ...]:
 def _run_identify(args: argparse.Namespace) -> int:
     from cosim.data.output import output_folder
     from cosim.data.tomlfile import read_toml
-    from cosim.errors import ParameterError
+    from cosim.errors import ParameterError, UsageError
     from cosim.experiments.experiment import fmus_in
     from cosim.hil.replay import load_recording, parse_columns, recording_path
     from cosim.identify.fit import (
         FIELDS,
         MAX_EVALUATIONS,
-        IdentificationError,
         identify,
         prepare,
     )
@@ -95,9 +94,9 @@ def _run_identify(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     if out.suffix != ".toml":
-        raise IdentificationError(f"--out: {out} is not a .toml file name")
+        raise UsageError(f"--out: {out} is not a .toml file name")
     if out.is_dir():
-        raise IdentificationError(f"--out: {out} is a folder, not a .toml file name")
+        raise UsageError(f"--out: {out} is a folder, not a .toml file name")
     output_folder(out.parent, "the identification")  # a bad --out fails before the work
     base = load_parameter_file(args.params)
     base_path = Path(args.params) if args.params else DEFAULT_PARAMS_FILE

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import CosimUserError
+from cosim.errors import CosimUserError, UsageError
 from cosim.experiments.metrics import esr, nrmse
 from cosim.hil.replay import Recording
 from cosim.identify.models import (
@@ -122,14 +122,14 @@ def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
                                   "under the wheel (the rig actuator's position), which drives "
                                   "the simulated quarter car (map it with --columns z_r=NAME)")
     if not 0.05 <= validation <= 0.8:
-        raise IdentificationError(f"--validation: a fraction in [0.05, 0.8], got {validation!r}")
+        raise UsageError(f"--validation: a fraction in [0.05, 0.8], got {validation!r}")
     if not 0 <= transient < math.inf:
-        raise IdentificationError(f"--transient: a time >= 0 s, got {transient!r}")
+        raise UsageError(f"--transient: a time >= 0 s, got {transient!r}")
     present = [c for c in CHANNELS if rec.column(c) is not None]
     chosen = list(outputs) if outputs else present
     for c in chosen:
         if c not in CHANNELS:
-            raise IdentificationError(f"--outputs: unknown channel {c!r} (channels: "
+            raise UsageError(f"--outputs: unknown channel {c!r} (channels: "
                                       f"{', '.join(CHANNELS)})")
         if c not in present:
             raise IdentificationError(f"{src}: --outputs names {c}, which the recording has "
@@ -219,17 +219,18 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
 
     The tanh candidates (the observer's) come first, each to convergence; the hysteretic
     ones after them, weighted by the noise levels the first tanh fit found (see
-    :func:`fit_candidate`). Raises :class:`IdentificationError` for an unknown model, no tanh
-    candidate, or a tanh fit that does not converge within ``max_evaluations`` per pass.
+    :func:`fit_candidate`). Raises :class:`~cosim.errors.UsageError` for an unknown model or
+    no tanh candidate, :class:`IdentificationError` for a tanh fit that does not converge
+    within ``max_evaluations`` per pass.
     """
     if max_evaluations < 1:
-        raise IdentificationError(f"--max-evaluations: a count >= 1, got {max_evaluations!r}")
+        raise UsageError(f"--max-evaluations: a count >= 1, got {max_evaluations!r}")
     for m in models:
         if m not in CANDIDATES:
-            raise IdentificationError(f"--model: unknown damper model {m!r} (models: "
+            raise UsageError(f"--model: unknown damper model {m!r} (models: "
                                       f"{', '.join(CANDIDATES)}, or all)")
     if not any(CANDIDATES[m].observer for m in models):
-        raise IdentificationError("--model: name tanh or tanh-field too: the observer, and so "
+        raise UsageError("--model: name tanh or tanh-field too: the observer, and so "
                                   "the parameter file, carries the tanh damper")
     order = sorted(dict.fromkeys(models), key=lambda m: not CANDIDATES[m].observer)
     fits: list[Fit] = []
