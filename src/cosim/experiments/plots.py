@@ -5,7 +5,8 @@ pyplot state and never choose a backend, so importing this module changes nothin
 caller's matplotlib session (a notebook keeps its inline backend). :func:`save_figure` writes
 a figure as PNG with matplotlib's Agg renderer; :func:`run_figures` writes both of a run.
 :class:`FigureWriter` renders runs' figures in worker processes while the caller goes on: a
-figure pair of a 20 s run takes about 0.4 s to render, more than the run itself.
+figure pair of a 20 s run takes about 0.4 s to render (2026-12-15: 0.23 s force, 0.17 s
+accelerations), more than the run itself.
 """
 
 from __future__ import annotations
@@ -52,7 +53,9 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
 
     t = data["time"]
     true, est = data["plant.F_D"], data["observer.F_D_hat"]
-    fig = Figure(figsize=(9, 7.2), layout="constrained")
+    fig = Figure(figsize=(9, 7.2))
+    # fixed margins, not constrained layout: the layout pass cost half of the rendering time
+    fig.subplots_adjust(left=0.08, right=0.985, top=0.95, bottom=0.07, hspace=0.42)
     full, zoom, err = fig.subplots(3, 1, gridspec_kw={"height_ratios": [1.2, 1.0, 0.8]})
     for ax in (full, zoom):
         ax.plot(t, true, lw=1.0, color="k", label="$F_D$ (plant)")
@@ -131,7 +134,11 @@ def acceleration_figure(data: np.ndarray, *, title: str,
 
     t = data["time"]
     note = None if metric_start is None else unsprung_note(data, metric_start)
-    fig = Figure(figsize=(9, 5.6 if note else 5), layout="constrained")
+    height = 5.6 if note else 5.0  # inches; the note takes the extra 0.6 below the axes
+    fig = Figure(figsize=(9, height))
+    # fixed margins, not constrained layout (see force_figure)
+    fig.subplots_adjust(left=0.08, right=0.985, top=1 - 0.3 / height,
+                        bottom=(1.05 if note else 0.45) / height, hspace=0.12)
     axes = fig.subplots(2, 1, sharex=True)
     for ax, key, label in ((axes[0], "acc_s", r"$\ddot z_s$"),
                            (axes[1], "acc_us", r"$\ddot z_{us}$")):
@@ -151,8 +158,8 @@ def acceleration_figure(data: np.ndarray, *, title: str,
     axes[1].set_xlabel("time [s]   (accelerations positive upwards, gravity removed)")
     axes[1].set_xlim(t[0], t[-1])
     if note:
-        fig.get_layout_engine().set(rect=(0, 0.07, 1, 0.93))  # room for the note below
-        fig.text(0.01, 0.002, note, fontsize=7.5, color="0.25", ha="left", va="bottom")
+        fig.text(0.01, 0.002, note, fontsize=7.5, color="0.25", ha="left", va="bottom",
+                 wrap=True)
     return fig
 
 
