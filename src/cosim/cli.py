@@ -279,15 +279,15 @@ def _run_run(args: argparse.Namespace) -> int:
         from cosim.hil.realtime import check_factor
 
         check_factor(args.realtime)
-    sc = scenario_of(args.scenario, args.params)
-    out = output_folder(Path(args.out) if args.out else Path("results") / sc.name)
-    design = (ObserverDesign.from_json(args.design) if args.design
-              else scenario_design(sc))
-    fmus = fmus_of(args)
-    # the figure workers start now and import matplotlib while this process runs (after a
-    # paced run only: they would take a core from it)
+    # the figure workers start first and warm up while this process reads the scenario, the
+    # design and the FMUs and runs (after a paced run only: they would take a core from it)
     figures = [_figure_writer()] if args.figures and args.realtime is None else []
     try:
+        sc = scenario_of(args.scenario, args.params)
+        out = output_folder(Path(args.out) if args.out else Path("results") / sc.name)
+        design = (ObserverDesign.from_json(args.design) if args.design
+                  else scenario_design(sc))
+        fmus = fmus_of(args)
         return _run_and_write(args, sc, out, design, fmus, figures)
     except BaseException:  # a failure or an interrupt: the figure workers stop at once
         for writer in figures:

@@ -243,5 +243,18 @@ def _accelerations_png(data: np.ndarray, path: Path, *, title: str,
 
 
 def _import_matplotlib() -> None:
-    import matplotlib.backends.backend_agg
-    import matplotlib.figure  # noqa: F401
+    """A worker's warm-up while the caller runs: import matplotlib and render a tiny figure
+    with a mathtext label, so that the first real figure finds the fonts and the mathtext
+    parser loaded (about a third of a first figure's time otherwise)."""
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(1, 1))
+    ax = fig.subplots()
+    ax.plot([0.0, 1.0], [0.0, 1.0], label=r"$\hat F_D$")
+    ax.set_title("warm-up", fontsize=9)
+    ax.legend(fontsize=8)
+    FigureCanvasAgg(fig)
+    fig.savefig(io.BytesIO(), dpi=110, format="png")
