@@ -77,3 +77,19 @@ def test_acceleration_note_gives_the_runs_own_figures() -> None:
     fig = acceleration_figure(data, title="t", metric_start=1.0)
     assert any(note.split("\n")[0] in txt.get_text() for txt in fig.texts)
     assert unsprung_note(data[["time", "plant.acc_us"]], 1.0) is None  # a replay: no road
+
+
+def test_envelope_keeps_every_extreme_in_time_order() -> None:
+    """The full-run traces are drawn from a min/max envelope: every bin's peak and trough at
+    its own time, so the figure shows each extreme of the run where it happened."""
+    from cosim.experiments.plots import envelope
+
+    rng = np.random.default_rng(3)
+    t = np.arange(20001) * 1e-3
+    y = rng.standard_normal(t.size)
+    te, ye = envelope(t, y)
+    assert 0 < te.size <= 2100 and np.all(np.diff(te) >= 0)
+    assert ye.max() == y.max() and ye.min() == y.min()
+    assert np.array_equal(ye, y[np.searchsorted(t, te)])  # drawn points are real samples
+    short = t[:500], y[:500]
+    assert all(a is b for a, b in zip(envelope(*short), short, strict=True))

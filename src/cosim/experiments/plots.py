@@ -44,6 +44,30 @@ def zoom_window(t: np.ndarray, force: np.ndarray, start: float,
     return (lo, lo + width)
 
 
+#: Columns of a full-run trace after :func:`envelope` (chosen: about two per pixel column of
+#: the figures at 110 dpi, 9 in wide).
+TRACE_POINTS = 2000
+
+
+def envelope(t: np.ndarray, y: np.ndarray, points: int = TRACE_POINTS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``t``, ``y`` reduced for drawing a whole run: per bin of ``2 * len(t) / points``
+    samples, its minimum and maximum in time order, so every peak and trough is drawn where
+    it is; shorter series are returned as they are."""
+    n = len(t)
+    per = 2 * n // points
+    if per < 4:
+        return t, y
+    m = n // per * per
+    ty, yy = t[:m].reshape(-1, per), y[:m].reshape(-1, per)
+    lo, hi = np.argmin(yy, axis=1), np.argmax(yy, axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    rows = np.arange(len(yy))
+    tt = np.column_stack([ty[rows, first], ty[rows, second]]).ravel()
+    vv = np.column_stack([yy[rows, first], yy[rows, second]]).ravel()
+    return np.concatenate([tt, t[m:]]), np.concatenate([vv, y[m:]])
+
+
 def force_figure(data: np.ndarray, *, title: str, metric_start: float,
                  esr: float | None = None, nrmse: float | None = None) -> Figure:
     """True vs estimated damper force: the whole run (the excluded transient shaded), a zoom
@@ -57,14 +81,16 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     # fixed margins, not constrained layout: the layout pass cost half of the rendering time
     fig.subplots_adjust(left=0.08, right=0.985, top=0.95, bottom=0.07, hspace=0.42)
     full, zoom, err = fig.subplots(3, 1, gridspec_kw={"height_ratios": [1.2, 1.0, 0.8]})
-    for ax in (full, zoom):
-        ax.plot(t, true, lw=1.0, color="k", label="$F_D$ (plant)")
-        ax.plot(t, est, lw=0.9, color="tab:red", alpha=0.85,
+    lo, hi = zoom_window(t, true, metric_start)
+    near = slice(max(int(np.searchsorted(t, lo)) - 1, 0), int(np.searchsorted(t, hi)) + 1)
+    for ax, traces in ((full, (envelope(t, true), envelope(t, est))),
+                       (zoom, ((t[near], true[near]), (t[near], est[near])))):
+        ax.plot(*traces[0], lw=1.0, color="k", label="$F_D$ (plant)")
+        ax.plot(*traces[1], lw=0.9, color="tab:red", alpha=0.85,
                 label=r"$\hat F_D$ (H$_\infty$ observer)")
         ax.set_ylabel("damper force [N]")
         ax.grid(alpha=0.3)
     full.axvspan(t[0], metric_start, color="0.9", label="transient (excluded)")
-    lo, hi = zoom_window(t, true, metric_start)
     full.axvspan(lo, hi, color="tab:orange", alpha=0.15, label="zoom below")
     scores = []
     if esr is not None:
@@ -83,7 +109,7 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     error = est - true
     window = t >= metric_start
     rms = float(np.sqrt(np.mean(error[window] ** 2))) if window.any() else float("nan")
-    err.plot(t, error, lw=0.8, color="tab:purple", label=r"$\hat F_D - F_D$")
+    err.plot(*envelope(t, error), lw=0.8, color="tab:purple", label=r"$\hat F_D - F_D$")
     err.axhline(0.0, color="k", lw=0.5)
     err.axvspan(t[0], metric_start, color="0.9")
     err.set_title(f"estimation error (RMS {rms:.3g} N for t >= {metric_start:g} s)",
@@ -144,8 +170,8 @@ def acceleration_figure(data: np.ndarray, *, title: str,
                            (axes[1], "acc_us", r"$\ddot z_{us}$")):
         # the estimate under the measurement, so that where they part both are seen
         est, meas = data[f"observer.{key}_hat"], data[f"plant.{key}"]
-        ax.plot(t, est, lw=1.4, color="tab:blue", label=f"{label} estimated")
-        ax.plot(t, meas, lw=0.5, color="k", alpha=0.7, label=f"{label} measured")
+        ax.plot(*envelope(t, est), lw=1.4, color="tab:blue", label=f"{label} estimated")
+        ax.plot(*envelope(t, meas), lw=0.5, color="k", alpha=0.7, label=f"{label} measured")
         if metric_start is not None and (t >= metric_start).any():
             ax.axvspan(t[0], metric_start, color="0.9", label="transient")
             after = np.concatenate([est[t >= metric_start], meas[t >= metric_start]])
