@@ -16,7 +16,7 @@ import pytest
 from matplotlib.figure import Figure
 
 import cosim
-from cosim.experiments.plots import acceleration_figure, force_figure
+from cosim.experiments.plots import acceleration_figure, envelope, force_figure
 
 
 def _python(code: str, **env: str) -> str:
@@ -71,21 +71,25 @@ def _data(n: int = 200) -> np.ndarray:
 
 
 def test_plot_helpers_return_figures_of_the_data() -> None:
-    data = _data()
+    data = _data(20001)  # long enough for the whole-run envelope
     fig = force_figure(data, title="t", metric_start=1.0, esr=0.01, nrmse=0.02)
     assert isinstance(fig, Figure) and len(fig.axes) == 3  # whole run, zoom, error
     full, zoom, err = fig.axes
-    for ax in (full, zoom):
-        lines = ax.get_lines()
-        assert np.array_equal(lines[0].get_ydata(), data["plant.F_D"])
-        assert np.array_equal(lines[1].get_ydata(), data["observer.F_D_hat"])
-    assert "ESR 0.0100" in full.get_title()
+    t = data["time"]
     lo, hi = zoom.get_xlim()
+    for k, key in enumerate(("plant.F_D", "observer.F_D_hat")):
+        # the whole run as its min/max envelope, the zoom from every sample around it
+        assert np.array_equal(full.get_lines()[k].get_ydata(), envelope(t, data[key])[1])
+        tz, yz = (np.asarray(v) for v in zoom.get_lines()[k].get_data())
+        first = int(np.searchsorted(t, tz[0]))
+        assert np.array_equal(yz, data[key][first:first + len(yz)])
+        assert tz[0] <= lo and tz[-1] >= hi
+    assert "ESR 0.0100" in full.get_title()
     assert hi - lo == pytest.approx(0.5) and lo >= 1.0  # in the metric window
     t_peak = data["time"][np.argmax(np.where(data["time"] >= 1.0, abs(data["plant.F_D"]), 0))]
     assert lo <= t_peak <= hi  # around the largest force
     assert np.array_equal(err.get_lines()[0].get_ydata(),
-                          data["observer.F_D_hat"] - data["plant.F_D"])
+                          envelope(t, data["observer.F_D_hat"] - data["plant.F_D"])[1])
     acc = acceleration_figure(data, title="t")
     assert isinstance(acc, Figure) and len(acc.axes) == 2
 
