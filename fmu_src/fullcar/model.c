@@ -79,16 +79,7 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
 #undef POS
 #undef NONNEG
     er_validate(ctx, &st, &p, i[I_tyre_liftoff]);
-    if (i[I_n_substeps] < 1 || i[I_n_substeps] > ER_MAX_SUBSTEPS) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter n_substeps = %d: must be in [1, %d]",
-                  i[I_n_substeps], ER_MAX_SUBSTEPS);
-        st = MODEL_ERROR;
-    }
-    if (i[I_road_input] != 0 && i[I_road_input] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter road_input = %d: must be 0 (z_r held) "
-                  "or 1 (integrate dz_r)", i[I_road_input]);
-        st = MODEL_ERROR;
-    }
+    er_validate_integration(ctx, &st, i[I_n_substeps], i[I_road_input]);
     return st;
 }
 

@@ -100,6 +100,23 @@ static inline void er_validate(void *ctx, ModelStatus *st, const ErDamper *p, in
     }
 }
 
+/* The integration settings both plants share: the RK4 sub-step count within its bound and
+ * the road input mode (0: z_r held over the step, 1: dz_r integrated). */
+static inline void er_validate_integration(void *ctx, ModelStatus *st, int n_substeps,
+                                           int road_input)
+{
+    if (n_substeps < 1 || n_substeps > ER_MAX_SUBSTEPS) {
+        model_log(ctx, MODEL_ERROR, "invalid parameter n_substeps = %d: must be in [1, %d]",
+                  n_substeps, ER_MAX_SUBSTEPS);
+        *st = MODEL_ERROR;
+    }
+    if (road_input != 0 && road_input != 1) {
+        model_log(ctx, MODEL_ERROR, "invalid parameter road_input = %d: must be 0 (z_r held) "
+                  "or 1 (integrate dz_r)", road_input);
+        *st = MODEL_ERROR;
+    }
+}
+
 /* Bouc-Wen rate with n = 2 (Spencer et al. 1997, eq 2): dz = -gamma |v| z |z| - beta v z^2
  * + A v, for the velocity v across the hysteretic element. */
 static inline double er_bouc_wen(double z, double v, double A, double beta, double gamma)

@@ -11,7 +11,6 @@ and the sampled experiments (an observer sample time longer than the simulation 
 from __future__ import annotations
 
 import math
-import shutil
 from collections import deque
 from collections.abc import Callable
 from pathlib import Path
@@ -99,19 +98,12 @@ class ObserverStepper:
 
     def close(self) -> None:
         """Terminate and free the instance, remove the extracted files (safe twice)."""
-        from cosim.master.cosimulation import release_callbacks
+        from cosim.master.cosimulation import free_instance
 
         if self._fmu is None:
             return
-        try:
-            if self._started:
-                self._fmu.terminate()
-        except Exception:
-            pass
-        self._fmu.freeInstance()
-        self._fmu = None
-        release_callbacks(self._log_id)
-        shutil.rmtree(self._dir, ignore_errors=True)
+        fmu, self._fmu = self._fmu, None
+        free_instance(fmu, started=self._started, log_id=self._log_id, extracted=self._dir)
 
     def __enter__(self) -> ObserverStepper:
         return self

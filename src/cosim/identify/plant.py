@@ -16,7 +16,6 @@ tanh damper, 30 us for the stiff hysteretic ones).
 from __future__ import annotations
 
 import ctypes
-import shutil
 from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
@@ -131,19 +130,12 @@ class PlantSimulator:
 
     def close(self) -> None:
         """Free the instance and remove the extracted files (safe twice)."""
+        from cosim.master.cosimulation import free_instance
+
         if self._fmu is None:
             return
-        try:
-            if self._started:
-                self._fmu.terminate()
-        except Exception:
-            pass
-        self._fmu.freeInstance()
-        self._fmu = None
-        from cosim.master.cosimulation import release_callbacks
-
-        release_callbacks(self._log_id)
-        shutil.rmtree(self._dir, ignore_errors=True)
+        fmu, self._fmu = self._fmu, None
+        free_instance(fmu, started=self._started, log_id=self._log_id, extracted=self._dir)
 
     def __enter__(self) -> PlantSimulator:
         return self

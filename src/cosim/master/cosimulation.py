@@ -897,6 +897,20 @@ def release_callbacks(log_id: int) -> None:
     _LOGS.pop(log_id, None)
 
 
+def free_instance(fmu: Any, *, started: bool, log_id: int, extracted: str | Path) -> None:
+    """Free an fmpy instance made with :func:`fmu_callbacks` outside a :class:`CoSimulation`:
+    fmi2Terminate when ``started`` (a failure there is ignored: the instance goes anyway),
+    fmi2FreeInstance, :func:`release_callbacks` and the removal of its ``extracted`` folder."""
+    try:
+        if started:
+            fmu.terminate()
+    except Exception:
+        pass
+    fmu.freeInstance()
+    release_callbacks(log_id)
+    shutil.rmtree(extracted, ignore_errors=True)
+
+
 def fmu_callbacks(log: deque[str]) -> tuple[fmi2CallbackFunctions, int]:
     """Callbacks of one instance whose messages go to ``log``; returns them and the log id
     (for :func:`release_callbacks`)."""
