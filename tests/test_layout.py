@@ -16,7 +16,7 @@ import pytest
 
 #: Layers in data-flow order; a package may import only from earlier layers (and itself).
 LAYERS = (
-    ("cosim.errors",),
+    ("cosim.errors", "cosim.lazy"),
     ("cosim.data",),
     ("cosim.vehicle",),
     ("cosim.design",),
@@ -28,8 +28,8 @@ LAYERS = (
     ("cosim.identify",),
     ("cosim.cli",),
 )
-PACKAGES = [name for layer in LAYERS for name in layer if name not in ("cosim.errors",
-                                                                       "cosim.cli")]
+PACKAGES = [name for layer in LAYERS for name in layer
+            if name not in ("cosim.errors", "cosim.lazy", "cosim.cli")]
 
 
 def _modules() -> dict[str, Path]:

@@ -20,8 +20,7 @@ python-control, matplotlib nor fmpy.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from cosim.lazy import lazy_exports
 
 __version__ = "0.1.0"
 #: The distribution name on the package index (the import name is ``cosim``).
@@ -49,16 +48,4 @@ _EXPORTS = {
 }
 
 __all__ = ["DISTRIBUTION", "__version__", *sorted(_EXPORTS)]
-
-
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'cosim' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later look-ups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_EXPORTS))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -11,19 +11,18 @@ It takes a parameter set and design settings (:mod:`cosim.vehicle`); the FMU bui
 experiments take the gain from the record.
 """
 
-from cosim.design.lmi import (
-    DEFAULT_ALPHA,
-    DEFAULT_RADIUS,
-    VERIFY_RTOL,
-    design_continuous,
-    design_observer,
-    error_system,
-    hinf_norm,
-    solve_gamma,
-)
 from cosim.design.record import ObserverDesign
-from cosim.design.report import format_design
 from cosim.design.verify import design, verify
+from cosim.lazy import lazy_exports
+
+#: Loaded on first use: the LMI module imports scipy.linalg (0.13 s), which a design read
+#: back from the per-user cache does not need.
+_EXPORTS = {
+    **dict.fromkeys(("DEFAULT_ALPHA", "DEFAULT_RADIUS", "VERIFY_RTOL", "design_continuous",
+                     "design_observer", "error_system", "hinf_norm", "solve_gamma"),
+                    "cosim.design.lmi"),
+    "format_design": "cosim.design.report",
+}
 
 __all__ = [
     "DEFAULT_ALPHA",
@@ -39,3 +38,4 @@ __all__ = [
     "solve_gamma",
     "verify",
 ]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

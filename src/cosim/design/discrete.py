@@ -46,9 +46,9 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from scipy.linalg import expm, matrix_balance, solve_discrete_are, solve_discrete_lyapunov
 
-from cosim.design.lazy import OnUse
 from cosim.design.record import ObserverDesign
 from cosim.errors import DesignError
+from cosim.lazy import OnUse
 from cosim.vehicle.design_settings import DesignSettings
 from cosim.vehicle.observer_model import ObserverModel, observer_model
 from cosim.vehicle.params import Parameters

@@ -36,9 +36,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from scipy.linalg import matrix_balance
 
-from cosim.design.lazy import OnUse
 from cosim.design.record import ObserverDesign
 from cosim.errors import DesignError
+from cosim.lazy import OnUse
 from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES, DesignSettings
 from cosim.vehicle.observer_model import ObserverModel, observer_model
 from cosim.vehicle.params import Parameters

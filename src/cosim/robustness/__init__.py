@@ -9,9 +9,15 @@ on the same samples, and the report (``cosim robustness``).
 - :mod:`cosim.robustness.command` — the ``cosim robustness`` command.
 """
 
-from cosim.robustness.report import format_report, targets, write_report
-from cosim.robustness.run import CaseResult, evaluate, prepare, run_case, run_suite
-from cosim.robustness.spec import Case, EstimatorSpec, Suite, load_suite
+from cosim.lazy import lazy_exports
+
+_EXPORTS = {
+    **dict.fromkeys(("format_report", "targets", "write_report"), "cosim.robustness.report"),
+    **dict.fromkeys(("CaseResult", "evaluate", "prepare", "run_case", "run_suite"),
+                    "cosim.robustness.run"),
+    **dict.fromkeys(("Case", "EstimatorSpec", "Suite", "load_suite"), "cosim.robustness.spec"),
+}
 
 __all__ = ["Case", "CaseResult", "EstimatorSpec", "Suite", "evaluate", "format_report",
            "load_suite", "prepare", "run_case", "run_suite", "targets", "write_report"]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

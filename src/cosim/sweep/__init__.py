@@ -9,7 +9,12 @@
 Each row runs an experiment of :mod:`cosim.experiments`.
 """
 
-from cosim.sweep.run import SweepResult, run_sweep
-from cosim.sweep.spec import SweepSpec, SweepSpecError, expand, load_spec
+from cosim.lazy import lazy_exports
+
+_EXPORTS = {
+    **dict.fromkeys(("SweepResult", "run_sweep"), "cosim.sweep.run"),
+    **dict.fromkeys(("SweepSpec", "SweepSpecError", "expand", "load_spec"), "cosim.sweep.spec"),
+}
 
 __all__ = ["SweepResult", "SweepSpec", "SweepSpecError", "expand", "load_spec", "run_sweep"]
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
