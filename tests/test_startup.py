@@ -1,8 +1,9 @@
 """What a command imports and solves: designs kept per user, figures optional.
 
 `cosim run` and `cosim table2` should not pay for what they do not need: python-control is
-never imported, cvxpy only when a design is actually solved (a kept design is read back and
-re-verified), scipy.signal only for the FMU build's placeholder gain.
+never imported, cvxpy only when a design is actually solved, scipy.linalg and slycot (the
+verification) only then too: a kept design is read back, its digest checked, not verified
+again; scipy.signal only for the FMU build's placeholder gain.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ d = design_for(sc.params, sc.design)
 again = design_for(sc.params, sc.design)
 ensure_fmus(design=d)
 print(json.dumps({"design": d.to_json(), "same": again is d,
-                  "loaded": sorted(m for m in ("cvxpy", "control", "scipy.signal")
+                  "loaded": sorted(m for m in ("cvxpy", "control", "scipy.signal",
+                                                         "scipy.linalg", "slycot")
                                    if m in sys.modules)}))
 """
 
@@ -39,8 +41,9 @@ def _probe(cache: Path) -> dict:
 def test_a_kept_design_is_read_back_to_the_bit_without_a_solver(tmp_path: Path) -> None:
     first = _probe(tmp_path)
     second = _probe(tmp_path)
-    assert first["loaded"] == ["cvxpy"]  # solved: cvxpy, never python-control
-    assert second["loaded"] == []  # read back and re-verified: no solver, no scipy.signal
+    # solved and verified: cvxpy, scipy.linalg and slycot, never python-control
+    assert first["loaded"] == ["cvxpy", "scipy.linalg", "slycot"]
+    assert second["loaded"] == []  # read back, its digest checked: no solver, no verification
     assert first["design"] == second["design"] and first["same"] and second["same"]
     assert len(list((tmp_path / "designs").glob("*.json"))) == 1
 
@@ -50,10 +53,28 @@ def test_a_corrupt_kept_design_is_solved_again(tmp_path: Path) -> None:
     (path,) = (tmp_path / "designs").glob("*.json")
     path.write_text("{not json", encoding="utf-8")
     again = _probe(tmp_path)
-    assert again["loaded"] == ["cvxpy"]
+    assert "cvxpy" in again["loaded"]
     solved, resolved = (json.loads(x["design"]) for x in (first, again))
     solved.pop("solve_time"), resolved.pop("solve_time")
     assert solved == resolved  # the same design, solved once more
+
+
+def test_an_altered_or_old_kept_design_is_solved_again(tmp_path: Path) -> None:
+    """A kept design whose record no longer matches its digest (or a plain record, as the
+    cache held before digests) is never used unverified: it is solved again."""
+    first = _probe(tmp_path)
+    (path,) = (tmp_path / "designs").glob("*.json")
+    kept = json.loads(path.read_text(encoding="utf-8"))
+    kept["record"]["L"][0][0] *= 1.5  # an altered gain: no longer the verified record
+    path.write_text(json.dumps(kept), encoding="utf-8")
+    again = _probe(tmp_path)
+    assert "cvxpy" in again["loaded"]
+    solved, resolved = (json.loads(x["design"]) for x in (first, again))
+    solved.pop("solve_time"), resolved.pop("solve_time")
+    assert solved == resolved  # the verified design, not the altered one
+    path.write_text(first["design"], encoding="utf-8")  # the record alone, no digest
+    assert "cvxpy" in _probe(tmp_path)["loaded"]
+    assert _probe(tmp_path)["loaded"] == []  # and then kept in the current form
 
 
 def test_run_without_figures(fmus: dict[str, Path], tmp_path: Path, capsys) -> None:

@@ -125,15 +125,20 @@ class ObserverDesign:
         return text
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<dict>") -> ObserverDesign:
-        """Rebuild a design record (versions 1 and 2) and re-verify it."""
-        from cosim.design.verify import verify
+    def from_dict(cls, data: dict[str, Any], source: str = "<dict>", *,
+                  reverify: bool = True) -> ObserverDesign:
+        """Rebuild a design record (versions 1 and 2) and re-verify it.
 
+        ``reverify=False`` is for a record this package verified itself and kept with a
+        digest of its content (the design cache, :mod:`cosim.experiments.designs`)."""
         if not isinstance(data, dict):
             raise RecordError(f"{source}: not a design record: expected a JSON object, got "
                               f"a {type(data).__name__}")
         design = _parse(data, source)
-        verify(design)
+        if reverify:
+            from cosim.design.verify import verify
+
+            verify(design)
         return design
 
     @classmethod

@@ -5,8 +5,12 @@
 - from this process's memo when it was asked before (``cosim table2`` asks for two designs
   twelve times);
 - else from ``<cache>/designs/<key>.json`` (the per-user cache folder of the FMUs,
-  :func:`cosim.fmu.cache_dir`), *re-verified* on reading like any design record, so that a
-  repeat of ``cosim run`` needs no LMI solver (importing cvxpy alone takes about 0.8 s);
+  :func:`cosim.fmu.cache_dir`), so that a repeat of ``cosim run`` needs no LMI solver
+  (importing cvxpy alone takes about 0.8 s). The file holds the record and the SHA-256 of
+  its canonical JSON; a record is stored only after its verification, by the design code
+  the key names, so one read back whose digest matches is that verified record and is not
+  verified again (which would import scipy.linalg and slycot, 0.2 s of a ``cosim run``);
+  a file that does not match, or that is not in this form, is solved again and replaced;
 - else it calls ``make()`` (the solve and its verification) and stores the record, written
   atomically.
 
@@ -20,6 +24,7 @@ cannot be written only costs the solve.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import tempfile
 from collections.abc import Callable
@@ -36,6 +41,8 @@ if TYPE_CHECKING:
     from cosim.vehicle.params import Parameters
 
 _MEMO: dict[str, ObserverDesign] = {}
+#: Layout of a kept design file (its record, the record's digest).
+CACHE_FORMAT = "cosim-kept-design-1"
 _MAX_MEMO = 256
 
 
@@ -66,21 +73,31 @@ def design_key(params: Parameters, settings: Any) -> str:
     return h.hexdigest()[:32]
 
 
+def _digest(record: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
 def _read(path: Path) -> ObserverDesign | None:
     if not path.is_file():
         return None
     try:
-        return ObserverDesign.from_json(path)  # re-verified
-    except (CosimUserError, OSError, ValueError):
-        return None  # unreadable or refused: solve again (and overwrite)
+        kept = json.loads(path.read_text(encoding="utf-8"))
+        record = kept["record"]
+        if kept.get("format") != CACHE_FORMAT or kept.get("sha256") != _digest(record):
+            return None
+        return ObserverDesign.from_dict(record, str(path), reverify=False)
+    except (CosimUserError, OSError, ValueError, TypeError, KeyError):
+        return None  # unreadable, altered or refused: solve again (and overwrite)
 
 
 def _write(design: ObserverDesign, path: Path) -> None:
+    record = design.to_dict()
+    kept = {"format": CACHE_FORMAT, "sha256": _digest(record), "record": record}
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".design-", suffix=".json")
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(design.to_json() + "\n")
+            fh.write(json.dumps(kept, indent=1) + "\n")
         os.replace(tmp, path)
     except OSError:
         pass  # a read-only cache costs a solve per process, nothing else
