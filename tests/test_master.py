@@ -113,6 +113,31 @@ def test_csv_round_trip(fmus: dict[str, Path], gain: np.ndarray, tmp_path: Path)
         np.testing.assert_array_equal(back[name], res[name])
 
 
+def test_csv_is_the_csv_modules_output_to_the_byte(tmp_path: Path) -> None:
+    """write_csv formats numeric rows itself (faster): the file is what csv.writer writes,
+    over more rows than one formatting chunk, with extremes; text columns keep its quoting."""
+    import csv
+    import io
+
+    from cosim.master.results import write_csv
+
+    rng = np.random.default_rng(3)
+    data = np.zeros(9000, dtype=[("time", "f8"), ("a.x", "f8"), ("b.n", "i8"), ("c.on", "?")])
+    data["time"] = np.arange(9000) * 1e-3
+    data["a.x"] = rng.standard_normal(9000) * 10.0 ** rng.integers(-300, 300, 9000)
+    data["a.x"][:4] = [0.0, -0.0, 5e-324, 1.7976931348623157e308]
+    data["b.n"] = rng.integers(-2**62, 2**62, 9000)
+    data["c.on"] = rng.random(9000) < 0.5
+    text = np.array([(1.0, 'say "hi", then go')], dtype=[("time", "f8"), ("note", "U20")])
+    for table in (data, text):
+        expected = io.StringIO(newline="")
+        writer = csv.writer(expected)
+        writer.writerow(table.dtype.names)
+        writer.writerows(table.tolist())
+        path = write_csv(table, tmp_path / "t.csv")
+        assert path.read_bytes() == expected.getvalue().encode()
+
+
 def test_algebraic_loop_is_named(fmus: dict[str, Path]) -> None:
     loop = System.build(
         [Component("plant", fmus["qov"]), Component("obs", fmus["observer"])],

@@ -3,11 +3,11 @@ sets of files written under a folder lock; concurrent builds into one folder nev
 
 from __future__ import annotations
 
-import csv
 import itertools
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -25,32 +25,38 @@ def _table(n: int, value: float) -> np.ndarray:
     return data
 
 
-class _SlowWriter:
-    """csv.writer whose writerows stops half way until ``go`` is set (a slow disk, or a
-    Ctrl-C arriving mid-write when ``interrupt``)."""
+class _SlowFile:
+    """The file a result is written through, stalling half way into its first large write
+    until ``go`` is set (a slow disk), or raising KeyboardInterrupt there (a Ctrl-C arriving
+    mid-write) when ``interrupt``: whatever formats the rows, half of them are on disk."""
 
-    def __init__(self, go: threading.Event, interrupt: bool = False) -> None:
-        self.go, self.interrupt = go, interrupt
-        self.real = csv.writer
+    def __init__(self, fh: object, go: threading.Event, interrupt: bool) -> None:
+        self.fh, self.go, self.interrupt, self.stalled = fh, go, interrupt, False
 
-    def __call__(self, fh: object) -> object:
-        w = self.real(fh)
-        outer = self
+    def write(self, text: str) -> int:
+        if self.stalled or len(text) < 1000:
+            return self.fh.write(text)  # type: ignore[attr-defined]
+        self.stalled = True
+        half = len(text) // 2
+        self.fh.write(text[:half])  # type: ignore[attr-defined]
+        self.fh.flush()  # type: ignore[attr-defined]
+        if self.interrupt:
+            raise KeyboardInterrupt
+        self.go.wait(10)
+        return half + self.fh.write(text[half:])  # type: ignore[attr-defined]
 
-        class Writer:
-            def writerow(self, row: object) -> None:
-                w.writerow(row)
 
-            def writerows(self, rows: list[object]) -> None:
-                half = len(rows) // 2
-                w.writerows(rows[:half])
-                fh.flush()  # type: ignore[attr-defined]
-                if outer.interrupt:
-                    raise KeyboardInterrupt
-                outer.go.wait(10)
-                w.writerows(rows[half:])
+def _slow_writes(monkeypatch: pytest.MonkeyPatch, go: threading.Event, *,
+                 interrupt: bool = False, thread: str | None = None) -> None:
+    """write_csv through a :class:`_SlowFile` (in the thread named ``thread`` only)."""
+    real = results.atomic_write
 
-        return Writer()
+    def atomic_write(path: object, write: Any, **kw: Any) -> Path:
+        if thread is not None and threading.current_thread().name != thread:
+            return real(path, write, **kw)
+        return real(path, lambda fh: write(_SlowFile(fh, go, interrupt)), **kw)
+
+    monkeypatch.setattr(results, "atomic_write", atomic_write)
 
 
 def test_an_interrupted_write_keeps_the_previous_complete_result(
@@ -60,7 +66,7 @@ def test_an_interrupted_write_keeps_the_previous_complete_result(
     path = tmp_path / "run.csv"
     write_csv(_table(1000, 1.0), path)
     before = path.read_bytes()
-    monkeypatch.setattr(results.csv, "writer", _SlowWriter(threading.Event(), interrupt=True))
+    _slow_writes(monkeypatch, threading.Event(), interrupt=True)
     with pytest.raises(KeyboardInterrupt):
         write_csv(_table(1000, 2.0), path)
     assert path.read_bytes() == before
@@ -73,9 +79,7 @@ def test_two_writers_of_one_file_never_mix(tmp_path: Path,
     stops half way while the other writes the whole file."""
     path = tmp_path / "run.csv"
     go = threading.Event()
-    slow = _SlowWriter(go)
-    monkeypatch.setattr(results.csv, "writer", lambda fh: slow(fh) if threading.current_thread(
-        ).name == "slow" else slow.real(fh))
+    _slow_writes(monkeypatch, go, thread="slow")
     first = threading.Thread(target=write_csv, args=(_table(4000, 1.0), path), name="slow")
     first.start()
     time.sleep(0.2)

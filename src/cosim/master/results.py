@@ -41,15 +41,29 @@ class SimulationResult:
         return write_csv(self.data, path)
 
 
+#: Rows formatted per write (bounds the text held in memory at once).
+_CHUNK = 4096
+
+
 def write_csv(data: np.ndarray, path: str | Path) -> Path:
     """Write a structured array as CSV with a header row; values in repr precision.
 
     Atomically (:mod:`cosim.data.output`): an interrupt mid-write leaves the previous file."""
 
+    names = data.dtype.names or ()
+    numeric = all(data.dtype[n].kind in "biuf" for n in names)
+
     def rows(fh: Any) -> None:
         writer = csv.writer(fh)
-        writer.writerow(data.dtype.names)
-        writer.writerows(data.tolist())
+        writer.writerow(names)
+        if not numeric:  # text columns may need the csv module's quoting
+            writer.writerows(data.tolist())
+            return
+        # the csv module's output to the byte (str of a float is its repr, CRLF rows), in
+        # 0.17 s instead of 0.25 s for a 20 s run: no field of a number needs quoting
+        for start in range(0, len(data), _CHUNK):
+            fh.write("".join([",".join(map(str, row)) + "\r\n"
+                              for row in data[start:start + _CHUNK].tolist()]))
 
     return atomic_write(path, rows, what="CSV")
 
