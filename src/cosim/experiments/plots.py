@@ -14,6 +14,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import textwrap
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -97,7 +98,9 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
         scores.append(f"ESR {esr:.4f}")
     if nrmse is not None:
         scores.append(f"NRMSE {100 * nrmse:.2f} %")
-    full.set_title(title + (f"   ({', '.join(scores)})" if scores else ""), fontsize=10)
+    # y=1.0: where matplotlib puts a title when nothing is above the axes, without its
+    # search for what might be (3 titles, 0.05 s)
+    full.set_title(title + (f"   ({', '.join(scores)})" if scores else ""), fontsize=10, y=1.0)
     full.set_xlim(t[0], t[-1])
     full.legend(loc="upper right", fontsize=8)
     inside = (t >= lo) & (t <= hi)
@@ -105,7 +108,7 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     span = np.concatenate([true[inside], est[inside]]) if inside.any() else true
     pad = 0.05 * (float(np.ptp(span)) or 1.0)
     zoom.set_ylim(float(np.min(span)) - pad, float(np.max(span)) + pad)
-    zoom.set_title(f"zoom: {lo:.2f} - {hi:.2f} s", fontsize=9)
+    zoom.set_title(f"zoom: {lo:.2f} - {hi:.2f} s", fontsize=9, y=1.0)
     error = est - true
     window = t >= metric_start
     rms = float(np.sqrt(np.mean(error[window] ** 2))) if window.any() else float("nan")
@@ -113,7 +116,7 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     err.axhline(0.0, color="k", lw=0.5)
     err.axvspan(t[0], metric_start, color="0.9")
     err.set_title(f"estimation error (RMS {rms:.3g} N for t >= {metric_start:g} s)",
-                  fontsize=9)
+                  fontsize=9, y=1.0)
     if window.any():  # the transient's error would flatten the rest
         pad = 0.1 * (float(np.ptp(error[window])) or 1.0)
         err.set_ylim(float(error[window].min()) - pad, float(error[window].max()) + pad)
@@ -123,6 +126,10 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     err.grid(alpha=0.3)
     return fig
 
+
+#: Characters per line of the note under the acceleration figure (measured: 172 characters of
+#: its 7.5 pt text fit the 9 in width).
+NOTE_WIDTH = 175
 
 #: The road "moves fast" where |dz_r| exceeds this fraction of its largest value (chosen: on
 #: the bumps it picks the bumps, on a rough road its peaks).
@@ -180,12 +187,14 @@ def acceleration_figure(data: np.ndarray, *, title: str,
         ax.set_ylabel(f"{label} [m/s$^2$]")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
-    axes[0].set_title(title, fontsize=10)
+    axes[0].set_title(title, fontsize=10, y=1.0)  # y=1.0: see force_figure
     axes[1].set_xlabel("time [s]   (accelerations positive upwards, gravity removed)")
     axes[1].set_xlim(t[0], t[-1])
     if note:
-        fig.text(0.01, 0.002, note, fontsize=7.5, color="0.25", ha="left", va="bottom",
-                 wrap=True)
+        # wrapped here: matplotlib's wrap=True measured the text word by word, 0.06 s
+        lines = [textwrap.fill(par, NOTE_WIDTH) for par in note.split("\n")]
+        fig.text(0.01, 0.002, "\n".join(lines), fontsize=7.5, color="0.25", ha="left",
+                 va="bottom")
     return fig
 
 
@@ -199,12 +208,18 @@ def run_figures(data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
                         out / f"{name}_accelerations.png"))
 
 
+#: zlib level of the PNGs (chosen: level 1 encodes a figure in 0.02 s instead of 0.04 s at
+#: PIL's default 6, for files about 13 % larger, ~0.2 MB).
+PNG_OPTIONS = {"compress_level": 1}
+
+
 def save_figure(fig: Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG at ``path`` (folders created), with the Agg renderer."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)  # attaches itself to fig: no pyplot, no global backend
-    return atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png"), binary=True,
+    return atomic_write(path, lambda fh: fig.savefig(fh, dpi=110, format="png",
+                                                     pil_kwargs=PNG_OPTIONS), binary=True,
                         what="figure")
 
 
