@@ -246,3 +246,29 @@ def test_each_instance_keeps_its_own_log_lines(fmus: dict[str, Path], gain: np.n
     assert err.value.function == "fmi2ExitInitializationMode"
     assert any("invalid parameter tau" in line for line in err.value.log)
     assert "invalid parameter tau" in str(err.value)
+
+
+def test_instances_bind_the_fmi_functions_as_fmpy_does(fmus: dict[str, Path],
+                                                       tmp_path: Path) -> None:
+    """FMU2Instance reuses the prototypes fmpy derived for the first instance: every later
+    instance, of any FMU, has the same functions with the same names and ctypes types."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    from cosim.master.slave import FMU2Instance
+
+    def table(fmu: FMU2Slave) -> dict[str, tuple[object, ...]]:
+        return {k: (f.argnames, f.argtypes, f.restype) for k, f in fmu._functions.items()}
+
+    made = []
+    for k, name in enumerate(("qov", "observer", "road", "qov")):
+        md = read_model_description(str(fmus[name]), validate=False)
+        unzipped = extract(str(fmus[name]), unzipdir=str(tmp_path / str(k)))
+        kw = dict(guid=md.guid, unzipDirectory=unzipped,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        ref, ours = FMU2Slave(**kw), FMU2Instance(**kw)
+        made += [ref, ours]
+        assert len(table(ref)) == 34 and table(ours) == table(ref), name
+        assert ours._functions["fmi2DoStep"] is not ref._functions["fmi2DoStep"]
+    for fmu in made:
+        fmu.freeLibrary()

@@ -41,9 +41,9 @@ class ObserverStepper:
                  xhat0: tuple[float, ...] | None = None, input_hold: int = 1) -> None:
         from fmpy import extract, read_model_description
         from fmpy.fmi1 import FMICallException
-        from fmpy.fmi2 import FMU2Slave
 
         from cosim.master.cosimulation import fmu_callbacks
+        from cosim.master.slave import FMU2Instance
 
         self.path = Path(fmu)
         try:
@@ -60,7 +60,7 @@ class ObserverStepper:
         self.limits = {n: _limits(self.vars[n]) for n in INPUTS}
         self._in = [self.vars[n].valueReference for n in INPUTS]
         self._out = [self.vars["F_D_hat"].valueReference]
-        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+        self._fmu = FMU2Instance(guid=self.md.guid, unzipDirectory=self._dir,
                               modelIdentifier=self.md.coSimulation.modelIdentifier,
                               instanceName="observer")
         self._fmi_error = FMICallException  # imported once: _call is on the per-sample path

@@ -44,9 +44,9 @@ class PlantSimulator:
 
     def __init__(self, fmu: str | Path) -> None:
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
 
         from cosim.master.cosimulation import fmu_callbacks
+        from cosim.master.slave import FMU2Instance
 
         self.path = Path(fmu)
         try:
@@ -55,7 +55,7 @@ class PlantSimulator:
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
             raise SimulationError(f"{self.path}: cannot read the plant FMU ({exc})") from None
         self.vars = {v.name: v for v in md.modelVariables}
-        self._fmu: Any = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
+        self._fmu: Any = FMU2Instance(guid=md.guid, unzipDirectory=self._dir,
                                    modelIdentifier=md.coSimulation.modelIdentifier,
                                    instanceName="identify")
         # the FMU's messages (a refused parameter set) go to this log, not the terminal: the

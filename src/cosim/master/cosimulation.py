@@ -10,7 +10,8 @@ master knows nothing about what the FMUs model.
 - **Jacobi**: every input over [t_k, t_k+1) is the source's output at t_k (what libcosim
   does); cycles are allowed.
 
-Loading uses fmpy (``read_model_description``, ``extract``, ``FMU2Slave``); each FMU file is
+Loading uses fmpy (``read_model_description``, ``extract``, ``FMU2Slave`` as
+:class:`~cosim.master.slave.FMU2Instance`); each FMU file is
 extracted once per process. The inner loop calls the bare FMI functions through ctypes with
 preallocated arrays: per instance and step, one fmi2SetReal, one fmi2DoStep and one
 fmi2GetReal, on two fixed scratch rows (the values at t_k and at t_k+1), so every argument is
@@ -44,7 +45,6 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
-    FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
@@ -54,6 +54,7 @@ from fmpy.fmi2 import (
 from cosim.errors import CosimUserError, FmuError
 from cosim.master import native
 from cosim.master.results import SimulationResult
+from cosim.master.slave import FMU2Instance
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -299,7 +300,7 @@ class _Slave:
         self.base_parameters = dict(comp.parameters)
         self.override({})
         self._callbacks, self._log_id = fmu_callbacks(self.log)
-        self._fmu = FMU2Slave(
+        self._fmu = FMU2Instance(
             guid=md.guid,
             unzipDirectory=unzipdir,
             modelIdentifier=md.coSimulation.modelIdentifier,
