@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import header
 
-IMPORTS = ("import numpy, fmpy.fmi2, scipy.linalg, slycot, matplotlib.figure, "
+IMPORTS = ("import numpy, fmpy.fmi2, matplotlib.figure, "
            "matplotlib.backends.backend_agg, cosim.experiments.experiment")
 
 
