@@ -7,7 +7,9 @@ macro steps; then frees them. See floor.c for the modes.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
+import shutil
 import subprocess
 import tempfile
 import time
@@ -34,11 +36,14 @@ class FloorFmu(ctypes.Structure):
 
 _LIB: list[ctypes.CDLL] = []
 _UNZIPPED: dict[str, tuple[object, str]] = {}
+#: The compiled loop and the extracted FMUs of this process, removed when it exits.
+_SCRATCH = Path(tempfile.mkdtemp(prefix="cosim-floor-"))
+atexit.register(shutil.rmtree, _SCRATCH, ignore_errors=True)
 
 
 def _lib() -> ctypes.CDLL:
     if not _LIB:
-        out = Path(tempfile.mkdtemp(prefix="cosim-floor-")) / "floor.so"
+        out = _SCRATCH / "floor.so"
         subprocess.run(["gcc", *FLAGS, "-o", str(out), str(HERE / "floor.c")], check=True)
         lib = ctypes.CDLL(str(out))
         lib.floor_run.restype = ctypes.c_long
@@ -52,7 +57,9 @@ def _lib() -> ctypes.CDLL:
 def _unzipped(path: Path) -> tuple[object, str]:
     key = str(path)
     if key not in _UNZIPPED:
-        _UNZIPPED[key] = (read_model_description(key, validate=False), extract(key))
+        unzipdir = _SCRATCH / f"fmu{len(_UNZIPPED)}"
+        _UNZIPPED[key] = (read_model_description(key, validate=False),
+                          extract(key, unzipdir=str(unzipdir)))
     return _UNZIPPED[key]
 
 
