@@ -19,8 +19,12 @@ Contenders (``stepping`` = the timed part; loading and instantiating are not com
   libcosim does, so that h jitters in its last bits: it shows what that costs the FMUs
   (with the observer's and the sensor's step tolerance, H_RTOL, nothing: they re-discretise
   only when h changes by more than 1e-9 relative).
-- ``ours``: ``cosim.master.CoSimulation.run()`` (initialisation + every macro step), the
-  compiled loop under Gauss-Seidel and Jacobi, and the Python loop it replaced.
+- ``ours``: ``cosim.master.CoSimulation.run()`` (initialisation + every macro step +
+  termination + the result), the compiled loop under Gauss-Seidel and Jacobi, and the Python
+  loop it replaced. ``ours g-s, steps only`` times what the floor times, the steps: a run of
+  all of them minus a run of one step (initialisation, termination and the result's fixed
+  cost cancel), scaled to all the steps. The per-step target is read on it; the whole run's
+  ratio is printed beside it.
 - ``libcosim inline``: libcosim at its best for small systems, ``from_ssp_file`` *without*
   step_size on a package whose annotation says ``numWorkerThreads="0"``: the FMUs step on
   the calling thread. ``libcosim, worker pool``: ``from_ssp_file(step_size=...)``, which
@@ -31,8 +35,9 @@ Contenders (``stepping`` = the timed part; loading and instantiating are not com
 
 Medians over the repeats, the contenders interleaved round robin, every one fresh in each
 repeat. Ratios are to the C floor of the same system measured in the same run. Targets
-(issue 11): ours (Gauss-Seidel) <= 1.3 x the C floor on test1 and test2; ours <= libcosim
-inline on the neutral system and on test2.
+(issue 11): ours (Gauss-Seidel) <= 1.3 x the C floor per macro step on test1 and test2; ours
+<= libcosim inline on the neutral system and on test2 (ours over run(), libcosim over
+simulate_until).
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ from cosim.master.ssp import export_ssp, fmpy_parameter_set
 
 FLOOR = "C floor: fmi2DoStep only"
 OURS = "ours gauss-seidel"
+OURS_STEPS = "ours g-s, steps only"
 INLINE = "libcosim inline"
 
 
@@ -68,6 +74,15 @@ def ours(system: System, algorithm: str, engine: str = "native") -> float:
         t0 = time.perf_counter()
         cs.run(progress=False)
         return time.perf_counter() - t0
+
+
+def ours_stepping(system: System, algorithm: str) -> float:
+    """The steps alone, as the floor times them: a run of all the steps minus a run of one
+    step (each on fresh instances), i.e. without initialisation, termination and the
+    result's fixed cost; scaled to all the steps."""
+    one = dataclasses.replace(system, stop=system.start + system.step)
+    n = system.n_steps
+    return (ours(system, algorithm) - ours(one, algorithm)) * n / (n - 1)
 
 
 def libcosim(system: System, ssp: Path, inline: bool) -> float:
@@ -103,6 +118,7 @@ def contenders(system: System, inline_ssp: Path, pool_ssp: Path, repeats: int, s
         "C loop, master's calls": (lambda: floor_stepping(system, 1), repeats),
         "C floor, ns time base": (lambda: floor_stepping(system, 0, ns), repeats),
         OURS: (lambda: ours(system, "gauss-seidel"), repeats),
+        OURS_STEPS: (lambda: ours_stepping(system, "gauss-seidel"), repeats),
         "ours jacobi": (lambda: ours(system, "jacobi"), repeats),
         "ours g-s, Python loop": (lambda: ours(system, "gauss-seidel", "python"), repeats),
         INLINE: (lambda: libcosim(system, inline_ssp, inline=True), repeats),
@@ -140,8 +156,12 @@ def targets(label: str, times: dict[str, list[float]], floor_target: bool) -> li
     med = {k: statistics.median(v) for k, v in times.items()}
     lines = [f"targets ({label}):"]
     if floor_target:
+        r = med[OURS_STEPS] / med[FLOOR]
+        lines.append(f"  ours g-s / C floor, per macro step (steps only, as the floor) {r:6.2f}  "
+                     f"(<= 1.3: {_verdict(r <= 1.3)})")
         r = med[OURS] / med[FLOOR]
-        lines.append(f"  ours g-s / C floor       {r:6.2f}  (<= 1.3: {_verdict(r <= 1.3)})")
+        lines.append(f"  ours g-s / C floor, whole run() (initialisation and result too) "
+                     f"{r:5.2f}  (<= 1.3: {_verdict(r <= 1.3)})")
     r = med[OURS] / med[INLINE]
     lines.append(f"  ours g-s / libcosim inline {r:4.2f}  (<= 1.0: {_verdict(r <= 1.0)})")
     r = med["ours jacobi"] / med[INLINE]
