@@ -175,6 +175,14 @@ def load_scenario(name_or_path: str | Path,
     path = scenario_path(name_or_path)
     raw = read_toml(path, "scenario file", ScenarioError, lambda: " (shipped: " + ", ".join(
         p.stem for p in sorted(SCENARIO_DIR.glob("*.toml"))) + ")")
+    apply_overrides(raw, overrides, path)
+    return _Reader(path, raw).scenario()
+
+
+def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any] | None,
+                    path: Path) -> None:
+    """Set the fields of ``overrides`` ({dotted name: value}) in the raw scenario tables of
+    the file ``path``, creating tables as needed (a table value replaces the whole table)."""
     for dotted, value in (overrides or {}).items():
         *tables, key = dotted.split(".")
         node = raw
@@ -183,7 +191,6 @@ def load_scenario(name_or_path: str | Path,
             if not isinstance(node, dict):
                 raise ScenarioError(f"{path}: override {dotted}: {t} is not a table")
         node[key] = value
-    return _Reader(path, raw).scenario()
 
 
 class _Reader:

@@ -35,6 +35,7 @@ from cosim.experiments.scenario import (
     SCENARIO_DIR,
     Scenario,
     ScenarioError,
+    apply_overrides,
     scenario_from_table,
     scenario_path,
 )
@@ -122,14 +123,7 @@ def load_car_scenario(name_or_path: str | Path,
     path = scenario_path(name_or_path)
     raw = read_toml(path, "scenario file", ScenarioError, lambda: " (shipped four-corner: "
                     + ", ".join(p.stem for p in shipped_car_scenarios()) + ")")
-    for dotted, value in (overrides or {}).items():
-        *tables, key = dotted.split(".")
-        node = raw
-        for t in tables:
-            node = node.setdefault(t, {})
-            if not isinstance(node, dict):
-                raise ScenarioError(f"{path}: override {dotted}: {t} is not a table")
-        node[key] = value
+    apply_overrides(raw, overrides, path)
     return _CarReader(path, raw).scenario()
 
 
