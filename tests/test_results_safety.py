@@ -212,3 +212,28 @@ def test_an_fmu_path_that_is_a_folder_is_named(tmp_path: Path) -> None:
     (tmp_path / "PwmSignal.fmu").mkdir()
     with pytest.raises(BuildError, match=r"PwmSignal\.fmu: cannot write \(Is a directory\)"):
         build_fmus(tmp_path, models=["pwm"])
+
+
+def test_figure_workers_stopped_mid_render_leave_no_partial_file(tmp_path: Path) -> None:
+    """After a Ctrl-C, `cosim table2` (and `run`) stop their figure workers at once; a
+    worker killed while it rendered left its `.NAME.png.*.tmp` in the output folder."""
+    from cosim.experiments.plots import FigureWriter
+
+    t = np.arange(0.0, 20.0, 1e-3)
+    names = ("time", "plant.F_D", "observer.F_D_hat", "plant.acc_s", "plant.acc_us",
+             "observer.acc_s_hat", "observer.acc_us_hat")
+    data = np.zeros(len(t), dtype=[(n, "f8") for n in names])
+    data["time"] = t
+    for k, n in enumerate(names[1:]):
+        data[n] = np.sin((k + 3) * t) + 0.1 * np.random.default_rng(k).standard_normal(len(t))
+    writer = FigureWriter(workers=2)
+    for k in range(6):
+        writer.submit(data, tmp_path, f"run{k}", title="t", metric_start=1.0, esr=0.1,
+                      nrmse=0.1)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not list(tmp_path.glob(".*.tmp")):
+        time.sleep(0.002)
+    assert list(tmp_path.glob(".*.tmp")), "no figure was being written"
+    writer.abandon()
+    assert list(tmp_path.glob(".*.tmp")) == []
+    assert all(p.suffix == ".png" for p in tmp_path.iterdir())

@@ -51,6 +51,7 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
     """
     path = Path(path)
     tmp: str | None = None
+    made: str | None = None
     try:
         if path.is_dir():
             raise IsADirectoryError(21, "Is a directory", str(path))
@@ -63,6 +64,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
             raise NotADirectoryError(20, "is a file, not a folder", str(path.parent))
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        made = tmp
+        _PARTIAL.add(made)
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {
                 "newline": "", "encoding": "utf-8"})) as fh:
             write(fh)
@@ -77,7 +80,22 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
         if tmp is not None:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+        if made is not None:
+            _PARTIAL.discard(made)
     return path
+
+
+#: The temporary files of this process's writes in progress (see remove_partial_files).
+_PARTIAL: set[str] = set()
+
+
+def remove_partial_files() -> None:
+    """Remove the temporary files of the writes in progress in this process: what a worker
+    stopped mid-write (SIGTERM, :mod:`cosim.data.processes`) would otherwise leave behind."""
+    for tmp in list(_PARTIAL):
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+    _PARTIAL.clear()
 
 
 #: The largest input text file read whole (parameter files, scenarios, specs, records).

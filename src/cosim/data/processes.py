@@ -1,9 +1,11 @@
 """Worker processes of the package (sweep pools, figure writers): how they meet signals.
 
 The parent handles Ctrl-C and SIGTERM and stops its workers (:func:`stop_workers`); a worker
-ignores SIGINT (a terminal sends it to the whole process group), takes SIGTERM by default, and
-on Linux dies with its parent, even when the parent was killed by SIGKILL, so no worker lives
-on with PPID 1 holding the parent's stdout and stderr open.
+ignores SIGINT (a terminal sends it to the whole process group), exits on SIGTERM at once,
+removing the temporary file of a result it was writing (a figure half rendered would
+otherwise stay in the output folder as ``.NAME.png.*.tmp``), and on Linux dies with its
+parent, even when the parent was killed by SIGKILL, so no worker lives on with PPID 1 holding
+the parent's stdout and stderr open.
 """
 
 from __future__ import annotations
@@ -13,12 +15,15 @@ import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+from cosim.data.output import remove_partial_files
 
 
 def init_worker(parent: int) -> None:
     """The initializer of a worker process of ``parent`` (its pid)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, _stopped)
     if not sys.platform.startswith("linux"):
         return
     import ctypes
@@ -30,6 +35,12 @@ def init_worker(parent: int) -> None:
         return
     if os.getppid() != parent:  # the parent died before the prctl
         os._exit(1)
+
+
+def _stopped(signum: int, _frame: Any) -> None:
+    """A worker's SIGTERM: no partial file left, no cleanup that could wait on anything."""
+    remove_partial_files()
+    os._exit(128 + signum)
 
 
 def stop_workers(pool: ProcessPoolExecutor, grace: float = 2.0) -> None:

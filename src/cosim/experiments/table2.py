@@ -78,12 +78,30 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
     out = output_folder(out_dir, "Table 2")  # before six runs, not after
     paper = paper_table2()
     fmus = fmus if fmus is not None else ensure_fmus()
-    rows, refused = [], {}
     writer = None
     if figures:  # renders in other processes while the runs go on
         from cosim.experiments.plots import FigureWriter
 
         writer = FigureWriter()
+    try:
+        rows, refused = _run_all(out, paper, fmus, params, progress, writer)
+    except BaseException:  # a failure or an interrupt: the figure workers stop at once
+        if writer is not None:
+            writer.abandon()
+        raise
+    if writer is not None:
+        writer.close()
+    write_table2(rows, out, refused)
+    return rows, refused
+
+
+def _run_all(out: Path, paper: dict[int, tuple[float, float]], fmus: dict[str, Path],
+             params: str | Path | None, progress: Callable[[str], None] | None,
+             writer: FigureWriter | None) -> tuple[list[Table2Row], dict[str, str]]:
+    """The rows of the six scenarios (three designs each); the default design's figures
+    queued on ``writer``."""
+    rows: list[Table2Row] = []
+    refused: dict[str, str] = {}
     for path in shipped_scenarios():
         sc = load_scenario(path, None if params is None else
                            {"scenario.params": str(Path(params).resolve())})
@@ -109,9 +127,6 @@ def run_table2(out_dir: str | Path, *, progress: Callable[[str], None] | None = 
             paper_nrmse=p_nrmse,
             esr={n: (r.esr if r else None) for n, r in results.items()},
             nrmse={n: (r.nrmse if r else None) for n, r in results.items()}))
-    if writer is not None:
-        writer.close()
-    write_table2(rows, out, refused)
     return rows, refused
 
 
