@@ -1,10 +1,12 @@
-"""Shared fixtures: a private FMU cache, and the four FMUs built once per test session."""
+"""Shared fixtures: a private FMU cache, the FMUs built once per test session, the default
+design and a rig's samples of test2."""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -31,6 +33,25 @@ def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     from cosim.fmu import build_fmus
 
     return build_fmus(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="session")
+def design() -> Any:
+    """The default observer design (the one `cosim design` prints)."""
+    from cosim.experiments.experiment import default_design
+
+    return default_design()
+
+
+@pytest.fixture(scope="session")
+def samples(fmus: dict[str, Path]) -> Any:
+    """What a rig sends for 0.3 s of test2: the bridge and replay tests' samples."""
+    from dataclasses import replace
+
+    from cosim.experiments.scenario import load_scenario
+    from cosim.hil.rig_emulator import rig_samples
+
+    return rig_samples(replace(load_scenario("test2"), duration=0.3), fmus)
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

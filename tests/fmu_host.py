@@ -6,6 +6,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -22,3 +23,21 @@ def slave(fmu: Path, tmp: Path, name: str = "inst") -> Iterator[tuple[FMU2Slave,
         yield s, {v.name: v.valueReference for v in md.modelVariables}
     finally:
         s.freeInstance()
+
+
+def start(s: FMU2Slave, vr: dict[str, int], reals: dict[str, float] | None = None,
+          ints: dict[str, int] | None = None) -> None:
+    """Set up at t = 0 and initialise, with ``reals`` and ``ints`` set in Initialization Mode."""
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    if reals:
+        s.setReal([vr[k] for k in reals], list(reals.values()))
+    if ints:
+        s.setInteger([vr[k] for k in ints], list(ints.values()))
+    s.exitInitializationMode()
+
+
+def rel_error(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest |a - b| relative to the largest |b|."""
+    scale = max(float(np.max(np.abs(b))), 1e-300)
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / scale

@@ -15,28 +15,18 @@ from cosim.fmu import reference as ref
 from cosim.fullcar.reference import run_fullcar
 from cosim.fullcar.vehicle import CORNERS, Vehicle, VehicleError, default_vehicle
 from cosim.vehicle.dampers import plant_defaults
-from fmu_host import slave
+from fmu_host import rel_error, slave, start
 
 G = 9.80665
 INTS = ("damper_model", "damper_lag", "tyre_liftoff", "road_input", "noise_seed",
         "n_substeps")
 
 
-def _rel(a: np.ndarray, b: np.ndarray) -> float:
-    scale = max(float(np.max(np.abs(b))), 1e-300)
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / scale
 
 
 def _init(s: FMU2Slave, vr: dict[str, int], values: dict[str, float | int]) -> None:
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    reals = {k: v for k, v in values.items() if k not in INTS}
-    ints = {k: int(v) for k, v in values.items() if k in INTS}
-    if reals:
-        s.setReal([vr[k] for k in reals], [float(v) for v in reals.values()])
-    if ints:
-        s.setInteger([vr[k] for k in ints], list(ints.values()))
-    s.exitInitializationMode()
+    start(s, vr, {k: float(v) for k, v in values.items() if k not in INTS},
+          {k: int(v) for k, v in values.items() if k in INTS})
 
 
 def _run(fmu: Path, tmp: Path, values: dict[str, float | int], times: np.ndarray,
@@ -96,7 +86,7 @@ def test_full_vehicle_matches_solve_ivp(fmus: dict[str, Path], tmp_path: Path,
     # QoVPlant, the contact force's kink costs RK4 its order inside one sub-step
     tol = 5e-5 if opts["tyre_liftoff"] else 5e-6
     for name in want:
-        assert _rel(got[name], want[name]) < tol, (name, _rel(got[name], want[name]))
+        assert rel_error(got[name], want[name]) < tol, (name, rel_error(got[name], want[name]))
     assert np.ptp(want["theta"]) > 0 and np.ptp(want["phi"]) > 0  # the body pitches and rolls
 
 
@@ -120,7 +110,7 @@ def test_symmetric_heave_is_four_quarter_cars(fmus: dict[str, Path], tmp_path: P
         qov = _run(fmus["qov"], tmp_path, {"road_input": 1, "noise_seed": 7 + j}, times,
                    {"z_r": zr[:, 0], "dz_r": zr[:, 1], "u": u}, names, f"qov{j}")
         for v in names:
-            assert _rel(got[f"{v}_{c}"], qov[v]) < 1e-9, (c, v)
+            assert rel_error(got[f"{v}_{c}"], qov[v]) < 1e-9, (c, v)
 
 
 def test_one_corner_moves_the_others(fmus: dict[str, Path], tmp_path: Path) -> None:

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.fmi2 import FMU2Slave
 from fmpy.util import read_csv
 from scipy.signal import welch
 
@@ -17,23 +16,7 @@ from cosim.fmu import MODELS, declarations
 from cosim.fmu import reference as ref
 from cosim.fmu.build import LS_REF, run_reference
 from cosim.vehicle.params import load_parameters
-from fmu_host import slave
-
-
-def _start(s: FMU2Slave, vr: dict[str, int], reals: dict[str, float] | None = None,
-           ints: dict[str, int] | None = None) -> None:
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    if reals:
-        s.setReal([vr[k] for k in reals], list(reals.values()))
-    if ints:
-        s.setInteger([vr[k] for k in ints], list(ints.values()))
-    s.exitInitializationMode()
-
-
-def _rel(a: np.ndarray, b: np.ndarray) -> float:
-    scale = max(float(np.max(np.abs(b))), 1e-300)
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / scale
+from fmu_host import rel_error, slave, start
 
 
 @pytest.mark.parametrize("model", list(MODELS))
@@ -63,7 +46,7 @@ def test_pwm_matches_reference_and_is_pure_function_of_time(
 ) -> None:
     for h in (1e-3, 7e-3):
         with slave(fmus["pwm"], tmp_path, f"pwm{h}") as (s, vr):
-            _start(s, vr, ints={"mode": 1, "seed": 7}, reals={"hold": 0.1})
+            start(s, vr, ints={"mode": 1, "seed": 7}, reals={"hold": 0.1})
             t = 0.0
             for _ in range(int(3.0 / h)):
                 s.doStep(t, h)
@@ -82,7 +65,7 @@ def test_road_bumps_and_chirp_match_reference(
     fmus: dict[str, Path], tmp_path: Path, profile: int
 ) -> None:
     with slave(fmus["road"], tmp_path) as (s, vr):
-        _start(s, vr, ints={"profile": profile})
+        start(s, vr, ints={"profile": profile})
         t, h = 0.0, 2e-3
         for _ in range(4000):
             s.doStep(t, h)
@@ -98,7 +81,7 @@ def test_iso_road_matches_reference_and_psd(fmus: dict[str, Path], tmp_path: Pat
     z = np.empty(n_steps)
     dz = np.empty(n_steps)
     with slave(fmus["road"], tmp_path) as (s, vr):
-        _start(s, vr, ints={"profile": 2})
+        start(s, vr, ints={"profile": 2})
         vz = [vr["z_r"], vr["dz_r"]]
         t = 0.0
         for k in range(n_steps):
@@ -113,8 +96,8 @@ def test_iso_road_matches_reference_and_psd(fmus: dict[str, Path], tmp_path: Pat
     # hence the looser bounds over the last 2000 samples (measured 1.5e-12 and 1.5e-11).
     for sl, tol_z, tol_dz in ((slice(0, 2000), 1e-12, 1e-12), (slice(-2000, None), 1e-11, 1e-10)):
         rz, rdz = ref.iso_road(times[sl], table)
-        assert _rel(z[sl], rz) < tol_z
-        assert _rel(dz[sl], rdz) < tol_dz
+        assert rel_error(z[sl], rz) < tol_z
+        assert rel_error(dz[sl], rdz) < tol_dz
     # Welch PSD in spatial frequency: x = speed * t, sample spacing dx = speed * h.
     dx = speed * h
     n, pxx = welch(z, fs=1.0 / dx, nperseg=4096)
@@ -131,7 +114,7 @@ def test_iso_road_is_pure_function_of_time(fmus: dict[str, Path], tmp_path: Path
     params = {"profile": 2, "iso_count": 1999, "iso_seed": 5, "iso_class": 4}
     table = ref.iso_table(iso_class=4, seed=5, count=1999)
     with slave(fmus["road"], tmp_path) as (s, vr):
-        _start(s, vr, ints=params)
+        start(s, vr, ints=params)
         vz = [vr["z_r"], vr["dz_r"]]
         t, got, want = 0.0, [], []
         for k in range(600):
@@ -149,8 +132,8 @@ def test_iso_road_is_pure_function_of_time(fmus: dict[str, Path], tmp_path: Path
         s.freeFMUState(state)
     rz, rdz = ref.iso_road(np.array(want), table)
     got_a = np.array(got)
-    assert _rel(got_a[:, 0], rz) < 1e-12
-    assert _rel(got_a[:, 1], rdz) < 1e-12
+    assert rel_error(got_a[:, 0], rz) < 1e-12
+    assert rel_error(got_a[:, 1], rdz) < 1e-12
 
 
 def test_plant_matches_solve_ivp(fmus: dict[str, Path], tmp_path: Path) -> None:
@@ -181,13 +164,13 @@ def test_plant_matches_solve_ivp(fmus: dict[str, Path], tmp_path: Path) -> None:
                 got[n][k + 1] = v
     want = ref.run_plant(p, times, z_r, u, x0=x0)
     for n in names:
-        print(f"plant {n}: relative error {_rel(got[n], want[n]):.2e}")
-        assert _rel(got[n], want[n]) < 1e-6, (n, _rel(got[n], want[n]))
+        print(f"plant {n}: relative error {rel_error(got[n], want[n]):.2e}")
+        assert rel_error(got[n], want[n]) < 1e-6, (n, rel_error(got[n], want[n]))
 
 
 def test_plant_sensor_noise_is_seeded_pure_function(fmus: dict[str, Path], tmp_path: Path) -> None:
     with slave(fmus["qov"], tmp_path) as (s, vr):
-        _start(s, vr, ints={"noise_seed": 5})
+        start(s, vr, ints={"noise_seed": 5})
         t, h = 0.0, 1e-3
         diffs = []
         for _ in range(2000):
@@ -225,7 +208,7 @@ def test_observer_matches_python_reference(
              "acc_s_hat", "acc_us_hat"]
     got = {k: np.empty(n + 1) for k in names}
     with slave(fmus["observer"], tmp_path) as (s, vr):
-        _start(s, vr, reals={f"xhat0_{k}": v for k, v in
+        start(s, vr, reals={f"xhat0_{k}": v for k, v in
                              zip(("z_def", "dz_s", "t_def", "dz_us", "F_ER"), x0, strict=True)})
         out_vr = [vr[k] for k in names]
         for k, v in zip(names, s.getReal(out_vr), strict=True):
@@ -237,8 +220,8 @@ def test_observer_matches_python_reference(
                 got[k][i + 1] = v
     want = ref.run_observer(load_parameters(), _observer_gain(), times, acc_s, acc_us, u, x0)
     for k in names:
-        print(f"observer {steps} {k}: relative error {_rel(got[k], want[k]):.2e}")
-        assert _rel(got[k], want[k]) <= 1e-9, (k, _rel(got[k], want[k]))
+        print(f"observer {steps} {k}: relative error {rel_error(got[k], want[k]):.2e}")
+        assert rel_error(got[k], want[k]) <= 1e-9, (k, rel_error(got[k], want[k]))
 
 
 # A gain of cosim.design with its defaults (alpha 10, disk radius 1000; poles -281 ... -20).
@@ -265,11 +248,11 @@ def test_observer_built_with_a_design_matches_reference(tmp_path: Path) -> None:
         u = np.full(n + 1, 0.35)
         got = np.empty(n + 1)
         with slave(fmu, tmp_path, f"obs{h}") as (s, vr):
-            _start(s, vr)
+            start(s, vr)
             got[0] = s.getReal([vr["F_D_hat"]])[0]
             for i in range(n):
                 s.setReal([vr["acc_s"], vr["acc_us"], vr["u"]], [acc_s[i], acc_us[i], u[i]])
                 s.doStep(times[i], h)
                 got[i + 1] = s.getReal([vr["F_D_hat"]])[0]
         want = ref.run_observer(p, DESIGN_L, times, acc_s, acc_us, u)["F_D_hat"]
-        assert _rel(got, want) <= 1e-9
+        assert rel_error(got, want) <= 1e-9

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy.fmi2 import FMU2Slave
 
 from cosim.fmu import declarations
 from cosim.fmu import reference as ref
@@ -15,23 +14,7 @@ from cosim.fmu import rig_reference as rref
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.observer_model import ObserverStructure, gain_names, observer_model
 from cosim.vehicle.params import load_parameters
-from fmu_host import slave
-
-
-def _rel(a: np.ndarray, b: np.ndarray) -> float:
-    scale = max(float(np.max(np.abs(b))), 1e-300)
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b)))) / scale
-
-
-def _init(s: FMU2Slave, vr: dict[str, int], reals: dict[str, float],
-          ints: dict[str, int]) -> None:
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    if reals:
-        s.setReal([vr[k] for k in reals], list(reals.values()))
-    if ints:
-        s.setInteger([vr[k] for k in ints], list(ints.values()))
-    s.exitInitializationMode()
+from fmu_host import rel_error, slave, start
 
 
 def test_hysteretic_defaults_are_table1_scaled() -> None:
@@ -68,7 +51,7 @@ def test_plant_realism_matches_solve_ivp(fmus: dict[str, Path], tmp_path: Path,
     reals = {k: v for k, v in opts.items() if k not in ints}
     with slave(fmus["qov"], tmp_path) as (s, vr):
         reals.update(u=u[0], dz_r=dz_r[0], noise_std_s=0.0, noise_std_us=0.0)
-        _init(s, vr, reals, ints)
+        start(s, vr, reals, ints)
         out = [vr[k] for k in names]
         got_rows = [s.getReal(out)]
         for k in range(n):
@@ -85,7 +68,7 @@ def test_plant_realism_matches_solve_ivp(fmus: dict[str, Path], tmp_path: Path,
     # order inside such a sub-step, hence the looser bound with lift-off
     tol = 5e-5 if opts["tyre_liftoff"] else 2e-6
     for k in names:
-        err = _rel(got[k], want[k])
+        err = rel_error(got[k], want[k])
         print(f"{case} {k}: relative error {err:.2e}")
         assert err < tol, (k, err)
 
@@ -132,7 +115,7 @@ def test_sensor_chain_matches_reference(fmus: dict[str, Path], tmp_path: Path,
     hold = opts.get("input_hold", 1)
     got = []
     with slave(fmus["sensor"], tmp_path) as (s, vr):
-        _init(s, vr, {**reals, "a": a[0]}, ints)
+        start(s, vr, {**reals, "a": a[0]}, ints)
         got.append(s.getReal([vr["y"], vr["y_analog"]]))
         for k in range(len(hs)):
             s.setReal([vr["a"]], [a[k + 1] if hold == 1 else a[k]])
@@ -143,14 +126,14 @@ def test_sensor_chain_matches_reference(fmus: dict[str, Path], tmp_path: Path,
     got_a = np.array(got)
     want = rref.run_sensor_chain(times, a, filter_=opts.get("filter", 1),
                                  **{k: v for k, v in opts.items() if k != "filter"})
-    assert _rel(got_a[:, 1], want["y_analog"]) < 1e-12
+    assert rel_error(got_a[:, 1], want["y_analog"]) < 1e-12
     if opts.get("adc"):  # quantised: equal up to a level where rounding ties differ
         q = 2 * opts["adc_range"] / 2 ** opts["adc_bits"]
         assert np.max(np.abs(got_a[:, 0] - want["y"])) <= q * (1 + 1e-9)
         assert np.mean(got_a[:, 0] == want["y"]) > 0.99
         assert np.max(got_a[:, 0]) <= opts["adc_range"]  # clipped
     else:
-        assert _rel(got_a[:, 0], want["y"]) < 1e-12
+        assert rel_error(got_a[:, 0], want["y"]) < 1e-12
 
 
 def test_sensor_chain_rejects_bad_parameters(fmus: dict[str, Path], tmp_path: Path) -> None:
@@ -225,7 +208,7 @@ def test_structured_observer_matches_reference(fmus: dict[str, Path], tmp_path: 
     out = ["F_D_hat", "bias_s_hat", "bias_us_hat"]
     rows = []
     with slave(fmus["observer"], tmp_path) as (s, vr):
-        _init(s, vr, reals, ints)
+        start(s, vr, reals, ints)
         rows.append(s.getReal([vr[k] for k in out]))
         for k in range(n):
             j = k + 1 if hold == 1 else k
@@ -239,7 +222,7 @@ def test_structured_observer_matches_reference(fmus: dict[str, Path], tmp_path: 
         if not structure.bias_states and k != "F_D_hat":
             assert np.all(got[:, j] == 0.0)
             continue
-        err = _rel(got[:, j], want[k])
+        err = rel_error(got[:, j], want[k])
         print(f"{case} {k}: relative error {err:.2e}")
         assert err < 1e-9, (k, err)
 
@@ -273,7 +256,7 @@ def test_build_bakes_a_discrete_structured_design(tmp_path: Path) -> None:
     u = np.full(n + 1, 0.3)
     got = np.empty(n + 1)
     with slave(fmu, tmp_path) as (sl, vr):
-        _init(sl, vr, {"acc_s": acc_s[0], "acc_us": acc_us[0], "u": u[0]}, {"input_hold": 1})
+        start(sl, vr, {"acc_s": acc_s[0], "acc_us": acc_us[0], "u": u[0]}, {"input_hold": 1})
         got[0] = sl.getReal([vr["F_D_hat"]])[0]
         for k in range(n):
             sl.setReal([vr["acc_s"], vr["acc_us"], vr["u"]],
@@ -281,4 +264,4 @@ def test_build_bakes_a_discrete_structured_design(tmp_path: Path) -> None:
             sl.doStep(times[k], h)
             got[k + 1] = sl.getReal([vr["F_D_hat"]])[0]
     want = rref.run_structured_observer(p, s.structure, d.L, 5e-3, times, acc_s, acc_us, u)
-    assert _rel(got, want["F_D_hat"]) < 1e-9
+    assert rel_error(got, want["F_D_hat"]) < 1e-9

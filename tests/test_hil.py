@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from cosim.design import ObserverDesign
-from cosim.experiments.experiment import default_design, scenario_system, score
+from cosim.experiments.experiment import scenario_system, score
 from cosim.experiments.metrics import esr
 from cosim.experiments.scenario import load_scenario
 from cosim.hil.bridge import Bridge
@@ -30,33 +30,20 @@ from cosim.hil.protocol import (
     REPLY,
     SAMPLE,
     HilError,
-    Sample,
     bind_udp,
     decode_reply,
-    encode_sample,
     parse_address,
 )
 from cosim.hil.replay import ObserverStepper, estimate
-from cosim.hil.rig_emulator import rig_samples, send_plan
+from cosim.hil.rig_emulator import send_plan
 from cosim.master import CoSimulation
+from rig_packets import packets
 
 DURATION = 1.5  # s of scenario played over UDP in the two-process test
 STREAM = 7
 
 
-@pytest.fixture(scope="module")
-def design() -> ObserverDesign:
-    return default_design()
 
-
-@pytest.fixture(scope="module")
-def samples(fmus: dict[str, Path]) -> np.ndarray:
-    return rig_samples(replace(load_scenario("test2"), duration=0.3), fmus)
-
-
-def _packets(samples: np.ndarray, stream: int = STREAM) -> list[bytes]:
-    return [encode_sample(Sample(k, *map(float, row), start=k == 0, stream=stream))
-            for k, row in enumerate(samples.tolist())]
 
 
 def _feed(bridge: Bridge, datagrams: list[bytes]) -> dict[int, float]:
@@ -71,7 +58,7 @@ def _feed(bridge: Bridge, datagrams: list[bytes]) -> dict[int, float]:
 
 def test_bad_datagrams_never_touch_the_observer(fmus: dict[str, Path], design: ObserverDesign,
                                                 samples: np.ndarray) -> None:
-    good = _packets(samples)
+    good = packets(samples, STREAM)
     with ObserverStepper(fmus["observer"], design) as st:
         clean = _feed(Bridge(st), good)
     fields = list(SAMPLE.unpack(good[10]))
@@ -96,7 +83,7 @@ def test_bad_datagrams_never_touch_the_observer(fmus: dict[str, Path], design: O
 def test_gap_is_stepped_over_and_a_new_stream_restarts(fmus: dict[str, Path],
                                                        design: ObserverDesign,
                                                        samples: np.ndarray) -> None:
-    good = _packets(samples)
+    good = packets(samples, STREAM)
     keep = [k for k in range(len(good)) if k not in (30, 31, 32, 100)]
     with ObserverStepper(fmus["observer"], design) as st:
         bridge = Bridge(st)
@@ -109,7 +96,7 @@ def test_gap_is_stepped_over_and_a_new_stream_restarts(fmus: dict[str, Path],
         assert flags[keep.index(34)] == 0
         np.testing.assert_allclose([got[k] for k in keep], offline, rtol=0, atol=1e-12)
         # a restarted rig: new stream id, seq 0 again -> the observer starts over
-        again = _feed(bridge, _packets(samples[:50], stream=STREAM + 1))
+        again = _feed(bridge, packets(samples[:50], STREAM + 1))
         fresh = estimate(st, *(samples[:50][n] for n in ("time", "acc_s", "acc_us", "u")))
     np.testing.assert_allclose([again[k] for k in range(50)], fresh, rtol=0, atol=1e-12)
     assert bridge.counts.streams == 2

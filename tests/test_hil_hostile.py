@@ -12,15 +12,12 @@ import socket
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cosim.design import ObserverDesign
-from cosim.experiments.experiment import default_design
-from cosim.experiments.scenario import load_scenario
 from cosim.hil.bridge import Bridge
 from cosim.hil.protocol import (
     FLAG_RESTART,
@@ -31,26 +28,14 @@ from cosim.hil.protocol import (
     encode_sample,
 )
 from cosim.hil.replay import ObserverStepper
-from cosim.hil.rig_emulator import rig_samples
+from rig_packets import packets
 
 RIG = ("127.0.0.1", 40000)
 STREAM = 11
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 
-@pytest.fixture(scope="module")
-def design() -> ObserverDesign:
-    return default_design()
 
-
-@pytest.fixture(scope="module")
-def samples(fmus: dict[str, Path]) -> np.ndarray:
-    return rig_samples(replace(load_scenario("test2"), duration=0.3), fmus)
-
-
-def _packets(samples: np.ndarray, stream: int = STREAM) -> list[bytes]:
-    return [encode_sample(Sample(k, *map(float, row), start=k == 0, stream=stream))
-            for k, row in enumerate(samples.tolist())]
 
 
 def _with(packet: bytes, **fields: float | int) -> bytes:
@@ -79,7 +64,7 @@ def test_implausible_values_are_dropped_and_the_estimate_goes_on(
         fmus: dict[str, Path], design: ObserverDesign, samples: np.ndarray) -> None:
     """One datagram with acc_s = 1e308 made the observer fail and `cosim hil` exit 2 with no
     summary; acc_us = 1e200 made it reply about -8.8e197 N to every later sample."""
-    good = _packets(samples)
+    good = packets(samples, STREAM)
     clean = _clean(fmus, design, good)
     bad = [_with(good[40], acc_s=1e308), _with(good[41], acc_us=1e200),
            _with(good[42], u=5.0)]
@@ -95,7 +80,7 @@ def test_an_observer_error_drops_one_sample_not_the_session(
         fmus: dict[str, Path], design: ObserverDesign, samples: np.ndarray) -> None:
     """Without the admission limits the FMU itself refuses acc_s = 1e308: that sample is
     dropped, the observer restarts at the next one (reply flag bit 1), the session goes on."""
-    good = _packets(samples)
+    good = packets(samples, STREAM)
     with ObserverStepper(fmus["observer"], design) as st:
         bridge = Bridge(st)
         bridge.limits = {}  # let the bad value through to the FMU
@@ -111,7 +96,7 @@ def test_only_the_rig_may_speak(fmus: dict[str, Path], design: ObserverDesign,
                                 samples: np.ndarray) -> None:
     """A "first sample" with a new stream id from 127.0.0.2 took the bridge over: 0 of 20 real
     samples were answered after it."""
-    good = _packets(samples)
+    good = packets(samples, STREAM)
     clean = _clean(fmus, design, good)
     intruder = encode_sample(Sample(0, 0.0, 1.0, 1.0, 0.1, math.nan, start=True, stream=999))
     feed = [(p, RIG) for p in good[:50]] + [(intruder, ("127.0.0.2", 40000))]
@@ -132,7 +117,7 @@ def test_a_stray_jump_does_not_blind_the_bridge(fmus: dict[str, Path], design: O
                                                 samples: np.ndarray,
                                                 stray: dict[str, float]) -> None:
     """One sample with seq near 2^64, or at t = 1e9, made every later sample drop."""
-    good = _packets(samples)
+    good = packets(samples, STREAM)
     clean = _clean(fmus, design, good)
     feed = [*good[:60], _with(good[60], **stray), *good[60:100]]
     with ObserverStepper(fmus["observer"], design) as st:
@@ -144,7 +129,7 @@ def test_a_stray_jump_does_not_blind_the_bridge(fmus: dict[str, Path], design: O
 
 def test_a_real_jump_resynchronises_after_three_samples(
         fmus: dict[str, Path], design: ObserverDesign, samples: np.ndarray) -> None:
-    good = _packets(samples)
+    good = packets(samples, STREAM)
     later = [_with(p, seq=SAMPLE.unpack(p)[4] + 10_000, time=SAMPLE.unpack(p)[5] + 60.0)
              for p in good[100:110]]
     with ObserverStepper(fmus["observer"], design) as st:
@@ -161,7 +146,7 @@ def test_the_record_is_flushed_row_by_row(fmus: dict[str, Path], design: Observe
     path = tmp_path / "rec.csv"
     with path.open("w", newline="") as fh, ObserverStepper(fmus["observer"], design) as st:
         bridge = Bridge(st, fh)
-        _feed(bridge, [(p, RIG) for p in _packets(samples)[:123]])
+        _feed(bridge, [(p, RIG) for p in packets(samples, STREAM)[:123]])
         assert path.read_text().count("\n") == 124  # on disk before the file is closed
 
 
@@ -195,9 +180,9 @@ def test_a_killed_bridge_keeps_every_answered_sample(tmp_path: Path, fmus: dict[
     try:
         many = np.concatenate([samples] * 2)
         many["time"] = np.arange(len(many)) * 1e-3
-        packets = _packets(many)[:500]
-        rig.sendto(_with(packets[0], acc_s=1e308), ("127.0.0.1", port))  # dropped, not fatal
-        for p in packets:
+        datagrams = packets(many, STREAM)[:500]
+        rig.sendto(_with(datagrams[0], acc_s=1e308), ("127.0.0.1", port))  # dropped, not fatal
+        for p in datagrams:
             rig.sendto(p, ("127.0.0.1", port))
             rig.recv(64)  # one reply per sample, in step
     finally:
