@@ -5,8 +5,8 @@ pyplot state and never choose a backend, so importing this module changes nothin
 caller's matplotlib session (a notebook keeps its inline backend). :func:`save_figure` writes
 a figure as PNG with matplotlib's Agg renderer; :func:`run_figures` writes both of a run.
 :class:`FigureWriter` renders runs' figures in worker processes while the caller goes on: a
-figure pair of a 20 s run takes about 0.4 s to render (2026-12-15: 0.23 s force, 0.17 s
-accelerations), more than the run itself.
+figure pair of a 20 s run takes about 0.4 s to render in a warm worker (2026-12-15: 0.19 s
+force, 0.19 s accelerations), more than the run itself.
 """
 
 from __future__ import annotations
