@@ -75,7 +75,7 @@ def test_acceleration_note_gives_the_runs_own_figures() -> None:
     note = unsprung_note(data, 1.0)
     assert note and "RMS error 2 m/s" in note and "0.1 m/s" in note and "road term" in note
     fig = acceleration_figure(data, title="t", metric_start=1.0)
-    assert any(note.split("\n")[0] in txt.get_text() for txt in fig.texts)
+    assert any(" ".join(note.split()) == " ".join(txt.get_text().split()) for txt in fig.texts)
     assert unsprung_note(data[["time", "plant.acc_us"]], 1.0) is None  # a replay: no road
 
 
@@ -93,3 +93,31 @@ def test_envelope_keeps_every_extreme_in_time_order() -> None:
     assert np.array_equal(ye, y[np.searchsorted(t, te)])  # drawn points are real samples
     short = t[:500], y[:500]
     assert all(a is b for a, b in zip(envelope(*short), short, strict=True))
+
+
+def test_run_figures_keep_their_text_inside_the_image(tmp_path: Path) -> None:
+    """The note under the acceleration figure ran past the right edge (a 172-character line
+    at 7.5 pt), and the last x tick label of both figures ("20.0") was cut: no ink may touch
+    the image's right edge, and the note is wrapped to its width."""
+    from PIL import Image
+
+    from cosim.experiments.plots import NOTE_WIDTH, force_figure, save_figure
+
+    t = np.arange(0.0, 20.0, 1e-3)
+    names = ("time", "road.dz_r", "plant.F_D", "observer.F_D_hat", "plant.acc_s",
+             "plant.acc_us", "plant.acc_us_clean", "observer.acc_s_hat", "observer.acc_us_hat")
+    data = np.zeros(len(t), dtype=[(n, "f8") for n in names])
+    data["time"] = t
+    for k, n in enumerate(names[1:]):
+        data[n] = np.sin((k + 3) * t) * (1 + k)
+    data["road.dz_r"][(t > 5) & (t < 5.2)] = 1.0
+    acc = acceleration_figure(data, title="Test 2: Rough road with fixed 35 % PWM input",
+                              metric_start=1.0)
+    (note,) = acc.texts
+    assert note.get_text().count("\n") >= 2
+    assert all(len(line) <= NOTE_WIDTH for line in note.get_text().split("\n"))
+    force = force_figure(data, title="Test 2: Rough road with fixed 35 % PWM input",
+                         metric_start=1.0, esr=0.0039, nrmse=0.0099)
+    for name, fig in (("acc", acc), ("force", force)):
+        image = np.asarray(Image.open(save_figure(fig, tmp_path / f"{name}.png")).convert("L"))
+        assert (image[:, -3:] < 200).sum() == 0, name

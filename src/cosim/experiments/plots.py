@@ -80,7 +80,8 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     true, est = data["plant.F_D"], data["observer.F_D_hat"]
     fig = Figure(figsize=(9, 7.2))
     # fixed margins, not constrained layout: the layout pass cost half of the rendering time
-    fig.subplots_adjust(left=0.08, right=0.985, top=0.95, bottom=0.07, hspace=0.42)
+    # (right: room for the last x tick label, "20.0" of a 20 s run, at 110 dpi)
+    fig.subplots_adjust(left=0.08, right=0.97, top=0.95, bottom=0.07, hspace=0.42)
     full, zoom, err = fig.subplots(3, 1, gridspec_kw={"height_ratios": [1.2, 1.0, 0.8]})
     lo, hi = zoom_window(t, true, metric_start)
     near = slice(max(int(np.searchsorted(t, lo)) - 1, 0), int(np.searchsorted(t, hi)) + 1)
@@ -127,9 +128,11 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     return fig
 
 
-#: Characters per line of the note under the acceleration figure (measured: 172 characters of
-#: its 7.5 pt text fit the 9 in width).
-NOTE_WIDTH = 175
+#: Characters per line of the note under the acceleration figure (measured: a line of 172
+#: characters of its 7.5 pt text ran past the 9 in width at 110 dpi; 150 end at 88 % of it).
+NOTE_WIDTH = 150
+#: Height of one line of the note, inches (7.5 pt text and its leading).
+NOTE_LINE = 0.15
 
 #: The road "moves fast" where |dz_r| exceeds this fraction of its largest value (chosen: on
 #: the bumps it picks the bumps, on a rough road its peaks).
@@ -167,11 +170,15 @@ def acceleration_figure(data: np.ndarray, *, title: str,
 
     t = data["time"]
     note = None if metric_start is None else unsprung_note(data, metric_start)
-    height = 5.6 if note else 5.0  # inches; the note takes the extra 0.6 below the axes
+    # wrapped here, not by matplotlib's wrap=True (which measured it word by word, 0.06 s)
+    lines = [line for par in (note or "").split("\n") for line in
+             textwrap.wrap(par, NOTE_WIDTH)]
+    below = 0.3 + NOTE_LINE * len(lines) if lines else 0.0  # inches under the x label
+    height = 5.0 + below
     fig = Figure(figsize=(9, height))
     # fixed margins, not constrained layout (see force_figure)
-    fig.subplots_adjust(left=0.08, right=0.985, top=1 - 0.3 / height,
-                        bottom=(1.05 if note else 0.45) / height, hspace=0.12)
+    fig.subplots_adjust(left=0.08, right=0.97, top=1 - 0.3 / height,
+                        bottom=(0.45 + below) / height, hspace=0.12)
     axes = fig.subplots(2, 1, sharex=True)
     for ax, key, label in ((axes[0], "acc_s", r"$\ddot z_s$"),
                            (axes[1], "acc_us", r"$\ddot z_{us}$")):
@@ -190,9 +197,7 @@ def acceleration_figure(data: np.ndarray, *, title: str,
     axes[0].set_title(title, fontsize=10, y=1.0)  # y=1.0: see force_figure
     axes[1].set_xlabel("time [s]   (accelerations positive upwards, gravity removed)")
     axes[1].set_xlim(t[0], t[-1])
-    if note:
-        # wrapped here: matplotlib's wrap=True measured the text word by word, 0.06 s
-        lines = [textwrap.fill(par, NOTE_WIDTH) for par in note.split("\n")]
+    if lines:
         fig.text(0.01, 0.002, "\n".join(lines), fontsize=7.5, color="0.25", ha="left",
                  va="bottom")
     return fig
