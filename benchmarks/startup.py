@@ -6,6 +6,8 @@ Each command runs as a fresh process (``<this python> -m cosim.cli ...``) into a
 folder, after one warm-up that builds the FMUs and keeps the designs (what a user's second
 command finds). Medians of the repeats, the commands taking turns. Besides the commands, the
 time of a bare interpreter and of importing what a run needs, to show where the time goes.
+The commands run with Python's bytecode cache on, in the benchmark's temporary folder, as
+a user's Python keeps one (see ``bytecode_env``).
 Targets (issue 11): `cosim table2` <= 3 s and `cosim run test2` <= 1.5 s on this machine.
 """
 
@@ -42,9 +44,22 @@ def commands(out: Path) -> dict[str, list[str]]:
     }
 
 
-def wall(cmd: list[str]) -> float:
+def bytecode_env(tmp: Path) -> dict[str, str]:
+    """The commands' environment: Python's bytecode cache on, in ``tmp``. A user's Python
+    writes the bytecode of what it imports on the first run and reads it afterwards; a
+    machine with PYTHONDONTWRITEBYTECODE set (this VM has it) would compile every module of
+    the checkout that has no up-to-date bytecode on every command instead. Here the warm-up
+    fills a cache of the benchmark's own (PYTHONPYCACHEPREFIX), so nothing is written into
+    the checkout or the environment."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
+    return env
+
+
+def wall(cmd: list[str], env: dict[str, str]) -> float:
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                   env=env)
     return time.perf_counter() - t0
 
 
@@ -55,13 +70,17 @@ def main() -> int:
     print(header("whole commands, fresh processes, warm caches"))
     with tempfile.TemporaryDirectory() as tmp:
         cmds = commands(Path(tmp))
-        for cmd in cmds.values():  # warm-up: FMUs built, designs kept, stepping loop compiled
-            wall(cmd)
+        env = bytecode_env(Path(tmp))
+        print("# bytecode cache: on, in the benchmark's temporary folder (PYTHONPYCACHEPREFIX)"
+              + ("; this environment sets PYTHONDONTWRITEBYTECODE, which the commands do not "
+                 "inherit" if os.environ.get("PYTHONDONTWRITEBYTECODE") else ""))
+        for cmd in cmds.values():  # warm-up: FMUs built, designs kept, stepping loop and
+            wall(cmd, env)         # bytecode compiled
         before = os.getloadavg()
         times: dict[str, list[float]] = {k: [] for k in cmds}
         for _ in range(args.repeats):
             for name, cmd in cmds.items():
-                times[name].append(wall(cmd))
+                times[name].append(wall(cmd, env))
         after = os.getloadavg()
     print(f"# load average before {before[0]:.2f} {before[1]:.2f}, "
           f"after {after[0]:.2f} {after[1]:.2f}")
