@@ -65,7 +65,7 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         made = tmp
-        _PARTIAL.add(made)
+        _PARTIAL[made] = os.getpid()
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {
                 "newline": "", "encoding": "utf-8"})) as fh:
             write(fh)
@@ -81,21 +81,24 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
         if made is not None:
-            _PARTIAL.discard(made)
+            _PARTIAL.pop(made, None)
     return path
 
 
-#: The temporary files of this process's writes in progress (see remove_partial_files).
-_PARTIAL: set[str] = set()
+#: The temporary files of the writes in progress -> the pid writing them (a forked worker
+#: inherits its parent's entries, which are not its own to remove).
+_PARTIAL: dict[str, int] = {}
 
 
 def remove_partial_files() -> None:
     """Remove the temporary files of the writes in progress in this process: what a worker
     stopped mid-write (SIGTERM, :mod:`cosim.data.processes`) would otherwise leave behind."""
-    for tmp in list(_PARTIAL):
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-    _PARTIAL.clear()
+    me = os.getpid()
+    for tmp, pid in list(_PARTIAL.items()):
+        if pid == me:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            del _PARTIAL[tmp]
 
 
 #: The largest input text file read whole (parameter files, scenarios, specs, records).
