@@ -169,10 +169,7 @@ def _run_design(args: argparse.Namespace) -> int:
     result = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
     print(format_design(result, source=str(pfile.path)))
     if args.json:
-        try:
-            result.to_json(args.json)
-        except OSError as exc:
-            raise CosimUserError(f"{args.json}: cannot write design record ({exc})") from None
+        result.to_json(args.json)  # an unwritable path: OutputError, naming it
         print(f"design record written to {args.json}")
     return 0
 
@@ -180,9 +177,9 @@ def _run_design(args: argparse.Namespace) -> int:
 def _add_build(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "build",
-        help="build the five FMI 2.0 co-simulation FMUs",
-        description="Compile and package HinfObserver, QoVPlant, RoadProfile, PwmSignal and "
-        "SensorChain "
+        help="build the six FMI 2.0 co-simulation FMUs",
+        description="Compile and package HinfObserver, QoVPlant, RoadProfile, PwmSignal, "
+        "SensorChain and FullVehiclePlant "
         "(.fmu with linux64 binary, sources/, documentation and a reference result). The "
         "observer's gain start values come from --design, else from the default design "
         "(the one `cosim design` prints). Cached: only stale FMUs are rebuilt.",
@@ -207,8 +204,7 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
 def _run_build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from cosim.design import ObserverDesign
-    from cosim.experiments.experiment import default_design
+    from cosim.experiments.options import design_of
     from cosim.fmu import build_fmus
     from cosim.fmu.build import (
         PlatformUnavailable,
@@ -220,8 +216,7 @@ def _run_build(args: argparse.Namespace) -> int:
 
     platforms = parse_platforms(args.platform)
     missing = unavailable(platforms)
-    design = (ObserverDesign.from_json(args.design) if args.design
-              else default_design(args.params))
+    design = design_of(args.design, args.params)
     params = load_parameter_file(args.params).params if args.params else None
     fmus = build_fmus(Path(args.out) if args.out else None, params=params,
                       observer_starts=design.fmu_parameters(), force=args.force,

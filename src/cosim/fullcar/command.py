@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from cosim.errors import CosimUserError, UsageError
 from cosim.experiments.options import add_fmu_dir, fmus_of
@@ -159,26 +159,28 @@ def export_car_ssp(scenario: CarScenario, out: str | Path,
                    fmus: dict[str, Path] | None = None) -> Path:
     """The four-corner scenario as an SSP 1.0 package, wired for Jacobi (SSP runners are
     Jacobi masters: the observers hold their samples, input_hold 0)."""
-    from cosim.experiments.experiment import ensure_fmus
-    from cosim.fullcar.experiment import car_designs, car_system
     from cosim.master.ssp import export_ssp
 
-    system = car_system(scenario, car_designs(scenario),
-                        fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
-    return export_ssp(system, out, name=scenario.name, description=scenario.description)
+    return export_ssp(_jacobi_system(scenario, fmus), out, name=scenario.name,
+                      description=scenario.description)
+
+
+def _jacobi_system(scenario: CarScenario, fmus: dict[str, Path] | None) -> Any:
+    """The car with its four corners' designs, wired for a Jacobi master (SSP, container)."""
+    from cosim.experiments.experiment import ensure_fmus
+    from cosim.fullcar.experiment import car_designs, car_system
+
+    return car_system(scenario, car_designs(scenario),
+                      fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
 
 
 def export_car_container(scenario: CarScenario, out: str | Path,
                          fmus: dict[str, Path] | None = None) -> Path:
     """The four-corner scenario as one container FMU, wired for Jacobi as for SSP."""
     from cosim.experiments.container import check_name, write_container
-    from cosim.experiments.experiment import ensure_fmus
-    from cosim.fullcar.experiment import car_designs, car_system
 
     check_name(out)
-    system = car_system(scenario, car_designs(scenario),
-                        fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
-    return write_container(system, out)
+    return write_container(_jacobi_system(scenario, fmus), out)
 
 
 def _container_car(args: argparse.Namespace) -> int:

@@ -366,7 +366,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_hil(args: argparse.Namespace) -> int:
-    from cosim.hil.replay import ObserverStepper, load_design, observer_fmu
+    from cosim.experiments.options import design_of
+    from cosim.hil.replay import ObserverStepper, observer_fmu
 
     listen = parse_address(args.listen, "--listen")
     reply = parse_address(args.reply, "--reply")
@@ -375,7 +376,7 @@ def _run_hil(args: argparse.Namespace) -> int:
                    "max_time_jump"):
         check_positive(getattr(args, option), "--" + option.replace("_", "-"))
     _setup_logging("cosim hil")
-    design = load_design(args.design, args.params)
+    design = design_of(args.design, args.params)
     fmu = observer_fmu(args.fmu_dir)
     record = _open_record(args.record)
 

@@ -288,14 +288,6 @@ def observer_fmu(fmu_dir: str | Path | None) -> Path:
     return fmus_in(fmu_dir, ("observer",))["observer"]
 
 
-def load_design(path: str | None, params: str | None = None) -> ObserverDesign:
-    """A design record (re-verified), or the default design of the parameter file
-    ``params`` (default: the shipped one)."""
-    from cosim.experiments.options import design_of
-
-    return design_of(path, params)
-
-
 # --------------------------------------------------------------------------- example data
 
 
@@ -370,6 +362,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 
 def _run_replay(args: argparse.Namespace) -> int:
     from cosim.data.output import output_folder
+    from cosim.experiments.options import design_of
     from cosim.experiments.plots import force_figure, save_figure
     from cosim.hil.protocol import check_positive
     from cosim.master.results import write_csv
@@ -377,7 +370,7 @@ def _run_replay(args: argparse.Namespace) -> int:
     check_positive(args.transient, "--transient", zero=True)
     rec = load_recording(args.data, parse_columns(args.columns),
                          skip_bad_rows=args.skip_bad_rows)
-    design = load_design(args.design, args.params)
+    design = design_of(args.design, args.params)
     out = output_folder(Path(args.out) if args.out else Path("results") / "replay" /
                         rec.path.stem)
     try:
