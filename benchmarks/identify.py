@@ -22,8 +22,7 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 import numpy as np
 
 from _common import header
-from cosim.design import design
-from cosim.experiments.experiment import DEFAULT_SAMPLE_TIME, ensure_fmus
+from cosim.experiments.experiment import design_for, ensure_fmus
 from cosim.hil.replay import Recording, load_recording, replay
 from cosim.identify.example import EXAMPLE, EXAMPLE_DAMPER, rig_recording
 from cosim.identify.fit import identify, prepare
@@ -75,7 +74,7 @@ def chain(fmus: dict[str, Path], ranking: bool) -> bool:
         for label, pfile in (("identified", identified), ("Table 1", table1)):
             for method in ("hinf", "mixed"):
                 settings = settings_from({"method": method}, base=pfile.design)
-                d = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
+                d = design_for(pfile.params, settings)
                 res = replay(validation, d, fmus["observer"], transient=1.0)
                 esr[label, method] = res.esr
                 print(f"{label:<12} {method:<7} {d.hinf_force:>7.3f} {d.h2_force:>7.3f} "

@@ -305,6 +305,19 @@ static fmi2Status validate_params(Instance *inst, const ModelData *d, const char
     return st > fmi2Warning ? fmi2Error : st;
 }
 
+/* The parameters validated before anything computes on them (once after they change):
+ * fmi2Error and "FN: WHAT invalid parameters (see above)" when one is refused. */
+static fmi2Status require_params(Instance *inst, const char *fn, const char *what)
+{
+    fmi2Status st = validate_params(inst, &inst->d, fn);
+    if (st > fmi2Warning) {
+        LOG_ERR(inst, "%s: %sinvalid parameters (see above)", fn, what);
+        return fmi2Error;
+    }
+    inst->params_ok = 1;
+    return st;
+}
+
 /* Bring outputs up to date after inputs or parameters changed. No model function runs on
  * parameters that have not been validated, and computed outputs must be finite. */
 static fmi2Status refresh(Instance *inst, const char *fn)
@@ -313,12 +326,8 @@ static fmi2Status refresh(Instance *inst, const char *fn)
     if (!inst->outputs_dirty) return fmi2OK;
     if (!(inst->state & (ST_INIT | ST_STEP_COMPLETE))) return fmi2OK; /* as last computed */
     if (!inst->params_ok) {
-        st = validate_params(inst, &inst->d, fn);
-        if (st > fmi2Warning) {
-            LOG_ERR(inst, "%s: outputs cannot be computed: invalid parameters (see above)", fn);
-            return fmi2Error;
-        }
-        inst->params_ok = 1;
+        st = require_params(inst, fn, "outputs cannot be computed: ");
+        if (st > fmi2Warning) return st;
     }
     if (inst->state == ST_INIT) st = worst(st, from_model(model_initialize(&inst->d, inst)));
     st = worst(st, from_model(model_outputs(&inst->d, inst)));
@@ -929,13 +938,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     Instance *inst = (Instance *)c;
     fmi2Status st = fmi2OK;
     if (!begin(inst, MASK_ExitInit, "fmi2ExitInitializationMode")) return fmi2Error;
-    st = worst(st, validate_params(inst, &inst->d, "fmi2ExitInitializationMode"));
-    if (st > fmi2Warning) {
-        LOG_ERR(inst, "fmi2ExitInitializationMode: invalid parameters (see above)");
-        st = fmi2Error;
-        goto end;
-    }
-    inst->params_ok = 1;
+    st = worst(st, require_params(inst, "fmi2ExitInitializationMode", ""));
+    if (st > fmi2Warning) goto end;
     st = worst(st, from_model(model_initialize(&inst->d, inst)));
     st = worst(st, from_model(model_outputs(&inst->d, inst)));
     if (st > fmi2Warning) goto end;
@@ -1248,13 +1252,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
      * before the model steps on them. The outputs at t are not computed first: no model_step
      * reads an output (model.h), and the outputs at t + h are computed and checked below. */
     if (!inst->params_ok) {
-        st = worst(st, validate_params(inst, &inst->d, "fmi2DoStep"));
-        if (st > fmi2Warning) {
-            LOG_ERR(inst, "fmi2DoStep: cannot step: invalid parameters (see above)");
-            st = fmi2Error;
-            goto end;
-        }
-        inst->params_ok = 1;
+        st = worst(st, require_params(inst, "fmi2DoStep", "cannot step: "));
+        if (st > fmi2Warning) goto end;
     }
     st = worst(st, from_model(model_step(&inst->d, t, h, inst)));
     inst->d.time = t + h; /* land exactly on the next communication point */

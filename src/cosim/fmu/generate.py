@@ -312,7 +312,7 @@ def variables_c(decl: ModelDeclaration) -> str:
     return "\n".join(out)
 
 
-#: The project's reading of the paper, which the declarations cite as "decision N".
+#: The project's readings of the paper (errata and gaps), in every FMU's documentation.
 DECISIONS_HTML = """<h2>Readings of the paper</h2>
 <ol>
 <li>State vector x = [z_def, dz_s, t_def, dz_us, F_ER] with dz_us the absolute unsprung velocity,

@@ -9,6 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.identify.models import CANDIDATES
 
 if TYPE_CHECKING:
@@ -39,9 +40,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="ID.toml", required=True,
                    help="the parameter file to write; the report, figure and validation part "
                    "go beside it as ID_report.md, ID_residuals.png and ID_validation.csv")
-    p.add_argument("--params", metavar="BASE.toml", default=None,
-                   help="parameter file of the start values, of what is not fitted and of the "
-                   "[design] table (default: the shipped Table 1 file)")
+    add_params(p, "parameter file of the start values, of what is not fitted and of the "
+               "[design] table (default: the shipped Table 1 file)")
     p.add_argument("--model", metavar="M[,M...]", default=",".join(DEFAULT_MODELS),
                    help=f"damper models to fit and rank: {', '.join(CANDIDATES)}, or all "
                    f"(default: {','.join(DEFAULT_MODELS)}, the observer's two structures)")
@@ -65,9 +65,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    "not converged (default 100)")
     p.add_argument("--skip-bad-rows", action="store_true",
                    help="skip and count rows with bad cells or non-increasing time")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="use the QoVPlant.fmu in this folder (default: the build in the FMU "
-                   "cache)")
+    add_fmu_dir(p)
     p.add_argument("--no-figure", dest="figure", action="store_false",
                    help="write no residual figure")
     p.set_defaults(handler=_run_identify)
@@ -90,7 +88,7 @@ def _run_identify(args: argparse.Namespace) -> int:
         identify,
         prepare,
     )
-    from cosim.vehicle.params import DEFAULT_PARAMS_FILE, load_parameter_file
+    from cosim.vehicle.params import load_parameter_file
 
     out = Path(args.out)
     if out.suffix != ".toml":
@@ -99,7 +97,7 @@ def _run_identify(args: argparse.Namespace) -> int:
         raise UsageError(f"--out: {out} is a folder, not a .toml file name")
     output_folder(out.parent, "the identification")  # a bad --out fails before the work
     base = load_parameter_file(args.params)
-    base_path = Path(args.params) if args.params else DEFAULT_PARAMS_FILE
+    base_path = base.path
     base_raw = read_toml(base_path, "parameter file", ParameterError)
     path = recording_path(args.data)
     rec = load_recording(path, parse_columns(args.columns, FIELDS),

@@ -14,10 +14,12 @@ import csv
 from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from cosim.data import recording_dir
+from cosim.data.output import atomic_write
 from cosim.identify.fit import FIELDS
 
 #: The shipped example recording of ``cosim identify`` (in a checkout,
@@ -93,10 +95,9 @@ def make_identification_recording(path: str | Path, *, scenario: str = "test5",
     """
     data = rig_recording(scenario, duration=duration, plant=EXAMPLE_DAMPER, seed=seed,
                          fmus=fmus)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     damper = ", ".join(f"{k} = {v:g}" for k, v in EXAMPLE_DAMPER.items())
-    with path.open("w", newline="", encoding="utf-8") as fh:
+
+    def rows(fh: Any) -> None:
         fh.write(f"# made by cosim.identify.example.make_identification_recording("
                  f"scenario={scenario!r}, duration={duration:g}, seed={seed}): the RoadProfile,"
                  f" PwmSignal and QoVPlant FMUs of {scenario} at a 1 ms step, with a damper "
@@ -107,4 +108,5 @@ def make_identification_recording(path: str | Path, *, scenario: str = "test5",
         w = csv.writer(fh)
         w.writerow(data.dtype.names)
         w.writerows([[f"{v:.6g}" for v in row] for row in data.tolist()])
-    return path
+
+    return atomic_write(path, rows, what="recording")

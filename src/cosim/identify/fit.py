@@ -288,13 +288,17 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     def simulate(x: np.ndarray, part: slice) -> np.ndarray:
         return sim.run(plant(x), data.time[part], data.z_r[part], data.u[part])
 
+    def scaled(out: np.ndarray, sigma: dict[str, float]) -> np.ndarray:
+        """The weighted residual of simulated outputs (from the first fitted sample)."""
+        r = np.concatenate([(out[:, cols[c]] - meas[c]) / sigma[c] for c in meas])
+        return r if np.all(np.isfinite(r)) else np.full(r.shape, 1e10)
+
     def residual(x: np.ndarray, sigma: dict[str, float]) -> np.ndarray:
         try:
             out = simulate(x, sl)[first:]
         except SimulationError:
             out = np.full((nf - first, len(OUTPUTS)), np.nan)
-        r = np.concatenate([(out[:, cols[c]] - meas[c]) / sigma[c] for c in meas])
-        return r if np.all(np.isfinite(r)) else np.full(r.shape, 1e10)
+        return scaled(out, sigma)
 
     spread = {c: max(float(np.std(v)), 1e-300) for c, v in meas.items()}
     bound = math.log(BOUND_FACTOR)
@@ -341,7 +345,7 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     # can be one from an earlier iterate (a fit started at the optimum reported standard
     # errors up to 8x too small)
     h = step
-    fun = residual(x, weights)
+    fun = scaled(out, weights)  # residual(x, weights), from the last pass's simulation of x
     jac = np.empty((len(fun), len(x)))
     for j in range(len(x)):
         e = np.zeros(len(x))
