@@ -98,6 +98,7 @@ SENSOR_CASES = {
                                         "adc_range": 4.0},
     "no filter, delay": {"filter": 0, "delay": 0.002},
     "no filter": {"filter": 0, "noise_std": 0.2},
+    "scale factor 3 % high, noise": {"scale": 1.03, "noise_std": 0.1},
 }
 
 
@@ -265,3 +266,94 @@ def test_build_bakes_a_discrete_structured_design(tmp_path: Path) -> None:
             got[k + 1] = sl.getReal([vr["F_D_hat"]])[0]
     want = rref.run_structured_observer(p, s.structure, d.L, 5e-3, times, acc_s, acc_us, u)
     assert rel_error(got, want["F_D_hat"]) < 1e-9
+
+
+@pytest.fixture(scope="module")
+def scheduled() -> tuple[object, Path]:
+    """A scheduled, sub-stepped discrete design (5 points, 0.5 ms sub-steps at 5 ms) and an
+    observer FMU built with it."""
+    import tempfile
+
+    from cosim.design import design
+    from cosim.fmu import build_fmus
+    from cosim.vehicle.design_settings import DesignSettings
+
+    s = DesignSettings(time="discrete", sample_time=5e-3, method="h2", model_error_weight=300.0,
+                       damper_lag="field", filter_cutoff=200.0, bias_states=True,
+                       predict_substep=5e-4, schedule_points=5)
+    d = design(load_parameters(), s)
+    out = Path(tempfile.mkdtemp(prefix="cosim-sched-"))
+    fmu = build_fmus(out, observer_starts=d.fmu_parameters(), models=["observer"])["observer"]
+    return d, fmu
+
+
+def _full_range_signals(n: int, h: float) -> tuple[np.ndarray, ...]:
+    times = h * np.arange(n + 1)
+    acc_s = 2.0 * np.sin(2 * np.pi * 3 * times) + 0.05
+    acc_us = 15.0 * np.sin(2 * np.pi * 20 * times)
+    u = np.where(np.sin(2 * np.pi * 4 * times) > 0, 1.0, 0.0)  # on/off: the whole range
+    late = times > 0.5 * times[-1]
+    u[late] = 0.5 + 0.5 * np.sin(2 * np.pi * 1.5 * times[late])
+    return times, acc_s, acc_us, u
+
+
+def _run_observer(fmu: Path, tmp: Path, times: np.ndarray, acc_s: np.ndarray,
+                  acc_us: np.ndarray, u: np.ndarray, ints: dict[str, int]) -> np.ndarray:
+    got = np.empty(len(times))
+    with slave(fmu, tmp) as (sl, vr):
+        start(sl, vr, {"acc_s": acc_s[0], "acc_us": acc_us[0], "u": u[0]}, ints)
+        got[0] = sl.getReal([vr["F_D_hat"]])[0]
+        for k in range(len(times) - 1):
+            sl.setReal([vr["acc_s"], vr["acc_us"], vr["u"]],
+                       [acc_s[k + 1], acc_us[k + 1], u[k + 1]])
+            sl.doStep(times[k], times[k + 1] - times[k])
+            got[k + 1] = sl.getReal([vr["F_D_hat"]])[0]
+    return got
+
+
+def test_scheduled_observer_matches_reference(scheduled: tuple, tmp_path: Path) -> None:
+    """The duty schedule (gains interpolated on the lagged duty) and the sub-stepped
+    prediction: the FMU against its Python reference, over duties from 0 to 1."""
+    d, fmu = scheduled
+    times, acc_s, acc_us, u = _full_range_signals(400, 5e-3)
+    got = _run_observer(fmu, tmp_path, times, acc_s, acc_us, u, {"input_hold": 1})
+    want = rref.run_structured_observer(
+        load_parameters(), d.settings.structure, d.L, 5e-3, times, acc_s, acc_us, u,
+        predict_substep=5e-4, schedule=(d.schedule_duty, d.schedule_L))
+    assert rel_error(got, want["F_D_hat"]) < 1e-9
+
+
+def test_own_clock_equals_stepping_at_the_sample_time(scheduled: tuple, tmp_path: Path) -> None:
+    """sampling 1: stepped every 1 ms, the observer samples every 5 ms on its own clock and
+    holds between; at the samples it equals the same FMU stepped at 5 ms on those samples."""
+    _, fmu = scheduled
+    fine, acc_s, acc_us, u = _full_range_signals(2000, 1e-3)
+    got = _run_observer(fmu, tmp_path, fine, acc_s, acc_us, u,
+                        {"input_hold": 1, "sampling": 1})
+    coarse = fine[::5]
+    want = _run_observer(fmu, tmp_path / "b", coarse, acc_s[::5], acc_us[::5], u[::5],
+                         {"input_hold": 1})
+    np.testing.assert_allclose(got[::5], want, rtol=0, atol=1e-9 * np.abs(want).max())
+    assert np.all(got[1:5] == got[0]) and np.all(got[6:10] == got[5])  # held between
+
+
+def test_plant_fade_is_the_duty_scaled_down(fmus: dict[str, Path], tmp_path: Path) -> None:
+    """fade: the damper's field sees u (1 - fade t / fade_time); at a step's start the faded
+    plant equals a plant whose duty is already scaled (the same RK4 arithmetic)."""
+    n, h, fade, fade_time = 400, 1e-3, 0.25, 0.4
+    times = h * np.arange(n + 1)
+    z_r = 0.003 * np.sin(2 * np.pi * 5 * times)
+    runs = {}
+    for name, faded in (("fade", True), ("scaled", False)):
+        rows = []
+        with slave(fmus["qov"], tmp_path, name) as (s, vr):
+            reals = {"fade": fade, "fade_time": fade_time} if faded else {}
+            start(s, vr, {**reals, "u": 0.8}, {})
+            for k in range(n):
+                u = 0.8 if faded else 0.8 * (1 - fade * min(times[k] / fade_time, 1.0))
+                s.setReal([vr["z_r"], vr["u"]], [z_r[k], u])
+                s.doStep(times[k], h)
+                rows.append(s.getReal([vr["z_def"], vr["dz_def"]]))
+        runs[name] = np.array(rows)
+    np.testing.assert_array_equal(runs["fade"], runs["scaled"])
+    assert np.abs(runs["fade"]).max() > 0

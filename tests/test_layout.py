@@ -1,7 +1,7 @@
 """The package layout: packages by concern, and data flowing one way between them.
 
 parameters (vehicle) -> design -> FMU build -> master -> experiments -> estimators ->
-hil, sweep, robustness, fullcar -> identify -> cli.
+hil, sweep, robustness, fullcar, closedloop -> identify -> cli.
 A module may import from its own package and from the layers before its own, never after,
 and never another module's underscore names.
 """
@@ -24,7 +24,7 @@ LAYERS = (
     ("cosim.master",),
     ("cosim.experiments",),
     ("cosim.estimators",),
-    ("cosim.hil", "cosim.sweep", "cosim.robustness", "cosim.fullcar"),
+    ("cosim.hil", "cosim.sweep", "cosim.robustness", "cosim.fullcar", "cosim.closedloop"),
     ("cosim.identify",),
     ("cosim.cli",),
 )

@@ -139,16 +139,37 @@ def test_csv_is_the_csv_modules_output_to_the_byte(tmp_path: Path) -> None:
 
 
 def test_algebraic_loop_is_named(fmus: dict[str, Path]) -> None:
+    """plant.acc_us depends on plant.z_r and sensor.y on sensor.a (their ModelStructure):
+    a loop through both is algebraic."""
     loop = System.build(
-        [Component("plant", fmus["qov"]), Component("obs", fmus["observer"])],
-        ["plant.acc_s -> obs.acc_s", "obs.F_D_hat -> plant.u"],
-        ["obs.F_D_hat"],
+        [Component("plant", fmus["qov"]), Component("sensor", fmus["sensor"], {"scale": 1e-6})],
+        ["plant.acc_us -> sensor.a", "sensor.y -> plant.z_r"],
+        ["sensor.y"],
         stop=0.01,
         step=H,
     )
-    with pytest.raises(SystemDefinitionError, match=r"plant -> obs -> plant|obs -> plant -> obs"):
+    with pytest.raises(SystemDefinitionError,
+                       match=r"plant -> sensor -> plant|sensor -> plant -> sensor"):
         simulate(loop, "gauss-seidel", progress=False)
     assert simulate(loop, "jacobi", progress=False).complete  # Jacobi allows cycles
+
+
+def test_a_loop_through_an_fmu_without_feedthrough_is_stepped(fmus: dict[str, Path]) -> None:
+    """The observer's outputs depend on no input (its ModelStructure): a loop through it is
+    not algebraic, and Gauss-Seidel steps it first, on the outputs of t_k. That is the Jacobi
+    value for its inputs, so its outputs equal the Jacobi run's; the plant, stepped after it,
+    reads the observer's new outputs."""
+    loop = System.build(
+        [Component("plant", fmus["qov"], {"x0_z_def": 0.01}), Component("obs", fmus["observer"])],
+        ["plant.acc_s -> obs.acc_s", "obs.F_D_hat -> plant.u"],
+        ["obs.F_D_hat", "plant.z_def"],
+        stop=0.05,
+        step=H,
+    )
+    gs = simulate(loop, "gauss-seidel", progress=False)
+    jac = simulate(loop, "jacobi", progress=False)
+    assert gs.complete and jac.complete
+    np.testing.assert_array_equal(gs["obs.F_D_hat"][:2], jac["obs.F_D_hat"][:2])
 
 
 @pytest.mark.parametrize(

@@ -46,6 +46,18 @@ def test_chirp_crosses_both_modes() -> None:
     ("alpha = 10.0", "alpha = 0.0", "design.alpha", "> 0"),
     ("[plant]", "[plant]\nmass = 3", "plant.mass", "known fields"),
     ("[plant]", "[plant.params]\ntau = -0.05\n[plant]", "plant.params.tau", "> 0"),
+    ("[plant]", "[plant]\nfade = 1.5", "plant.fade", "<= 1"),
+    ("[plant]", "[plant]\nfade_time = 0.0", "plant.fade_time", "> 0"),
+    ('mode = "fixed"\nduty = 0.10', 'mode = "onoff"\nseed = 1\nhold = 0.02\noff = 0.9\non = 0.1',
+     "pwm", "off <= on"),
+    ('mode = "fixed"\nduty = 0.10', 'mode = "onoff"\nseed = 1\nhold = 0.0', "pwm.hold", "> 0"),
+    ("[observer]", '[controller]\nlaw = "sky"\n[observer]', "controller.law", "one of"),
+    ("[observer]", '[controller]\nlaw = "skyhook"\nc_sky = -4.0\n[observer]',
+     "controller.c_sky", ">= 0"),
+    ("[observer]", '[controller]\nlaw = "skyhook"\nforce = "guessed"\n[observer]',
+     "controller.force", "one of"),
+    ("[observer]", '[controller]\nlaw = "skyhook"\nu_min = 0.9\nu_max = 0.2\n[observer]',
+     "controller.u_min", "u_max"),
 ])
 def test_bad_field_is_named(tmp_path: Path, old: str, new: str, field: str, expected: str
                             ) -> None:
@@ -79,3 +91,15 @@ def test_malformed_scenario_through_the_cli(tmp_path: Path) -> None:
     assert res.returncode == EXIT_BAD_INPUT
     assert "Traceback" not in res.stderr and res.stderr.count("\n") == 1
     assert str(path) in res.stderr and "pwm.duty" in res.stderr
+
+
+def test_whole_range_fields_load(tmp_path: Path) -> None:
+    """On/off duty, a fading damper, miscalibrated sensors and a controller."""
+    sc = load_scenario("rig_rough", {"pwm": {"mode": "onoff", "seed": 3, "hold": 0.02},
+                                     "plant.fade": 0.25, "sensors.scale": [1.03, 0.97]})
+    assert sc.pwm == {"mode": 2, "seed": 3, "hold": 0.02, "sat_low": 0.0, "sat_high": 1.0}
+    assert sc.plant["fade"] == 0.25 and sc.plant["fade_time"] == sc.duration
+    assert [c["scale"] for c in sc.sensors.values()] == [1.03, 0.97]
+    loop = load_scenario("loop_rig_rough")
+    assert loop.controller == {"law": 1, "sample_time": 0.005} and loop.feedback == "true"
+    assert loop.duty == "controller.u" and loop.pwm == {}

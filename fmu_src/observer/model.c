@@ -11,11 +11,18 @@
  * exactly over each step with N = A - L C:
  *   x^(t+h) = Phi x^ + Gam (L y0 + B F_NL U') + Gam2 L (y - y0),
  * y held (input_hold 0: y0 = y) or linear from the previous sample y0 (input_hold 1).
- * design_step Ts > 0: discrete a posteriori gain K designed at Ts: x^- = Ad x^ + Bd F_NL U',
- * x^ = x^- + Ts L (y - C x^-) (input_hold 1: y is the sample at t+h; 0: y is the sample at t and
- * corrects x^(t) before the prediction). Ad = e^(A h), Bd = int_0^h e^(A s) ds B.
+ * design_step Ts > 0: discrete a posteriori gain K designed at Ts. The prediction takes M
+ * sub-steps of d = h / M (M = ceil(h / predict_substep), 1 when predict_substep is 0), each
+ * x^ <- Ad x^ + Bd F_NL(x^) U' with Ad = e^(A d), Bd = int_0^d e^(A s) ds B, so the damper's
+ * nonlinear force is evaluated anew every sub-step; then x^ = x^- + Ts L(U') (y - C x^-)
+ * (input_hold 1: y is the sample at t+h; 0: y is the sample at t and corrects x^(t) before
+ * the prediction). L(U') is the gain of the duty schedule at the duty U' (the lagged duty with
+ * damper_lag 1, else U), interpolated linearly between its points; with one point, L.
+ * sampling 1: the FMU samples on its own clock every design_step; the steps between samples
+ * hold the estimate.
  * Work area: x^ [0..10], y0 [11..12], u_eff [13], h of the matrices [14] (0: none), Phi (Ad)
- * [15..135], Gam (Bd in its first column) [136..256], Gam2 [257..377], warned [378]. */
+ * [15..135], Gam (Bd in its first column) [136..256], Gam2 [257..377], warned [378], time of
+ * the last sample [379], sub-steps of the matrices [380]. */
 #include "model.h"
 #include "numerics.h"
 
@@ -28,8 +35,16 @@
 #define W_GAM (15 + NX * NX)
 #define W_GAM2 (15 + 2 * NX * NX)
 #define W_WARNED (15 + 3 * NX * NX)
+#define W_TLAST (W_WARNED + 1)
+#define W_NSUB (W_WARNED + 2)
 /* Relative change of the step below which the matrices are reused. */
 #define H_RTOL 1e-9
+/* Most prediction sub-steps of one step (a bound on the work of one call). */
+#define MAX_SUBSTEPS 10000
+/* Most points of the duty schedule (the declaration's schedule_u1 ... schedule_u9). */
+#define MAX_POINTS 9
+/* A sample is due at a step that ends within this fraction of design_step of its instant. */
+#define SAMPLE_RTOL 1e-6
 
 /* The observer's linear model: dx = A x + b F_NL(x) U', y = C x; n states. */
 typedef struct {
@@ -85,50 +100,115 @@ static void build_lin(const ModelData *d, Lin *m)
     }
 }
 
-/* The gain (n x 2, row-major): L_11..L_52, then the rows of the filter and bias states. */
-static void gain(const ModelData *d, const Lin *m, double *l)
+/* Indices of the gain of schedule point 2 (L2_11 ...), in the order of gain(); point k >= 2
+ * is at index + k - 2 (the declaration's repeated entries are adjacent). */
+static const int POINT2[2 * NX] = {
+    R_L2_11, R_L2_12, R_L2_21, R_L2_22, R_L2_31, R_L2_32, R_L2_41, R_L2_42, R_L2_51, R_L2_52,
+    R_L2_fs_1, R_L2_fs_2, R_L2_dfs_1, R_L2_dfs_2, R_L2_fus_1, R_L2_fus_2, R_L2_dfus_1,
+    R_L2_dfus_2, R_L2_bs_1, R_L2_bs_2, R_L2_bus_1, R_L2_bus_2};
+static const int POINT1[2 * NX] = {
+    R_L_11, R_L_12, R_L_21, R_L_22, R_L_31, R_L_32, R_L_41, R_L_42, R_L_51, R_L_52,
+    R_L_fs_1, R_L_fs_2, R_L_dfs_1, R_L_dfs_2, R_L_fus_1, R_L_fus_2, R_L_dfus_1,
+    R_L_dfus_2, R_L_bs_1, R_L_bs_2, R_L_bus_1, R_L_bus_2};
+
+/* The gain of schedule point k (1-based; n x 2, row-major): the rows of eq (7)'s states, then
+ * those of the filter and bias states the structure has. */
+static void gain_point(const ModelData *d, const Lin *m, int k, double *l)
 {
-    const double *r = d->r;
-    int k = 10;
-    l[0] = r[R_L_11]; l[1] = r[R_L_12];
-    l[2] = r[R_L_21]; l[3] = r[R_L_22];
-    l[4] = r[R_L_31]; l[5] = r[R_L_32];
-    l[6] = r[R_L_41]; l[7] = r[R_L_42];
-    l[8] = r[R_L_51]; l[9] = r[R_L_52];
-    if (m->filter) {
-        l[k++] = r[R_L_fs_1]; l[k++] = r[R_L_fs_2];
-        l[k++] = r[R_L_dfs_1]; l[k++] = r[R_L_dfs_2];
-        l[k++] = r[R_L_fus_1]; l[k++] = r[R_L_fus_2];
-        l[k++] = r[R_L_dfus_1]; l[k++] = r[R_L_dfus_2];
-    }
-    if (m->bias) {
-        l[k++] = r[R_L_bs_1]; l[k++] = r[R_L_bs_2];
-        l[k++] = r[R_L_bus_1]; l[k++] = r[R_L_bus_2];
+    int row = 0, j, c;
+    for (j = 0; j < NX; j++) {
+        int present = j < 5 || (j < 9 ? m->filter : m->bias);
+        if (!present) continue;
+        for (c = 0; c < 2; c++)
+            l[2 * row + c] = k == 1 ? d->r[POINT1[2 * j + c]] : d->r[POINT2[2 * j + c] + k - 2];
+        row++;
     }
 }
 
-/* out = A - L C (continuous design, ts = 0) or (I - ts L C) e^(A ts) (discrete, ts > 0). */
-static int error_matrix(const Lin *m, const double *l, double ts, double *out)
+/* The duty of the schedule: the lagged duty with damper_lag 1, else U, within [0, 1]. */
+static double schedule_duty(const ModelData *d)
 {
-    double h = ts;
+    double u = d->i[I_damper_lag] == 1 ? d->w[W_UEFF] : d->r[R_u];
+    return u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
+}
+
+/* The gain at duty u: L with one point, else interpolated linearly between the two schedule
+ * points around u. */
+static void gain(const ModelData *d, const Lin *m, double u, double *l)
+{
+    int np = d->i[I_schedule_points], k = 1, j;
+    double lo[2 * NX], hi[2 * NX], a;
+    if (np < 2 || np > MAX_POINTS) {
+        gain_point(d, m, 1, l);
+        return;
+    }
+    while (k < np - 1 && u > d->r[R_schedule_u1 + k]) k++;
+    a = (u - d->r[R_schedule_u1 + k - 1]) / (d->r[R_schedule_u1 + k] - d->r[R_schedule_u1 + k - 1]);
+    a = a < 0.0 ? 0.0 : (a > 1.0 ? 1.0 : a);
+    gain_point(d, m, k, lo);
+    gain_point(d, m, k + 1, hi);
+    for (j = 0; j < 2 * m->n; j++) l[j] = lo[j] + a * (hi[j] - lo[j]);
+}
+
+/* Prediction sub-steps over a step h. */
+static int substeps(const ModelData *d, double h)
+{
+    double sub = d->r[R_predict_substep], need;
+    if (!(sub > 0.0)) return 1;
+    need = h / sub;
+    if (!(need < (double)MAX_SUBSTEPS)) return MAX_SUBSTEPS;
+    return need > 1.0 ? (int)ceil(need - 1e-9) : 1;
+}
+
+/* out = A - L C (continuous design, ts = 0) or (I - ts L C) M^s (discrete, ts > 0), with M the
+ * prediction's sub-step map e^(A d) + rho Bd J linearised where the slope of F_NL U' is rho
+ * (J x = a_vel dz_def + a_disp z_def; s = substeps(ts) sub-steps of d = ts / s). */
+static int error_matrix(const ModelData *d, const Lin *m, const double *l, double ts,
+                        double rho, double *out)
+{
     int n = m->n, i, j, k;
-    if (h <= 0.0) {
+    if (ts <= 0.0) {
         for (i = 0; i < n; i++)
             for (j = 0; j < n; j++)
                 out[i * n + j] = m->a[i * n + j] - l[i * 2] * m->c[j] - l[i * 2 + 1] * m->c[n + j];
     } else {
-        double ah[NX * NX], e[NX * NX], ce[2 * NX];
-        for (i = 0; i < n * n; i++) ah[i] = m->a[i] * h;
-        if (cosim_expm_balanced(n, ah, e) != 0) return -1;
-        for (k = 0; k < 2; k++) /* C e^(A h) */
+        int ns = substeps(d, ts), n1 = n + 1;
+        double big[(NX + 1) * (NX + 1)], e[(NX + 1) * (NX + 1)], mp[NX * NX], pw[NX * NX];
+        double tmp[NX * NX], ce[2 * NX], jrow[NX], h = ts / ns;
+        for (i = 0; i < n1 * n1; i++) big[i] = 0.0;
+        for (i = 0; i < n; i++) {
+            for (j = 0; j < n; j++) big[i * n1 + j] = m->a[i * n + j] * h;
+            big[i * n1 + n] = m->b[i] * h;
+        }
+        if (cosim_expm_balanced(n1, big, e) != 0) return -1;
+        for (j = 0; j < n; j++) jrow[j] = 0.0;
+        jrow[0] = d->r[R_a_disp];
+        jrow[1] = d->r[R_a_vel];
+        jrow[3] = -d->r[R_a_vel];
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) mp[i * n + j] = e[i * n1 + j] + rho * e[i * n1 + n] * jrow[j];
+        /* pw = mp^ns by repeated squaring */
+        for (i = 0; i < n * n; i++) pw[i] = 0.0;
+        for (i = 0; i < n; i++) pw[i * n + i] = 1.0;
+        for (k = ns; k > 0; k >>= 1) {
+            if (k & 1) {
+                cosim_matmul(n, pw, mp, tmp);
+                memcpy(pw, tmp, sizeof(double) * (size_t)(n * n));
+            }
+            if (k > 1) {
+                cosim_matmul(n, mp, mp, tmp);
+                memcpy(mp, tmp, sizeof(double) * (size_t)(n * n));
+            }
+        }
+        for (k = 0; k < 2; k++) /* C M^s */
             for (j = 0; j < n; j++) {
-                double s = 0.0;
-                for (i = 0; i < n; i++) s += m->c[k * n + i] * e[i * n + j];
-                ce[k * n + j] = s;
+                double sm = 0.0;
+                for (i = 0; i < n; i++) sm += m->c[k * n + i] * pw[i * n + j];
+                ce[k * n + j] = sm;
             }
         for (i = 0; i < n; i++)
             for (j = 0; j < n; j++)
-                out[i * n + j] = e[i * n + j] - ts * (l[i * 2] * ce[j] + l[i * 2 + 1] * ce[n + j]);
+                out[i * n + j] = pw[i * n + j] - ts * (l[i * 2] * ce[j] + l[i * 2 + 1] * ce[n + j]);
     }
     return 0;
 }
@@ -157,12 +237,81 @@ static int decays(int n, const double *mat, int continuous)
     return 0;
 }
 
+/* The settings of a discrete design: prediction sub-steps, the duty schedule and the own
+ * clock need design_step > 0; the schedule covers [0, 1] in increasing duties. */
+static void validate_discrete(const ModelData *d, void *ctx, ModelStatus *st)
+{
+    const double *r = d->r;
+    int np = d->i[I_schedule_points], k;
+    if (r[R_design_step] <= 0.0) {
+        if (np != 1 || r[R_predict_substep] > 0.0 || d->i[I_sampling] != 0) {
+            model_log(ctx, MODEL_ERROR, "invalid parameters schedule_points = %d, "
+                      "predict_substep = %g, sampling = %d: a duty schedule, prediction "
+                      "sub-steps and the own clock need a discrete gain (design_step > 0)",
+                      np, r[R_predict_substep], d->i[I_sampling]);
+            *st = MODEL_ERROR;
+        }
+        return;
+    }
+    if (r[R_predict_substep] > 0.0 && !(r[R_design_step] / r[R_predict_substep] <= MAX_SUBSTEPS))
+        model_require(ctx, st, 0, "predict_substep", r[R_predict_substep],
+                      "0 or at least design_step / 10000");
+    if (np < 2) return;
+    if (r[R_schedule_u1] != 0.0 || r[R_schedule_u1 + np - 1] != 1.0) {
+        model_log(ctx, MODEL_ERROR, "invalid parameters schedule_u1 = %g, schedule_u%d = %g: "
+                  "the duty schedule must cover [0, 1] (schedule_u1 = 0, schedule_u%d = 1)",
+                  r[R_schedule_u1], np, r[R_schedule_u1 + np - 1], np);
+        *st = MODEL_ERROR;
+    }
+    for (k = 1; k < np; k++) {
+        if (!(r[R_schedule_u1 + k] > r[R_schedule_u1 + k - 1])) {
+            model_log(ctx, MODEL_ERROR, "invalid parameter schedule_u%d = %g: the points of the "
+                      "duty schedule must increase (schedule_u%d = %g)", k + 1,
+                      r[R_schedule_u1 + k], k, r[R_schedule_u1 + k - 1]);
+            *st = MODEL_ERROR;
+        }
+    }
+}
+
+/* Every gain must make the error decay: the continuous gain A - L C Hurwitz; each discrete
+ * gain of the schedule at its own duty U' where the damper's slope is 0 and where it is the
+ * largest, f_c U' (eq 5's tanh at its steepest), through the prediction the FMU computes. */
+static void validate_gains(const ModelData *d, void *ctx, ModelStatus *st)
+{
+    const double *r = d->r;
+    double mat[NX * NX], l[2 * NX];
+    int np = d->i[I_schedule_points] < 2 ? 1 : d->i[I_schedule_points], k, v;
+    Lin m;
+    build_lin(d, &m);
+    for (k = 1; k <= np; k++) {
+        double u = np == 1 ? 0.0 : r[R_schedule_u1 + k - 1];
+        gain_point(d, &m, k, l);
+        for (v = 0; v < (r[R_design_step] > 0.0 && u > 0.0 ? 2 : 1); v++) {
+            if (error_matrix(d, &m, l, r[R_design_step], v * r[R_f_c] * u, mat) == 0
+                && decays(m.n, mat, r[R_design_step] <= 0.0))
+                continue;
+            if (r[R_design_step] <= 0.0)
+                model_log(ctx, MODEL_ERROR, "invalid observer gain L_11..L_52: A - L C is not "
+                          "Hurwitz (the observer error would not decay)");
+            else if (np == 1)
+                model_log(ctx, MODEL_ERROR, "invalid observer gain: (I - Ts L C) e^(A Ts) at the "
+                          "design step Ts = %g s has an eigenvalue outside the unit circle (the "
+                          "error would not decay)", r[R_design_step]);
+            else
+                model_log(ctx, MODEL_ERROR, "invalid observer gain of schedule point %d (duty "
+                          "schedule_u%d = %g): the error would not decay at the design step Ts "
+                          "= %g s where the damper's slope is %s", k, k, u, r[R_design_step],
+                          v == 0 ? "0" : "f_c U'");
+            *st = MODEL_ERROR;
+            return;
+        }
+    }
+}
+
 ModelStatus model_validate(const ModelData *d, void *ctx)
 {
     const double *r = d->r;
     const int *i = d->i;
-    double mat[NX * NX], l[2 * NX];
-    Lin m;
     ModelStatus st = MODEL_OK;
 #define POS(name) MODEL_POS(ctx, st, r, name)
 #define NONNEG(name) MODEL_NONNEG(ctx, st, r, name)
@@ -191,20 +340,25 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
                   i[I_bias_states]);
         st = MODEL_ERROR;
     }
-    if (st != MODEL_OK) return st;
-    build_lin(d, &m);
-    gain(d, &m, l);
-    if (error_matrix(&m, l, r[R_design_step], mat) != 0
-        || !decays(m.n, mat, r[R_design_step] <= 0.0)) {
-        if (r[R_design_step] > 0.0)
-            model_log(ctx, MODEL_ERROR, "invalid observer gain: (I - Ts L C) e^(A Ts) at the "
-                      "design step Ts = %g s has an eigenvalue outside the unit circle (the "
-                      "error would not decay)", r[R_design_step]);
-        else
-            model_log(ctx, MODEL_ERROR, "invalid observer gain L_11..L_52: A - L C is not "
-                      "Hurwitz (the observer error would not decay)");
+    if (i[I_schedule_points] < 1 || i[I_schedule_points] > MAX_POINTS) { /* min/max, restored states */
+        model_log(ctx, MODEL_ERROR, "invalid parameter schedule_points = %d: must be in [1, %d]",
+                  i[I_schedule_points], MAX_POINTS);
         st = MODEL_ERROR;
     }
+    if (i[I_sampling] != 0 && i[I_sampling] != 1) {
+        model_log(ctx, MODEL_ERROR, "invalid parameter sampling = %d: must be 0 or 1",
+                  i[I_sampling]);
+        st = MODEL_ERROR;
+    }
+    if (!(d->w[W_NSUB] >= 0.0 && d->w[W_NSUB] <= MAX_SUBSTEPS)) { /* a restored state */
+        model_log(ctx, MODEL_ERROR, "invalid state: %g prediction sub-steps (at most %d)",
+                  d->w[W_NSUB], MAX_SUBSTEPS);
+        st = MODEL_ERROR;
+    }
+    if (st != MODEL_OK) return st;
+    validate_discrete(d, ctx, &st);
+    if (st != MODEL_OK) return st;
+    validate_gains(d, ctx, &st);
     return st;
 }
 
@@ -231,32 +385,38 @@ ModelStatus model_initialize(ModelData *d, void *ctx)
     d->w[W_Y0 + 1] = r[R_acc_us];
     d->w[W_UEFF] = r[R_u]; /* the field has settled on the first duty */
     d->w[W_WARNED] = 0.0;
+    d->w[W_TLAST] = d->time;
+    d->w[W_NSUB] = 0.0;
     return MODEL_OK;
 }
 
 /* Continuous design: Phi, Gam, Gam2 of N = A - L C for step h from
- * expm([[N h, I h, 0], [0, 0, I], [0, 0, 0]]). Discrete design: Ad = e^(A h) and
- * Bd = int_0^h e^(A s) ds b from expm([[A h, b h], [0, 0]]). */
+ * expm([[N h, I h, 0], [0, 0, I], [0, 0, 0]]). Discrete design: Ad = e^(A d) and
+ * Bd = int_0^d e^(A s) ds b of one prediction sub-step d = h / substeps(h) from
+ * expm([[A d, b d], [0, 0]]). */
 static int discretise(ModelData *d, const Lin *m, const double *l, double h)
 {
     double big[9 * NX * NX], e[9 * NX * NX], nmat[NX * NX];
     int n = m->n, i, j;
+    d->w[W_H] = 0.0; /* no matrices until they are complete */
     if (d->r[R_design_step] > 0.0) {
-        int n1 = n + 1;
+        int n1 = n + 1, ns = substeps(d, h);
+        double hs = h / ns;
         for (i = 0; i < n1 * n1; i++) big[i] = 0.0;
         for (i = 0; i < n; i++) {
-            for (j = 0; j < n; j++) big[i * n1 + j] = m->a[i * n + j] * h;
-            big[i * n1 + n] = m->b[i] * h;
+            for (j = 0; j < n; j++) big[i * n1 + j] = m->a[i * n + j] * hs;
+            big[i * n1 + n] = m->b[i] * hs;
         }
         if (cosim_expm_balanced(n1, big, e) != 0) return -1;
         for (i = 0; i < n; i++) {
             for (j = 0; j < n; j++) d->w[W_PHI + i * n + j] = e[i * n1 + j];
             d->w[W_GAM + i * n] = e[i * n1 + n];
         }
+        d->w[W_NSUB] = ns;
         d->w[W_H] = h;
         return 0;
     }
-    error_matrix(m, l, 0.0, nmat);
+    error_matrix(d, m, l, 0.0, 0.0, nmat);
     {
         int n3 = 3 * n;
         for (i = 0; i < n3 * n3; i++) big[i] = 0.0;
@@ -304,15 +464,17 @@ static void correct(const ModelData *d, const Lin *m, const double *l, double *x
 static void step_discrete(ModelData *d, const Lin *m, const double *l)
 {
     double *x = d->w + W_X, xn[NX], f;
-    int n = m->n, i, j;
+    int n = m->n, i, j, k, ns = (int)d->w[W_NSUB];
     if (d->i[I_input_hold] == 0) correct(d, m, l, x);
-    f = f_nl_u(d, x);
-    for (i = 0; i < n; i++) {
-        double s = d->w[W_GAM + i * n] * f;
-        for (j = 0; j < n; j++) s += d->w[W_PHI + i * n + j] * x[j];
-        xn[i] = s;
+    for (k = 0; k < ns; k++) {
+        f = f_nl_u(d, x);
+        for (i = 0; i < n; i++) {
+            double s = d->w[W_GAM + i * n] * f;
+            for (j = 0; j < n; j++) s += d->w[W_PHI + i * n + j] * x[j];
+            xn[i] = s;
+        }
+        for (i = 0; i < n; i++) x[i] = xn[i];
     }
-    for (i = 0; i < n; i++) x[i] = xn[i];
     if (d->i[I_input_hold] == 1) correct(d, m, l, x);
 }
 
@@ -340,13 +502,14 @@ static void step_continuous(ModelData *d, const Lin *m, const double *l)
     for (i = 0; i < n; i++) x[i] = xn[i];
 }
 
-ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
+/* One sample: the observer from the last sample's time over h with the inputs given. */
+static ModelStatus take_sample(ModelData *d, double t, double h, void *ctx)
 {
     const double *r = d->r;
     double l[2 * NX];
     Lin m;
     build_lin(d, &m);
-    gain(d, &m, l);
+    gain(d, &m, schedule_duty(d), l);
     if (fabs(d->w[W_H] - h) > H_RTOL * h) {
         if (discretise(d, &m, l, h) != 0) {
             model_log(ctx, MODEL_ERROR, "cannot discretise the observer for step %g at t=%.17g",
@@ -368,6 +531,19 @@ ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
     d->w[W_Y0] = r[R_acc_s];
     d->w[W_Y0 + 1] = r[R_acc_us];
     return MODEL_OK;
+}
+
+ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
+{
+    double ts = d->r[R_design_step], t1 = t + h, due;
+    ModelStatus st;
+    if (d->i[I_sampling] != 1) return take_sample(d, t, h, ctx);
+    /* the own clock: a sample at the step that reaches the next instant */
+    due = d->w[W_TLAST] + ts * (1.0 - SAMPLE_RTOL);
+    if (t1 < due) return MODEL_OK;
+    st = take_sample(d, d->w[W_TLAST], t1 - d->w[W_TLAST], ctx);
+    if (st == MODEL_OK) d->w[W_TLAST] = t1;
+    return st;
 }
 
 ModelStatus model_outputs(ModelData *d, void *ctx)

@@ -2,7 +2,9 @@
  * realism options (damper model, where its lag acts, tyre lift-off), whose equations live in
  * shared/er_damper.h (FullVehiclePlant has the same dampers and tyres).
  * Work area: absolute state s = [z_s, dz_s, z_us, dz_us, z_road, F_ER, u_eff, z_bw, y_sp].
- * U is held over a step; the road is z_r held (road_input 0) or the state z_road integrated
+ * U is held over a step, scaled by the thermal fade 1 - fade min(t / fade_time, 1) at the step's
+ * start (the controllable force falls with it); the road is z_r held (road_input 0) or the
+ * state z_road integrated
  * from dz_r held (1). The last four are the damper's internal states (er_damper.h): u_eff the
  * lagged duty (damper_lag 1), z_bw the Bouc-Wen hysteretic variable and y_sp the internal
  * displacement of Spencer's model (damper_model 1, 2). */
@@ -57,14 +59,22 @@ static double tyre(const ModelData *d, double t_def)
     return er_tyre(r[R_k_t], t_def, (r[R_m_s] + r[R_m_us]) * r[R_g], d->i[I_tyre_liftoff]);
 }
 
-/* Derivatives of the absolute state with U held; returns the damper force F_D and sets
- * *f_er (see er_force). */
-static double deriv(const ModelData *d, const ErDamper *p, const double *s, double *ds,
-                    double *f_er)
+/* The duty the damper's field sees at time t: U times what the thermal fade leaves of it. */
+static double faded_duty(const ModelData *d, double t)
+{
+    const double *r = d->r;
+    double x = t / r[R_fade_time];
+    return r[R_u] * (1.0 - r[R_fade] * (x < 0.0 ? 0.0 : (x > 1.0 ? 1.0 : x)));
+}
+
+/* Derivatives of the absolute state with the duty u held; returns the damper force F_D and
+ * sets *f_er (see er_force). */
+static double deriv(const ModelData *d, const ErDamper *p, const double *s, double u,
+                    double *ds, double *f_er)
 {
     const double *r = d->r;
     double z_def = s[S_ZS] - s[S_ZUS], dz_def = s[S_DZS] - s[S_DZUS];
-    double f_d = er_force(p, s + S_DAMPER, r[R_u], z_def, dz_def, ds + S_DAMPER, f_er);
+    double f_d = er_force(p, s + S_DAMPER, u, z_def, dz_def, ds + S_DAMPER, f_er);
     ds[S_ZS] = s[S_DZS];
     ds[S_DZS] = (-r[R_k_s] * z_def - f_d) / r[R_m_s];
     ds[S_ZUS] = s[S_DZUS];
@@ -88,15 +98,15 @@ ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
     double k1[NS], k2[NS], k3[NS], k4[NS], tmp[NS], f_er;
     ErDamper p = ER_DAMPER_OF(d);
     int n = substeps(d, &p, s, h), j, k;
-    double dt = h / n;
+    double dt = h / n, u = faded_duty(d, t);
     for (j = 0; j < n; j++) {
-        deriv(d, &p, s, k1, &f_er);
+        deriv(d, &p, s, u, k1, &f_er);
         for (k = 0; k < NS; k++) tmp[k] = s[k] + 0.5 * dt * k1[k];
-        deriv(d, &p, tmp, k2, &f_er);
+        deriv(d, &p, tmp, u, k2, &f_er);
         for (k = 0; k < NS; k++) tmp[k] = s[k] + 0.5 * dt * k2[k];
-        deriv(d, &p, tmp, k3, &f_er);
+        deriv(d, &p, tmp, u, k3, &f_er);
         for (k = 0; k < NS; k++) tmp[k] = s[k] + dt * k3[k];
-        deriv(d, &p, tmp, k4, &f_er);
+        deriv(d, &p, tmp, u, k4, &f_er);
         for (k = 0; k < NS; k++) s[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
     }
     for (k = 0; k < NS; k++) {
@@ -117,7 +127,7 @@ ModelStatus model_outputs(ModelData *d, void *ctx)
     ErDamper p = ER_DAMPER_OF(d);
     int64_t k;
     (void)ctx;
-    r[R_F_D] = deriv(d, &p, s, ds, &f_er);
+    r[R_F_D] = deriv(d, &p, s, faded_duty(d, d->time), ds, &f_er);
     r[R_z_s] = s[S_ZS];
     r[R_z_us] = s[S_ZUS];
     r[R_z_def] = s[S_ZS] - s[S_ZUS];
@@ -127,7 +137,7 @@ ModelStatus model_outputs(ModelData *d, void *ctx)
     r[R_t_def] = s[S_ZUS] - road(d, s);
     r[R_F_ER] = f_er;
     r[R_F_tyre] = tyre(d, r[R_t_def]);
-    r[R_u_eff] = er_duty(&p, s + S_DAMPER, r[R_u]);
+    r[R_u_eff] = er_duty(&p, s + S_DAMPER, faded_duty(d, d->time));
     r[R_acc_s_clean] = ds[S_DZS];
     r[R_acc_us_clean] = ds[S_DZUS];
     if (r[R_noise_dt] > 0.0) {

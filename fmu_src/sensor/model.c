@@ -68,7 +68,8 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
     return st;
 }
 
-/* The sensor input at time t: the measured quantity plus the noise sample of t. */
+/* The sensor input at time t: the measured quantity times the scale factor plus the noise
+ * sample of t. */
 static double input(const ModelData *d, double t)
 {
     const double *r = d->r;
@@ -76,7 +77,7 @@ static double input(const ModelData *d, double t)
     if (r[R_noise_std] > 0.0)
         n = r[R_noise_std] * cosim_gauss(cosim_key(d->i[I_noise_seed], 0,
                                                    cosim_counter(t, r[R_noise_dt])));
-    return r[R_a] + n;
+    return r[R_scale] * r[R_a] + n;
 }
 
 static void ring_push(ModelData *d, double t, double v)

@@ -112,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
 FEATURE_MODULES = ("cosim.experiments.export", "cosim.experiments.container",
                    "cosim.hil.bridge", "cosim.hil.rig_emulator",
                    "cosim.hil.replay", "cosim.sweep.run", "cosim.robustness.command",
-                   "cosim.identify.command",
+                   "cosim.identify.command", "cosim.closedloop.command",
                    "cosim.fullcar.command")  # last: it lets run and export-ssp take car_*
 
 

@@ -27,6 +27,21 @@ the error dynamics carry F_NL(x) u' - F_NL(x^) u' = rho J e with rho between 0 a
 (the tanh's slope times the duty), so the same gain makes the error decay at both ends of the
 slope's range.
 
+``predict_substep`` > 0 splits the prediction into M = ceil(Ts / predict_substep) sub-steps
+of d = Ts / M, the nonlinear force evaluated anew at each (x <- e^(A d) x + Bd F_NL(x) u'), as
+the HinfObserver FMU computes it; the error dynamics at slope rho are then
+M(rho)^M with M(rho) = e^(A d) + rho Bd J. Held over a whole sample (M = 1) the damper's
+slope at full duty (f_c a_vel = 880 N s/m on a 0.25 kg wheel) is integrated explicitly far
+beyond its stability limit at 5 ms; sub-steps of 0.5 ms keep it inside.
+
+``schedule_points`` N >= 2 makes a duty schedule: a gain at each duty u_k of N equally spaced
+points over [0, 1], interpolated linearly on the duty u' in between. The gain of point k is
+made for every slope the damper can have at that duty: its H2 / H-infinity conditions hold,
+each with a Lyapunov matrix of its own, at the slopes 0 and f_c u_k, and the worst of them is
+minimised. The verification checks the decay at eleven slopes over [0, f_c u] at every point
+and at the midpoints between points (with the interpolated gain), and the norms at every
+point's two slopes.
+
 The LMIs are solved in coordinates where the Kalman filter's prior covariance is the identity
 (a similarity by its Cholesky factor, which changes no norm or eigenvalue). A solution is
 returned only after checks
@@ -41,7 +56,7 @@ import math
 import time
 import warnings
 from dataclasses import replace
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple, cast
 
 import numpy as np
 from scipy.linalg import expm, matrix_balance, solve_discrete_are, solve_discrete_lyapunov
@@ -67,6 +82,18 @@ VERIFY_RTOL = 1e-6
 SCALING_MODEL_ERROR = 10.0
 #: Largest sample time a design accepts, s.
 MAX_SAMPLE_TIME = 0.1
+#: Most prediction sub-steps of one sample (the FMU's bound).
+MAX_SUBSTEPS = 10000
+#: Slopes per point (and per midpoint) at which a schedule's decay is verified.
+VERIFY_SLOPES = 11
+
+
+class Vertex(NamedTuple):
+    """A slope of the damper at which a gain is designed: rho (N, the slope of F_NL u' in
+    J x), and whether its H2 / H-infinity conditions are asked there (else decay only)."""
+
+    rho: float
+    performance: bool
 
 
 def design_discrete(params: Parameters, settings: DesignSettings,
@@ -81,17 +108,81 @@ def design_discrete(params: Parameters, settings: DesignSettings,
     if not (0.0 < ts <= MAX_SAMPLE_TIME):
         raise DesignError(f"sample_time must be in (0, {MAX_SAMPLE_TIME:g}] s for a discrete "
                           f"design, got {ts!r}")
+    if s.predict_substep > 0.0 and ts / s.predict_substep > MAX_SUBSTEPS:
+        raise DesignError(f"predict_substep = {s.predict_substep:g} s is below sample_time / "
+                          f"{MAX_SUBSTEPS} (the FMU's most sub-steps)")
     model = observer_model(params, s.structure)
-    plant = _DiscretePlant(model, params, s)
     start = time.perf_counter()
+    duties = schedule_duties(s)
+    gains, values, lyapunov, status = [], [], [], "optimal"
+    for u in duties:
+        try:
+            K, value, status, P = _design_point(model, params, s,
+                                                point_vertices(s, params, u), solver)
+        except DesignError as exc:
+            if len(duties) == 1:
+                raise
+            raise DesignError(f"duty schedule point u = {u:g}: {exc}") from None
+        gains.append(K / ts)
+        values.append(value)
+        lyapunov.append(P)
+    solve_time = time.perf_counter() - start
+    K = ts * gains[0]
+    design = ObserverDesign(
+        L=gains[0],
+        P=lyapunov[0],  # the first point's (each point has its own)
+        gamma=float(max(values)) if s.method != "h2" else math.nan,
+        poles=np.linalg.eigvals(closed_loop(model, K, ts, substep=s.predict_substep)),
+        hinf_norm=math.nan,
+        hinf_force=math.nan,
+        solver=solver,
+        solver_status=status,
+        solve_time=solve_time,
+        params=params,
+        settings=s,
+        schedule_duty=duties if len(duties) > 1 else np.zeros(0),
+        schedule_L=np.array(gains) if len(duties) > 1 else np.zeros((0, model.n, 2)),
+        schedule_gamma=(np.array(values) if len(duties) > 1 and s.method != "h2"
+                        else np.zeros(0)),
+    )
+    hinf, h2 = verify_discrete(design)
+    return replace(design, hinf_norm=hinf, hinf_force=hinf, h2_force=h2)
+
+
+def schedule_duties(s: DesignSettings) -> np.ndarray:
+    """The duties of the schedule's points: [0] for one gain, else N points over [0, 1]."""
+    if s.schedule_points < 2:
+        return np.zeros(1)
+    return np.linspace(0.0, 1.0, s.schedule_points)
+
+
+def point_vertices(s: DesignSettings, params: Parameters, u: float) -> list[Vertex]:
+    """The slopes a gain is designed at: one gain, the nominal model (performance) and the
+    steepest slope up to robust_duty (decay); a schedule point at duty u, both ends of the
+    slope's range at that duty (performance at both)."""
+    if s.schedule_points < 2:
+        out = [Vertex(0.0, True)]
+        if s.robust_duty > 0.0:
+            out.append(Vertex(s.robust_duty * params.f_c, False))
+        return out
+    return [Vertex(0.0, True)] + ([Vertex(u * params.f_c, True)] if u > 0.0 else [])
+
+
+def _design_point(model: ObserverModel, params: Parameters, s: DesignSettings,
+                  vertices: list[Vertex], solver: str
+                  ) -> tuple[np.ndarray, float, str, np.ndarray]:
+    """(K, value, solver status, P) of one gain at the vertices: value is the H-infinity
+    norm's bound (hinf, mixed) or the H2 objective (h2) of the LMIs; P is the symmetric part
+    of the slack G, in physical coordinates."""
+    plant = _DiscretePlant(model, params, s, vertices)
     gamma_bound = None
     if s.method == "mixed":
         gamma_best, _, _ = _solve(plant, "hinf", None, solver)
         gamma_bound = s.mixed_bound * gamma_best
         value, (Gs, Y), status = _solve(plant, "h2", None, solver)
-        if _hinf(_closed_loop_matrices(model, plant.T @ np.linalg.solve(Gs, Y), s, params)) > (
-                gamma_bound * (1.0 - VERIFY_RTOL)):  # the H2 optimum breaks the bound
-            try:
+        K = plant.T @ np.linalg.solve(Gs, Y)
+        if _worst_hinf(model, K, s, params, vertices) > gamma_bound * (1.0 - VERIFY_RTOL):
+            try:  # the H2 optimum breaks the bound
                 value, (Gs, Y), status = _solve(plant, "mixed", gamma_bound, solver)
             except DesignError as exc:
                 raise DesignError(
@@ -101,31 +192,51 @@ def design_discrete(params: Parameters, settings: DesignSettings,
                     f"({exc}); raise mixed_bound or use method 'hinf' or 'h2'") from None
     else:
         value, (Gs, Y), status = _solve(plant, s.method, None, solver)
-    solve_time = time.perf_counter() - start
-    K = plant.T @ np.linalg.solve(Gs, Y)
     Ti = np.linalg.inv(plant.T)
-    P = 0.5 * (Gs + Gs.T)  # the slack G in place of the Lyapunov matrix of the record
-    design = ObserverDesign(
-        L=K / ts,
-        P=Ti.T @ P @ Ti,
-        gamma=float(value if s.method == "hinf" else (gamma_bound or math.nan)),
-        poles=np.linalg.eigvals(closed_loop(model, K, ts)),
-        hinf_norm=math.nan,
-        hinf_force=math.nan,
-        solver=solver,
-        solver_status=status,
-        solve_time=solve_time,
-        params=params,
-        settings=s,
-    )
-    hinf, h2 = verify_discrete(design)
-    return replace(design, hinf_norm=hinf, hinf_force=hinf, h2_force=h2)
+    value = value if s.method == "hinf" else (gamma_bound if s.method == "mixed" else value)
+    return (plant.T @ np.linalg.solve(Gs, Y), float(cast(float, value)), status,
+            Ti.T @ (0.5 * (Gs + Gs.T)) @ Ti)
 
 
-def closed_loop(model: ObserverModel, K: np.ndarray, ts: float,
-                A: np.ndarray | None = None) -> np.ndarray:
-    """(I - K C) e^(A Ts): the error dynamics of the a posteriori filter."""
-    return (np.eye(model.n) - K @ model.C) @ _expm(model.A if A is None else A, ts)
+def substeps(ts: float, substep: float) -> int:
+    """Prediction sub-steps over ts (the FMU's rule): ceil(ts / substep), 1 for substep 0."""
+    if not substep > 0.0:
+        return 1
+    need = ts / substep
+    if not need < MAX_SUBSTEPS:
+        return MAX_SUBSTEPS
+    return math.ceil(need - 1e-9) if need > 1.0 else 1
+
+
+def prediction_map(model: ObserverModel, ts: float, substep: float = 0.0,
+                   rho: float = 0.0) -> np.ndarray:
+    """The prediction's linearised transition over ts where the damper's slope is rho:
+    (e^(A d) + rho Bd J)^M over M sub-steps of d = ts / M (M = 1: e^((A + rho B J) ts)'s
+    held-input counterpart e^(A ts) + rho Bd J; rho = 0: e^(A ts))."""
+    m = substeps(ts, substep)
+    if m == 1 and rho == 0.0:
+        return _expm(model.A, ts)
+    n = model.n
+    h = ts / m
+    big = np.zeros((n + 1, n + 1))
+    big[:n, :n] = model.A * h
+    big[:n, n] = model.B[:, 0] * h
+    e = _expm_plain(big)
+    step = e[:n, :n] + rho * np.outer(e[:n, n], model.J[0])
+    return np.linalg.matrix_power(step, m)
+
+
+def closed_loop(model: ObserverModel, K: np.ndarray, ts: float, A: np.ndarray | None = None,
+                *, substep: float = 0.0, rho: float | None = None) -> np.ndarray:
+    """(I - K C) Phi: the error dynamics of the a posteriori filter; Phi is e^(A Ts) of the
+    given A (default the model's), or the prediction map at slope rho."""
+    if rho is not None:
+        Phi = prediction_map(model, ts, substep, rho)
+    elif A is None:
+        Phi = prediction_map(model, ts, substep)
+    else:
+        Phi = _expm(A, ts)
+    return (np.eye(model.n) - K @ model.C) @ Phi
 
 
 def error_system(design: ObserverDesign) -> control.StateSpace:
@@ -150,21 +261,45 @@ def _error_matrices(design: ObserverDesign) -> _Matrices:
 
 
 def _closed_loop_matrices(model: ObserverModel, K: np.ndarray, s: DesignSettings,
-                          params: Parameters) -> _Matrices:
+                          params: Parameters, rho: float = 0.0) -> _Matrices:
     ts = s.sample_time
-    Bw = process_input(model, s, ts)
+    Bw = process_input(model, s, ts, rho)
     ImKC = np.eye(model.n) - K @ model.C
     Dv = np.diag(params.dC)
     B = np.hstack([ImKC @ Bw, -K @ Dv])
-    return _Matrices(closed_loop(model, K, ts), B, model.cF, np.zeros((1, B.shape[1])))
+    A = closed_loop(model, K, ts, substep=s.predict_substep, rho=rho)
+    return _Matrices(A, B, model.cF, np.zeros((1, B.shape[1])))
+
+
+def _worst_hinf(model: ObserverModel, K: np.ndarray, s: DesignSettings, params: Parameters,
+                vertices: list[Vertex]) -> float:
+    return max(_hinf(_closed_loop_matrices(model, K, s, params, v.rho))
+               for v in vertices if v.performance)
+
+
+def _norms(model: ObserverModel, K: np.ndarray, s: DesignSettings, params: Parameters,
+           vertices: list[Vertex]) -> tuple[float, float]:
+    """The worst H-infinity and H2 norms of the force error over the performance vertices."""
+    hinf = h2 = 0.0
+    for v in vertices:
+        if not v.performance:
+            continue
+        sys_ = _closed_loop_matrices(model, K, s, params, v.rho)
+        hinf = max(hinf, _hinf(sys_))
+        Wo = solve_discrete_lyapunov(sys_.A.T, sys_.C.T @ sys_.C)
+        h2 = max(h2, float(math.sqrt(max(float(np.trace(sys_.B.T @ Wo @ sys_.B)), 0.0))))
+    return hinf, h2
 
 
 def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
     """Check a discrete design independently of the solver; return (hinf_force, h2_force).
 
-    Every eigenvalue of (I - K C) e^(A Ts), at the nominal model and at the slope vertex of
-    ``robust_duty``, must lie in |z| <= e^(-decay Ts); for "hinf" and "mixed" the H-infinity
-    norm must not exceed gamma (relative tolerance VERIFY_RTOL).
+    One gain: every eigenvalue of (I - K C) Phi, at the nominal model and at the slope vertex
+    of ``robust_duty``, must lie in |z| <= e^(-decay Ts); for "hinf" and "mixed" the
+    H-infinity norm must not exceed gamma (relative tolerance VERIFY_RTOL). A duty schedule:
+    the same decay at VERIFY_SLOPES slopes over [0, f_c u] at each point and at each midpoint
+    (the interpolated gain), and the norms at every point's vertices within its gamma. Phi is
+    the prediction map of the design's sub-steps.
     """
     s = design.settings
     ts = design.sample_time
@@ -175,16 +310,11 @@ def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
     if not ts > 0.0:
         raise DesignError("design verification failed: a discrete design needs sample_time > 0")
     r = math.exp(-s.decay * ts)
-    for A in _vertices(model, design.params, s):
-        worst = float(np.abs(np.linalg.eigvals(closed_loop(model, ts * L, ts, A))).max())
-        if worst > r * (1.0 + VERIFY_RTOL):
-            raise DesignError(
-                f"design verification failed: eigenvalue with |z| = {worst:.6g} > "
-                f"e^(-decay Ts) = {r:.6g} (solver status {design.solver_status})")
-    sys_ = _error_matrices(design)
-    hinf = _hinf(sys_)
-    Wo = solve_discrete_lyapunov(sys_.A.T, sys_.C.T @ sys_.C)
-    h2 = float(math.sqrt(max(float(np.trace(sys_.B.T @ Wo @ sys_.B)), 0.0)))
+    if s.schedule_points >= 2:
+        return _verify_schedule(design, model, r)
+    for v in point_vertices(s, design.params, 0.0):
+        _check_decay(design, model, ts * L, v.rho, r, "")
+    hinf, h2 = _norms(model, ts * L, s, design.params, [Vertex(0.0, True)])
     if s.method in ("hinf", "mixed") and not hinf <= design.gamma * (1.0 + VERIFY_RTOL) + 1e-12:
         raise DesignError(
             f"design verification failed: H-infinity norm {hinf:.6g} > gamma = "
@@ -192,15 +322,63 @@ def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
     return hinf, h2
 
 
-def process_input(model: ObserverModel, s: DesignSettings, ts: float) -> np.ndarray:
+def _check_decay(design: ObserverDesign, model: ObserverModel, K: np.ndarray, rho: float,
+                 r: float, where: str) -> None:
+    s = design.settings
+    A = closed_loop(model, K, s.sample_time, substep=s.predict_substep, rho=rho)
+    worst = float(np.abs(np.linalg.eigvals(A)).max())
+    if worst > r * (1.0 + VERIFY_RTOL):
+        raise DesignError(
+            f"design verification failed: eigenvalue with |z| = {worst:.6g} > e^(-decay Ts) "
+            f"= {r:.6g}{where} (solver status {design.solver_status})")
+
+
+def _verify_schedule(design: ObserverDesign, model: ObserverModel, r: float
+                     ) -> tuple[float, float]:
+    s, p = design.settings, design.params
+    ts = s.sample_time
+    duties = schedule_duties(s)
+    gains = np.asarray(design.schedule_L, dtype=float)
+    if (gains.shape != (len(duties), model.n, 2) or not np.all(np.isfinite(gains))
+            or not np.array_equal(np.asarray(design.schedule_duty), duties)
+            or not np.array_equal(gains[0], np.asarray(design.L))):
+        raise DesignError(f"design verification failed: the duty schedule is not "
+                          f"{len(duties)} finite {model.n}x2 gains at the duties {list(duties)}")
+    gammas = np.asarray(design.schedule_gamma, dtype=float)
+    if s.method != "h2" and gammas.shape != duties.shape:
+        raise DesignError("design verification failed: the schedule has no gamma per point")
+    hinf = h2 = 0.0
+    for k, u in enumerate(duties):
+        K = ts * gains[k]
+        for rho in np.linspace(0.0, u * p.f_c, VERIFY_SLOPES):
+            _check_decay(design, model, K, float(rho), r, f" at duty {u:g}, slope {rho:.4g} N")
+        if k + 1 < len(duties):  # the interpolated gain halfway to the next point
+            um = 0.5 * (u + duties[k + 1])
+            Km = 0.5 * ts * (gains[k] + gains[k + 1])
+            for rho in np.linspace(0.0, um * p.f_c, VERIFY_SLOPES):
+                _check_decay(design, model, Km, float(rho), r,
+                             f" at duty {um:g} (interpolated), slope {rho:.4g} N")
+        hk, h2k = _norms(model, K, s, p, point_vertices(s, p, float(u)))
+        if s.method != "h2" and not hk <= gammas[k] * (1.0 + VERIFY_RTOL) + 1e-12:
+            raise DesignError(
+                f"design verification failed: H-infinity norm {hk:.6g} > gamma = "
+                f"{gammas[k]:.6g} at duty {u:g} (solver status {design.solver_status})")
+        hinf, h2 = max(hinf, hk), max(h2, h2k)
+    return hinf, h2
+
+
+def process_input(model: ObserverModel, s: DesignSettings, ts: float, rho: float = 0.0
+                  ) -> np.ndarray:
     """Bw with Bw Bw^T the covariance over one sample of the white process disturbances of
-    intensities road_weight, model_error_weight and bias_weight (Van Loan 1978)."""
+    intensities road_weight, model_error_weight and bias_weight (Van Loan 1978), through the
+    dynamics linearised where the damper's slope is rho."""
     q = [s.road_weight, s.model_error_weight] + [s.bias_weight] * (model.G.shape[1] - 2)
     n = model.n
+    A = model.A if rho == 0.0 else model.slope_vertex(rho)
     M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = -model.A * ts
+    M[:n, :n] = -A * ts
     M[:n, n:] = model.G @ np.diag(q) @ model.G.T * ts
-    M[n:, n:] = model.A.T * ts
+    M[n:, n:] = A.T * ts
     E = expm(M)
     Qd = E[n:, n:].T @ E[:n, n:]
     Qd = 0.5 * (Qd + Qd.T)
@@ -215,18 +393,22 @@ def process_input(model: ObserverModel, s: DesignSettings, ts: float) -> np.ndar
 
 
 class _DiscretePlant:
-    """The design's matrices in the scaled coordinates x = T x_s."""
+    """The design's matrices at its vertices in the scaled coordinates x = T x_s."""
 
-    def __init__(self, model: ObserverModel, params: Parameters, s: DesignSettings) -> None:
+    def __init__(self, model: ObserverModel, params: Parameters, s: DesignSettings,
+                 vertices: list[Vertex]) -> None:
         ts = s.sample_time
-        Ad = [_expm(A, ts) for A in _vertices(model, params, s)]
-        Bw = process_input(model, s, ts)
+        Ad = [prediction_map(model, ts, s.predict_substep, v.rho) for v in vertices]
+        Bw = [process_input(model, s, ts, v.rho) for v in vertices]
         Dv = np.diag(params.dC)
         C = model.C
         # the scaling's covariance gives F_ER a model error even when the design has none:
-        # without it F_ER's prior variance is zero, and the coordinates degenerate
+        # without it F_ER's prior variance is zero, and the coordinates degenerate; a
+        # schedule point is scaled where the damper is steepest, one gain at the nominal model
         scale = replace(s, model_error_weight=max(s.model_error_weight, SCALING_MODEL_ERROR))
-        Pm = _prior_covariance(Ad[0], C, process_input(model, scale, ts), Dv)
+        ref = len(vertices) - 1 if s.schedule_points >= 2 else 0
+        Pm = _prior_covariance(Ad[ref], C, process_input(model, scale, ts, vertices[ref].rho),
+                               Dv)
         # x = T x_s with T T^T = Pm: the Kalman filter's prior covariance is I in x_s
         try:
             self.T = np.linalg.cholesky(0.5 * (Pm + Pm.T))
@@ -234,9 +416,10 @@ class _DiscretePlant:
             self.T = np.diag(np.sqrt(np.maximum(np.diag(Pm), 1e-300)))
         Ti = np.linalg.inv(self.T)
         self.Ad = [Ti @ a @ self.T for a in Ad]
+        self.Bw = [Ti @ b for b in Bw]
+        self.perf = [v.performance for v in vertices]
         self.C = C @ self.T
         self.cF = model.cF @ self.T
-        self.Bw = Ti @ Bw
         self.Dv = Dv
         self.r = math.exp(-s.decay * ts)
         self.n = model.n
@@ -256,34 +439,36 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
            ) -> tuple[float, tuple[np.ndarray, np.ndarray], str]:
     """Solve the extended LMIs (de Oliveira, Bernussou and Geromel 1999): a common slack G
     with Y = G K, and a Lyapunov matrix of its own per condition. With G = P they are the
-    classical conditions; each P of its own makes the mixed design far less conservative."""
+    classical conditions; each P of its own makes the mixed design far less conservative.
+    The norm conditions hold at every performance vertex (the worst is minimised); the
+    other vertices ask for the decay only."""
     n = plant.n
     G = cp.Variable((n, n))
     Y = cp.Variable((n, 2))
-    nb = plant.Bw.shape[1] + 2
     cons = []
     g: cp.Variable | float | None = None
     if method == "hinf":
         g = cp.Variable()
     elif method == "mixed":
         g = float(gamma_bound)  # a fixed bound: one variable fewer, better conditioned
-    Z = cp.Variable((nb, nb), symmetric=True) if method in ("h2", "mixed") else None
     S = G + G.T
+    traces = []
 
     def lyap() -> cp.Variable:
         P = cp.Variable((n, n), symmetric=True)
         cons.append(P >> MARGIN * np.eye(n))
         return P
 
-    for k, Ad in enumerate(plant.Ad):
+    for k, (Ad, Bw, perf) in enumerate(zip(plant.Ad, plant.Bw, plant.perf, strict=True)):
         GA = G @ Ad - Y @ plant.C @ Ad  # G (I - K C) Ad
-        if k > 0 or plant.r < 1.0:  # decay: (GA)^T (G + G^T - P)^-1 GA < r^2 P
+        if not perf or (k == 0 and plant.r < 1.0):  # decay: (GA)^T (G+G^T-P)^-1 GA < r^2 P
             Pd = lyap()
             cons.append(_sym(cp.bmat([[plant.r**2 * Pd, GA.T], [GA, S - Pd]]))
                         >> MARGIN * np.eye(2 * n))
-        if k > 0:  # the slope vertex: decay only
+        if not perf:
             continue
-        GB = cp.hstack([G @ plant.Bw - Y @ plant.C @ plant.Bw, -Y @ plant.Dv])
+        nb = Bw.shape[1] + 2
+        GB = cp.hstack([G @ Bw - Y @ plant.C @ Bw, -Y @ plant.Dv])
         if isinstance(g, cp.Variable):  # discrete bounded-real lemma, gamma free
             Pi = lyap()
             M = cp.bmat([
@@ -303,12 +488,21 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
                 [np.zeros((1, n)), r * plant.cF, np.zeros((1, nb)), np.eye(1)],
             ])
             cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
-        if Z is not None:  # H2: P >= observability Gramian, Z >= Bcl^T P Bcl
+        if method in ("h2", "mixed"):  # H2: P >= observability Gramian, Z >= Bcl^T P Bcl
+            Z = cp.Variable((nb, nb), symmetric=True)
             P2 = lyap()
             cons.append(_sym(cp.bmat([[P2 - plant.cF.T @ plant.cF, GA.T], [GA, S - P2]]))
                         >> MARGIN * np.eye(2 * n))
             cons.append(_sym(cp.bmat([[Z, GB.T], [GB, S - P2]])) >> 0)
-    objective = g if method == "hinf" else cp.trace(Z)
+            traces.append(cp.trace(Z))
+    if method == "hinf":
+        objective = g
+    elif len(traces) == 1:
+        objective = traces[0]
+    else:  # the worst H2 norm over the vertices
+        t = cp.Variable()
+        cons += [z <= t for z in traces]
+        objective = t
     problem = cp.Problem(cp.Minimize(objective), cons)
     status = _solve_problem(problem, solver, method)
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or G.value is None:
@@ -348,13 +542,6 @@ def _solve_problem(problem: cp.Problem, solver: str, method: str) -> str:
     return status
 
 
-def _vertices(model: ObserverModel, params: Parameters, s: DesignSettings) -> list[np.ndarray]:
-    verts = [model.A]
-    if s.robust_duty > 0.0:
-        verts.append(model.slope_vertex(s.robust_duty * params.f_c))
-    return verts
-
-
 def _hinf(m: _Matrices) -> float:
     """H-infinity norm of a stable discrete system by slycot's ab13dd (as python-control's
     system_norm calls it, without importing python-control)."""
@@ -377,7 +564,12 @@ def _hinf(m: _Matrices) -> float:
 
 def _expm(A: np.ndarray, ts: float) -> np.ndarray:
     """e^(A ts) on the balanced matrix (as the FMU computes it)."""
-    b, (scale, _) = matrix_balance(A * ts, permute=False, separate=True)
+    return _expm_plain(A * ts)
+
+
+def _expm_plain(M: np.ndarray) -> np.ndarray:
+    """e^M on the balanced matrix."""
+    b, (scale, _) = matrix_balance(M, permute=False, separate=True)
     return expm(b) * scale[:, None] / scale[None, :]
 
 

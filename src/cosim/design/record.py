@@ -4,7 +4,9 @@ A design is made by :mod:`cosim.design.lmi` (continuous time) or :mod:`cosim.des
 (a discrete-time a posteriori gain at a sample time). Either way the record holds the gain
 ``L`` as the HinfObserver FMU takes it (its ``L_*`` parameters): the continuous gain, or the
 discrete gain K divided by the sample time (K = Ts L), so that L keeps the units of a
-continuous gain. A record read back is verified again; one that fails is refused.
+continuous gain. A discrete design with a duty schedule also holds the gain of every point
+(``schedule_L``, ``L`` being the first) and their duties. A record read back is verified
+again; one that fails is refused.
 """
 
 from __future__ import annotations
@@ -19,11 +21,16 @@ import numpy as np
 
 from cosim.data.output import read_text, write_text
 from cosim.errors import RecordError
-from cosim.vehicle.design_settings import DesignSettings, settings_from
-from cosim.vehicle.observer_model import all_gain_names, gain_names
+from cosim.vehicle.design_settings import MAX_SCHEDULE_POINTS, DesignSettings, settings_from
+from cosim.vehicle.observer_model import (
+    all_gain_names,
+    gain_names,
+    point_gain_names,
+    schedule_gain_names,
+)
 from cosim.vehicle.params import Parameters
 
-RECORD_VERSION = 2
+RECORD_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -43,9 +50,14 @@ class ObserverDesign:
     settings: DesignSettings = field(default_factory=DesignSettings)  # sample_time resolved
     h2_force: float = math.nan  # N, RMS force error for the design's noise model (discrete)
     verified: bool = field(default=True)  # always True: unverified designs are never returned
+    #: a duty schedule (schedule_points >= 2): the duties of its points, their gains (FMU
+    #: convention, point 0 is L) and their H-infinity bounds (hinf, mixed); empty otherwise
+    schedule_duty: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    schedule_L: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2)))
+    schedule_gamma: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self) -> None:
-        for name in ("L", "P", "poles"):
+        for name in ("L", "P", "poles", "schedule_duty", "schedule_L", "schedule_gamma"):
             arr = np.array(getattr(self, name), copy=True)
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -88,16 +100,39 @@ class ObserverDesign:
         if not self.discrete:
             return (f"continuous {s.formulation}/{s.performance}, alpha {s.alpha:g}, radius "
                     f"{s.radius:g}{tail}")
-        return f"discrete {s.method} at {1e3 * s.sample_time:g} ms{tail}"
+        sched = (f", scheduled on {s.schedule_points} duties" if s.schedule_points >= 2
+                 else "")
+        return f"discrete {s.method} at {1e3 * s.sample_time:g} ms{sched}{tail}"
+
+    @property
+    def scheduled(self) -> bool:
+        """True for a discrete design with a duty schedule (several gains)."""
+        return self.discrete and self.settings.schedule_points >= 2
+
+    def gains(self) -> np.ndarray:
+        """The gains of the schedule's points (k x n x 2; one point: L)."""
+        return self.schedule_L if self.scheduled else self.L[None, :, :]
 
     def fmu_parameters(self) -> dict[str, float | int]:
-        """The HinfObserver parameters of this design: every gain (absent rows 0), the
-        structure and the design step (without the Table 1 values and initial states)."""
+        """The HinfObserver parameters of this design: every gain (absent rows and points 0),
+        the structure, the design step, the prediction's sub-step and the duty schedule
+        (without the Table 1 values and initial states)."""
+        names = gain_names(self.settings.structure)
         gains = dict.fromkeys(all_gain_names(), 0.0)
-        gains.update(zip(gain_names(self.settings.structure), self.L.ravel().tolist(),
-                         strict=True))
+        gains.update(dict.fromkeys(schedule_gain_names(), 0.0))
+        gains.update(zip(names, self.L.ravel().tolist(), strict=True))
+        duties = [0.0] * MAX_SCHEDULE_POINTS
+        if self.scheduled:
+            for k, gain in enumerate(self.schedule_L[1:], start=2):
+                gains.update(zip(point_gain_names(names, k), gain.ravel().tolist(),
+                                 strict=True))
+            duties[:len(self.schedule_duty)] = self.schedule_duty.tolist()
+        discrete = self.discrete
         return {**gains, **self.settings.structure.fmu_parameters(),
-                "design_step": float(self.sample_time)}
+                "design_step": float(self.sample_time),
+                "predict_substep": float(self.settings.predict_substep) if discrete else 0.0,
+                "schedule_points": len(self.schedule_duty) if self.scheduled else 1,
+                **{f"schedule_u{k}": u for k, u in enumerate(duties, start=1)}}
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -115,6 +150,9 @@ class ObserverDesign:
             "settings": self.settings.to_dict(),
             "params": self.params.to_dict(),
             "verified": self.verified,
+            **({"schedule": {"duty": self.schedule_duty.tolist(),
+                             "L": self.schedule_L.tolist(),
+                             "gamma": self.schedule_gamma.tolist()}} if self.scheduled else {}),
         }
 
     def to_json(self, path: str | Path | None = None) -> str:
@@ -127,7 +165,7 @@ class ObserverDesign:
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<dict>", *,
                   reverify: bool = True) -> ObserverDesign:
-        """Rebuild a design record (versions 1 and 2) and re-verify it.
+        """Rebuild a design record (versions 1 to 3) and re-verify it.
 
         ``reverify=False`` is for a record this package verified itself and kept with a
         digest of its content (the design cache, :mod:`cosim.experiments.designs`)."""
@@ -154,7 +192,7 @@ class ObserverDesign:
 def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
     try:
         version = data.get("version")
-        if version not in (1, RECORD_VERSION):
+        if version not in (1, 2, RECORD_VERSION):
             raise RecordError(f"{source}: unsupported design record version {version!r}")
         if version == 1:  # a continuous paper-structure design of cosim 0.1
             settings = settings_from({k: data[k] for k in ("alpha", "radius", "formulation",
@@ -162,6 +200,17 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
         else:
             settings = settings_from(dict(data["settings"]))
         n = len(settings.structure.state_names())
+        sched = data.get("schedule") if settings.schedule_points >= 2 else None
+        if settings.schedule_points >= 2 and not isinstance(sched, dict):
+            raise RecordError(f"{source}: design record has no field 'schedule' (its "
+                              f"settings ask for {settings.schedule_points} points)")
+        k = settings.schedule_points
+        extra = {} if sched is None else {
+            "schedule_duty": _array(sched["duty"], (k,), source, "schedule.duty"),
+            "schedule_L": _array(sched["L"], (k, n, 2), source, "schedule.L"),
+            "schedule_gamma": _array(sched["gamma"], (k,) if sched["gamma"] else (0,), source,
+                                     "schedule.gamma"),
+        }
         return ObserverDesign(
             L=_matrix(data["L"], (n, 2), source, "L"),
             P=_matrix(data["P"], (n, n), source, "P"),
@@ -176,6 +225,7 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
             settings=settings,
             params=Parameters.from_dict(data["params"], source),
             verified=bool(data["verified"]),
+            **extra,
         )
     except KeyError as exc:
         raise RecordError(f"{source}: design record has no field {exc}") from None
@@ -196,4 +246,12 @@ def _matrix(value: Any, shape: tuple[int, int], source: str, name: str) -> np.nd
     arr = np.array(value, dtype=float)
     if arr.shape != shape or not np.all(np.isfinite(arr)):
         raise RecordError(f"{source}: field {name} must be a finite {shape[0]}x{shape[1]} matrix")
+    return arr
+
+
+def _array(value: Any, shape: tuple[int, ...], source: str, name: str) -> np.ndarray:
+    arr = np.array(value, dtype=float)
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        raise RecordError(f"{source}: field {name} must be finite numbers of shape "
+                          f"{'x'.join(map(str, shape))}")
     return arr

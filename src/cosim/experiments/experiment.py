@@ -38,6 +38,20 @@ PHYSICS = (
     "road.dz_r -> plant.dz_r",
     "pwm.u -> plant.u",
 )
+#: A scenario with a [controller] has the SemiActiveController drive the damper instead of
+#: the PWM signal; it reads the plant's velocities and deflection, and the force: the plant's
+#: (CONTROLLER_FORCE["true"]) or the observer's estimate.
+CONTROLLER_WIRES = (
+    "controller.u -> plant.u",
+    "plant.dz_s -> controller.dz_s",
+    "plant.dz_us -> controller.dz_us",
+    "plant.z_def -> controller.z_def",
+    "plant.dz_def -> controller.dz_def",
+)
+CONTROLLER_FORCE = {"true": "plant.F_D -> controller.F",
+                    "estimated": "observer.F_D_hat -> controller.F"}
+CONTROLLER_RECORD = ("controller.u", "controller.F_des", "plant.dz_s", "plant.dz_us",
+                     "plant.F_tyre")
 #: The sensor chains of a rig-like scenario read the plant's clean accelerations.
 SENSOR_WIRES = (
     "plant.acc_s_clean -> sensor_s.a",
@@ -126,25 +140,36 @@ def scenario_design(scenario: Scenario) -> ObserverDesign:
 
 
 def physics_system(scenario: Scenario, fmus: dict[str, Path]) -> System:
-    """Road, PWM, plant and (a rig-like scenario) the two sensor chains, without observer."""
+    """Road, PWM (or controller on the true force), plant and (a rig-like scenario) the two
+    sensor chains, without observer."""
+    if scenario.feedback != "true":
+        raise CosimUserError(f"{scenario.path}: its controller is fed the estimated force, "
+                             "so the observer runs in the loop: use `cosim closedloop`")
     comps, wires, record = _physics(scenario, fmus)
     return System.build(comps, wires, record, start=0.0, stop=scenario.duration,
                         step=scenario.step)
 
 
-def _physics(scenario: Scenario, fmus: dict[str, Path]
+def _physics(scenario: Scenario, fmus: dict[str, Path], feedback: str = "true"
              ) -> tuple[list[Component], tuple[str, ...], tuple[str, ...]]:
-    comps = [
-        Component("road", fmus["road"], scenario.road),
-        Component("pwm", fmus["pwm"], scenario.pwm),
-        Component("plant", fmus["qov"], scenario.plant),
-    ]
+    """The physics' instances, wires and record; a controller's force wire is ``feedback``'s
+    (an "estimated" one needs the observer in the same co-simulation)."""
+    comps = [Component("road", fmus["road"], scenario.road)]
     wires, record = PHYSICS, PHYSICS_RECORD
+    if scenario.controller is None:
+        comps.append(Component("pwm", fmus["pwm"], scenario.pwm))
+    else:
+        comps.append(Component("controller", fmus["controller"], scenario.controller))
+        wires = tuple(w.replace("pwm.u ->", "controller.u ->") for w in wires)
+        wires += (*CONTROLLER_WIRES[1:], CONTROLLER_FORCE[feedback])
+        record = tuple(r for r in record if r != "pwm.u") + CONTROLLER_RECORD
+    comps.append(Component("plant", fmus["qov"], scenario.plant))
     if scenario.sensors is not None:  # a rig-like scenario: its sensors and tyre force too
         comps += [Component(name, fmus["sensor"], params)
                   for name, params in scenario.sensors.items()]
         wires += SENSOR_WIRES
-        record += (*MEASURED[True], "plant.F_tyre", "plant.u_eff")
+        record += tuple(r for r in (*MEASURED[True], "plant.F_tyre", "plant.u_eff")
+                        if r not in record)
     return comps, wires, record
 
 
@@ -164,10 +189,32 @@ def scenario_system(scenario: Scenario, design: ObserverDesign, fmus: dict[str, 
             f"{scenario.step:g} s simulation; this needs the two-stage run of `cosim run` "
             "(one co-simulation, as the SSP export and real-time runs build, needs "
             "scenario.sample_time = scenario.step)")
-    comps, wires, record = _physics(scenario, fmus)
+    return _with_observer(scenario, design, fmus, algorithm, "true")
+
+
+def closed_loop_system(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
+                       feedback: str) -> System:
+    """One co-simulation of a scenario with its controller and the observer, the controller
+    fed ``feedback``'s force ("true": the plant's, "estimated": the observer's). The observer
+    samples on its own clock every sample_time (HinfObserver sampling = 1) while the physics
+    steps at the step, and the controller at the same instants, so a slower rig's loop is one
+    co-simulation (Gauss-Seidel: the controller steps first, on the values at the sample)."""
+    if scenario.controller is None:
+        raise CosimUserError(f"{scenario.path}: no [controller] section: a closed loop needs "
+                             "a controller (e.g. [controller] law = \"skyhook\")")
+    return _with_observer(scenario, design, fmus, "gauss-seidel", feedback,
+                          own_clock=scenario.sampled)
+
+
+def _with_observer(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
+                   algorithm: str, feedback: str, own_clock: bool = False) -> System:
+    comps, wires, record = _physics(scenario, fmus, feedback)
     observer = {**observer_parameters(design, algorithm), **scenario.observer}
+    if own_clock:
+        observer["sampling"] = 1
     acc_s, acc_us = measured(scenario)
-    wires += (*OBSERVER_WIRES, f"{acc_s} -> observer.acc_s", f"{acc_us} -> observer.acc_us")
+    wires += (f"{scenario.duty} -> observer.u", f"{acc_s} -> observer.acc_s",
+              f"{acc_us} -> observer.acc_us")
     return System.build([*comps, Component("observer", fmus["observer"], observer)], wires,
                         record + OBSERVER_RECORD, start=0.0, stop=scenario.duration,
                         step=scenario.step)
@@ -232,7 +279,7 @@ def observe(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
     acc_s, acc_us = measured(scenario)
     xhat0 = tuple(scenario.observer[k] for k in XHAT0)
     with ObserverStepper(fmus["observer"], design, xhat0) as stepper:
-        return estimate(stepper, rows["time"], rows[acc_s], rows[acc_us], rows["pwm.u"])
+        return estimate(stepper, rows["time"], rows[acc_s], rows[acc_us], rows[scenario.duty])
 
 
 def append_columns(data: np.ndarray, columns: dict[str, np.ndarray]) -> np.ndarray:

@@ -47,7 +47,13 @@ ROAD_PROFILES = {"bumps": 1, "iso": 2, "chirp": 3, "potholes": 1}
 DAMPER_MODELS = {"tanh": 0, "bouc-wen": 1, "spencer": 2}
 DAMPER_LAGS = {"force": 0, "field": 1}
 ISO_CLASSES = "ABCDEFGH"
-PWM_MODES = {"fixed": 0, "random": 1}
+PWM_MODES = {"fixed": 0, "random": 1, "onoff": 2}
+#: The SemiActiveController's laws (its law parameter) and the force it is fed.
+CONTROLLER_LAWS = {"fixed": 0, "skyhook": 1, "groundhook": 2, "tracking": 3}
+FEEDBACK = ("true", "estimated")
+#: Its numeric parameters a scenario may set, with their plausibility limits.
+_CONTROLLER_NUMBERS = {"duty": 1.0, "c_sky": 1e7, "c_gnd": 1e7, "k_f": 1e3, "u_min": 1.0,
+                       "u_max": 1.0}
 
 # Road fields per profile: name -> (kind, minimum or None, strict, maximum or None).
 # "int" / "float" / "class". The maxima are plausibility limits (SI units): beyond them a
@@ -89,12 +95,13 @@ _SENSOR_FIELDS: dict[str, tuple[Any, bool]] = {
     "filter": (True, False), "cutoff": (200.0, False), "damping": (BUTTERWORTH, False),
     "delay": (0.0, False), "bias": ([0.0, 0.0], True), "noise_std": ([0.0, 0.0], True),
     "noise_seed": (1, False), "adc": (False, False), "adc_bits": (16, False),
-    "adc_range": ([20.0, 200.0], True),
+    "adc_range": ([20.0, 200.0], True), "scale": ([1.0, 1.0], True),
 }
 #: The sensor chain instances, in channel order.
 SENSORS = ("sensor_s", "sensor_us")
 _NOISE_STD_MAX = 100.0  # m/s2, sensor noise std
 _HOLD_MAX = 1e6  # s, PWM hold period
+_SCALE_MAX = 10.0  # 1, a sensor's scale factor (SensorChain's declared limit)
 
 
 @functools.cache
@@ -135,11 +142,19 @@ class Scenario:
     sample_time: float = 0.0  # s, the observer's sample period (a multiple of step)
     sensors: dict[str, dict[str, float | int]] | None = None  # SensorChain parameters per
     # instance (SENSORS), or None: the observer reads the plant's noisy accelerations
+    controller: dict[str, float | int] | None = None  # SemiActiveController parameters: the
+    # duty comes from a controller instead of the PWM signal (a [controller] section)
+    feedback: str = "true"  # the controller's force: the plant's "true" F_D or "estimated"
 
     @property
     def sampled(self) -> bool:
         """True when the observer samples more slowly than the simulation steps."""
         return self.sample_time > self.step * (1.0 + 1e-9)
+
+    @property
+    def duty(self) -> str:
+        """The recorded column of the duty: the PWM signal's, or the controller's."""
+        return "controller.u" if self.controller is not None else "pwm.u"
 
     @property
     def road_profile(self) -> str:
@@ -199,7 +214,8 @@ class _Reader:
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
         self.path = path
         self.raw = raw
-        known = {"scenario", "road", "pwm", "plant", "observer", "design", "sensors"}
+        known = {"scenario", "road", "pwm", "plant", "observer", "design", "sensors",
+                 "controller"}
         for key in raw:
             if key not in known:
                 self.fail(key, f"a known section ({', '.join(sorted(known))})")
@@ -297,14 +313,34 @@ class _Reader:
         pfile = self._params_file(sc)
         pf = load_parameter_file(pfile)
         sensors = self.sensors(step)
-        plant, plant_params = self.plant(pf.params, step, sensors is not None)
+        plant, plant_params = self.plant(pf.params, step, sensors is not None, duration)
         return Scenario(
             name=self.path.stem, path=self.path, description=desc.strip(), test=test,
             duration=duration, step=step, metric_start=metric_start, road=self.road(),
-            pwm=self.pwm(), plant=plant, observer=self.observer(),
+            pwm=self.pwm() if "pwm" in self.raw or "controller" not in self.raw else {},
+            plant=plant, observer=self.observer(),
             design=self.design(pf.design).for_step(sample_time), params=pf.params,
             params_file=pf.path, plant_params=plant_params, sample_time=sample_time,
-            sensors=sensors)
+            sensors=sensors, **self.controller(sample_time))
+
+    def controller(self, sample_time: float) -> dict[str, Any]:
+        """The [controller] section: the SemiActiveController's parameters and the force it
+        is fed (none: the [pwm] signal drives the damper)."""
+        sec = self.section("controller", required=False)
+        if not sec:
+            return {}
+        self.unknown(sec, "controller", {"law", "force", *_CONTROLLER_NUMBERS, "sample_time"})
+        law = self.choice(sec, "controller", "law", CONTROLLER_LAWS)
+        force = self.choice(sec, "controller", "force", FEEDBACK, default="true")
+        out: dict[str, float | int] = {"law": CONTROLLER_LAWS[law]}
+        for key, maximum in _CONTROLLER_NUMBERS.items():
+            if key in sec:
+                out[key] = self.number(sec, "controller", key, minimum=0.0, maximum=maximum)
+        if out.get("u_min", 0.0) > out.get("u_max", 1.0):
+            self.fail("controller.u_min", "a duty <= controller.u_max", out["u_min"])
+        out["sample_time"] = self.number(sec, "controller", "sample_time", minimum=0.0,
+                                         default=sample_time, maximum=10.0)
+        return {"controller": out, "feedback": force}
 
     def sample_time(self, sc: dict[str, Any], step: float, duration: float) -> float:
         ts = self.number(sc, "scenario", "sample_time", minimum=0.0, strict=True, default=step)
@@ -358,6 +394,20 @@ class _Reader:
             if duty > 1.0:
                 self.fail("pwm.duty", "a duty cycle in [0, 1]", duty)
             return {"mode": 0, "duty": duty}
+        if mode == "onoff":  # either level with equal probability, held (PwmSignal mode 2)
+            self.unknown(sec, "pwm", {"mode", "seed", "hold", "off", "on"})
+            onoff: dict[str, float | int] = {"mode": 2}
+            onoff["seed"] = self.number(sec, "pwm", "seed", minimum=0, integer=True,
+                                        maximum=SEED_MAX)
+            onoff["hold"] = self.number(sec, "pwm", "hold", minimum=0.0, strict=True,
+                                        maximum=_HOLD_MAX)
+            for key, level, dflt in (("off", "sat_low", 0.0), ("on", "sat_high", 1.0)):
+                onoff[level] = self.number(sec, "pwm", key, minimum=0.0, default=dflt)
+                if onoff[level] > 1.0:
+                    self.fail(f"pwm.{key}", "a duty cycle in [0, 1]", onoff[level])
+            if not onoff["sat_low"] <= onoff["sat_high"]:
+                self.fail("pwm", "off <= on")
+            return onoff
         self.unknown(sec, "pwm", {"mode", "seed", "hold", *_PWM_RANDOM_DEFAULTS})
         out: dict[str, float | int] = {"mode": 1}
         out["seed"] = self.number(sec, "pwm", "seed", minimum=0, integer=True, maximum=SEED_MAX)
@@ -371,13 +421,18 @@ class _Reader:
             self.fail("pwm", "rand_low < rand_high and sat_low <= sat_high")
         return out
 
-    def plant(self, nominal: Parameters, step: float, sensors: bool
+    def plant(self, nominal: Parameters, step: float, sensors: bool, duration: float
               ) -> tuple[dict[str, float | int], Parameters]:
         sec = self.section("plant")
         self.unknown(sec, "plant", {"x0", "noise_std_s", "noise_std_us", "noise_seed",
                                     "n_substeps", "params", "damper", "damper_lag",
-                                    "tyre_liftoff", "max_substep"})
+                                    "tyre_liftoff", "max_substep", "fade", "fade_time"})
         out: dict[str, float | int] = {}
+        # the thermal fade: the fraction of the controllable force lost by fade_time (by
+        # default the end of the run)
+        out["fade"] = self.number(sec, "plant", "fade", minimum=0.0, maximum=1.0, default=0.0)
+        out["fade_time"] = self.number(sec, "plant", "fade_time", minimum=0.0, strict=True,
+                                       maximum=1e9, default=duration)
         names = ("x0_z_def", "x0_dz_s", "x0_t_def", "x0_dz_us", "x0_F_ER")
         limits = fmu_limits("qov")
         out.update(zip(names, self.vector(sec, "plant", "x0", [limits[n] for n in names]),
@@ -446,7 +501,8 @@ class _Reader:
                     self.fail(fld, "a list of 2 numbers [acc_s, acc_us]", v)
                 vals = [self.number({key: x}, "sensors", key,
                                     minimum=None if key == "bias" else 0.0,
-                                    maximum=_NOISE_STD_MAX if key == "noise_std" else None,
+                                    maximum=(_NOISE_STD_MAX if key == "noise_std" else
+                                             _SCALE_MAX if key == "scale" else None),
                                     strict=key == "adc_range") for x in v]
             elif isinstance(default, bool):
                 vals = [int(self.boolean(sec, "sensors", key, default))] * 2

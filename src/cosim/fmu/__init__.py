@@ -38,6 +38,7 @@ IDENTIFIERS = {
     "pwm": "PwmSignal",
     "sensor": "SensorChain",
     "fullcar": "FullVehiclePlant",
+    "controller": "SemiActiveController",
 }
 
 __all__ = [

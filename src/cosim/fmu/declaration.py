@@ -8,6 +8,12 @@ so they cannot drift apart.
 A parameter may take its start value from the vehicle parameter set (Table 1, loaded from
 the shipped ``inove_1to5.toml``) with ``param = "m_s"`` (or ``"dC[0]"``), and any Real parameter's
 start can be overridden at build time (the observer gain from a design).
+
+A family of variables that differ only by an index is declared once: ``repeat = [first,
+last]`` expands the entry into one variable per k = first ... last, with ``{k}`` in its name
+and description replaced by k and value references vr, vr + 1, ... (the scheduled observer
+gains ``L{k}_11``). The expanded variables are adjacent, so the C side reaches the k-th as
+``R_<name of first> + (k - first)``.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from cosim.vehicle.params import Parameters
 FMU_SRC = fmu_src_dir()
 
 #: Model folders, in build order.
-MODELS = ("pwm", "road", "qov", "sensor", "observer", "fullcar")
+MODELS = ("pwm", "road", "qov", "sensor", "observer", "fullcar", "controller")
 
 TYPES = ("Real", "Integer", "Boolean")
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -62,8 +68,10 @@ UNITS: dict[str, dict[str, int]] = {
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _KEYS = {
     "name", "vr", "type", "causality", "variability", "initial", "unit", "start", "param",
-    "description", "min", "max", "saturate", "depends",
+    "description", "min", "max", "saturate", "depends", "repeat",
 }
+#: Most variables one ``repeat`` entry may expand into.
+MAX_REPEAT = 64
 
 
 class DeclarationError(FmuError, ValueError):
@@ -191,7 +199,8 @@ def load_declaration(
     if not _NAME.match(m["identifier"]):
         raise DeclarationError(f"{src}: [model] identifier {m['identifier']!r} is not a C name")
     ref = raw.get("reference", {})
-    variables = tuple(_variable(src, i, e, params) for i, e in enumerate(raw.get("variable", [])))
+    variables = tuple(_variable(src, i, e, params)
+                      for i, e in _expanded(src, raw.get("variable", [])))
     if not variables:
         raise DeclarationError(f"{src}: no [[variable]] entries")
     if starts:
@@ -211,6 +220,38 @@ def load_declaration(
     )
     _check(src, decl)
     return decl
+
+
+def _expanded(src: str, entries: Any) -> list[tuple[int, dict[str, Any]]]:
+    """(position, entry) of every variable, each ``repeat`` entry expanded into its family."""
+    if not isinstance(entries, list):
+        raise DeclarationError(f"{src}: [[variable]] must be an array of tables")
+    out: list[tuple[int, dict[str, Any]]] = []
+    for i, e in enumerate(entries):
+        if not isinstance(e, dict):
+            raise DeclarationError(f"{src}: variable #{i + 1} is not a table")
+        if "repeat" not in e:
+            out.append((i, e))
+            continue
+        where = f"{src}: variable #{i + 1} ({e.get('name')!r})"
+        rep = e["repeat"]
+        if not (isinstance(rep, list) and len(rep) == 2
+                and all(isinstance(k, int) and not isinstance(k, bool) for k in rep)
+                and 0 <= rep[0] <= rep[1] < rep[0] + MAX_REPEAT):
+            raise DeclarationError(f"{where}: repeat must be [first, last], integers with "
+                                   f"0 <= first <= last < first + {MAX_REPEAT}")
+        name, desc, vr = e.get("name"), e.get("description"), e.get("vr")
+        if not (isinstance(name, str) and "{k}" in name and isinstance(desc, str)):
+            raise DeclarationError(f"{where}: a repeated name must hold {{k}} (and the entry "
+                                   "a description)")
+        if isinstance(vr, bool) or not isinstance(vr, int):
+            raise DeclarationError(f"{where}: vr must be an integer in [0, 2^32)")
+        for k in range(rep[0], rep[1] + 1):
+            one = {key: v for key, v in e.items() if key != "repeat"}
+            one.update(name=name.replace("{k}", str(k)), description=desc.replace("{k}", str(k)),
+                       vr=vr + k - rep[0])
+            out.append((i, one))
+    return out
 
 
 def _count(src: str, m: dict[str, Any], key: str) -> int:

@@ -72,8 +72,10 @@ def pwm(
     seed: int = 1,
 ) -> float:
     """The PwmSignal output u at time t."""
-    if mode == 1:
+    if mode in (1, 2):
         x = uniform(key(seed, 0, counter(t, hold)), 0)
+        if mode == 2:  # on/off: either level with equal probability
+            return min(max(sat_low if x < 0.5 else sat_high, 0.0), 1.0)
         v = rand_low + (rand_high - rand_low) * x
         return min(max(v, sat_low), sat_high)
     return min(max(duty, 0.0), 1.0)
@@ -371,3 +373,26 @@ def run_plant_velocity_road(
         s = sol.y[:, -1]
         rows.append(outputs(s, min(max(u[k + 1], 0.0), 1.0)))
     return {n: np.array([r[n] for r in rows]) for n in rows[0]}
+
+
+# ---------------------------------------------------------------- SemiActiveController
+
+
+def controller_duty(law: int, F: float, dz_s: float, dz_us: float, z_def: float,
+                    dz_def: float, p: Parameters, *, c_sky: float = 40.0, c_gnd: float = 20.0,
+                    k_f: float = 0.5, u_min: float = 0.0, u_max: float = 1.0,
+                    duty: float = 0.35) -> tuple[float, float]:
+    """(u, F_des) of the SemiActiveController's laws at the inputs: 0 fixed, 1 skyhook and
+    2 groundhook by clipped-optimal force feedback (Dyke et al. 1996), 3 force tracking of
+    the skyhook force through the inverse damper model of eqs 2-5 with force feedback."""
+    if law == 0:
+        return duty, 0.0
+    f_des = c_sky * dz_s if law in (1, 3) else -c_gnd * dz_us
+    if law == 3:
+        th = math.tanh(p.a_vel * dz_def + p.a_disp * z_def)
+        if abs(th) < 1e-9:
+            return u_min, f_des
+        u_ff = (f_des - p.k_0 * z_def - p.c_0 * dz_def) / (p.f_c * th)
+        u = u_ff + k_f * (f_des - F) * math.copysign(1.0, th) / p.f_c
+        return min(max(u, u_min), u_max), f_des
+    return (u_max if (f_des - F) * F > 0.0 else u_min), f_des

@@ -110,14 +110,14 @@ def run_sensor_chain(times: Sequence[float], a: Sequence[float], *, filter_: int
                      cutoff: float = 200.0, damping: float = 1 / math.sqrt(2),
                      delay: float = 0.0, bias: float = 0.0, noise_std: float = 0.0,
                      noise_dt: float = 1e-3, noise_seed: int = 1, adc: int = 0,
-                     adc_bits: int = 16, adc_range: float = 100.0, input_hold: int = 1
-                     ) -> dict[str, np.ndarray]:
+                     adc_bits: int = 16, adc_range: float = 100.0, input_hold: int = 1,
+                     scale: float = 1.0) -> dict[str, np.ndarray]:
     """SensorChain over the grid ``times`` with the input samples ``a`` (a[k] at times[k])."""
     t = np.asarray(times, dtype=float)
 
     def inp(k: int) -> float:
         n = noise_std * gauss(key(noise_seed, 0, counter(t[k], noise_dt))) if noise_std else 0.0
-        return float(a[k]) + n
+        return scale * float(a[k]) + n
 
     w = 2.0 * math.pi * cutoff
     A = np.array([[0.0, 1.0], [-w * w, -2.0 * damping * w]])
@@ -165,13 +165,20 @@ def run_structured_observer(p: Parameters, s: ObserverStructure, L: np.ndarray,
                             design_step: float, times: Sequence[float],
                             acc_s: Sequence[float], acc_us: Sequence[float],
                             u: Sequence[float], x0: Sequence[float] | None = None,
-                            input_hold: int = 1) -> dict[str, np.ndarray]:
+                            input_hold: int = 1, *, predict_substep: float = 0.0,
+                            schedule: tuple[Sequence[float], np.ndarray] | None = None,
+                            sampling: int = 0) -> dict[str, np.ndarray]:
     """HinfObserver with structure ``s`` and gain ``L`` (n x 2) over the grid ``times``.
 
     Samples k+1 are given before the step to times[k+1] (input_hold 1, as under Gauss-Seidel);
     with input_hold 0 the step to times[k+1] gets the samples k. Index 0 is the initial
-    estimate. ``design_step`` 0: continuous gain; > 0: discrete gain K = design_step L.
+    estimate. ``design_step`` 0: continuous gain; > 0: discrete gain K = design_step L, the
+    prediction in sub-steps of at most ``predict_substep``, the gain interpolated on the
+    duty between the points of ``schedule`` (duties, gains k x n x 2), and with ``sampling``
+    1 a sample only at the steps that reach the next multiple of design_step.
     """
+    from cosim.design.discrete import substeps
+
     m = observer_model(p, s)
     n = m.n
     L = np.asarray(L, dtype=float).reshape(n, 2)
@@ -183,13 +190,21 @@ def run_structured_observer(p: Parameters, s: ObserverStructure, L: np.ndarray,
     y0 = np.array([acc_s[0], acc_us[0]])
     out_f, out_b = [float(m.cF[0] @ x)], [_bias(s, x)]
     cache: dict[float, tuple[np.ndarray, ...]] = {}
+    t_last = times[0]
     for k in range(len(times) - 1):
         j = k + 1 if input_hold == 1 else k
         h = times[k + 1] - times[k]
+        if sampling == 1:
+            if times[k + 1] < t_last + design_step * (1.0 - 1e-6):
+                out_f.append(out_f[-1])
+                out_b.append(out_b[-1])
+                continue
+            h = times[k + 1] - t_last
+            t_last = times[k + 1]
         y = np.array([acc_s[j], acc_us[j]])
         uk = min(max(u[j], 0.0), 1.0)
         if h not in cache:
-            cache[h] = _matrices(m, L, design_step, h)
+            cache[h] = _matrices(m, L, design_step, h, substeps(h, predict_substep))
         udrive = ue if s.damper_lag == "field" else uk
 
         def fnl(xx: np.ndarray, ud: float = udrive) -> float:
@@ -197,10 +212,11 @@ def run_structured_observer(p: Parameters, s: ObserverStructure, L: np.ndarray,
 
         if design_step > 0.0:
             ad, bd = cache[h]
-            K = design_step * L
+            K = design_step * (L if schedule is None else _scheduled(schedule, udrive))
             if input_hold == 0:
                 x = x + K @ (y - m.C @ x)
-            x = ad @ x + bd * fnl(x)
+            for _ in range(substeps(h, predict_substep)):
+                x = ad @ x + bd * fnl(x)
             if input_hold == 1:
                 x = x + K @ (y - m.C @ x)
         else:
@@ -218,6 +234,17 @@ def run_structured_observer(p: Parameters, s: ObserverStructure, L: np.ndarray,
             "bias_us_hat": np.array([b[1] for b in out_b])}
 
 
+def _scheduled(schedule: tuple[Sequence[float], np.ndarray], u: float) -> np.ndarray:
+    """The gain at duty u, interpolated linearly between the schedule's points."""
+    duties, gains = np.asarray(schedule[0], dtype=float), np.asarray(schedule[1], dtype=float)
+    u = min(max(u, 0.0), 1.0)
+    k = 1
+    while k < len(duties) - 1 and u > duties[k]:
+        k += 1
+    a = min(max((u - duties[k - 1]) / (duties[k] - duties[k - 1]), 0.0), 1.0)
+    return gains[k - 1] + a * (gains[k] - gains[k - 1])
+
+
 def _bias(s: ObserverStructure, x: np.ndarray) -> tuple[float, float]:
     if not s.bias_states:
         return 0.0, 0.0
@@ -231,12 +258,13 @@ def _expm(a: np.ndarray) -> np.ndarray:
     return expm(b) * scale[:, None] / scale[None, :]
 
 
-def _matrices(m, L: np.ndarray, design_step: float, h: float) -> tuple[np.ndarray, ...]:
+def _matrices(m, L: np.ndarray, design_step: float, h: float, ns: int = 1
+              ) -> tuple[np.ndarray, ...]:
     n = m.n
     if design_step > 0.0:
         big = np.zeros((n + 1, n + 1))
-        big[:n, :n] = m.A * h
-        big[:n, n] = m.B[:, 0] * h
+        big[:n, :n] = m.A * (h / ns)
+        big[:n, n] = m.B[:, 0] * (h / ns)
         e = _expm(big)
         return e[:n, :n], e[:n, n]
     big = np.zeros((3 * n, 3 * n))

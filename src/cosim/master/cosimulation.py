@@ -6,7 +6,10 @@ master knows nothing about what the FMUs model.
 
 - **Gauss-Seidel** (default): instances step in the topological order of the connection
   graph; an instance's inputs come from outputs already advanced in this macro step when
-  their source stepped before it. A cycle is reported by name.
+  their source stepped before it. A loop through an instance without direct feedthrough (no
+  output depends on an input, by its ModelStructure: a sampled controller) is not algebraic:
+  that instance steps before the others of the loop, on the outputs of t_k. Any other cycle
+  is reported by name.
 - **Jacobi**: every input over [t_k, t_k+1) is the source's output at t_k (what libcosim
   does); cycles are allowed.
 
@@ -732,12 +735,44 @@ def _block(
 
 
 def _order(slaves: list[_Slave], connections: Sequence[Connection], algorithm: str) -> list[_Slave]:
-    """Topological order (Kahn, stable in declaration order); a cycle is named."""
+    """Topological order (Kahn, stable in declaration order); a cycle is named. Under
+    Gauss-Seidel a cycle is first broken at the instances without direct feedthrough."""
     names = [s.name for s in slaves]
+    out = _kahn(names, connections)
+    if len(out) < len(names) and algorithm != "jacobi":
+        cut = {s.name for s in slaves if not _feeds_through(s.md)}
+        out = _kahn(names, [c for c in connections if c.dst not in cut])
+    if len(out) < len(names):
+        if algorithm == "jacobi":
+            out += [n for n in names if n not in out]
+        else:
+            succ = _successors(names, connections)
+            cycle = _find_cycle(succ, [n for n in names if n not in out])
+            raise SystemDefinitionError(
+                "algebraic loop: Gauss-Seidel needs an acyclic connection graph, but "
+                f"{' -> '.join(cycle)} is a cycle (use the jacobi algorithm)"
+            )
+    return [next(s for s in slaves if s.name == n) for n in out]
+
+
+def _feeds_through(md: Any) -> bool:
+    """False when no output of the model description depends on an input (ModelStructure
+    dependencies all empty): its outputs at t_k do not move with its inputs at t_k."""
+    outputs = md.outputs or []
+    return not outputs or any(u.dependencies is None or len(u.dependencies) > 0
+                              for u in outputs)
+
+
+def _successors(names: list[str], connections: Sequence[Connection]) -> dict[str, set[str]]:
     succ: dict[str, set[str]] = {n: set() for n in names}
     for c in connections:
         if c.src != c.dst:
             succ[c.src].add(c.dst)
+    return succ
+
+
+def _kahn(names: list[str], connections: Sequence[Connection]) -> list[str]:
+    succ = _successors(names, connections)
     indeg = {n: 0 for n in names}
     for n in names:
         for m in succ[n]:
@@ -751,16 +786,7 @@ def _order(slaves: list[_Slave], connections: Sequence[Connection], algorithm: s
             indeg[m] -= 1
             if indeg[m] == 0:
                 ready.append(m)
-    if len(out) < len(names):
-        if algorithm == "jacobi":
-            out += [n for n in names if n not in out]
-        else:
-            cycle = _find_cycle(succ, [n for n in names if n not in out])
-            raise SystemDefinitionError(
-                "algebraic loop: Gauss-Seidel needs an acyclic connection graph, but "
-                f"{' -> '.join(cycle)} is a cycle (use the jacobi algorithm)"
-            )
-    return [next(s for s in slaves if s.name == n) for n in out]
+    return out
 
 
 def _find_cycle(succ: dict[str, set[str]], left: list[str]) -> list[str]:

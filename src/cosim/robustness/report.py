@@ -10,6 +10,7 @@ from typing import IO, TYPE_CHECKING
 import numpy as np
 
 from cosim.data.output import atomic_write, write_text
+from cosim.robustness.duty import duty_bins, format_duty_table, high_low_ratio
 from cosim.robustness.run import CaseResult
 from cosim.robustness.spec import Suite
 
@@ -21,9 +22,16 @@ def _cell(value: float | None, fmt: str) -> str:
     return "-" if value is None or not math.isfinite(value) else fmt.format(value)
 
 
+#: The sample times the ESR target holds at (10 ms is reported, not targeted).
+TARGET_SAMPLE_TIMES = (0.001, 0.002, 0.005)
+
+
 def targets(suite: Suite, results: list[CaseResult]) -> dict[str, object]:
-    """The default design against the targets over the cases (not the ablations)."""
-    cases = [r for r in results if not r.case.base]
+    """The default design against the targets over the cases (not the ablations) sampled
+    at TARGET_SAMPLE_TIMES, and the ratio of its RMS error at the top duty bin to the bottom
+    one at each sample time."""
+    cases = [r for r in results if not r.case.base
+             and any(abs(r.scenario.sample_time - t) < 1e-12 for t in TARGET_SAMPLE_TIMES)]
     d = suite.default
     base = [b.name for b in suite.baselines]
     esrs = [r.esr.get(d, math.inf) for r in cases]
@@ -32,6 +40,7 @@ def targets(suite: Suite, results: list[CaseResult]) -> dict[str, object]:
         bests = [r.esr[b] for b in base if b in r.esr]
         return d in r.esr and bool(bests) and r.esr[d] <= min(bests)
 
+    bins = duty_bins(results, [d], suite.duty_bins)
     return {
         "cases": len(cases),
         "target": sum(e <= suite.target_esr for e in esrs),
@@ -39,6 +48,8 @@ def targets(suite: Suite, results: list[CaseResult]) -> dict[str, object]:
         "beats_baselines": sum(better(r) for r in cases),
         "worst": max(esrs) if esrs else math.nan,
         "worst_case": cases[int(np.argmax(esrs))].case.name if esrs else "",
+        "duty_ratio": {ts: high_low_ratio(bins, d, ts) for ts in
+                       sorted({b.sample_time for b in bins})},
     }
 
 
@@ -50,12 +61,17 @@ def format_report(suite: Suite, results: list[CaseResult]) -> str:
     legend = ", ".join(f"**{n}** = {labels[n]}" for n in names)
     lines += [f"Estimators: {legend}.", ""]
     t = targets(suite, results)
+    ratios = ", ".join(f"{v:.2f} at {1e3 * k:g} ms"
+                       for k, v in t["duty_ratio"].items())  # type: ignore[attr-defined]
     lines += [
-        f"Default design (`{suite.default}`): ESR <= {suite.target_esr:g} in {t['target']} of "
+        f"Default design (`{suite.default}`), over the cases sampled at "
+        f"{', '.join(f'{1e3 * x:g}' for x in TARGET_SAMPLE_TIMES)} ms: ESR <= "
+        f"{suite.target_esr:g} in {t['target']} of "
         f"{t['cases']} cases, <= {suite.stretch_esr:g} (stretch) in {t['stretch']}, at or "
         f"below the better Kalman baseline ({', '.join(b.name for b in suite.baselines)}) in "
         f"{t['beats_baselines']} of {t['cases']}; worst ESR {t['worst']:.4f} "
-        f"({t['worst_case']}).", ""]
+        f"({t['worst_case']}). Its RMS error at duties {suite.duty_bins[-2]:g}-1 over that at "
+        f"0-{suite.duty_bins[1]:g}: {ratios}.", ""]
     for title, rows in (("Cases", [r for r in results if not r.case.base]),
                         ("One effect removed", [r for r in results if r.case.base])):
         if not rows:
@@ -73,6 +89,8 @@ def format_report(suite: Suite, results: list[CaseResult]) -> str:
                     cells.append(f"**{c}**" if vals.get(n) == best else c)
                 lines.append(f"| {r.case.name} | " + " | ".join(cells) + " |")
             lines.append("")
+    lines += ["## Error by duty", ""]
+    lines += format_duty_table(duty_bins(results, names, suite.duty_bins), labels)
     notes = [f"- {r.case.name}: wheel off the road {r.liftoff:.1%} of the time"
              for r in results if r.liftoff > 0.0]
     notes += [f"- {r.case.name}: {r.clipped:.1%} of the samples at an ADC limit"
@@ -99,10 +117,19 @@ def write_report(suite: Suite, results: list[CaseResult], out: Path,
                             e.name, r.esr.get(e.name, ""), r.nrmse.get(e.name, ""),
                             r.liftoff, r.clipped, r.errors.get(e.name, "")])
 
+    def by_duty(fh: IO[str]) -> None:
+        w = csv.writer(fh)
+        w.writerow(["sample_time", "estimator", "duty_low", "duty_high", "rms_error",
+                    "rms_force", "samples"])
+        for b in duty_bins(results, [e.name for e in suite.estimators], suite.duty_bins):
+            w.writerow([b.sample_time, b.estimator, b.low, b.high, b.rms_error, b.rms_force,
+                        b.samples])
+
     md = write_text(out / "robustness.md", format_report(suite, results) + "\n",
                     what="robustness report")
     path = atomic_write(out / "robustness.csv", table, what="robustness table")
-    written = [md, path]
+    duty = atomic_write(out / "robustness_duty.csv", by_duty, what="per-duty table")
+    written = [md, path, duty]
     if figures:
         written += write_figures(suite, results, out)
     return written

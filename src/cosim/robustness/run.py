@@ -28,6 +28,7 @@ class CaseResult:
     scenario: Scenario
     time: np.ndarray  # s, the sample instants
     force: np.ndarray  # N, the plant's F_D at the samples
+    duty: np.ndarray  # 1, the commanded duty at the samples
     estimates: dict[str, np.ndarray] = field(default_factory=dict)
     esr: dict[str, float] = field(default_factory=dict)
     nrmse: dict[str, float] = field(default_factory=dict)
@@ -89,7 +90,7 @@ def prepare(case: Case, fmus: dict[str, Path]) -> Prepared:
     physics = run_physics(sc, fmus, progress=False)
     rows = samples(sc, physics)
     acc_s, acc_us = measured(sc)
-    s = Samples(time=rows["time"], acc_s=rows[acc_s], acc_us=rows[acc_us], u=rows["pwm.u"])
+    s = Samples(time=rows["time"], acc_s=rows[acc_s], acc_us=rows[acc_us], u=rows[sc.duty])
     return Prepared(case=case, scenario=sc, samples=s, force=rows[FORCE].copy(),
                     liftoff=_liftoff(sc, physics.data), clipped=_clipped(sc, rows),
                     wall=time.perf_counter() - start)
@@ -101,7 +102,7 @@ def evaluate(prep: Prepared, estimators: Iterable[EstimatorSpec], fmus: dict[str
     start = time.perf_counter()
     designs = designs or DesignCache()
     sc, s = prep.scenario, prep.samples
-    res = CaseResult(case=prep.case, scenario=sc, time=s.time, force=prep.force,
+    res = CaseResult(case=prep.case, scenario=sc, time=s.time, force=prep.force, duty=s.u,
                      liftoff=prep.liftoff, clipped=prep.clipped)
     mask = window(s.time, sc.metric_start)
     for spec in estimators:

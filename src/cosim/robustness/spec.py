@@ -1,7 +1,11 @@
 """The robustness suite's spec (``robustness/suite.toml``): cases, ablations, estimators.
 
-A case is a rig-like scenario with a PWM mode and a sample time; an ablation is a base case
-with one effect removed (a set of scenario overrides by dotted name). Estimators are designs
+A case is a rig-like scenario with a duty variant and a sample time (and optionally more
+scenario overrides, named by a label); an ablation is a base case with one effect removed (a
+set of scenario overrides by dotted name). The duty variants are "fixed" (the scenario's
+own), "scenario" (whatever the file says) and the suite's ``[pwm.<name>]`` tables: a PWM
+signal (the scenario's [pwm] fields) or a closed-loop duty (``controller = {...}``: the
+scenario's [controller] on the plant's true force). Estimators are designs
 of the package (settings over each scenario's ``[design]``), or a Kalman baseline with frozen
 noise settings. Every field is checked; an error names the file and the field.
 """
@@ -21,9 +25,9 @@ from cosim.estimators import NoiseSettings
 from cosim.vehicle.design_settings import FIELDS
 
 KINDS = ("design", "kalman", "ekf")
-#: "fixed": the scenario's own (fixed) duty; "random": the suite's random sequence; "scenario":
-#: whatever the scenario file says.
-PWM_VARIANTS = ("fixed", "random", "scenario")
+#: The duty variants every suite has: "fixed", the scenario's own (fixed) duty; "scenario",
+#: whatever the scenario file says. The suite's [pwm.<name>] tables add the others.
+PWM_VARIANTS = ("fixed", "scenario")
 
 
 class SuiteError(CosimUserError, ValueError):
@@ -66,6 +70,7 @@ class Suite:
     ablations: tuple[Case, ...]
     estimators: tuple[EstimatorSpec, ...]
     figure_cases: tuple[str, ...]
+    duty_bins: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)  # the per-duty table's
 
     def estimator(self, name: str) -> EstimatorSpec:
         return next(e for e in self.estimators if e.name == name)
@@ -126,34 +131,61 @@ class _Reader:
             self.fail(f"{where}.{key}", "a non-empty string", v)
         return v
 
-    def pwm_overrides(self) -> dict[str, dict[str, Any]]:
+    def pwm_overrides(self) -> dict[str, tuple[str, dict[str, Any]]]:
+        """{variant: (its name in case names, its scenario overrides)}."""
         sec = self.table(self.raw.get("pwm", {}), "pwm")
-        self.known(sec, "pwm.", {"random"})
-        random = self.table(sec.get("random", {}), "pwm.random")
-        return {"fixed": {}, "scenario": {}, "random": {"pwm": {"mode": "random", **random}}}
+        out: dict[str, tuple[str, dict[str, Any]]] = {"fixed": ("fixed PWM", {}),
+                                                      "scenario": ("scenario PWM", {})}
+        for variant, table in sec.items():
+            where = f"pwm.{variant}"
+            table = dict(self.table(table, where))
+            name = table.pop("name", f"{variant} PWM")
+            if not isinstance(name, str) or not name.strip():
+                self.fail(f"{where}.name", "a non-empty string", name)
+            if "controller" in table:
+                self.known(table, where + ".", {"controller"})
+                ctrl = self.table(table["controller"], f"{where}.controller")
+                out[variant] = (name, {"controller": {**ctrl, "force": "true"}})
+            else:
+                out[variant] = (name, {"pwm": {"mode": "random", **table}})
+        return out
 
-    def case(self, sec: dict[str, Any], where: str, pwm: str, ts: float) -> Case:
+    def case(self, sec: dict[str, Any], where: str, pwm: str, ts: float,
+             label: str = "", overrides: dict[str, Any] | None = None) -> Case:
         scenario = self.text(sec, where, "scenario")
-        if pwm not in PWM_VARIANTS:
-            self.fail(f"{where}.pwm", f"one of {list(PWM_VARIANTS)}", pwm)
-        overrides = {**self.pwm_overrides()[pwm], "scenario.sample_time": ts}
-        name = f"{scenario.removeprefix('rig_')}, {pwm} PWM, {1e3 * ts:g} ms"
-        return Case(name=name, scenario=scenario, overrides=overrides)
+        variants = self.pwm_overrides()
+        if pwm not in variants:
+            self.fail(f"{where}.pwm", f"one of {list(variants)}", pwm)
+        pname, pov = variants[pwm]
+        extra = dict(overrides or {})
+        name = f"{scenario.removeprefix('rig_')}, {pname}, {1e3 * ts:g} ms"
+        return Case(name=name + (f", {label}" if label else ""), scenario=scenario,
+                    overrides={**pov, **extra, "scenario.sample_time": ts})
 
     def cases(self) -> tuple[Case, ...]:
         out = []
         for i, sec in enumerate(self.raw.get("case", [])):
             where = f"case[{i}]"
             sec = self.table(sec, where)
-            self.known(sec, where + ".", {"scenario", "pwm", "sample_time"})
+            self.known(sec, where + ".", {"scenario", "pwm", "sample_time", "label",
+                                          "overrides"})
             pwms = sec.get("pwm", ["fixed"])
             times = sec.get("sample_time", [0.005])
             if not isinstance(pwms, list) or not isinstance(times, list):
                 self.fail(where, "pwm and sample_time as lists")
+            label = sec.get("label", "")
+            if not isinstance(label, str):
+                self.fail(f"{where}.label", "a string", label)
+            overrides = self.table(sec.get("overrides", {}), f"{where}.overrides")
             for pwm, ts in itertools.product(pwms, times):
-                out.append(self.case(sec, where, pwm, self.number({"t": ts}, where, "t")))
+                out.append(self.case(sec, where, pwm, self.number({"t": ts}, where, "t"),
+                                     label, overrides))
         if not out:
             self.fail("case", "at least one [[case]]")
+        names = [c.name for c in out]
+        if len(set(names)) != len(names):
+            self.fail("case", "cases of distinct names (give a label)",
+                      sorted({n for n in names if names.count(n) > 1}))
         return tuple(out)
 
     def ablations(self) -> tuple[Case, ...]:
@@ -208,7 +240,13 @@ class _Reader:
     def suite(self) -> Suite:
         sec = self.table(self.raw.get("suite"), "suite")
         self.known(sec, "suite.", {"description", "target_esr", "stretch_esr", "default",
-                                   "tuning_case", "figure_cases"})
+                                   "tuning_case", "figure_cases", "duty_bins"})
+        bins = sec.get("duty_bins", [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+        if (not isinstance(bins, list) or len(bins) < 2
+                or any(isinstance(b, bool) or not isinstance(b, int | float) for b in bins)
+                or bins[0] != 0.0 or bins[-1] != 1.0
+                or any(b <= a for a, b in zip(bins, bins[1:], strict=False))):
+            self.fail("suite.duty_bins", "increasing duties from 0 to 1", bins)
         estimators = self.estimators()
         default = self.text(sec, "suite", "default")
         if default not in {e.name for e in estimators}:
@@ -228,4 +266,4 @@ class _Reader:
             tuning_case=self.case(tuning, "suite.tuning_case", tuning.get("pwm", "scenario"),
                                   self.number(tuning, "suite.tuning_case", "sample_time")),
             cases=cases, ablations=self.ablations(), estimators=estimators,
-            figure_cases=tuple(figures))
+            figure_cases=tuple(figures), duty_bins=tuple(float(b) for b in bins))

@@ -11,7 +11,10 @@ scenario's ``[design]`` gives plain values that override the parameter file's.
   scenario's step), ``method`` ``hinf`` / ``h2`` / ``mixed`` (H2 under an H-infinity bound
   ``mixed_bound`` times the best one), disturbance intensities ``road_weight``,
   ``model_error_weight`` and ``bias_weight``, decay rate ``decay`` (0: stability only), and
-  decay at the damper's largest slope up to ``robust_duty`` too (0: not asked);
+  decay at the damper's largest slope up to ``robust_duty`` too (0: not asked); the
+  prediction's sub-step ``predict_substep`` (0: one per sample) and the duty schedule
+  ``schedule_points`` (1: one gain; N >= 2: a gain at each of N duties over [0, 1], each made
+  for the whole range of the damper's slope at its duty, interpolated on the duty);
 - the observer's model, for both: ``damper_lag``, ``force_lag``, ``filter_cutoff``,
   ``filter_damping``, ``bias_states`` (:class:`~cosim.vehicle.structure.ObserverStructure`).
 """
@@ -37,8 +40,11 @@ METHODS = ("hinf", "h2", "mixed")
 #: The settings only one kind of design reads (the others apply to both).
 ONLY_FOR = {
     "continuous": ("alpha", "radius", "formulation", "performance"),
-    "discrete": ("sample_time", "method", "mixed_bound", "decay", "robust_duty"),
+    "discrete": ("sample_time", "method", "mixed_bound", "decay", "robust_duty",
+                 "predict_substep", "schedule_points"),
 }
+#: Most points of a duty schedule (the HinfObserver FMU declares nine).
+MAX_SCHEDULE_POINTS = 9
 
 
 @dataclass(frozen=True)
@@ -47,7 +53,7 @@ class Field:
     what it means (the help text of ``cosim design``)."""
 
     unit: str
-    rule: str  # "pos", "nonneg", "bool", or "choice"
+    rule: str  # "pos", "nonneg", "bool", "choice" or "count" (an integer in 1..9)
     help: str
     choices: tuple[str, ...] = ()
 
@@ -75,8 +81,14 @@ FIELDS: dict[str, Field] = {
                                 "weighs it sqrt(weight / road_weight) beside the paper's unit "
                                 "road and its dC noise)"),
     "bias_weight": Field("m2/s5", "pos", "intensity of each sensor offset's random walk"),
-    "robust_duty": Field("1", "nonneg", "discrete designs: also decay where the damper's "
-                         "slope is largest, for duties up to this (0: not asked)"),
+    "robust_duty": Field("1", "nonneg", "discrete designs with one gain: also decay where "
+                         "the damper's slope is largest, for duties up to this (0: not asked)"),
+    "predict_substep": Field("s", "nonneg", "discrete designs: the longest sub-step of the "
+                             "prediction between samples, the damper's force evaluated anew "
+                             "each (0: once per sample)"),
+    "schedule_points": Field("", "count", "discrete designs: points of the gain's duty "
+                             "schedule over [0, 1], each gain made for every slope of the "
+                             "damper at its duty (1: one gain)"),
     "damper_lag": Field("", "choice", "the observer's damper: tau lags the 'force' (eq 4) or "
                         "the 'field' (the duty)", DAMPER_LAGS),
     "force_lag": Field("s", "pos", "the ER force's lag behind F_NL u' with the field lag"),
@@ -103,7 +115,9 @@ class DesignSettings:
     road_weight: float = 2e-4  # m^2/s, intensity of the road velocity (white)
     model_error_weight: float = 0.0  # N^2/s, intensity of the F_ER model error (white)
     bias_weight: float = 1e-4  # m^2/s^5, intensity of each sensor offset's random walk
-    robust_duty: float = 0.0  # 1, common Lyapunov matrix over the damper slope up to it
+    robust_duty: float = 0.0  # 1, one gain: decay also at the damper slope up to this duty
+    predict_substep: float = 0.0  # s, prediction sub-step; 0: the nonlinear force held
+    schedule_points: int = 1  # duty schedule points over [0, 1]; 1: one gain
     damper_lag: str = "force"  # observer model: "force" (eq 4) or "field"
     force_lag: float = DEFAULT_FORCE_LAG  # s, F_ER lag with damper_lag = "field"
     filter_cutoff: float = 0.0  # Hz, modelled anti-alias filter; 0: none
@@ -139,6 +153,11 @@ def check_value(name: str, value: Any, fail: Callable[[str, Any], None]) -> Any:
         if not isinstance(value, bool):
             fail("true or false", value)
         return value
+    if f.rule == "count":
+        if (isinstance(value, bool) or not isinstance(value, int | float)
+                or value != int(value) or not 1 <= value <= MAX_SCHEDULE_POINTS):
+            fail(f"an integer in [1, {MAX_SCHEDULE_POINTS}]", value)
+        return int(value)
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         fail("a finite number", value)
     if f.rule == "pos" and value <= 0.0:

@@ -103,3 +103,17 @@ def gain_names(s: ObserverStructure | None = None) -> list[str]:
 def all_gain_names() -> list[str]:
     """Every gain parameter the FMU declares (filter and bias rows included)."""
     return gain_names(ObserverStructure(filter_cutoff=1.0, bias_states=True))
+
+
+def point_gain_names(names: list[str], k: int) -> list[str]:
+    """The FMU's names of the gains ``names`` (of point 1) at point k >= 2 of the duty
+    schedule: L_11 -> L<k>_11, L_fs_1 -> L<k>_fs_1."""
+    return [f"L{k}_{n[2:]}" for n in names]
+
+
+def schedule_gain_names() -> list[str]:
+    """Every gain parameter of the schedule's points 2 ... 9 the FMU declares."""
+    from cosim.vehicle.design_settings import MAX_SCHEDULE_POINTS
+
+    return [n for k in range(2, MAX_SCHEDULE_POINTS + 1)
+            for n in point_gain_names(all_gain_names(), k)]

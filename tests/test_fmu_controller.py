@@ -1,0 +1,72 @@
+"""SemiActiveController: its laws against the Python reference, its own clock, its refusals."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.fmu import reference as ref
+from cosim.vehicle.params import load_parameters
+from tests.fmu_host import slave, start
+
+INPUTS = ("F", "dz_s", "dz_us", "z_def", "dz_def")
+
+
+def _signals(n: int, seed: int = 4) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+    return np.column_stack([
+        20.0 * np.sin(2 * np.pi * 7 * t) + rng.normal(0, 3, n),
+        0.2 * np.sin(2 * np.pi * 2 * t + 1.0),
+        0.4 * np.sin(2 * np.pi * 15 * t),
+        0.004 * np.sin(2 * np.pi * 3 * t),
+        0.1 * np.sin(2 * np.pi * 9 * t) + rng.normal(0, 0.01, n)])
+
+
+@pytest.mark.parametrize("law", [0, 1, 2, 3])
+def test_laws_match_reference(fmus: dict[str, Path], tmp_path: Path, law: int) -> None:
+    """Every step samples the inputs given before it and outputs the law's duty after it."""
+    p = load_parameters()
+    x = _signals(300)
+    got = []
+    with slave(fmus["controller"], tmp_path) as (s, vr):
+        start(s, vr, dict(zip(INPUTS, x[0], strict=True)), {"law": law})
+        got.append(s.getReal([vr["u"], vr["F_des"]]))
+        for k in range(1, len(x)):
+            s.setReal([vr[n] for n in INPUTS], list(x[k]))
+            s.doStep((k - 1) * 1e-3, 1e-3)
+            got.append(s.getReal([vr["u"], vr["F_des"]]))
+    want = [ref.controller_duty(law, *row, p) for row in x]
+    np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-12)
+    if law in (1, 2):
+        assert set(np.array(got)[:, 0]) == {0.0, 1.0}  # clipped optimal: on or off
+
+
+def test_own_clock_holds_the_duty(fmus: dict[str, Path], tmp_path: Path) -> None:
+    """sample_time 5 ms on 1 ms steps: the duty changes only at the steps that start at a
+    multiple of 5 ms, from the inputs given before that step."""
+    p = load_parameters()
+    x = _signals(200, seed=9)
+    got = []
+    with slave(fmus["controller"], tmp_path) as (s, vr):
+        start(s, vr, {**dict(zip(INPUTS, x[0], strict=True)), "sample_time": 5e-3},
+              {"law": 3})
+        for k in range(len(x) - 1):
+            s.setReal([vr[n] for n in INPUTS], list(x[k]))
+            s.doStep(k * 1e-3, 1e-3)
+            got.append(s.getReal([vr["u"]])[0])
+    for k, u in enumerate(got):
+        j = 5 * (k // 5)  # the last sample, at the step starting at 5 ms * (k // 5)
+        assert u == pytest.approx(ref.controller_duty(3, *x[j], p)[0], abs=1e-12)
+
+
+def test_non_finite_force_is_refused(fmus: dict[str, Path], tmp_path: Path) -> None:
+    from fmpy.fmi1 import FMICallException
+
+    with slave(fmus["controller"], tmp_path) as (s, vr):
+        start(s, vr)
+        for bad in (np.nan, np.inf):
+            with pytest.raises(FMICallException):
+                s.setReal([vr["F"]], [bad])
