@@ -69,7 +69,8 @@ def test_default_design_is_discrete_at_the_step(tmp_path: Path) -> None:
     out = tmp_path / "d.json"
     res = _cosim("design", "--json", str(out))
     assert res.returncode == 0, res.stderr
-    assert "discrete, a posteriori at 1 ms   method hinf" in res.stdout
+    assert "discrete, a posteriori at 1 ms   method h2" in res.stdout
+    assert "scheduled on the duty: 5 points" in res.stdout
     assert "PASSED" in res.stdout and "bus " in res.stdout  # the offset states' gains
     record = json.loads(out.read_text())
     assert record["settings"]["time"] == "discrete" and record["settings"]["sample_time"] == 0.001

@@ -25,7 +25,9 @@ def test_every_location_is_package_data_on_disk() -> None:
     assert SCENARIO_DIR == data.scenario_dir()
     assert sorted(p.name for p in SCENARIO_DIR.glob("*.toml")) == sorted(
         [f"test{k}.toml" for k in range(1, 7)]
-        + [f"rig_{n}.toml" for n in ("bumps", "potholes", "rough", "tune", "wheelhop")]
+        + [f"rig_{n}.toml" for n in ("bumps", "potholes", "rough", "tune", "tune_bumps",
+                                     "tune_wheelhop", "wheelhop")]
+        + [f"loop_{n}.toml" for n in ("bumps", "rough", "rig_bumps", "rig_rough")]
         + [f"{n}.toml" for n in SHIPPED])
     assert (data.robustness_dir() / "suite.toml").is_file()
     assert data.paper_table2_file().is_file() and EXAMPLE.is_file()

@@ -105,3 +105,60 @@ def test_bad_discrete_requests_fail_with_a_reason() -> None:
     cont = replace(_settings(**RIG), time="continuous")
     with pytest.raises(DesignError, match="anti-alias filter's poles"):
         design(P, cont)
+
+
+SCHED = dict(RIG, predict_substep=5e-4, schedule_points=3)
+
+
+def test_the_design_verifies_the_prediction_the_fmu_computes() -> None:
+    """Held over a 5 ms sample, the damper's slope at full duty makes the prediction itself
+    unstable (the explicit step of a mode far faster than the sample); sub-steps of 0.5 ms
+    keep it stable, and a one-gain design robust to full duty is verified on that map."""
+    from cosim.design.discrete import prediction_map
+
+    m = observer_model(P, DesignSettings(**RIG).structure)
+    held = prediction_map(m, 0.005, 0.0, P.f_c)
+    sub = prediction_map(m, 0.005, 5e-4, P.f_c)
+    assert np.abs(np.linalg.eigvals(held)).max() > 2.0
+    assert np.abs(np.linalg.eigvals(sub)).max() <= 1.0 + 1e-9
+    d = design(P, _settings(robust_duty=1.0, predict_substep=5e-4, **RIG))
+    K = 0.005 * np.asarray(d.L)
+    A = closed_loop(m, K, 0.005, substep=5e-4, rho=P.f_c)
+    assert np.abs(np.linalg.eigvals(A)).max() < 1.0
+
+
+def test_a_schedule_holds_at_every_duty_and_slope() -> None:
+    """Each point's gain decays at every slope of the damper at its duty (and the
+    interpolated gain between points too): checked here on a finer grid than the
+    verification's."""
+    d = design(P, _settings(**SCHED))
+    assert d.scheduled and list(d.schedule_duty) == [0.0, 0.5, 1.0]
+    np.testing.assert_array_equal(d.schedule_L[0], d.L)
+    m = observer_model(P, d.settings.structure)
+    for u in np.linspace(0.0, 1.0, 9):
+        k = min(int(u / 0.5), 1)
+        a = (u - 0.5 * k) / 0.5
+        K = 0.005 * ((1 - a) * d.schedule_L[k] + a * d.schedule_L[k + 1])
+        for rho in np.linspace(0.0, u * P.f_c, 7):
+            A = closed_loop(m, K, 0.005, substep=5e-4, rho=float(rho))
+            assert np.abs(np.linalg.eigvals(A)).max() < 1.0
+
+
+def test_scheduled_record_round_trip_and_tampering(tmp_path: Path) -> None:
+    d = design(P, _settings(**SCHED))
+    path = tmp_path / "s.json"
+    d.to_json(path)
+    back = ObserverDesign.from_json(path)
+    np.testing.assert_array_equal(back.schedule_L, d.schedule_L)
+    assert back.to_dict() == d.to_dict() and back.fmu_parameters() == d.fmu_parameters()
+    fp = d.fmu_parameters()
+    assert fp["schedule_points"] == 3 and fp["schedule_u2"] == 0.5 and fp["schedule_u3"] == 1.0
+    assert fp["L3_51"] == d.schedule_L[2][4][0] and fp["predict_substep"] == 5e-4
+    data = json.loads(path.read_text())
+    data["schedule"]["L"][2][4][0] *= 1e4  # the full-duty point's F_ER gain
+    with pytest.raises(DesignError, match=r"verification failed.*at duty 0.75 \(interpolated"):
+        ObserverDesign.from_dict(data, "tampered")
+    data = json.loads(path.read_text())
+    del data["schedule"]
+    with pytest.raises(Exception, match="schedule"):
+        ObserverDesign.from_dict(data, "no schedule")

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.fmu_host import slave, start
 
 from cosim.fmu import reference as ref
 from cosim.vehicle.params import load_parameters
-from tests.fmu_host import slave, start
 
 INPUTS = ("F", "dz_s", "dz_us", "z_def", "dz_def")
 

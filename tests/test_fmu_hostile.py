@@ -246,11 +246,13 @@ def test_get_real_never_returns_ok_with_a_non_finite_value(fmus: dict[str, Path]
     decl = declarations(models=["observer"])["observer"]
     start = {v.name: v.start for v in decl.variables}
     # the observer's work area (observer/model.c): x at 0, the step h of the cached matrices
-    # at W_H = 14, the n x n transition matrix from W_PHI = 15 (n: the structure's states)
+    # at W_H = 14, the n x n transition matrix from W_PHI = 15 (n: the structure's states),
+    # their sub-steps at W_NSUB = 380 and the bank's design they are of at W_ENTRY = 381
     n = 5 + 4 * int(start["sensor_filter"]) + 2 * int(start["bias_states"])
     with host(fmus["observer"]) as h:
         assert h.start() == OK
-        edits = [(lay.work(0), "<d", 1e10), (lay.work(14), "<d", 1e-3)]
+        edits = [(lay.work(0), "<d", 1e10), (lay.work(14), "<d", 1e-3),
+                 (lay.work(380), "<d", 1.0), (lay.work(381), "<d", 1.0)]
         edits += [(lay.work(15 + (n + 1) * i), "<d", 1e300) for i in range(n)]
         st, state = _deserialize(h, craft(_blob(h), edits))
         assert st == OK and h.raw("fmi2SetFMUstate", h.c, state) == OK

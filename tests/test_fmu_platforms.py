@@ -33,19 +33,20 @@ MINGW = "x86_64-w64-mingw32-gcc"
 STEPS, STEP = 2000, 1e-3
 #: Input signals by unit: (offset, amplitude, frequency in Hz) of a triangle wave.
 INPUTS = {"m": (0.0, 0.005, 1.3), "m/s": (0.0, 0.05, 2.1), "m/s2": (0.0, 2.0, 7.0),
-          "1": (0.25, 0.15, 0.5)}
+          "1": (0.25, 0.15, 0.5), "N": (0.0, 20.0, 3.7)}
 #: The cases per model: the FMU's Integer/Real parameters by name (the built start values
 #: otherwise). Each runs STEPS steps.
 CASES: dict[str, list[dict[str, float]]] = {
-    "pwm": [{"mode": 0}, {"mode": 1, "seed": 7}],
+    "pwm": [{"mode": 0}, {"mode": 1, "seed": 7}, {"mode": 2, "seed": 3, "hold": 0.02}],
     "road": [{"profile": 1}, {"profile": 2, "iso_seed": 3}, {"profile": 3}],
     "qov": [{"road_input": 1}, {"road_input": 1, "damper_model": 2, "damper_lag": 1,
-                                "tyre_liftoff": 1}],
+                                "tyre_liftoff": 1, "fade": 0.25, "fade_time": 1.0}],
     "sensor": [{"filter": 1}, {"filter": 1, "adc": 1, "adc_bits": 12, "delay": 0.002,
-                               "noise_std": 0.1}],
+                               "noise_std": 0.1, "scale": 1.03}],
     "observer": [{}],
     "fullcar": [{"road_input": 1}, {"road_input": 1, "damper_model": 2, "damper_lag": 1,
                                     "tyre_liftoff": 1}],
+    "controller": [{"law": 1}, {"law": 3, "sample_time": 0.005}, {"law": 2}],
 }
 
 
@@ -65,7 +66,7 @@ def _tool(name: str, package: str) -> str:
 
 @pytest.fixture(scope="module")
 def both(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """The five FMUs built with linux64 and win64 binaries, the default design's gain."""
+    """Every FMU built with linux64 and win64 binaries, the default design's gains."""
     _tool(MINGW, "gcc-mingw-w64-x86-64 (mingw-w64)")
     from cosim.experiments.experiment import default_design
 

@@ -3,6 +3,7 @@ the structured HinfObserver (continuous and discrete gains)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -357,3 +358,35 @@ def test_plant_fade_is_the_duty_scaled_down(fmus: dict[str, Path], tmp_path: Pat
         runs[name] = np.array(rows)
     np.testing.assert_array_equal(runs["fade"], runs["scaled"])
     assert np.abs(runs["fade"]).max() > 0
+
+
+def test_the_bank_takes_the_design_of_the_step(tmp_path: Path) -> None:
+    """An FMU carrying designs for 1 and 5 ms: stepped at 5 ms it is, bit for bit, the FMU
+    built with the 5 ms design alone; at 1 ms the 1 ms one; a step with no design of its own
+    takes the nearest and warns once."""
+    from cosim.design import design
+    from cosim.design.bank import bank_parameters
+    from cosim.fmu import build_fmus
+    from cosim.vehicle.design_settings import DesignSettings
+
+    p = load_parameters()
+    s = DesignSettings(time="discrete", method="h2", model_error_weight=300.0,
+                       bias_states=True, predict_substep=5e-4, schedule_points=3)
+    d1, d5 = (design(p, replace(s, sample_time=ts)) for ts in (1e-3, 5e-3))
+    bank = build_fmus(tmp_path / "bank", observer_starts=bank_parameters([d1, d5]),
+                      models=["observer"])["observer"]
+    for d, h in ((d5, 5e-3), (d1, 1e-3)):
+        alone = build_fmus(tmp_path / f"alone{h}", observer_starts=d.fmu_parameters(),
+                           models=["observer"])["observer"]
+        times, acc_s, acc_us, u = _full_range_signals(200, h)
+        got = _run_observer(bank, tmp_path / f"g{h}", times, acc_s, acc_us, u, {"input_hold": 1})
+        want = _run_observer(alone, tmp_path / f"w{h}", times, acc_s, acc_us, u,
+                             {"input_hold": 1})
+        np.testing.assert_array_equal(got, want)
+    from tests.test_fmu_api import WARNING, host
+
+    with host(bank) as h:
+        assert h.start({"acc_s": 0.1}) == 0
+        assert [h.step(k * 3e-3, 3e-3) for k in range(3)] == [0, 0, 0]
+    warned = [m for st, _, m in h.log if st == WARNING]
+    assert len(warned) == 1 and "taking the one for 0.005 s" in warned[0], warned

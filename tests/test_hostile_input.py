@@ -288,9 +288,21 @@ def test_replay_refuses_implausible_samples_by_row_and_column(
 
 def test_replay_names_the_row_an_fmu_call_fails_on(tmp_path: Path, fmus: dict[str, Path],
                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """A step of 1e300 s overflows the matrix exponential of a prediction in one step (the
+    sub-stepped default takes it in 10 000 finite sub-steps instead)."""
+    from dataclasses import replace
+
+    from cosim.experiments.experiment import default_design
+
+    d = default_design()
+    held = replace(d.settings, predict_substep=0.0, schedule_points=1)
+    design = tmp_path / "held.json"
+    from cosim.design import design as make
+
+    make(d.params, held).to_json(design)
     path = _rec(tmp_path, "1e300,0.1,0.2,0.1,0.5")
-    _one_line(capsys, ["replay", path, "--skip-bad-rows", "--fmu-dir",
-                       str(fmus["observer"].parent), "--out", str(tmp_path)],
+    _one_line(capsys, ["replay", path, "--skip-bad-rows", "--design", str(design),
+                       "--fmu-dir", str(fmus["observer"].parent), "--out", str(tmp_path)],
               "row 702: HinfObserver.fmu: fmi2DoStep failed", "cannot discretise")
 
 

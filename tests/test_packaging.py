@@ -169,6 +169,32 @@ def _readme_table() -> list[str]:
     return re.findall(r"^\| [1-6] \| .*\|$", text, re.M)[:6]
 
 
+#: Table 2's columns of the literal paper design (ESR, NRMSE). Its LMI optimum is flat: the
+#: gain the solver returns moves in its 3rd digit with the BLAS kernel's rounding (2.4 %
+#: between OpenBLAS's Haswell and SkylakeX kernels), and its ESR by up to 3 %, while gamma
+#: and the norms agree to 6 digits. Every other cell is compared as printed.
+FLAT_COLUMNS, FLAT_RTOL = (6, 10), 0.05
+
+
+def same_table2(rows: list[str], want: list[str]) -> bool:
+    """The rows of a Table 2 equal the README's, the literal design's cells within
+    FLAT_RTOL (relative), every other cell as printed."""
+    if len(rows) != len(want):
+        return False
+    for got, ref in zip(rows, want, strict=True):
+        a, b = got.split("|"), ref.split("|")
+        if len(a) != len(b):
+            return False
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            if k in FLAT_COLUMNS:
+                vx, vy = (float(v.strip().rstrip("%").strip()) for v in (x, y))
+                if abs(vx - vy) > FLAT_RTOL * abs(vy):
+                    return False
+            elif x != y:
+                return False
+    return True
+
+
 def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> None:
     checkout_fmus = _fmus_in(ROOT)
     site = _run([user["venv"] / "bin" / "python", "-c",
@@ -209,7 +235,7 @@ def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> N
 
     table = _cosim(user, "table2").stdout
     rows = re.findall(r"^\| [1-6] \| .*\|$", table, re.M)
-    assert rows == _readme_table()  # the table the README shows, row for row
+    assert same_table2(rows, _readme_table())  # the table the README shows, row for row
     md = user["work"] / "results" / "table2" / "table2.md"
     assert re.findall(r"^\| [1-6] \| .*\|$", md.read_text(), re.M) == rows
     assert len(list((user["work"] / "results" / "table2").glob("test*_force.png"))) == 6

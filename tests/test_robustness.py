@@ -23,11 +23,19 @@ SHORT = {"scenario.duration": 3.0}  # s: a short run of a shipped case, for the 
 
 def test_shipped_suite_loads() -> None:
     suite = load_suite()
-    assert len(suite.cases) == 16 and suite.ablations
+    assert len(suite.cases) == 61 and suite.ablations
     assert {e.name for e in suite.baselines} == {"kalman", "ekf"}
     names = [c.name for c in suite.cases]
     assert "rough, random PWM, 5 ms" in names and "wheelhop, fixed PWM, 1 ms" in names
-    for case in suite.cases + suite.ablations + (suite.tuning_case,):
+    # where controllers go: the whole range, on/off switching, controllers' duty, a fading
+    # damper, miscalibrated sensors, 1 to 10 ms
+    for name in ("potholes, full-range PWM, 2 ms", "bumps, on/off PWM, 10 ms",
+                 "rough, skyhook duty, 5 ms", "bumps, groundhook duty, 5 ms",
+                 "wheelhop, full-range PWM, 5 ms, damper fading 25 %",
+                 "rough, full-range PWM, 5 ms, scale factors -3 / +3 %"):
+        assert name in names
+    assert len(suite.tuning_cases) == 3
+    for case in suite.cases + suite.ablations + suite.tuning_cases:
         sc = load_scenario(case.scenario, case.overrides)  # every case is a valid scenario
         assert sc.sensors is not None and sc.plant["tyre_liftoff"] in (0, 1)
 
@@ -94,7 +102,8 @@ def test_suite_case_report_and_targets(fmus: dict[str, Path], tmp_path: Path) ->
     slug = "".join(c if c.isalnum() else "_" for c in case.name).strip("_")
     # the README's naming rule: <command>.md/.csv, <command>_esr*.png, <run>_force.png
     assert {p.name for p in written} == {"robustness.md", "robustness.csv",
-                                         "robustness_esr.png", f"{slug}_force.png"}
+                                         "robustness_duty.csv", "robustness_esr.png",
+                                         f"{slug}_force.png"}
     assert not list(tmp_path.glob(".*.tmp"))  # written atomically, nothing left over
     md = (tmp_path / "robustness.md").read_text(encoding="utf-8")
     assert case.name in md and "| case | default |" in md
@@ -106,17 +115,27 @@ def test_suite_case_report_and_targets(fmus: dict[str, Path], tmp_path: Path) ->
 def test_targets_tally() -> None:
     suite = load_suite()
 
-    def result(name: str, esr: dict[str, float]) -> CaseResult:
+    from types import SimpleNamespace
+
+    def result(name: str, esr: dict[str, float], ts: float = 0.005) -> CaseResult:
         c = replace(suite.cases[0], name=name)
-        return CaseResult(case=c, scenario=None, time=np.zeros(2),  # type: ignore[arg-type]
-                          force=np.zeros(2), esr=esr)
+        sc = SimpleNamespace(sample_time=ts, metric_start=0.0)
+        duty = np.array([0.1, 0.1, 0.9, 0.9])
+        force = np.array([1.0, -1.0, 2.0, -2.0])
+        est = force + np.array([0.1, -0.1, 0.3, -0.3])  # 0.1 N at low duty, 0.3 N at high
+        return CaseResult(case=c, scenario=sc, time=np.arange(4.0),  # type: ignore[arg-type]
+                          force=force, duty=duty, esr=esr, estimates={"default": est})
 
     results = [result("a", {"default": 0.04, "kalman": 0.1, "ekf": 0.2}),
-               result("b", {"default": 0.12, "kalman": 0.11, "ekf": 0.3})]
+               result("b", {"default": 0.12, "kalman": 0.11, "ekf": 0.3}),
+               result("c", {"default": 0.5, "kalman": 0.1, "ekf": 0.3}, ts=0.01)]
     t = targets(suite, results)
+    ratio = t.pop("duty_ratio")
     assert t == {"cases": 2, "target": 1, "stretch": 1, "beats_baselines": 1,
-                 "worst": 0.12, "worst_case": "b"}
-    assert "in 1 of 2 cases" in format_report(suite, results)
+                 "worst": 0.12, "worst_case": "b"}  # 10 ms is not targeted
+    assert ratio == {0.005: pytest.approx(3.0), 0.01: pytest.approx(3.0)}
+    md = format_report(suite, results)
+    assert "in 1 of 2 cases" in md and "3.00 at 5 ms" in md and "## Error by duty" in md
 
 
 def test_default_design_holds_over_the_duty(fmus: dict[str, Path]) -> None:

@@ -103,3 +103,15 @@ def test_whole_range_fields_load(tmp_path: Path) -> None:
     loop = load_scenario("loop_rig_rough")
     assert loop.controller == {"law": 1, "sample_time": 0.005} and loop.feedback == "true"
     assert loop.duty == "controller.u" and loop.pwm == {}
+
+
+def test_the_sensor_filter_is_modelled_unless_the_design_says_otherwise() -> None:
+    """A scenario's anti-alias filter is used, not ignored: without [design] filter_cutoff
+    the design models the [sensors] chain's filter; an explicit one wins."""
+    raw_design = {"damper_lag": "field"}  # rig_rough's [design] without its filter_cutoff
+    sc = load_scenario("rig_rough", {"design": raw_design, "sensors.cutoff": 150.0})
+    assert sc.design.filter_cutoff == 150.0
+    sc = load_scenario("rig_rough", {"design": {**raw_design, "filter_cutoff": 0.0}})
+    assert sc.design.filter_cutoff == 0.0
+    sc = load_scenario("rig_rough", {"design": raw_design, "sensors.filter": False})
+    assert sc.design.filter_cutoff == 0.0

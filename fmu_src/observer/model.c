@@ -20,9 +20,12 @@
  * damper_lag 1, else U), interpolated linearly between its points; with one point, L.
  * sampling 1: the FMU samples on its own clock every design_step; the steps between samples
  * hold the estimate.
+ * bank_size N >= 2: designs 2 ... N (prefix b<b>_) for other sample times; every step takes
+ * the design whose sample time is its step (within 0.1 %), else the nearest, warned once.
  * Work area: x^ [0..10], y0 [11..12], u_eff [13], h of the matrices [14] (0: none), Phi (Ad)
  * [15..135], Gam (Bd in its first column) [136..256], Gam2 [257..377], warned [378], time of
- * the last sample [379], sub-steps of the matrices [380]. */
+ * the last sample [379], sub-steps of the matrices [380], the bank's design of the matrices
+ * [381] (1-based; 0: none), warned about the bank [382]. */
 #include "model.h"
 #include "numerics.h"
 
@@ -37,6 +40,8 @@
 #define W_WARNED (15 + 3 * NX * NX)
 #define W_TLAST (W_WARNED + 1)
 #define W_NSUB (W_WARNED + 2)
+#define W_ENTRY (W_WARNED + 3)
+#define W_BANKWARN (W_WARNED + 4)
 /* Relative change of the step below which the matrices are reused. */
 #define H_RTOL 1e-9
 /* Most prediction sub-steps of one step (a bound on the work of one call). */
@@ -45,6 +50,10 @@
 #define MAX_POINTS 9
 /* A sample is due at a step that ends within this fraction of design_step of its instant. */
 #define SAMPLE_RTOL 1e-6
+/* Most designs of the bank (the declaration's b2 ... b4). */
+#define MAX_BANK 4
+/* A step takes the bank's design of a sample time within this fraction of it. */
+#define BANK_RTOL 1e-3
 
 /* The observer's linear model: dx = A x + b F_NL(x) U', y = C x; n states. */
 typedef struct {
@@ -110,17 +119,46 @@ static const int POINT1[2 * NX] = {
     R_L_11, R_L_12, R_L_21, R_L_22, R_L_31, R_L_32, R_L_41, R_L_42, R_L_51, R_L_52,
     R_L_fs_1, R_L_fs_2, R_L_dfs_1, R_L_dfs_2, R_L_fus_1, R_L_fus_2, R_L_dfus_1,
     R_L_dfus_2, R_L_bs_1, R_L_bs_2, R_L_bus_1, R_L_bus_2};
+/* The gains of the bank's designs b >= 2 at point k: index + (b - 2) * MAX_POINTS + k - 1. */
+static const int BANK2[2 * NX] = {
+    R_b2_L1_11, R_b2_L1_12, R_b2_L1_21, R_b2_L1_22, R_b2_L1_31, R_b2_L1_32, R_b2_L1_41,
+    R_b2_L1_42, R_b2_L1_51, R_b2_L1_52, R_b2_L1_fs_1, R_b2_L1_fs_2, R_b2_L1_dfs_1,
+    R_b2_L1_dfs_2, R_b2_L1_fus_1, R_b2_L1_fus_2, R_b2_L1_dfus_1, R_b2_L1_dfus_2,
+    R_b2_L1_bs_1, R_b2_L1_bs_2, R_b2_L1_bus_1, R_b2_L1_bus_2};
 
-/* The gain of schedule point k (1-based; n x 2, row-major): the rows of eq (7)'s states, then
- * those of the filter and bias states the structure has. */
-static void gain_point(const ModelData *d, const Lin *m, int k, double *l)
+/* Design e of the bank (1-based; 1 is design_step's): its sample time, its schedule points,
+ * the duty of its point k. */
+static double entry_ts(const ModelData *d, int e)
 {
-    int row = 0, j, c;
+    return e == 1 ? d->r[R_design_step] : d->r[R_b2_design_step + e - 2];
+}
+
+static int entry_points(const ModelData *d, int e)
+{
+    return e == 1 ? d->i[I_schedule_points] : d->i[I_b2_schedule_points + e - 2];
+}
+
+static double entry_u(const ModelData *d, int e, int k)
+{
+    return e == 1 ? d->r[R_schedule_u1 + k - 1]
+                  : d->r[R_b2_schedule_u1 + (e - 2) * MAX_POINTS + k - 1];
+}
+
+/* The gain of point k (1-based) of design e (n x 2, row-major): the rows of eq (7)'s states,
+ * then those of the filter and bias states the structure has. */
+static void gain_point(const ModelData *d, const Lin *m, int e, int k, double *l)
+{
+    int row = 0, j, c, idx;
     for (j = 0; j < NX; j++) {
         int present = j < 5 || (j < 9 ? m->filter : m->bias);
         if (!present) continue;
-        for (c = 0; c < 2; c++)
-            l[2 * row + c] = k == 1 ? d->r[POINT1[2 * j + c]] : d->r[POINT2[2 * j + c] + k - 2];
+        for (c = 0; c < 2; c++) {
+            if (e == 1)
+                idx = k == 1 ? POINT1[2 * j + c] : POINT2[2 * j + c] + k - 2;
+            else
+                idx = BANK2[2 * j + c] + (e - 2) * MAX_POINTS + k - 1;
+            l[2 * row + c] = d->r[idx];
+        }
         row++;
     }
 }
@@ -132,22 +170,42 @@ static double schedule_duty(const ModelData *d)
     return u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
 }
 
-/* The gain at duty u: L with one point, else interpolated linearly between the two schedule
- * points around u. */
-static void gain(const ModelData *d, const Lin *m, double u, double *l)
+/* The gain of design e at duty u: its one gain, else interpolated linearly between the two
+ * schedule points around u. */
+static void gain(const ModelData *d, const Lin *m, int e, double u, double *l)
 {
-    int np = d->i[I_schedule_points], k = 1, j;
+    int np = entry_points(d, e), k = 1, j;
     double lo[2 * NX], hi[2 * NX], a;
     if (np < 2 || np > MAX_POINTS) {
-        gain_point(d, m, 1, l);
+        gain_point(d, m, e, 1, l);
         return;
     }
-    while (k < np - 1 && u > d->r[R_schedule_u1 + k]) k++;
-    a = (u - d->r[R_schedule_u1 + k - 1]) / (d->r[R_schedule_u1 + k] - d->r[R_schedule_u1 + k - 1]);
+    while (k < np - 1 && u > entry_u(d, e, k + 1)) k++;
+    a = (u - entry_u(d, e, k)) / (entry_u(d, e, k + 1) - entry_u(d, e, k));
     a = a < 0.0 ? 0.0 : (a > 1.0 ? 1.0 : a);
-    gain_point(d, m, k, lo);
-    gain_point(d, m, k + 1, hi);
+    gain_point(d, m, e, k, lo);
+    gain_point(d, m, e, k + 1, hi);
     for (j = 0; j < 2 * m->n; j++) l[j] = lo[j] + a * (hi[j] - lo[j]);
+}
+
+/* The bank's design for a step h: the one whose sample time is h (within BANK_RTOL), else the
+ * nearest in ratio; *exact is 0 for the nearest. */
+static int entry_for(const ModelData *d, double h, int *exact)
+{
+    int nb = d->i[I_bank_size], e, best = 1;
+    double dist = HUGE_VAL;
+    *exact = 1;
+    if (nb < 2 || nb > MAX_BANK) return 1;
+    for (e = 1; e <= nb; e++) {
+        double ts = entry_ts(d, e), q = fabs(log(h / ts));
+        if (fabs(h - ts) <= BANK_RTOL * ts) return e;
+        if (q < dist) {
+            dist = q;
+            best = e;
+        }
+    }
+    *exact = 0;
+    return best;
 }
 
 /* Prediction sub-steps over a step h. */
@@ -237,74 +295,102 @@ static int decays(int n, const double *mat, int continuous)
     return 0;
 }
 
-/* The settings of a discrete design: prediction sub-steps, the duty schedule and the own
- * clock need design_step > 0; the schedule covers [0, 1] in increasing duties. */
-static void validate_discrete(const ModelData *d, void *ctx, ModelStatus *st)
+/* The settings of a discrete design e: prediction sub-steps, the duty schedule and the own
+ * clock need design_step > 0; the schedule covers [0, 1] in increasing duties. Names are the
+ * parameters' (prefix b<e>_ for the bank's designs 2 ... 4). */
+static void validate_discrete(const ModelData *d, void *ctx, ModelStatus *st, int e)
 {
     const double *r = d->r;
-    int np = d->i[I_schedule_points], k;
-    if (r[R_design_step] <= 0.0) {
-        if (np != 1 || r[R_predict_substep] > 0.0 || d->i[I_sampling] != 0) {
-            model_log(ctx, MODEL_ERROR, "invalid parameters schedule_points = %d, "
-                      "predict_substep = %g, sampling = %d: a duty schedule, prediction "
-                      "sub-steps and the own clock need a discrete gain (design_step > 0)",
-                      np, r[R_predict_substep], d->i[I_sampling]);
+    int np = entry_points(d, e), k;
+    double ts = entry_ts(d, e);
+    static const char *const PREFIX[MAX_BANK + 1] = {"", "", "b2_", "b3_", "b4_"};
+    const char *pre = PREFIX[e];
+    if (ts <= 0.0) {
+        if (e > 1 || np != 1 || r[R_predict_substep] > 0.0 || d->i[I_sampling] != 0
+            || d->i[I_bank_size] != 1) {
+            model_log(ctx, MODEL_ERROR, "invalid parameters %sdesign_step = %g, "
+                      "%sschedule_points = %d, predict_substep = %g, sampling = %d, "
+                      "bank_size = %d: a duty schedule, prediction sub-steps, the own clock "
+                      "and a bank need discrete gains (design_step > 0)", pre, ts, pre, np,
+                      r[R_predict_substep], d->i[I_sampling], d->i[I_bank_size]);
             *st = MODEL_ERROR;
         }
         return;
     }
-    if (r[R_predict_substep] > 0.0 && !(r[R_design_step] / r[R_predict_substep] <= MAX_SUBSTEPS))
-        model_require(ctx, st, 0, "predict_substep", r[R_predict_substep],
-                      "0 or at least design_step / 10000");
+    if (r[R_predict_substep] > 0.0 && !(ts / r[R_predict_substep] <= MAX_SUBSTEPS)) {
+        model_log(ctx, MODEL_ERROR, "invalid parameter predict_substep = %g: must be 0 or at "
+                  "least %sdesign_step / 10000", r[R_predict_substep], pre);
+        *st = MODEL_ERROR;
+    }
     if (np < 2) return;
-    if (r[R_schedule_u1] != 0.0 || r[R_schedule_u1 + np - 1] != 1.0) {
-        model_log(ctx, MODEL_ERROR, "invalid parameters schedule_u1 = %g, schedule_u%d = %g: "
-                  "the duty schedule must cover [0, 1] (schedule_u1 = 0, schedule_u%d = 1)",
-                  r[R_schedule_u1], np, r[R_schedule_u1 + np - 1], np);
+    if (entry_u(d, e, 1) != 0.0 || entry_u(d, e, np) != 1.0) {
+        model_log(ctx, MODEL_ERROR, "invalid parameters %sschedule_u1 = %g, %sschedule_u%d = "
+                  "%g: the duty schedule must cover [0, 1] (%sschedule_u1 = 0, "
+                  "%sschedule_u%d = 1)", pre, entry_u(d, e, 1), pre, np, entry_u(d, e, np),
+                  pre, pre, np);
         *st = MODEL_ERROR;
     }
     for (k = 1; k < np; k++) {
-        if (!(r[R_schedule_u1 + k] > r[R_schedule_u1 + k - 1])) {
-            model_log(ctx, MODEL_ERROR, "invalid parameter schedule_u%d = %g: the points of the "
-                      "duty schedule must increase (schedule_u%d = %g)", k + 1,
-                      r[R_schedule_u1 + k], k, r[R_schedule_u1 + k - 1]);
+        if (!(entry_u(d, e, k + 1) > entry_u(d, e, k))) {
+            model_log(ctx, MODEL_ERROR, "invalid parameter %sschedule_u%d = %g: the points of "
+                      "the duty schedule must increase (%sschedule_u%d = %g)", pre, k + 1,
+                      entry_u(d, e, k + 1), pre, k, entry_u(d, e, k));
             *st = MODEL_ERROR;
         }
     }
 }
 
-/* Every gain must make the error decay: the continuous gain A - L C Hurwitz; each discrete
- * gain of the schedule at its own duty U' where the damper's slope is 0 and where it is the
- * largest, f_c U' (eq 5's tanh at its steepest), through the prediction the FMU computes. */
-static void validate_gains(const ModelData *d, void *ctx, ModelStatus *st)
+/* Every gain of design e must make the error decay: the continuous gain A - L C Hurwitz;
+ * each discrete gain of the schedule at its own duty U' where the damper's slope is 0 and
+ * where it is the largest, f_c U' (eq 5's tanh at its steepest), through the prediction the
+ * FMU computes. */
+static void validate_gains(const ModelData *d, void *ctx, ModelStatus *st, int e)
 {
     const double *r = d->r;
-    double mat[NX * NX], l[2 * NX];
-    int np = d->i[I_schedule_points] < 2 ? 1 : d->i[I_schedule_points], k, v;
+    double mat[NX * NX], l[2 * NX], ts = entry_ts(d, e);
+    int np = entry_points(d, e) < 2 ? 1 : entry_points(d, e), k, v;
     Lin m;
     build_lin(d, &m);
     for (k = 1; k <= np; k++) {
-        double u = np == 1 ? 0.0 : r[R_schedule_u1 + k - 1];
-        gain_point(d, &m, k, l);
-        for (v = 0; v < (r[R_design_step] > 0.0 && u > 0.0 ? 2 : 1); v++) {
-            if (error_matrix(d, &m, l, r[R_design_step], v * r[R_f_c] * u, mat) == 0
-                && decays(m.n, mat, r[R_design_step] <= 0.0))
+        double u = np == 1 ? 0.0 : entry_u(d, e, k);
+        gain_point(d, &m, e, k, l);
+        for (v = 0; v < (ts > 0.0 && u > 0.0 ? 2 : 1); v++) {
+            if (error_matrix(d, &m, l, ts, v * r[R_f_c] * u, mat) == 0
+                && decays(m.n, mat, ts <= 0.0))
                 continue;
-            if (r[R_design_step] <= 0.0)
+            if (ts <= 0.0)
                 model_log(ctx, MODEL_ERROR, "invalid observer gain L_11..L_52: A - L C is not "
                           "Hurwitz (the observer error would not decay)");
-            else if (np == 1)
+            else if (np == 1 && e == 1)
                 model_log(ctx, MODEL_ERROR, "invalid observer gain: (I - Ts L C) e^(A Ts) at the "
                           "design step Ts = %g s has an eigenvalue outside the unit circle (the "
-                          "error would not decay)", r[R_design_step]);
+                          "error would not decay)", ts);
             else
-                model_log(ctx, MODEL_ERROR, "invalid observer gain of schedule point %d (duty "
-                          "schedule_u%d = %g): the error would not decay at the design step Ts "
-                          "= %g s where the damper's slope is %s", k, k, u, r[R_design_step],
+                model_log(ctx, MODEL_ERROR, "invalid observer gain of design %d of the bank, "
+                          "schedule point %d (duty %g): the error would not decay at its "
+                          "sample time Ts = %g s where the damper's slope is %s", e, k, u, ts,
                           v == 0 ? "0" : "f_c U'");
             *st = MODEL_ERROR;
             return;
         }
+    }
+}
+
+/* The bank: distinct sample times, each design valid. */
+static void validate_bank(const ModelData *d, void *ctx, ModelStatus *st)
+{
+    int nb = d->i[I_bank_size], e, f;
+    for (e = 1; e <= nb && *st == MODEL_OK; e++) {
+        validate_discrete(d, ctx, st, e);
+        for (f = 1; f < e && *st == MODEL_OK; f++) {
+            if (fabs(entry_ts(d, e) - entry_ts(d, f)) <= BANK_RTOL * entry_ts(d, f)) {
+                model_log(ctx, MODEL_ERROR, "invalid parameter b%d_design_step = %g: the "
+                          "bank's designs need distinct sample times (design %d has %g)", e,
+                          entry_ts(d, e), f, entry_ts(d, f));
+                *st = MODEL_ERROR;
+            }
+        }
+        if (*st == MODEL_OK) validate_gains(d, ctx, st, e);
     }
 }
 
@@ -313,6 +399,7 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
     const double *r = d->r;
     const int *i = d->i;
     ModelStatus st = MODEL_OK;
+    int k;
 #define POS(name) MODEL_POS(ctx, st, r, name)
 #define NONNEG(name) MODEL_NONNEG(ctx, st, r, name)
     POS(m_s); POS(m_us); POS(k_s); POS(k_t); POS(tau);
@@ -350,15 +437,27 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
                   i[I_sampling]);
         st = MODEL_ERROR;
     }
-    if (!(d->w[W_NSUB] >= 0.0 && d->w[W_NSUB] <= MAX_SUBSTEPS)) { /* a restored state */
-        model_log(ctx, MODEL_ERROR, "invalid state: %g prediction sub-steps (at most %d)",
-                  d->w[W_NSUB], MAX_SUBSTEPS);
+    if (i[I_bank_size] < 1 || i[I_bank_size] > MAX_BANK) { /* min/max, restored states */
+        model_log(ctx, MODEL_ERROR, "invalid parameter bank_size = %d: must be in [1, %d]",
+                  i[I_bank_size], MAX_BANK);
+        st = MODEL_ERROR;
+    }
+    for (k = 2; k <= MAX_BANK; k++) {
+        if (i[I_b2_schedule_points + k - 2] < 1 || i[I_b2_schedule_points + k - 2] > MAX_POINTS) {
+            model_log(ctx, MODEL_ERROR, "invalid parameter b%d_schedule_points = %d: must be "
+                      "in [1, %d]", k, i[I_b2_schedule_points + k - 2], MAX_POINTS);
+            st = MODEL_ERROR;
+        }
+    }
+    if (!(d->w[W_NSUB] >= 0.0 && d->w[W_NSUB] <= MAX_SUBSTEPS)
+        || !(d->w[W_ENTRY] >= 0.0 && d->w[W_ENTRY] <= MAX_BANK)) { /* a restored state */
+        model_log(ctx, MODEL_ERROR, "invalid state: %g prediction sub-steps (at most %d), "
+                  "bank design %g (at most %d)", d->w[W_NSUB], MAX_SUBSTEPS, d->w[W_ENTRY],
+                  MAX_BANK);
         st = MODEL_ERROR;
     }
     if (st != MODEL_OK) return st;
-    validate_discrete(d, ctx, &st);
-    if (st != MODEL_OK) return st;
-    validate_gains(d, ctx, &st);
+    validate_bank(d, ctx, &st);
     return st;
 }
 
@@ -387,6 +486,8 @@ ModelStatus model_initialize(ModelData *d, void *ctx)
     d->w[W_WARNED] = 0.0;
     d->w[W_TLAST] = d->time;
     d->w[W_NSUB] = 0.0;
+    d->w[W_ENTRY] = 0.0;
+    d->w[W_BANKWARN] = 0.0;
     return MODEL_OK;
 }
 
@@ -394,12 +495,12 @@ ModelStatus model_initialize(ModelData *d, void *ctx)
  * expm([[N h, I h, 0], [0, 0, I], [0, 0, 0]]). Discrete design: Ad = e^(A d) and
  * Bd = int_0^d e^(A s) ds b of one prediction sub-step d = h / substeps(h) from
  * expm([[A d, b d], [0, 0]]). */
-static int discretise(ModelData *d, const Lin *m, const double *l, double h)
+static int discretise(ModelData *d, const Lin *m, const double *l, double h, double ts)
 {
     double big[9 * NX * NX], e[9 * NX * NX], nmat[NX * NX];
     int n = m->n, i, j;
     d->w[W_H] = 0.0; /* no matrices until they are complete */
-    if (d->r[R_design_step] > 0.0) {
+    if (ts > 0.0) {
         int n1 = n + 1, ns = substeps(d, h);
         double hs = h / ns;
         for (i = 0; i < n1 * n1; i++) big[i] = 0.0;
@@ -447,9 +548,8 @@ static double f_nl_u(const ModelData *d, const double *x)
 }
 
 /* x += Ts L (y - C x) for the measurements y of the inputs (the discrete gain K = Ts L). */
-static void correct(const ModelData *d, const Lin *m, const double *l, double *x)
+static void correct(const ModelData *d, const Lin *m, const double *l, double ts, double *x)
 {
-    double ts = d->r[R_design_step];
     const double y[2] = {d->r[R_acc_s], d->r[R_acc_us]};
     double inn[2];
     int n = m->n, i, j, ch;
@@ -461,11 +561,11 @@ static void correct(const ModelData *d, const Lin *m, const double *l, double *x
     for (i = 0; i < n; i++) x[i] += ts * (l[2 * i] * inn[0] + l[2 * i + 1] * inn[1]);
 }
 
-static void step_discrete(ModelData *d, const Lin *m, const double *l)
+static void step_discrete(ModelData *d, const Lin *m, const double *l, double ts)
 {
     double *x = d->w + W_X, xn[NX], f;
     int n = m->n, i, j, k, ns = (int)d->w[W_NSUB];
-    if (d->i[I_input_hold] == 0) correct(d, m, l, x);
+    if (d->i[I_input_hold] == 0) correct(d, m, l, ts, x);
     for (k = 0; k < ns; k++) {
         f = f_nl_u(d, x);
         for (i = 0; i < n; i++) {
@@ -475,7 +575,7 @@ static void step_discrete(ModelData *d, const Lin *m, const double *l)
         }
         for (i = 0; i < n; i++) x[i] = xn[i];
     }
-    if (d->i[I_input_hold] == 1) correct(d, m, l, x);
+    if (d->i[I_input_hold] == 1) correct(d, m, l, ts, x);
 }
 
 static void step_continuous(ModelData *d, const Lin *m, const double *l)
@@ -502,29 +602,48 @@ static void step_continuous(ModelData *d, const Lin *m, const double *l)
     for (i = 0; i < n; i++) x[i] = xn[i];
 }
 
+/* The bank's design of a step h (the matrices' when they are h's); a new one is warned about
+ * once when h has no design of its own. */
+static int design_of_step(ModelData *d, double h, double t, void *ctx)
+{
+    int e = (int)d->w[W_ENTRY], exact;
+    if (fabs(d->w[W_H] - h) <= H_RTOL * h && e >= 1 && e <= d->i[I_bank_size]) return e;
+    e = entry_for(d, h, &exact);
+    if (!exact && d->w[W_BANKWARN] == 0.0) {
+        d->w[W_BANKWARN] = 1.0;
+        model_log(ctx, MODEL_WARNING, "step %g s at t=%.17g: the bank has no design for it; "
+                  "taking the one for %g s, the nearest (reported once)", h, t,
+                  entry_ts(d, e));
+    }
+    return e;
+}
+
 /* One sample: the observer from the last sample's time over h with the inputs given. */
 static ModelStatus take_sample(ModelData *d, double t, double h, void *ctx)
 {
     const double *r = d->r;
-    double l[2 * NX];
+    double l[2 * NX], ts;
+    int e = design_of_step(d, h, t, ctx);
     Lin m;
     build_lin(d, &m);
-    gain(d, &m, schedule_duty(d), l);
-    if (fabs(d->w[W_H] - h) > H_RTOL * h) {
-        if (discretise(d, &m, l, h) != 0) {
+    ts = entry_ts(d, e);
+    gain(d, &m, e, schedule_duty(d), l);
+    if (fabs(d->w[W_H] - h) > H_RTOL * h || (int)d->w[W_ENTRY] != e) {
+        if (discretise(d, &m, l, h, ts) != 0) {
             model_log(ctx, MODEL_ERROR, "cannot discretise the observer for step %g at t=%.17g",
                       h, t);
             return MODEL_ERROR;
         }
-        if (r[R_design_step] > 0.0 && d->w[W_WARNED] == 0.0
-            && fabs(h - r[R_design_step]) > 1e-3 * r[R_design_step]) {
+        d->w[W_ENTRY] = e;
+        if (ts > 0.0 && d->i[I_bank_size] == 1 && d->w[W_WARNED] == 0.0
+            && fabs(h - ts) > BANK_RTOL * ts) {
             d->w[W_WARNED] = 1.0;
             model_log(ctx, MODEL_WARNING, "step %g s at t=%.17g differs from the design step "
                       "%g s of the discrete gain: the gain is optimal at the design step only "
-                      "(reported once)", h, t, r[R_design_step]);
+                      "(reported once)", h, t, ts);
         }
     }
-    if (r[R_design_step] > 0.0) step_discrete(d, &m, l);
+    if (ts > 0.0) step_discrete(d, &m, l, ts);
     else step_continuous(d, &m, l);
     if (d->i[I_damper_lag] == 1) /* exact for u held over the step */
         d->w[W_UEFF] += (r[R_u] - d->w[W_UEFF]) * -expm1(-h / r[R_tau]);

@@ -172,7 +172,10 @@ static inline int cosim_expm_balanced(int n, const double *a, double *e)
     cosim_balance(n, b, d);
     if (cosim_expm(n, b, e) != 0) return -1;
     for (i = 0; i < n; i++)
-        for (j = 0; j < n; j++) e[i * n + j] *= d[i] / d[j];
+        for (j = 0; j < n; j++) {
+            e[i * n + j] *= d[i] / d[j];
+            if (!isfinite(e[i * n + j])) return -1; /* overflowed: an absurd step */
+        }
     return 0;
 }
 

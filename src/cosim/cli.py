@@ -166,6 +166,10 @@ def _run_design(args: argparse.Namespace) -> int:
             flag = "--" + ignored[0].replace("_", "-")
             raise UsageError(f"{flag} applies to {kind} designs only, and this one is "
                                  f"{settings.time} (add --time {kind})")
+    if "robust_duty" in given and settings.schedule_points >= 2:
+        raise UsageError("--robust-duty applies to designs with one gain, and this one is "
+                         f"scheduled on {settings.schedule_points} duties, each made for "
+                         "every slope at its duty (add --schedule-points 1)")
     result = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
     print(format_design(result, source=str(pfile.path)))
     if args.json:
@@ -182,10 +186,13 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
         "SensorChain and FullVehiclePlant "
         "(.fmu with linux64 binary, sources/, documentation and a reference result). The "
         "observer's gain start values come from --design, else from the default design "
-        "(the one `cosim design` prints). Cached: only stale FMUs are rebuilt.",
+        "(the one `cosim design` prints) at each of 1, 2, 5 and 10 ms: the FMU takes the "
+        "design of the step it is stepped at. Cached: only stale FMUs are rebuilt.",
     )
-    p.add_argument("--design", metavar="JSON", default=None,
-                   help="design record written by `cosim design --json` (re-verified)")
+    p.add_argument("--design", metavar="JSON", default=None, action="append",
+                   help="design record written by `cosim design --json` (re-verified); give "
+                   "it up to four times, for designs of other sample times, and the FMU "
+                   "takes the one of the step it is stepped at")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: the per-user FMU cache, $COSIM_CACHE_DIR or e.g. "
                    "~/.cache/cosim-er-observer)")
@@ -204,7 +211,9 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
 def _run_build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from cosim.experiments.options import design_of
+    from cosim.design import ObserverDesign
+    from cosim.design.bank import bank_parameters
+    from cosim.experiments.experiment import default_bank
     from cosim.fmu import build_fmus
     from cosim.fmu.build import (
         PlatformUnavailable,
@@ -216,10 +225,12 @@ def _run_build(args: argparse.Namespace) -> int:
 
     platforms = parse_platforms(args.platform)
     missing = unavailable(platforms)
-    design = design_of(args.design, args.params)
+    designs = ([ObserverDesign.from_json(j) for j in args.design] if args.design
+               else default_bank(args.params))
+    starts = bank_parameters(designs)
     params = load_parameter_file(args.params).params if args.params else None
     fmus = build_fmus(Path(args.out) if args.out else None, params=params,
-                      observer_starts=design.fmu_parameters(), force=args.force,
+                      observer_starts=starts, force=args.force,
                       platforms=[p for p in platforms if p not in missing])
     for name, path in fmus.items():
         print(f"{name:<9} {path}")

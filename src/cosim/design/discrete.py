@@ -173,8 +173,21 @@ def _design_point(model: ObserverModel, params: Parameters, s: DesignSettings,
                   ) -> tuple[np.ndarray, float, str, np.ndarray]:
     """(K, value, solver status, P) of one gain at the vertices: value is the H-infinity
     norm's bound (hinf, mixed) or the H2 objective (h2) of the LMIs; P is the symmetric part
-    of the slack G, in physical coordinates."""
-    plant = _DiscretePlant(model, params, s, vertices)
+    of the slack G, in physical coordinates. The LMIs are scaled at the nominal model; when the
+    solver fails there, at each other vertex in turn."""
+    for ref in range(len(vertices)):
+        try:
+            return _design_scaled(model, params, s, vertices, solver, ref)
+        except DesignError as exc:
+            if ref + 1 == len(vertices) or "numerical trouble" not in str(exc):
+                raise
+    raise AssertionError("unreachable")
+
+
+def _design_scaled(model: ObserverModel, params: Parameters, s: DesignSettings,
+                   vertices: list[Vertex], solver: str, ref: int
+                   ) -> tuple[np.ndarray, float, str, np.ndarray]:
+    plant = _DiscretePlant(model, params, s, vertices, ref)
     gamma_bound = None
     if s.method == "mixed":
         gamma_best, _, _ = _solve(plant, "hinf", None, solver)
@@ -286,7 +299,9 @@ def _norms(model: ObserverModel, K: np.ndarray, s: DesignSettings, params: Param
             continue
         sys_ = _closed_loop_matrices(model, K, s, params, v.rho)
         hinf = max(hinf, _hinf(sys_))
-        Wo = solve_discrete_lyapunov(sys_.A.T, sys_.C.T @ sys_.C)
+        with warnings.catch_warnings():  # slow offset modes: an ill-conditioned solve
+            warnings.simplefilter("ignore")
+            Wo = solve_discrete_lyapunov(sys_.A.T, sys_.C.T @ sys_.C)
         h2 = max(h2, float(math.sqrt(max(float(np.trace(sys_.B.T @ Wo @ sys_.B)), 0.0))))
     return hinf, h2
 
@@ -396,17 +411,16 @@ class _DiscretePlant:
     """The design's matrices at its vertices in the scaled coordinates x = T x_s."""
 
     def __init__(self, model: ObserverModel, params: Parameters, s: DesignSettings,
-                 vertices: list[Vertex]) -> None:
+                 vertices: list[Vertex], ref: int = 0) -> None:
         ts = s.sample_time
         Ad = [prediction_map(model, ts, s.predict_substep, v.rho) for v in vertices]
         Bw = [process_input(model, s, ts, v.rho) for v in vertices]
         Dv = np.diag(params.dC)
         C = model.C
         # the scaling's covariance gives F_ER a model error even when the design has none:
-        # without it F_ER's prior variance is zero, and the coordinates degenerate; a
-        # schedule point is scaled where the damper is steepest, one gain at the nominal model
+        # without it F_ER's prior variance is zero, and the coordinates degenerate; scaled at
+        # the vertex ref (the nominal model, the first)
         scale = replace(s, model_error_weight=max(s.model_error_weight, SCALING_MODEL_ERROR))
-        ref = len(vertices) - 1 if s.schedule_points >= 2 else 0
         Pm = _prior_covariance(Ad[ref], C, process_input(model, scale, ts, vertices[ref].rho),
                                Dv)
         # x = T x_s with T T^T = Pm: the Kalman filter's prior covariance is I in x_s
@@ -430,7 +444,9 @@ def _prior_covariance(Ad: np.ndarray, C: np.ndarray, Bw: np.ndarray, Dv: np.ndar
     """The Kalman filter's steady prior covariance (used only to scale the LMIs)."""
     n = Ad.shape[0]
     try:
-        return solve_discrete_are(Ad.T, C.T, Bw @ Bw.T + 1e-18 * np.eye(n), Dv @ Dv)
+        with warnings.catch_warnings():  # an ill-conditioned Riccati solve only scales
+            warnings.simplefilter("ignore")
+            return solve_discrete_are(Ad.T, C.T, Bw @ Bw.T + 1e-18 * np.eye(n), Dv @ Dv)
     except (np.linalg.LinAlgError, ValueError):
         return np.eye(n)
 

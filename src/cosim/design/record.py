@@ -132,7 +132,8 @@ class ObserverDesign:
                 "design_step": float(self.sample_time),
                 "predict_substep": float(self.settings.predict_substep) if discrete else 0.0,
                 "schedule_points": len(self.schedule_duty) if self.scheduled else 1,
-                **{f"schedule_u{k}": u for k, u in enumerate(duties, start=1)}}
+                **{f"schedule_u{k}": u for k, u in enumerate(duties, start=1)},
+                "bank_size": 1}
 
     def to_dict(self) -> dict[str, Any]:
         return {

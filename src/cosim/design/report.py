@@ -30,8 +30,14 @@ def format_design(design: ObserverDesign, source: str = "") -> str:
             f"  weights       road {s.road_weight:g} m2/s, model error "
             f"{s.model_error_weight:g} N2/s" + (f", offsets {s.bias_weight:g} m2/s5"
                                                  if st.bias_states else ""),
-            f"  decay         {s.decay:g} 1/s   robust to the damper slope up to duty "
-            f"{s.robust_duty:g}",
+            f"  decay         {s.decay:g} 1/s   " + (
+                f"scheduled on the duty: {s.schedule_points} points over [0, 1], each gain "
+                "made for every slope of the damper at its duty" if design.scheduled else
+                f"robust to the damper slope up to duty {s.robust_duty:g}"),
+            "  prediction    " + (f"sub-steps of at most {1e3 * s.predict_substep:g} ms, the "
+                                   "damper's force evaluated anew at each"
+                                   if s.predict_substep > 0 else
+                                   "one step per sample, the damper's force held"),
         ]
     else:
         lines += [
@@ -51,6 +57,16 @@ def format_design(design: ObserverDesign, source: str = "") -> str:
     ]
     for name, row in zip(st.state_names(), np.asarray(design.L), strict=True):
         lines.append(f"    {name:<8}              {row[0]:>14.6g}  {row[1]:>14.6g}")
+    if design.scheduled:
+        lines += ["", "  (the gain at duty 0; the schedule's points, FMU parameters L<k>_*):",
+                  "    duty   gain column norms (acc_s, acc_us)" + (
+                      "   gamma" if design.schedule_gamma.size else "")]
+        for k, (u, g) in enumerate(zip(design.schedule_duty, design.schedule_L,
+                                       strict=True)):
+            tail = (f"   {design.schedule_gamma[k]:.6g}" if design.schedule_gamma.size
+                    else "")
+            lines.append(f"    {u:<6g} {np.linalg.norm(g[:, 0]):>14.6g}  "
+                         f"{np.linalg.norm(g[:, 1]):>14.6g}{tail}")
     lines.append("")
     if not math.isnan(design.gamma):
         lines.append(f"  {'gamma (H-inf bound of the LMIs)':<38}{design.gamma:.6g}")
@@ -67,7 +83,9 @@ def format_design(design: ObserverDesign, source: str = "") -> str:
     if design.discrete:
         r = math.exp(-s.decay * design.sample_time)
         lines.append(f"    max |z|      = {max(abs(z) for z in design.poles):.6g} <= "
-                     f"e^(-decay Ts) = {r:.6g}")
+                     f"e^(-decay Ts) = {r:.6g}" + (
+                         "   (at duty 0; at every point and midpoint of the schedule, eleven "
+                         "slopes each)" if design.scheduled else ""))
     else:
         lines += [
             f"    max Re(pole) = {max(z.real for z in design.poles):.6g} <= -alpha = "

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.design import ObserverDesign, design
+from cosim.design.bank import DEFAULT_BANK_STEPS, bank_parameters
 from cosim.errors import CosimUserError
 from cosim.experiments.designs import cached_design
 from cosim.experiments.metrics import esr, nrmse, window
@@ -126,12 +127,20 @@ def design_for(params: Parameters, settings: DesignSettings,
     return cached_design(params, s, lambda: design(params, s))
 
 
+def default_bank(params_file: str | Path | None = None) -> list[ObserverDesign]:
+    """The default design at each sample time of the default FMUs' bank (DEFAULT_BANK_STEPS),
+    the first (1 ms) as the FMU's design_step."""
+    pf = load_parameter_file(params_file)
+    return [design_for(pf.params, pf.design, ts) for ts in DEFAULT_BANK_STEPS]
+
+
 def ensure_fmus(out_dir: str | Path | None = None,
                 design: ObserverDesign | None = None) -> dict[str, Path]:
-    """Build whatever is stale; the observer's start values (gain, structure, design step)
-    come from ``design``."""
-    d = design if design is not None else default_design()
-    return build_fmus(Path(out_dir) if out_dir else None, observer_starts=d.fmu_parameters())
+    """Build whatever is stale; the observer's start values (gains, structure, design step)
+    come from ``design``, else from the default bank (the default design at 1, 2, 5 and
+    10 ms)."""
+    starts = bank_parameters([design] if design is not None else default_bank())
+    return build_fmus(Path(out_dir) if out_dir else None, observer_starts=starts)
 
 
 def scenario_design(scenario: Scenario) -> ObserverDesign:

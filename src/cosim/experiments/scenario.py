@@ -319,7 +319,7 @@ class _Reader:
             duration=duration, step=step, metric_start=metric_start, road=self.road(),
             pwm=self.pwm() if "pwm" in self.raw or "controller" not in self.raw else {},
             plant=plant, observer=self.observer(),
-            design=self.design(pf.design).for_step(sample_time), params=pf.params,
+            design=self.design(pf.design, sensors).for_step(sample_time), params=pf.params,
             params_file=pf.path, plant_params=plant_params, sample_time=sample_time,
             sensors=sensors, **self.controller(sample_time))
 
@@ -532,13 +532,22 @@ class _Reader:
         return dict(zip(names, self.vector(sec, "observer", "xhat0", [limits[n] for n in names]),
                         strict=True))
 
-    def design(self, defaults: DesignSettings) -> DesignSettings:
+    def design(self, defaults: DesignSettings,
+               sensors: dict[str, dict[str, float | int]] | None = None) -> DesignSettings:
+        """The [design] over the parameter file's; the anti-alias filter of the [sensors]
+        chains is modelled unless [design] says otherwise (a filter the samples went through
+        is one the observer is told about)."""
         sec = self.section("design", required=False)
 
         def fail(name: str, expected: str, got: Any) -> None:
             self.fail(f"design.{name}", expected, got)
 
-        return settings_from(dict(sec), base=defaults, fail=fail)
+        values = dict(sec)
+        chain = next(iter(sensors.values()), None) if sensors else None
+        if chain is not None and chain["filter"] and "filter_cutoff" not in values:
+            values["filter_cutoff"] = chain["cutoff"]
+            values.setdefault("filter_damping", chain["damping"])
+        return settings_from(values, base=defaults, fail=fail)
 
 
 def scenario_from_table(path: str | Path, raw: dict[str, Any]) -> Scenario:

@@ -53,6 +53,23 @@ def paper_table2() -> dict[int, tuple[float, float]]:
                              ) from None
 
 
+def default_within_paper(fmus: dict[str, Path], settings: dict[str, Any] | None = None
+                         ) -> bool:
+    """True when the default design (with ``settings`` over each scenario's) keeps ESR and
+    NRMSE of all six tests at or below Table 2's simulation columns."""
+    from cosim.vehicle.design_settings import settings_from
+
+    paper = paper_table2()
+    for k, path in enumerate(shipped_scenarios(), start=1):
+        sc = load_scenario(path)
+        s = settings_from(settings or {}, base=sc.design)
+        run = run_experiment(sc, design=design_for(sc.params, s, sc.step), fmus=fmus,
+                             progress=False)
+        if not (run.esr <= paper[k][0] and run.nrmse <= paper[k][1]):
+            return False
+    return True
+
+
 def literal_paper_settings(scenario: Scenario) -> DesignSettings:
     """The paper's own design: eq (19) lumped w, I_n output, alpha = 10, default disk."""
     return DesignSettings(alpha=10.0, radius=scenario.design.radius, formulation="paper",

@@ -12,13 +12,15 @@ start can be overridden at build time (the observer gain from a design).
 A family of variables that differ only by an index is declared once: ``repeat = [first,
 last]`` expands the entry into one variable per k = first ... last, with ``{k}`` in its name
 and description replaced by k and value references vr, vr + 1, ... (the scheduled observer
-gains ``L{k}_11``). The expanded variables are adjacent, so the C side reaches the k-th as
-``R_<name of first> + (k - first)``.
+gains ``L{k}_11``); ``repeat = { b = [2, 4], k = [1, 9] }`` repeats over two indices, b the
+outer. The expanded variables are adjacent, so the C side reaches the k-th as
+``R_<name of first> + (k - first)`` (two indices: ``+ (b - b0) * nk + (k - k0)``).
 """
 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 import re
@@ -234,23 +236,40 @@ def _expanded(src: str, entries: Any) -> list[tuple[int, dict[str, Any]]]:
             out.append((i, e))
             continue
         where = f"{src}: variable #{i + 1} ({e.get('name')!r})"
-        rep = e["repeat"]
-        if not (isinstance(rep, list) and len(rep) == 2
-                and all(isinstance(k, int) and not isinstance(k, bool) for k in rep)
-                and 0 <= rep[0] <= rep[1] < rep[0] + MAX_REPEAT):
-            raise DeclarationError(f"{where}: repeat must be [first, last], integers with "
-                                   f"0 <= first <= last < first + {MAX_REPEAT}")
+        ranges = _ranges(where, e["repeat"])
         name, desc, vr = e.get("name"), e.get("description"), e.get("vr")
-        if not (isinstance(name, str) and "{k}" in name and isinstance(desc, str)):
-            raise DeclarationError(f"{where}: a repeated name must hold {{k}} (and the entry "
-                                   "a description)")
+        if not (isinstance(name, str) and all("{" + k + "}" in name for k in ranges)
+                and isinstance(desc, str)):
+            raise DeclarationError(f"{where}: a repeated name must hold "
+                                   f"{' and '.join('{' + k + '}' for k in ranges)} (and the "
+                                   "entry a description)")
         if isinstance(vr, bool) or not isinstance(vr, int):
             raise DeclarationError(f"{where}: vr must be an integer in [0, 2^32)")
-        for k in range(rep[0], rep[1] + 1):
+        for j, values in enumerate(itertools.product(*(range(a, b + 1)
+                                                       for a, b in ranges.values()))):
             one = {key: v for key, v in e.items() if key != "repeat"}
-            one.update(name=name.replace("{k}", str(k)), description=desc.replace("{k}", str(k)),
-                       vr=vr + k - rep[0])
+            n, dsc = name, desc
+            for key, v in zip(ranges, values, strict=True):
+                n, dsc = n.replace("{" + key + "}", str(v)), dsc.replace("{" + key + "}", str(v))
+            one.update(name=n, description=dsc, vr=vr + j)
             out.append((i, one))
+    return out
+
+
+def _ranges(where: str, rep: Any) -> dict[str, tuple[int, int]]:
+    """{placeholder: (first, last)} of a ``repeat``: [first, last] for {k}, or a table of
+    such ranges by placeholder, the first the outermost."""
+    table = {"k": rep} if isinstance(rep, list) else rep
+    if not isinstance(table, dict) or not table:
+        raise DeclarationError(f"{where}: repeat must be [first, last] or a table of them")
+    out = {}
+    for key, r in table.items():
+        if not (isinstance(r, list) and len(r) == 2
+                and all(isinstance(k, int) and not isinstance(k, bool) for k in r)
+                and 0 <= r[0] <= r[1] < r[0] + MAX_REPEAT and _NAME.match(key)):
+            raise DeclarationError(f"{where}: repeat {key} must be [first, last], integers "
+                                   f"with 0 <= first <= last < first + {MAX_REPEAT}")
+        out[key] = (r[0], r[1])
     return out
 
 

@@ -23,11 +23,13 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
         "robustness",
         help="rig-like plants, every estimator on the same samples: the robustness report",
         description="Run the robustness suite: rig-like plants that are not the observer's "
-        "model (hysteretic damper, parameter errors, tyre lift-off, sensor chains, 1 and 5 ms "
-        "sampling), each case's physics once and every estimator (the package's designs and "
-        "the Kalman baselines) on the same samples; write robustness.md, robustness.csv and "
-        "figures. --tune runs the one-time grid search of the estimators' noise settings on "
-        "the suite's tuning case instead.",
+        "model (hysteretic damper, parameter errors, tyre lift-off, a fading damper, sensor "
+        "chains and miscalibrated sensors, 1 to 10 ms sampling, the duty fixed, over the "
+        "whole range, switched on and off, or a controller's), each case's physics once and "
+        "every estimator (the package's designs and the Kalman baselines) on the same "
+        "samples; write robustness.md, robustness.csv, robustness_duty.csv (the error by "
+        "duty) and figures. --tune runs the one-time grid search of the estimators' noise "
+        "settings on the suite's tuning cases instead.",
     )
     p.add_argument("--suite", metavar="TOML", default=None,
                    help="a suite spec (default: the shipped one)")
@@ -40,7 +42,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--tune", metavar="NAME", nargs="*", default=None,
                    help="tune the noise settings of these estimators (default: every "
-                   "estimator with noise settings) on the tuning case, print the grid")
+                   "estimator with noise settings) on the tuning cases, print the grid")
     add_fmu_dir(p)
     p.set_defaults(handler=_run)
 
@@ -76,7 +78,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _tune(suite: Suite, fmus: dict[str, Path], names: list[str], out: Path,
           progress: Callable[[str], None]) -> int:
-    from cosim.robustness.tune import best, format_tuning, tune
+    from cosim.robustness.tune import best, format_tuning, keeps_table2, tune
 
     tunable = [e.name for e in suite.estimators
                if e.kind != "design" or e.settings.get("time") == "discrete"
@@ -87,12 +89,20 @@ def _tune(suite: Suite, fmus: dict[str, Path], names: list[str], out: Path,
             raise UsageError(f"--tune: no estimator {n!r}; estimators: "
                                  f"{[e.name for e in suite.estimators]}")
     points = tune(suite, fmus, names, progress=progress)
-    text = format_tuning(suite, points)
+
+    def table2(p: object) -> bool:
+        ok = keeps_table2(p.road, p.model_error, fmus)  # type: ignore[attr-defined]
+        print(f"  {p.estimator} at road {p.road:g}, model error {p.model_error:g}: "  # type: ignore[attr-defined]
+              f"Table 2 {'at or below the paper' if ok else 'above the paper'}",
+              file=sys.stderr, flush=True)
+        return ok
+
+    winners = {n: best(points, n, table2 if n == suite.default else None) for n in names}
+    text = format_tuning(suite, points, winners)
     write_text(out / "tuning.md", text + "\n", what="tuning table")
     print(text)
-    for n in names:
-        b = best(points, n)
+    for n, b in winners.items():
         print(f"{n}: road {b.road:g} m^2/s, model error {b.model_error:g} N^2/s "
-              f"(ESR {b.esr:.4f})")
+              f"(ESR {b.esr:.5f})")
     print(f"  wrote {out / 'tuning.md'}")
     return 0

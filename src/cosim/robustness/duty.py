@@ -7,6 +7,7 @@ pooled, after each case's metric_start, and binned by the commanded duty at the 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -41,7 +42,7 @@ def duty_bins(results: Sequence[CaseResult], estimators: Sequence[str],
             if not have:
                 continue
             err, force, duty = _pooled(have, name)
-            for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            for lo, hi in itertools.pairwise(edges):
                 last = hi >= edges[-1]
                 m = (duty >= lo) & ((duty <= hi) if last else (duty < hi))
                 out.append(DutyBin(ts, name, lo, hi, _rms(err[m]), _rms(force[m]),

@@ -65,7 +65,7 @@ class Suite:
     target_esr: float  # the ESR every case should reach with the default design
     stretch_esr: float
     default: str  # name of the default design's estimator
-    tuning_case: Case
+    tuning_cases: tuple[Case, ...]
     cases: tuple[Case, ...]
     ablations: tuple[Case, ...]
     estimators: tuple[EstimatorSpec, ...]
@@ -78,6 +78,13 @@ class Suite:
     @property
     def baselines(self) -> tuple[EstimatorSpec, ...]:
         return tuple(e for e in self.estimators if e.baseline)
+
+
+def replace_estimators(suite: Suite, names: list[str]) -> Suite:
+    """The suite with only the estimators ``names`` (in that order)."""
+    from dataclasses import replace
+
+    return replace(suite, estimators=tuple(suite.estimator(n) for n in names))
 
 
 def suite_path(name_or_path: str | Path | None) -> Path:
@@ -162,6 +169,12 @@ class _Reader:
         return Case(name=name + (f", {label}" if label else ""), scenario=scenario,
                     overrides={**pov, **extra, "scenario.sample_time": ts})
 
+    def tuning_case(self, sec: Any, where: str) -> Case:
+        sec = self.table(sec, where)
+        self.known(sec, where + ".", {"scenario", "pwm", "sample_time"})
+        return self.case(sec, where, sec.get("pwm", "scenario"),
+                         self.number(sec, where, "sample_time"))
+
     def cases(self) -> tuple[Case, ...]:
         out = []
         for i, sec in enumerate(self.raw.get("case", [])):
@@ -240,19 +253,22 @@ class _Reader:
     def suite(self) -> Suite:
         sec = self.table(self.raw.get("suite"), "suite")
         self.known(sec, "suite.", {"description", "target_esr", "stretch_esr", "default",
-                                   "tuning_case", "figure_cases", "duty_bins"})
+                                   "tuning_cases", "figure_cases", "duty_bins"})
         bins = sec.get("duty_bins", [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
         if (not isinstance(bins, list) or len(bins) < 2
                 or any(isinstance(b, bool) or not isinstance(b, int | float) for b in bins)
                 or bins[0] != 0.0 or bins[-1] != 1.0
-                or any(b <= a for a, b in zip(bins, bins[1:], strict=False))):
+                or any(b <= a for a, b in itertools.pairwise(bins))):
             self.fail("suite.duty_bins", "increasing duties from 0 to 1", bins)
         estimators = self.estimators()
         default = self.text(sec, "suite", "default")
         if default not in {e.name for e in estimators}:
             self.fail("suite.default", f"one of the estimators {[e.name for e in estimators]}",
                       default)
-        tuning = self.table(sec.get("tuning_case"), "suite.tuning_case")
+        tuning = sec.get("tuning_cases")
+        if not isinstance(tuning, list) or not tuning:
+            self.fail("suite.tuning_cases", "a list of cases {scenario, pwm, sample_time}",
+                      tuning)
         cases = self.cases()
         figures = sec.get("figure_cases", [])
         if not isinstance(figures, list) or any(f not in {c.name for c in cases}
@@ -263,7 +279,7 @@ class _Reader:
             path=self.path, description=self.text(sec, "suite", "description"),
             target_esr=self.number(sec, "suite", "target_esr"),
             stretch_esr=self.number(sec, "suite", "stretch_esr"), default=default,
-            tuning_case=self.case(tuning, "suite.tuning_case", tuning.get("pwm", "scenario"),
-                                  self.number(tuning, "suite.tuning_case", "sample_time")),
+            tuning_cases=tuple(self.tuning_case(t, f"suite.tuning_cases[{i}]")
+                               for i, t in enumerate(tuning)),
             cases=cases, ablations=self.ablations(), estimators=estimators,
             figure_cases=tuple(figures), duty_bins=tuple(float(b) for b in bins))

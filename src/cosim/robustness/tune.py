@@ -1,10 +1,13 @@
-"""Tune an estimator's noise settings once, on the suite's tuning case, by a grid search.
+"""Tune an estimator's noise settings once, on the suite's tuning cases, by a grid search.
 
-Every estimator that has noise settings gets the same grid and the same case: the Kalman
+Every estimator that has noise settings gets the same grid and the same cases: the Kalman
 baselines their process noise (road velocity, F_ER model error), the package's designs their
-disturbance weights (the same two quantities). The lowest worst-case ESR over the sample times
-wins; the suite then freezes the winners (the suite spec for the baselines, the parameter
-file's [design] for the default).
+disturbance weights (the same two quantities). The lowest worst-case ESR over the cases and
+the sample times wins; the suite then freezes the winners (the suite spec for the baselines,
+the parameter file's [design] for the default). The default design's weights also make the
+observer of Table 2 (the paper's plant and model), so its winner is the best grid point whose
+weights keep Table 2 at or below the paper (:func:`keeps_table2`, checked in the order of the
+tuning score).
 """
 
 from __future__ import annotations
@@ -23,8 +26,8 @@ from cosim.robustness.spec import EstimatorSpec, Suite
 #: ISO class C road at 1:5 and 10 m/s has a road-velocity intensity of about 2e-5 m^2/s.
 ROAD_GRID = (2e-5, 6e-5, 2e-4, 6e-4, 2e-3)
 MODEL_ERROR_GRID = (10.0, 30.0, 100.0, 300.0, 1000.0, 3000.0, 1e4)
-#: The tuning case is run at both sample times of the suite; the worst ESR is the score, so a
-#: setting has to work at 1 ms and at 5 ms.
+#: The tuning cases are run at both sample times; the worst ESR is the score, so a setting
+#: has to work on each case at 1 ms and at 5 ms.
 SAMPLE_TIMES = (0.001, 0.005)
 
 
@@ -48,12 +51,11 @@ def tune(suite: Suite, fmus: dict[str, Path], names: Sequence[str],
          roads: Sequence[float] = ROAD_GRID, model_errors: Sequence[float] = MODEL_ERROR_GRID,
          sample_times: Sequence[float] = SAMPLE_TIMES,
          progress: Callable[[str], None] | None = None) -> list[TuningPoint]:
-    """The worst ESR over ``sample_times`` of each estimator of ``names`` at every grid point,
-    on the tuning case (its physics run once per sample time)."""
+    """The worst ESR over the tuning cases and ``sample_times`` of each estimator of ``names``
+    at every grid point (each case's physics run once per sample time)."""
     designs = DesignCache()
-    base = suite.tuning_case
     preps = [prepare(replace(base, overrides={**base.overrides, "scenario.sample_time": ts}),
-                     fmus) for ts in sample_times]
+                     fmus) for base in suite.tuning_cases for ts in sample_times]
     points = []
     for road, me in itertools.product(roads, model_errors):
         if progress:
@@ -68,27 +70,45 @@ def tune(suite: Suite, fmus: dict[str, Path], names: Sequence[str],
     return points
 
 
-def best(points: Sequence[TuningPoint], name: str) -> TuningPoint:
-    """The grid point with the lowest ESR for estimator ``name``."""
-    return min((p for p in points if p.estimator == name), key=lambda p: p.esr)
+def best(points: Sequence[TuningPoint], name: str,
+         admissible: Callable[[TuningPoint], bool] | None = None) -> TuningPoint:
+    """The grid point with the lowest ESR for estimator ``name``, among those ``admissible``
+    accepts (asked in the order of the ESR, lowest first)."""
+    ranked = sorted((p for p in points if p.estimator == name), key=lambda p: p.esr)
+    for p in ranked:
+        if admissible is None or admissible(p):
+            return p
+    raise ValueError(f"no grid point of {name} is admissible")
 
 
-def format_tuning(suite: Suite, points: Sequence[TuningPoint]) -> str:
-    """Markdown: each estimator's ESR over the grid and its best point."""
+def keeps_table2(road: float, model_error: float, fmus: dict[str, Path]) -> bool:
+    """True when the default design with these weights keeps ESR and NRMSE of all six tests
+    at or below the paper's Table 2 (the weights' other use)."""
+    from cosim.experiments.table2 import default_within_paper
+
+    return default_within_paper(fmus, {"road_weight": road, "model_error_weight": model_error})
+
+
+def format_tuning(suite: Suite, points: Sequence[TuningPoint],
+                  winners: dict[str, TuningPoint] | None = None) -> str:
+    """Markdown: each estimator's ESR over the grid and its best point (``winners``, else
+    the lowest ESR)."""
     names = list(dict.fromkeys(p.estimator for p in points))
     roads = sorted({p.road for p in points})
     mes = sorted({p.model_error for p in points})
-    lines = [f"# Tuning on {suite.tuning_case.scenario} (the worst ESR at 1 and 5 ms)", ""]
+    on = " and ".join(c.scenario for c in suite.tuning_cases)
+    lines = [f"# Tuning on {on} (the worst ESR at 1 and 5 ms)", ""]
     for n in names:
-        b = best(points, n)
+        b = (winners or {}).get(n) or best(points, n)
         lines += [f"## {n}: {suite.estimator(n).label}", "",
                   f"Best: road {b.road:g} m^2/s, model error {b.model_error:g} N^2/s, "
-                  f"ESR {b.esr:.4f}.", "",
+                  f"ESR {b.esr:.5f}" + (" (the best whose weights keep Table 2 at or below "
+                                        "the paper)" if n == suite.default else "") + ".", "",
                   "| road \\\\ model error | " + " | ".join(f"{m:g}" for m in mes) + " |",
                   "|---|" + "---|" * len(mes)]
         for r in roads:
             vals = {p.model_error: p.esr for p in points if p.estimator == n and p.road == r}
             lines.append(f"| {r:g} | " + " | ".join(
-                f"{vals[m]:.4f}" if math.isfinite(vals[m]) else "-" for m in mes) + " |")
+                f"{vals[m]:.5f}" if math.isfinite(vals[m]) else "-" for m in mes) + " |")
         lines.append("")
     return "\n".join(lines)
