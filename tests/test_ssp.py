@@ -186,11 +186,13 @@ def test_fmpy_simulate_ssp_runs_it(case: tuple[System, Path, object]) -> None:
     """fmpy's runner ignores SSD bindings (we pass a ParameterSet) and differs from us by:
 
     - every connector starts at 0.0 (initial outputs are not propagated), so the first step's
-      inputs are 0 instead of u(0), acc(0): the observer starts ~1 % off and converges;
+      inputs are 0 instead of u(0), acc(0): the observer's first step takes the gain of duty 0
+      and samples of 0, so it starts off (by up to ~6 % of the run's largest force) and
+      converges;
     - a row is recorded *after* the step but labelled with its start time: row k = t_{k+1};
     - its time accumulates ``t += h``, so it may take one extra step (n or n + 1 rows).
     Measured (2 s): plant.F_D within ~4e-12 of ours, observer.F_D_hat within ~1e-6 for
-    t >= 1 s (up to ~1.5 % in the first steps), pwm.u identical.
+    t >= 1 s (up to ~6 % in the first steps), pwm.u identical.
     """
     from fmpy.ssp.simulation import simulate_ssp
 
@@ -207,7 +209,7 @@ def test_fmpy_simulate_ssp_runs_it(case: tuple[System, Path, object]) -> None:
         assert _rel_err(got[late], ref[late]) <= 1e-5, name
     assert _rel_err(res["plant.F_D"][:n], ours["plant.F_D"][1:]) <= 1e-9
     assert _rel_err(res["pwm.u"][:n], ours["pwm.u"][1:]) == 0.0
-    assert _rel_err(res["observer.F_D_hat"][:n], ours["observer.F_D_hat"][1:]) <= 0.05
+    assert _rel_err(res["observer.F_D_hat"][:n], ours["observer.F_D_hat"][1:]) <= 0.1
 
 
 def test_libcosim_agrees_on_unusual_wiring(fmus: dict[str, Path], tmp_path: Path) -> None:

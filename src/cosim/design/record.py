@@ -201,8 +201,9 @@ def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
         else:
             settings = settings_from(dict(data["settings"]))
         n = len(settings.structure.state_names())
-        sched = data.get("schedule") if settings.schedule_points >= 2 else None
-        if settings.schedule_points >= 2 and not isinstance(sched, dict):
+        scheduled = settings.time == "discrete" and settings.schedule_points >= 2
+        sched = data.get("schedule") if scheduled else None
+        if scheduled and not isinstance(sched, dict):
             raise RecordError(f"{source}: design record has no field 'schedule' (its "
                               f"settings ask for {settings.schedule_points} points)")
         k = settings.schedule_points
