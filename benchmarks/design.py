@@ -3,6 +3,9 @@
 Run: python benchmarks/design.py [--repeats N]
 Targets (issue 2): median design + verification < 1 s (cvxpy compile included); gamma of
 CLARABEL and SCS agree to 1e-4 relative on the same problem (alpha = 10, default radius).
+Also reported (no target): the default discrete design, scheduled on 5 duties with the
+sub-stepped prediction, at 1 and 5 ms, and the same with one gain: what `cosim design` and
+the first run of a sample time spend (kept designs are read back afterwards).
 """
 
 from __future__ import annotations
@@ -46,6 +49,19 @@ def main() -> int:
               f"{g_scs:>12.8g} {status:>18} {t_scs:>6.1f} {rel:>9.2e} "
               f"{'yes' if ok_g else 'NO':>4}")
     print("all targets met" if met else "TARGET MISSED where a row says NO")
+    from dataclasses import replace
+
+    from cosim.design import design
+    from cosim.vehicle.params import load_parameter_file
+
+    pf = load_parameter_file()
+    print(f"{'discrete design (reported)':<40} {'median s':>8}")
+    for ts in (0.001, 0.005):
+        for label, extra in (("default: schedule of 5 duties", {}),
+                             ("one gain", {"schedule_points": 1})):
+            s = replace(pf.design, sample_time=ts, **extra)
+            med, _ = median_time(lambda s=s: design(pf.params, s), max(1, args.repeats // 2))
+            print(f"{label + f' at {1e3 * ts:g} ms':<40} {med:>8.3f}")
     return 0
 
 

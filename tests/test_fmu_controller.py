@@ -70,3 +70,16 @@ def test_non_finite_force_is_refused(fmus: dict[str, Path], tmp_path: Path) -> N
         for bad in (np.nan, np.inf):
             with pytest.raises(FMICallException):
                 s.setReal([vr["F"]], [bad])
+
+
+def test_non_finite_gains_are_refused_by_name(fmus: dict[str, Path]) -> None:
+    from tests.test_fmu_api import ERROR, OK, host
+
+    for name in ("c_sky", "c_gnd", "k_f"):
+        with host(fmus["controller"]) as h:
+            h.s.setupExperiment(startTime=0.0)
+            h.s.enterInitializationMode()
+            status = h.set_real([name], [float("nan")])
+            if status == OK:  # kept until initialization: refused there
+                status = h.raw("fmi2ExitInitializationMode", h.c)
+            assert status == ERROR and name in h.errors(), (name, h.errors())
