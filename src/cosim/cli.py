@@ -233,7 +233,7 @@ def _run_build(args: argparse.Namespace) -> int:
                       observer_starts=starts, force=args.force,
                       platforms=[p for p in platforms if p not in missing])
     for name, path in fmus.items():
-        print(f"{name:<9} {path}")
+        print(f"{name:<10} {path}")
     if missing:  # the others are built: say what is missing, and fail
         built = ", ".join(p for p in platforms if p not in missing)
         raise PlatformUnavailable(f"{unavailable_message(missing)} (the FMUs above hold "

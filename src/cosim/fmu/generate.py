@@ -340,13 +340,15 @@ TOOL_USE_HTML = """<h2>Using these FMUs in another tool</h2>
 <p>The observer's gain is the start value of its parameters <code>L_11</code> ...
 <code>L_52</code> (row: state z_def, dz_s, t_def, dz_us, F_ER; column 1: acc_s, 2: acc_us), plus
 <code>L_&lt;state&gt;_1</code> and <code>L_&lt;state&gt;_2</code> for the states a structure
-option adds. To change it, design and build again: <code>cosim design [options] --json
-d.json</code> prints and verifies the design, then <code>cosim build --design d.json --out
-DIR</code> writes FMUs whose start values are that design's (gain, structure,
-<code>design_step</code>). By hand, set the ten <code>L_ij</code> (and <code>design_step</code>:
-0 for a continuous gain, Ts for a discrete one) to the values <code>cosim design</code> prints,
-before initialization: they are fixed parameters. A gain whose error does not decay is refused
-by fmi2ExitInitializationMode.</p>
+option adds; a duty schedule adds the gains of its points 2 ... N as <code>L&lt;k&gt;_*</code>
+and their duties as <code>schedule_u&lt;k&gt;</code>, and a bank its other designs as
+<code>b&lt;b&gt;_*</code>. To change them, design and build again: <code>cosim design [options]
+--json d.json</code> prints and verifies the design, then <code>cosim build --design d.json
+--out DIR</code> writes FMUs whose start values are that design's (gains, structure,
+<code>design_step</code>, sub-step, schedule). They are fixed parameters, settable before
+initialization, but a schedule has up to 198 gains: take them from the design record. A gain
+whose error does not decay, a schedule that does not cover [0, 1] or does not increase, and a
+bank with two designs for one sample time are refused by fmi2ExitInitializationMode.</p>
 <h3>Other vehicle parameters need a new design</h3>
 <p>The gain is computed for the Table 1 values of the observer's model. Changing a mass, a
 stiffness or the damper's parameters in the observer without a new gain leaves a gain designed
@@ -354,11 +356,15 @@ for another vehicle: redesign with the new values, <code>cosim design --params n
 d.json</code>, then <code>cosim build --params new.toml --design d.json</code> (the plant's and
 the observer's start values both come from the file).</p>
 <h3>Sample time</h3>
-<p>Run the observer at the communication step its design was made for: a discrete design
-(<code>design_step</code> Ts &gt; 0, the default is 1 ms) is optimal at steps of Ts (another
-step is taken and warned about once); design for your rate with <code>cosim design --sample-time
-Ts</code>. A continuous gain (<code>design_step</code> 0) runs at any step; it is tested from
-0.1 to 10 ms.</p>
+<p>The FMUs built without a design carry the default design at 1, 2, 5 and 10 ms and take, at
+every step, the one made for that step (a step with no design of its own takes the nearest,
+warned once). A design of your own (<code>design_step</code> Ts &gt; 0) is optimal at steps of
+Ts, and another step is taken and warned about once: design for your rate with <code>cosim
+design --sample-time Ts</code>, or for several rates and build them into one FMU with
+<code>cosim build --design</code> repeated. A continuous gain (<code>design_step</code> 0) runs
+at any step; it is tested from 0.1 to 10 ms. A tool that steps faster than the observer samples
+sets <code>sampling = 1</code>: the observer then samples every design_step on its own
+clock.</p>
 <h3>Signs and units of the accelerations</h3>
 <p>acc_s and acc_us are in m/s2, positive upwards (the axis of z_s, z_us and the road height
 z_r), and gravity is removed: they are deviations from the static equilibrium, 0 at rest. A
