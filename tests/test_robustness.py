@@ -23,7 +23,7 @@ SHORT = {"scenario.duration": 3.0}  # s: a short run of a shipped case, for the 
 
 def test_shipped_suite_loads() -> None:
     suite = load_suite()
-    assert len(suite.cases) == 61 and suite.ablations
+    assert len(suite.cases) == 64 and suite.ablations
     assert {e.name for e in suite.baselines} == {"kalman", "ekf"}
     names = [c.name for c in suite.cases]
     assert "rough, random PWM, 5 ms" in names and "wheelhop, fixed PWM, 1 ms" in names
@@ -31,6 +31,7 @@ def test_shipped_suite_loads() -> None:
     # damper, miscalibrated sensors, 1 to 10 ms
     for name in ("potholes, full-range PWM, 2 ms", "bumps, on/off PWM, 10 ms",
                  "rough, skyhook duty, 5 ms", "bumps, groundhook duty, 5 ms",
+                 "potholes, force-tracking duty, 5 ms",
                  "wheelhop, full-range PWM, 5 ms, damper fading 25 %",
                  "rough, full-range PWM, 5 ms, scale factors -3 / +3 %"):
         assert name in names
