@@ -13,7 +13,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.fmu import reference as ref
 from cosim.fullcar.reference import run_fullcar
-from cosim.fullcar.vehicle import CORNERS, Vehicle, VehicleError, default_vehicle
+from cosim.vehicle.car import CORNERS, Vehicle, VehicleError, default_vehicle
 from cosim.vehicle.dampers import plant_defaults
 from fmu_host import rel_error, slave, start
 

@@ -33,7 +33,7 @@ MINGW = "x86_64-w64-mingw32-gcc"
 STEPS, STEP = 2000, 1e-3
 #: Input signals by unit: (offset, amplitude, frequency in Hz) of a triangle wave.
 INPUTS = {"m": (0.0, 0.005, 1.3), "m/s": (0.0, 0.05, 2.1), "m/s2": (0.0, 2.0, 7.0),
-          "1": (0.25, 0.15, 0.5), "N": (0.0, 20.0, 3.7)}
+          "1": (0.25, 0.15, 0.5), "N": (0.0, 20.0, 3.7), "rad/s": (0.0, 0.05, 1.7)}
 #: The cases per model: the FMU's Integer/Real parameters by name (the built start values
 #: otherwise). Each runs STEPS steps.
 CASES: dict[str, list[dict[str, float]]] = {
@@ -47,6 +47,7 @@ CASES: dict[str, list[dict[str, float]]] = {
     "fullcar": [{"road_input": 1}, {"road_input": 1, "damper_model": 2, "damper_lag": 1,
                                     "tyre_liftoff": 1}],
     "controller": [{"law": 1}, {"law": 3, "sample_time": 0.005}, {"law": 2}],
+    "carobserver": [{}, {"input_hold": 0, "predict_substep": 0.0}],
 }
 
 

@@ -25,7 +25,7 @@ from cosim.fullcar.scenario import (
     shipped_car_scenarios,
 )
 from cosim.fullcar.table import ScenarioRun, format_table, run_table, write_table
-from cosim.fullcar.vehicle import CORNERS
+from cosim.vehicle.car import CORNERS
 from cosim.master import Component, CoSimulation, System, SystemDefinitionError, simulate
 
 README = Path(__file__).resolve().parents[1] / "README.md"

@@ -38,6 +38,12 @@ def _probe(cache: Path) -> dict:
     return json.loads(out.strip().splitlines()[-1])
 
 
+def _kept(cache: Path) -> list[Path]:
+    """The kept quarter-car designs (the FMU build keeps the car observer's beside)."""
+    return [p for p in (cache / "designs").glob("*.json")
+            if "format" not in json.loads(p.read_text(encoding="utf-8")).get("record", {})]
+
+
 def test_a_kept_design_is_read_back_to_the_bit_without_a_solver(tmp_path: Path) -> None:
     first = _probe(tmp_path)
     second = _probe(tmp_path)
@@ -45,12 +51,14 @@ def test_a_kept_design_is_read_back_to_the_bit_without_a_solver(tmp_path: Path) 
     assert first["loaded"] == ["cvxpy", "scipy.linalg", "slycot"]
     assert second["loaded"] == []  # read back, its digest checked: no solver, no verification
     assert first["design"] == second["design"] and first["same"] and second["same"]
-    assert len(list((tmp_path / "designs").glob("*.json"))) == 1
+    assert len(_kept(tmp_path)) == 1
+    # and the full-vehicle observer's default design the FMU build takes, kept beside it
+    assert len(list((tmp_path / "designs").glob("*.json"))) == 2
 
 
 def test_a_corrupt_kept_design_is_solved_again(tmp_path: Path) -> None:
     first = _probe(tmp_path)
-    (path,) = (tmp_path / "designs").glob("*.json")
+    (path,) = _kept(tmp_path)
     path.write_text("{not json", encoding="utf-8")
     again = _probe(tmp_path)
     assert "cvxpy" in again["loaded"]
@@ -63,7 +71,7 @@ def test_an_altered_or_old_kept_design_is_solved_again(tmp_path: Path) -> None:
     """A kept design whose record no longer matches its digest (or a plain record, as the
     cache held before digests) is never used unverified: it is solved again."""
     first = _probe(tmp_path)
-    (path,) = (tmp_path / "designs").glob("*.json")
+    (path,) = _kept(tmp_path)
     kept = json.loads(path.read_text(encoding="utf-8"))
     kept["record"]["L"][0][0] *= 1.5  # an altered gain: no longer the verified record
     path.write_text(json.dumps(kept), encoding="utf-8")

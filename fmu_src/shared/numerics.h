@@ -62,7 +62,7 @@ static inline void cosim_cis_cycles(double u, double *c, double *s)
     *s = sin(a);
 }
 
-#define COSIM_EXPM_MAX 36
+#define COSIM_EXPM_MAX 48
 
 /* c = a * b for n x n row-major matrices (c must not alias a or b). */
 static inline void cosim_matmul(int n, const double *a, const double *b, double *c)

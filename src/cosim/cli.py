@@ -181,18 +181,23 @@ def _run_design(args: argparse.Namespace) -> int:
 def _add_build(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "build",
-        help="build the six FMI 2.0 co-simulation FMUs",
+        help="build the eight FMI 2.0 co-simulation FMUs",
         description="Compile and package HinfObserver, QoVPlant, RoadProfile, PwmSignal, "
-        "SensorChain and FullVehiclePlant "
+        "SensorChain, FullVehiclePlant, SemiActiveController and FullVehicleObserver "
         "(.fmu with linux64 binary, sources/, documentation and a reference result). The "
         "observer's gain start values come from --design, else from the default design "
         "(the one `cosim design` prints) at each of 1, 2, 5 and 10 ms: the FMU takes the "
-        "design of the step it is stepped at. Cached: only stale FMUs are rebuilt.",
+        "design of the step it is stepped at. The full-vehicle observer's come from "
+        "--car-design, else from the default car design at 1 ms. Cached: only stale FMUs "
+        "are rebuilt.",
     )
     p.add_argument("--design", metavar="JSON", default=None, action="append",
                    help="design record written by `cosim design --json` (re-verified); give "
                    "it up to four times, for designs of other sample times, and the FMU "
                    "takes the one of the step it is stepped at")
+    p.add_argument("--car-design", metavar="JSON", default=None,
+                   help="full-vehicle observer design record (cosim.design.car_record, "
+                   "re-verified) for FullVehicleObserver's start values")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: the per-user FMU cache, $COSIM_CACHE_DIR or e.g. "
                    "~/.cache/cosim-er-observer)")
@@ -213,6 +218,8 @@ def _run_build(args: argparse.Namespace) -> int:
 
     from cosim.design import ObserverDesign
     from cosim.design.bank import bank_parameters
+    from cosim.design.car_record import CarObserverDesign
+    from cosim.experiments.designs import default_car_design
     from cosim.experiments.experiment import default_bank
     from cosim.fmu import build_fmus
     from cosim.fmu.build import (
@@ -229,9 +236,12 @@ def _run_build(args: argparse.Namespace) -> int:
                else default_bank(args.params))
     starts = bank_parameters(designs)
     params = load_parameter_file(args.params).params if args.params else None
+    car = (CarObserverDesign.from_json(args.car_design) if args.car_design
+           else default_car_design(args.params))
     fmus = build_fmus(Path(args.out) if args.out else None, params=params,
                       observer_starts=starts, force=args.force,
-                      platforms=[p for p in platforms if p not in missing])
+                      platforms=[p for p in platforms if p not in missing],
+                      car_starts=car.fmu_parameters())
     for name, path in fmus.items():
         print(f"{name:<10} {path}")
     if missing:  # the others are built: say what is missing, and fail

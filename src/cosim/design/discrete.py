@@ -89,11 +89,17 @@ VERIFY_SLOPES = 11
 
 
 class Vertex(NamedTuple):
-    """A slope of the damper at which a gain is designed: rho (N, the slope of F_NL u' in
-    J x), and whether its H2 / H-infinity conditions are asked there (else decay only)."""
+    """The damper slopes at which a gain is designed: rho (N, the slope of F_NL u' in J x;
+    one per damper, or one for all), and whether its H2 / H-infinity conditions are asked
+    there (else decay only)."""
 
-    rho: float
+    rho: float | tuple[float, ...]
     performance: bool
+
+
+def noise_std(params: Parameters) -> np.ndarray:
+    """The sensor noise std of a quarter car's two accelerometers (eq 7 dC), m/s^2."""
+    return np.asarray(params.dC, dtype=float)
 
 
 def design_discrete(params: Parameters, settings: DesignSettings,
@@ -112,13 +118,14 @@ def design_discrete(params: Parameters, settings: DesignSettings,
         raise DesignError(f"predict_substep = {s.predict_substep:g} s is below sample_time / "
                           f"{MAX_SUBSTEPS} (the FMU's most sub-steps)")
     model = observer_model(params, s.structure)
+    dv = noise_std(params)
     start = time.perf_counter()
     duties = schedule_duties(s)
     gains, values, lyapunov, status = [], [], [], "optimal"
     for u in duties:
         try:
-            K, value, status, P = _design_point(model, params, s,
-                                                point_vertices(s, params, u), solver)
+            K, value, status, P = design_gain(model, dv, s, point_vertices(s, params, u),
+                                              solver)
         except DesignError as exc:
             if len(duties) == 1:
                 raise
@@ -168,33 +175,35 @@ def point_vertices(s: DesignSettings, params: Parameters, u: float) -> list[Vert
     return [Vertex(0.0, True)] + ([Vertex(u * params.f_c, True)] if u > 0.0 else [])
 
 
-def _design_point(model: ObserverModel, params: Parameters, s: DesignSettings,
-                  vertices: list[Vertex], solver: str
-                  ) -> tuple[np.ndarray, float, str, np.ndarray]:
+def design_gain(model: ObserverModel, dv: np.ndarray, s: DesignSettings,
+                vertices: list[Vertex], solver: str, retry: bool = True
+                ) -> tuple[np.ndarray, float, str, np.ndarray]:
     """(K, value, solver status, P) of one gain at the vertices: value is the H-infinity
     norm's bound (hinf, mixed) or the H2 objective (h2) of the LMIs; P is the symmetric part
     of the slack G, in physical coordinates. The LMIs are scaled at the nominal model; when the
-    solver fails there, at each other vertex in turn."""
+    solver fails there, at each other vertex in turn. ``retry``: an inaccurate solution is
+    solved again with the RETRIES settings (else it is taken as it is, to the verification)."""
     for ref in range(len(vertices)):
         try:
-            return _design_scaled(model, params, s, vertices, solver, ref)
+            return _design_scaled(model, dv, s, vertices, solver, ref, retry)
         except DesignError as exc:
             if ref + 1 == len(vertices) or "numerical trouble" not in str(exc):
                 raise
     raise AssertionError("unreachable")
 
 
-def _design_scaled(model: ObserverModel, params: Parameters, s: DesignSettings,
-                   vertices: list[Vertex], solver: str, ref: int
+def _design_scaled(model: ObserverModel, dv: np.ndarray, s: DesignSettings,
+                   vertices: list[Vertex], solver: str, ref: int, retry: bool = True
                    ) -> tuple[np.ndarray, float, str, np.ndarray]:
-    plant = _DiscretePlant(model, params, s, vertices, ref)
+    plant = _DiscretePlant(model, dv, s, vertices, ref)
+    plant.retry = retry
     gamma_bound = None
     if s.method == "mixed":
         gamma_best, _, _ = _solve(plant, "hinf", None, solver)
         gamma_bound = s.mixed_bound * gamma_best
         value, (Gs, Y), status = _solve(plant, "h2", None, solver)
         K = plant.T @ np.linalg.solve(Gs, Y)
-        if _worst_hinf(model, K, s, params, vertices) > gamma_bound * (1.0 - VERIFY_RTOL):
+        if _worst_hinf(model, K, s, dv, vertices) > gamma_bound * (1.0 - VERIFY_RTOL):
             try:  # the H2 optimum breaks the bound
                 value, (Gs, Y), status = _solve(plant, "mixed", gamma_bound, solver)
             except DesignError as exc:
@@ -221,26 +230,40 @@ def substeps(ts: float, substep: float) -> int:
     return math.ceil(need - 1e-9) if need > 1.0 else 1
 
 
+def _slopes(model: ObserverModel, rho: float | tuple[float, ...]) -> np.ndarray:
+    """rho as one slope per damper (a scalar: the same for every damper)."""
+    k = model.B.shape[1]
+    r = np.asarray(rho, dtype=float).reshape(-1)
+    return np.full(k, float(r[0])) if r.size == 1 else r
+
+
+def vertex_matrix(model: ObserverModel, rho: float | tuple[float, ...]) -> np.ndarray:
+    """A + B diag(rho) J: the error dynamics linearised where the dampers' slopes are rho."""
+    return model.A + model.B @ np.diag(_slopes(model, rho)) @ model.J
+
+
 def prediction_map(model: ObserverModel, ts: float, substep: float = 0.0,
-                   rho: float = 0.0) -> np.ndarray:
-    """The prediction's linearised transition over ts where the damper's slope is rho:
-    (e^(A d) + rho Bd J)^M over M sub-steps of d = ts / M (M = 1: e^((A + rho B J) ts)'s
-    held-input counterpart e^(A ts) + rho Bd J; rho = 0: e^(A ts))."""
+                   rho: float | tuple[float, ...] = 0.0) -> np.ndarray:
+    """The prediction's linearised transition over ts where the dampers' slopes are rho:
+    (e^(A d) + Bd diag(rho) J)^M over M sub-steps of d = ts / M (M = 1: the held-input
+    counterpart of e^((A + B rho J) ts); rho = 0: e^(A ts))."""
     m = substeps(ts, substep)
-    if m == 1 and rho == 0.0:
+    r = _slopes(model, rho)
+    if m == 1 and not np.any(r):
         return _expm(model.A, ts)
-    n = model.n
+    n, k = model.n, model.B.shape[1]
     h = ts / m
-    big = np.zeros((n + 1, n + 1))
+    big = np.zeros((n + k, n + k))
     big[:n, :n] = model.A * h
-    big[:n, n] = model.B[:, 0] * h
+    big[:n, n:] = model.B * h
     e = _expm_plain(big)
-    step = e[:n, :n] + rho * np.outer(e[:n, n], model.J[0])
+    step = e[:n, :n] + sum(r[j] * np.outer(e[:n, n + j], model.J[j]) for j in range(k))
     return np.linalg.matrix_power(step, m)
 
 
 def closed_loop(model: ObserverModel, K: np.ndarray, ts: float, A: np.ndarray | None = None,
-                *, substep: float = 0.0, rho: float | None = None) -> np.ndarray:
+                *, substep: float = 0.0, rho: float | tuple[float, ...] | None = None
+                ) -> np.ndarray:
     """(I - K C) Phi: the error dynamics of the a posteriori filter; Phi is e^(A Ts) of the
     given A (default the model's), or the prediction map at slope rho."""
     if rho is not None:
@@ -270,34 +293,34 @@ class _Matrices(NamedTuple):
 def _error_matrices(design: ObserverDesign) -> _Matrices:
     model = observer_model(design.params, design.settings.structure)
     return _closed_loop_matrices(model, design.sample_time * np.asarray(design.L),
-                                 design.settings, design.params)
+                                 design.settings, noise_std(design.params))
 
 
 def _closed_loop_matrices(model: ObserverModel, K: np.ndarray, s: DesignSettings,
-                          params: Parameters, rho: float = 0.0) -> _Matrices:
+                          dv: np.ndarray, rho: float | tuple[float, ...] = 0.0) -> _Matrices:
     ts = s.sample_time
     Bw = process_input(model, s, ts, rho)
     ImKC = np.eye(model.n) - K @ model.C
-    Dv = np.diag(params.dC)
+    Dv = np.diag(dv)
     B = np.hstack([ImKC @ Bw, -K @ Dv])
     A = closed_loop(model, K, ts, substep=s.predict_substep, rho=rho)
-    return _Matrices(A, B, model.cF, np.zeros((1, B.shape[1])))
+    return _Matrices(A, B, model.cF, np.zeros((model.cF.shape[0], B.shape[1])))
 
 
-def _worst_hinf(model: ObserverModel, K: np.ndarray, s: DesignSettings, params: Parameters,
+def _worst_hinf(model: ObserverModel, K: np.ndarray, s: DesignSettings, dv: np.ndarray,
                 vertices: list[Vertex]) -> float:
-    return max(_hinf(_closed_loop_matrices(model, K, s, params, v.rho))
+    return max(_hinf(_closed_loop_matrices(model, K, s, dv, v.rho))
                for v in vertices if v.performance)
 
 
-def _norms(model: ObserverModel, K: np.ndarray, s: DesignSettings, params: Parameters,
-           vertices: list[Vertex]) -> tuple[float, float]:
+def norms(model: ObserverModel, K: np.ndarray, s: DesignSettings, dv: np.ndarray,
+          vertices: list[Vertex]) -> tuple[float, float]:
     """The worst H-infinity and H2 norms of the force error over the performance vertices."""
     hinf = h2 = 0.0
     for v in vertices:
         if not v.performance:
             continue
-        sys_ = _closed_loop_matrices(model, K, s, params, v.rho)
+        sys_ = _closed_loop_matrices(model, K, s, dv, v.rho)
         hinf = max(hinf, _hinf(sys_))
         with warnings.catch_warnings():  # slow offset modes: an ill-conditioned solve
             warnings.simplefilter("ignore")
@@ -329,7 +352,7 @@ def verify_discrete(design: ObserverDesign) -> tuple[float, float]:
         return _verify_schedule(design, model, r)
     for v in point_vertices(s, design.params, 0.0):
         _check_decay(design, model, ts * L, v.rho, r, "")
-    hinf, h2 = _norms(model, ts * L, s, design.params, [Vertex(0.0, True)])
+    hinf, h2 = norms(model, ts * L, s, noise_std(design.params), [Vertex(0.0, True)])
     if s.method in ("hinf", "mixed") and not hinf <= design.gamma * (1.0 + VERIFY_RTOL) + 1e-12:
         raise DesignError(
             f"design verification failed: H-infinity norm {hinf:.6g} > gamma = "
@@ -373,7 +396,7 @@ def _verify_schedule(design: ObserverDesign, model: ObserverModel, r: float
             for rho in np.linspace(0.0, um * p.f_c, VERIFY_SLOPES):
                 _check_decay(design, model, Km, float(rho), r,
                              f" at duty {um:g} (interpolated), slope {rho:.4g} N")
-        hk, h2k = _norms(model, K, s, p, point_vertices(s, p, float(u)))
+        hk, h2k = norms(model, K, s, noise_std(p), point_vertices(s, p, float(u)))
         if s.method != "h2" and not hk <= gammas[k] * (1.0 + VERIFY_RTOL) + 1e-12:
             raise DesignError(
                 f"design verification failed: H-infinity norm {hk:.6g} > gamma = "
@@ -382,14 +405,27 @@ def _verify_schedule(design: ObserverDesign, model: ObserverModel, r: float
     return hinf, h2
 
 
-def process_input(model: ObserverModel, s: DesignSettings, ts: float, rho: float = 0.0
-                  ) -> np.ndarray:
+def disturbance_weights(model: ObserverModel, s: DesignSettings) -> list[float]:
+    """The intensity of each disturbance of ``model`` (its names: road..., model_error...,
+    bias...): road_weight, model_error_weight, bias_weight."""
+    def weight(name: str) -> float:
+        if name.startswith("road"):
+            return s.road_weight
+        if name.startswith("model_error"):
+            return s.model_error_weight
+        return s.bias_weight
+
+    return [weight(n) for n in model.disturbances]
+
+
+def process_input(model: ObserverModel, s: DesignSettings, ts: float,
+                  rho: float | tuple[float, ...] = 0.0) -> np.ndarray:
     """Bw with Bw Bw^T the covariance over one sample of the white process disturbances of
     intensities road_weight, model_error_weight and bias_weight (Van Loan 1978), through the
-    dynamics linearised where the damper's slope is rho."""
-    q = [s.road_weight, s.model_error_weight] + [s.bias_weight] * (model.G.shape[1] - 2)
+    dynamics linearised where the dampers' slopes are rho."""
+    q = disturbance_weights(model, s)
     n = model.n
-    A = model.A if rho == 0.0 else model.slope_vertex(rho)
+    A = model.A if not np.any(_slopes(model, rho)) else vertex_matrix(model, rho)
     M = np.zeros((2 * n, 2 * n))
     M[:n, :n] = -A * ts
     M[:n, n:] = model.G @ np.diag(q) @ model.G.T * ts
@@ -410,12 +446,12 @@ def process_input(model: ObserverModel, s: DesignSettings, ts: float, rho: float
 class _DiscretePlant:
     """The design's matrices at its vertices in the scaled coordinates x = T x_s."""
 
-    def __init__(self, model: ObserverModel, params: Parameters, s: DesignSettings,
+    def __init__(self, model: ObserverModel, dv: np.ndarray, s: DesignSettings,
                  vertices: list[Vertex], ref: int = 0) -> None:
         ts = s.sample_time
         Ad = [prediction_map(model, ts, s.predict_substep, v.rho) for v in vertices]
         Bw = [process_input(model, s, ts, v.rho) for v in vertices]
-        Dv = np.diag(params.dC)
+        Dv = np.diag(dv)
         C = model.C
         # the scaling's covariance gives F_ER a model error even when the design has none:
         # without it F_ER's prior variance is zero, and the coordinates degenerate; scaled at
@@ -437,6 +473,7 @@ class _DiscretePlant:
         self.Dv = Dv
         self.r = math.exp(-s.decay * ts)
         self.n = model.n
+        self.retry = True  # an inaccurate solution is solved again (RETRIES)
 
 
 def _prior_covariance(Ad: np.ndarray, C: np.ndarray, Bw: np.ndarray, Dv: np.ndarray
@@ -458,9 +495,9 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
     classical conditions; each P of its own makes the mixed design far less conservative.
     The norm conditions hold at every performance vertex (the worst is minimised); the
     other vertices ask for the decay only."""
-    n = plant.n
+    n, m, p = plant.n, plant.C.shape[0], plant.cF.shape[0]
     G = cp.Variable((n, n))
-    Y = cp.Variable((n, 2))
+    Y = cp.Variable((n, m))
     cons = []
     g: cp.Variable | float | None = None
     if method == "hinf":
@@ -483,25 +520,25 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
                         >> MARGIN * np.eye(2 * n))
         if not perf:
             continue
-        nb = Bw.shape[1] + 2
+        nb = Bw.shape[1] + m
         GB = cp.hstack([G @ Bw - Y @ plant.C @ Bw, -Y @ plant.Dv])
         if isinstance(g, cp.Variable):  # discrete bounded-real lemma, gamma free
             Pi = lyap()
             M = cp.bmat([
-                [S - Pi, GA, GB, np.zeros((n, 1))],
+                [S - Pi, GA, GB, np.zeros((n, p))],
                 [GA.T, Pi, np.zeros((n, nb)), plant.cF.T],
-                [GB.T, np.zeros((nb, n)), g * np.eye(nb), np.zeros((nb, 1))],
-                [np.zeros((1, n)), plant.cF, np.zeros((1, nb)), g * np.eye(1)],
+                [GB.T, np.zeros((nb, n)), g * np.eye(nb), np.zeros((nb, p))],
+                [np.zeros((p, n)), plant.cF, np.zeros((p, nb)), g * np.eye(p)],
             ])
             cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
         elif g is not None:  # the same for a given gamma, normalised: ||T / gamma|| < 1
             Pi = lyap()
             r = 1.0 / math.sqrt(g)
             M = cp.bmat([
-                [S - Pi, GA, r * GB, np.zeros((n, 1))],
+                [S - Pi, GA, r * GB, np.zeros((n, p))],
                 [GA.T, Pi, np.zeros((n, nb)), r * plant.cF.T],
-                [r * GB.T, np.zeros((nb, n)), np.eye(nb), np.zeros((nb, 1))],
-                [np.zeros((1, n)), r * plant.cF, np.zeros((1, nb)), np.eye(1)],
+                [r * GB.T, np.zeros((nb, n)), np.eye(nb), np.zeros((nb, p))],
+                [np.zeros((p, n)), r * plant.cF, np.zeros((p, nb)), np.eye(p)],
             ])
             cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
         if method in ("h2", "mixed"):  # H2: P >= observability Gramian, Z >= Bcl^T P Bcl
@@ -520,7 +557,7 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
         cons += [z <= t for z in traces]
         objective = t
     problem = cp.Problem(cp.Minimize(objective), cons)
-    status = _solve_problem(problem, solver, method)
+    status = _solve_problem(problem, solver, method, plant.retry)
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or G.value is None:
         raise DesignError(
             f"discrete {method} LMIs infeasible (status {status}): no gain makes the error "
@@ -539,8 +576,9 @@ RETRIES: dict[str, tuple[dict[str, object], ...]] = {
 }
 
 
-def _solve_problem(problem: cp.Problem, solver: str, method: str) -> str:
-    """Solve, retrying with the RETRIES settings while the solver fails or is inaccurate."""
+def _solve_problem(problem: cp.Problem, solver: str, method: str, retry: bool = True) -> str:
+    """Solve, retrying with the RETRIES settings while the solver fails (or, with ``retry``,
+    is inaccurate)."""
     status = "solver_error"
     for options in RETRIES.get(solver, ({},)):
         with warnings.catch_warnings():
@@ -550,7 +588,8 @@ def _solve_problem(problem: cp.Problem, solver: str, method: str) -> str:
             except cp.error.SolverError:
                 continue
         status = str(problem.status)
-        if status in (cp.OPTIMAL, cp.INFEASIBLE):
+        if status in (cp.OPTIMAL, cp.INFEASIBLE) or (not retry and problem.value is not None
+                                                     and math.isfinite(problem.value)):
             return status
     if status == "solver_error":
         raise DesignError(f"solver {solver} failed (numerical trouble) on the discrete "

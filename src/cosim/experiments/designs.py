@@ -30,34 +30,53 @@ import tempfile
 from collections.abc import Callable
 from importlib.resources import files
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from cosim import __version__
 from cosim.design import ObserverDesign
+from cosim.design.car_record import CarObserverDesign
 from cosim.errors import CosimUserError
 from cosim.fmu import cache_dir
 
 if TYPE_CHECKING:
+    from cosim.vehicle.car import Vehicle
+    from cosim.vehicle.car_observer_model import CarSensors
+    from cosim.vehicle.design_settings import DesignSettings
     from cosim.vehicle.params import Parameters
 
-_MEMO: dict[str, ObserverDesign] = {}
+_MEMO: dict[str, Any] = {}
 #: Layout of a kept design file (its record, the record's digest).
 CACHE_FORMAT = "cosim-kept-design-1"
 _MAX_MEMO = 256
+T = TypeVar("T")
+#: The sample time of the FullVehicleObserver FMU's default design (its start values), s.
+DEFAULT_CAR_STEP = 0.001
 
 
 def cached_design(params: Parameters, settings: Any,
                   make: Callable[[], ObserverDesign]) -> ObserverDesign:
     """The verified design for ``params`` and ``settings`` (a frozen dataclass of design
     settings: its repr is part of the key); ``make()`` solves it when new."""
-    key = design_key(params, settings)
+    return cached_record(design_key(params, settings), make, _observer_design)
+
+
+def _observer_design(record: dict[str, Any], source: str) -> ObserverDesign:
+    return ObserverDesign.from_dict(record, source, reverify=False)
+
+
+def cached_record(key: str, make: Callable[[], T],
+                  parse: Callable[[dict[str, Any], str], T]) -> T:
+    """The verified design record of ``key`` (:func:`source_key`): from this process's memo,
+    else from the cache folder (``parse(record, path)`` rebuilds it without verifying again),
+    else ``make()`` solves and verifies it and it is kept. ``make()``'s result has
+    ``to_dict()``."""
     found = _MEMO.get(key)
     if found is None:
         path = cache_dir() / "designs" / f"{key}.json"
-        found = _read(path)
+        found = _read(path, parse)
         if found is None:
             found = make()
-            _write(found, path)
+            _write(found.to_dict(), path)  # type: ignore[attr-defined]
         if len(_MEMO) >= _MAX_MEMO:
             _MEMO.clear()
         _MEMO[key] = found
@@ -66,10 +85,20 @@ def cached_design(params: Parameters, settings: Any,
 
 def design_key(params: Parameters, settings: Any) -> str:
     """Hash of what a design depends on: inputs, package version, design source code."""
-    h = hashlib.sha256(f"{__version__}\0{params!r}\0{settings!r}".encode())
-    pkg = files("cosim.design")
-    for name in sorted(p.name for p in pkg.iterdir() if p.name.endswith(".py")):
-        h.update(name.encode() + b"\0" + (pkg / name).read_bytes())
+    return source_key(f"{params!r}\0{settings!r}", ("cosim.design",))
+
+
+def source_key(inputs: str, packages: tuple[str, ...], modules: tuple[str, ...] = ()) -> str:
+    """Hash of a design's inputs (their exact reprs), the package version, the source of
+    every module of ``packages`` and of the ``modules`` (dotted names)."""
+    h = hashlib.sha256(f"{__version__}\0{inputs}".encode())
+    for package in packages:
+        pkg = files(package)
+        for name in sorted(p.name for p in pkg.iterdir() if p.name.endswith(".py")):
+            h.update(name.encode() + b"\0" + (pkg / name).read_bytes())
+    for module in modules:
+        package, _, name = module.rpartition(".")
+        h.update(module.encode() + b"\0" + (files(package) / f"{name}.py").read_bytes())
     return h.hexdigest()[:32]
 
 
@@ -77,7 +106,7 @@ def _digest(record: dict[str, Any]) -> str:
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
-def _read(path: Path) -> ObserverDesign | None:
+def _read(path: Path, parse: Callable[[dict[str, Any], str], T]) -> T | None:
     if not path.is_file():
         return None
     try:
@@ -85,13 +114,12 @@ def _read(path: Path) -> ObserverDesign | None:
         record = kept["record"]
         if kept.get("format") != CACHE_FORMAT or kept.get("sha256") != _digest(record):
             return None
-        return ObserverDesign.from_dict(record, str(path), reverify=False)
+        return parse(record, str(path))
     except (CosimUserError, OSError, ValueError, TypeError, KeyError):
         return None  # unreadable, altered or refused: solve again (and overwrite)
 
 
-def _write(design: ObserverDesign, path: Path) -> None:
-    record = design.to_dict()
+def _write(record: dict[str, Any], path: Path) -> None:
     kept = {"format": CACHE_FORMAT, "sha256": _digest(record), "record": record}
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -101,3 +129,33 @@ def _write(design: ObserverDesign, path: Path) -> None:
         os.replace(tmp, path)
     except OSError:
         pass  # a read-only cache costs a solve per process, nothing else
+
+
+def car_observer_design(vehicle: Vehicle, settings: DesignSettings,
+                        sensors: CarSensors | None = None) -> CarObserverDesign:
+    """The verified full-vehicle observer design of a car, settings (discrete, sample time
+    resolved) and sensors, solved once per user and kept (:mod:`cosim.experiments.designs`)."""
+    from cosim.vehicle.car_observer_model import CarSensors
+
+    se = sensors or CarSensors()
+    key = source_key(f"{vehicle!r}\0{settings!r}\0{se!r}", ("cosim.design",),
+                     ("cosim.vehicle.car_observer_model", "cosim.vehicle.car"))
+
+    def make() -> CarObserverDesign:
+        from cosim.design.car import design_car_observer  # cvxpy on first use only
+
+        return design_car_observer(vehicle, settings, se)
+
+    return cached_record(key, make,
+                         lambda rec, src: CarObserverDesign.from_dict(rec, src, reverify=False))
+
+
+def default_car_design(params_file: str | Path | None = None) -> CarObserverDesign:
+    """The full-vehicle observer of a parameter file's car (default: the shipped one) at
+    1 ms with the production sensors and the file's design settings (the FMU's start
+    values)."""
+    from cosim.vehicle.carfile import load_car
+    from cosim.vehicle.params import load_parameter_file
+
+    pf = load_parameter_file(params_file)
+    return car_observer_design(load_car(pf.path), pf.design.for_step(DEFAULT_CAR_STEP))

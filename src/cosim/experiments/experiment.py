@@ -22,7 +22,7 @@ import numpy as np
 from cosim.design import ObserverDesign, design
 from cosim.design.bank import DEFAULT_BANK_STEPS, bank_parameters
 from cosim.errors import CosimUserError
-from cosim.experiments.designs import cached_design
+from cosim.experiments.designs import cached_design, default_car_design
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.sampled import XHAT0, ObserverStepper, estimate, observer_parameters
 from cosim.experiments.scenario import Scenario
@@ -138,9 +138,10 @@ def ensure_fmus(out_dir: str | Path | None = None,
                 design: ObserverDesign | None = None) -> dict[str, Path]:
     """Build whatever is stale; the observer's start values (gains, structure, design step)
     come from ``design``, else from the default bank (the default design at 1, 2, 5 and
-    10 ms)."""
+    10 ms); the FullVehicleObserver's from the default car design (1 ms)."""
     starts = bank_parameters([design] if design is not None else default_bank())
-    return build_fmus(Path(out_dir) if out_dir else None, observer_starts=starts)
+    return build_fmus(Path(out_dir) if out_dir else None, observer_starts=starts,
+                      car_starts=default_car_design().fmu_parameters())
 
 
 def scenario_design(scenario: Scenario) -> ObserverDesign:

@@ -39,6 +39,7 @@ IDENTIFIERS = {
     "sensor": "SensorChain",
     "fullcar": "FullVehiclePlant",
     "controller": "SemiActiveController",
+    "carobserver": "FullVehicleObserver",
 }
 
 __all__ = [

@@ -182,11 +182,13 @@ def declarations(
     observer_starts: Mapping[str, float] | None = None,
     models: Iterable[str] = MODELS,
     params: Parameters | None = None,
+    car_starts: Mapping[str, float | int] | None = None,
 ) -> dict[str, ModelDeclaration]:
-    """The resolved declarations of ``models``, with the observer's start overrides applied.
+    """The resolved declarations of ``models``, with the observers' start overrides applied.
 
     Without ``observer_starts`` (or without the L entries in it) the observer gain defaults
-    to :func:`placeholder_gain`.
+    to :func:`placeholder_gain`; without ``car_starts`` the FullVehicleObserver's to the
+    Kalman gain of :func:`cosim.design.car.placeholder_parameters`.
     """
     p = params if params is not None else load_parameters()
     out = {}
@@ -199,6 +201,12 @@ def declarations(
             # the placeholder only fills gains not given (scipy.signal takes ~0.9 s to import)
             starts = {} if set(gain_names()) <= set(given) else gain_starts(placeholder_gain(p))
             starts.update(given)
+        elif name == "carobserver":
+            if car_starts is None:
+                from cosim.design.car import placeholder_parameters
+
+                car_starts = placeholder_parameters()
+            starts = dict(car_starts)
         out[name] = load_declaration(FMU_SRC / name, params=p, starts=starts)
     return out
 
@@ -211,6 +219,7 @@ def build_fmus(
     force: bool = False,
     params: Parameters | None = None,
     platforms: Iterable[str] = DEFAULT_PLATFORMS,
+    car_starts: Mapping[str, float | int] | None = None,
 ) -> dict[str, Path]:
     """Build the FMUs of ``models``; return {model folder name: .fmu path}.
 
@@ -221,7 +230,8 @@ def build_fmus(
 
     They go to ``out_dir``, else to the per-user FMU cache (:mod:`cosim.fmu.cache`), in a
     sub-folder named by the build keys of the whole set. ``observer_starts`` overrides start
-    values of the observer's Real parameters (the ten ``L_ij`` gains and Table 1 values). A
+    values of the observer's Real parameters (the ten ``L_ij`` gains and Table 1 values),
+    ``car_starts`` those of the FullVehicleObserver (a car design's parameters). A
     model is rebuilt only when the hash of its sources, resolved declaration, build flags and
     generator differs from the one stored in the folder's ``build-hash.json`` (or the .fmu is
     missing, or ``force``).
@@ -230,7 +240,7 @@ def build_fmus(
     missing = unavailable(targets)
     if missing:
         raise PlatformUnavailable(unavailable_message(missing))
-    decls = declarations(observer_starts, models, params)
+    decls = declarations(observer_starts, models, params, car_starts)
     guids = {name: model_guid(decl) for name, decl in decls.items()}
     keys = {name: _build_key(decl, guids[name], targets) for name, decl in decls.items()}
     if out_dir is not None:

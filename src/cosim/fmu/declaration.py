@@ -14,7 +14,10 @@ last]`` expands the entry into one variable per k = first ... last, with ``{k}``
 and description replaced by k and value references vr, vr + 1, ... (the scheduled observer
 gains ``L{k}_11``); ``repeat = { b = [2, 4], k = [1, 9] }`` repeats over two indices, b the
 outer. The expanded variables are adjacent, so the C side reaches the k-th as
-``R_<name of first> + (k - first)`` (two indices: ``+ (b - b0) * nk + (k - k0)``).
+``R_<name of first> + (k - first)`` (two indices: ``+ (b - b0) * nk + (k - k0)``). An index
+may also run over a list of names: ``repeat = { s = ["z_def_fl", "dz_b"], m = ["acc_s_fl"] }``
+(the full-vehicle observer's gains ``K_<state>_<measurement>``), each name's position its
+offset.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from cosim.vehicle.params import Parameters
 FMU_SRC = fmu_src_dir()
 
 #: Model folders, in build order.
-MODELS = ("pwm", "road", "qov", "sensor", "observer", "fullcar", "controller")
+MODELS = ("pwm", "road", "qov", "sensor", "observer", "fullcar", "controller", "carobserver")
 
 TYPES = ("Real", "Integer", "Boolean")
 CAUSALITIES = ("parameter", "input", "output", "local")
@@ -65,6 +68,17 @@ UNITS: dict[str, dict[str, int]] = {
     "N.s/m": {"kg": 1, "s": -1},
     "m3": {"m": 3},
     "kg.m2": {"kg": 1, "m": 2},
+    "rad/s": {"rad": 1, "s": -1},
+    "m/s3": {"m": 1, "s": -3},
+    "1/s3": {"s": -3},
+    "s2": {"s": 2},
+    "m.s/rad": {"m": 1, "s": 1, "rad": -1},
+    "m/rad": {"m": 1, "rad": -1},
+    "rad.s/m": {"rad": 1, "s": 1, "m": -1},
+    "rad/(m.s)": {"rad": 1, "m": -1, "s": -1},
+    "N.s/rad": {"kg": 1, "m": 1, "s": -1, "rad": -1},
+    "m/(s.rad)": {"m": 1, "s": -1, "rad": -1},
+    "m/(s2.rad)": {"m": 1, "s": -2, "rad": -1},
 }
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -245,8 +259,7 @@ def _expanded(src: str, entries: Any) -> list[tuple[int, dict[str, Any]]]:
                                    "entry a description)")
         if isinstance(vr, bool) or not isinstance(vr, int):
             raise DeclarationError(f"{where}: vr must be an integer in [0, 2^32)")
-        for j, values in enumerate(itertools.product(*(range(a, b + 1)
-                                                       for a, b in ranges.values()))):
+        for j, values in enumerate(itertools.product(*ranges.values())):
             one = {key: v for key, v in e.items() if key != "repeat"}
             n, dsc = name, desc
             for key, v in zip(ranges, values, strict=True):
@@ -256,20 +269,28 @@ def _expanded(src: str, entries: Any) -> list[tuple[int, dict[str, Any]]]:
     return out
 
 
-def _ranges(where: str, rep: Any) -> dict[str, tuple[int, int]]:
-    """{placeholder: (first, last)} of a ``repeat``: [first, last] for {k}, or a table of
-    such ranges by placeholder, the first the outermost."""
+def _ranges(where: str, rep: Any) -> dict[str, list[Any]]:
+    """{placeholder: its values} of a ``repeat``: [first, last] for {k}, or a table of such
+    ranges or of name lists by placeholder, the first the outermost."""
     table = {"k": rep} if isinstance(rep, list) else rep
     if not isinstance(table, dict) or not table:
         raise DeclarationError(f"{where}: repeat must be [first, last] or a table of them")
-    out = {}
+    out: dict[str, list[Any]] = {}
     for key, r in table.items():
+        if not _NAME.match(key):
+            raise DeclarationError(f"{where}: repeat placeholder {key!r} is not a name")
+        if (isinstance(r, list) and 0 < len(r) <= MAX_REPEAT
+                and all(isinstance(v, str) and _NAME.match(v) for v in r)
+                and len(set(r)) == len(r)):
+            out[key] = list(r)
+            continue
         if not (isinstance(r, list) and len(r) == 2
                 and all(isinstance(k, int) and not isinstance(k, bool) for k in r)
-                and 0 <= r[0] <= r[1] < r[0] + MAX_REPEAT and _NAME.match(key)):
+                and 0 <= r[0] <= r[1] < r[0] + MAX_REPEAT):
             raise DeclarationError(f"{where}: repeat {key} must be [first, last], integers "
-                                   f"with 0 <= first <= last < first + {MAX_REPEAT}")
-        out[key] = (r[0], r[1])
+                                   f"with 0 <= first <= last < first + {MAX_REPEAT}, or a "
+                                   f"list of at most {MAX_REPEAT} distinct names")
+        out[key] = list(range(r[0], r[1] + 1))
     return out
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from cosim.fmu.rig_reference import damper
-from cosim.fullcar.vehicle import CORNERS, Vehicle
+from cosim.vehicle.car import CORNERS, Vehicle
 
 #: Recorded outputs per corner (FullVehiclePlant's names without the _<corner> suffix).
 CORNER_OUTPUTS = ("F_D", "F_ER", "z_def", "dz_def", "t_def", "F_tyre", "acc_s_clean",

@@ -5,21 +5,28 @@ A four-corner file (``[scenario] kind = "four-corners"``) holds what a scenario 
 options and noise, observer initial state, design settings), validated by the same rules,
 and what only a car has:
 
-- ``[vehicle]``: the FullVehiclePlant's geometry and corner masses (``wheelbase``,
-  ``track``, ``I_xx``, ``I_yy``, ``m_s`` and ``m_us`` as four values fl, fr, rl, rr); the
-  FMU's defaults otherwise;
+- ``[vehicle]``: changes to the car of the parameter file's ``[car]`` (its geometry and
+  corner masses: ``wheelbase``, ``track``, ``I_xx``, ``I_yy``, ``m_s`` and ``m_us`` as four
+  values fl, fr, rl, rr; :mod:`cosim.vehicle.carfile`);
 - ``[road]``: ``speed`` (m/s; with an ISO road its own ``speed``), from which the rear wheels
   see the front tracks wheelbase / speed later, or for bumps and potholes ``rear_delay``
   (s) instead (0: a four-post rig moving every wheel at once); ``sides`` of bumps and
   potholes (``both``, ``left`` or ``right``: the wheels of the other side roll on a level
   road); ``coherence_decay`` of the ISO road's right track (RoadProfile's).
 
+``[plant.vehicle]`` (the [vehicle] fields) makes the plant's car differ from the observers'
+(a rig-like car: inertias and corner loads off). A ``[sensors]`` section gives every
+accelerometer a SensorChain (as a rig-like quarter car's:
+filter, noise, offsets, ADC), and ``[scenario] sample_time`` a slower observer clock (the
+observers sample every sample_time on their own clock inside the car's co-simulation).
+
 From these it makes the four corner scenarios: corner c's road (its track and delay), its
-PWM (a random sequence seeded ``pwm.seed + c``), its plant noise (seeded ``noise_seed + c``,
-which is the FullVehiclePlant's noise of that corner) and its quarter car (Table 1 with the
-corner's masses). Each is a plain :class:`~cosim.experiments.scenario.Scenario`: the
-matching quarter car of the corner, which :func:`cosim.experiments.experiment.run_experiment`
-runs as it is. Errors name the file and the field.
+PWM (a random or on/off sequence seeded ``pwm.seed + c``), its plant noise (seeded
+``noise_seed + c``, which is the FullVehiclePlant's noise of that corner), its sensor chains
+(seeds moved by 2 c) and its quarter car (Table 1 with the corner's masses). Each is a plain
+:class:`~cosim.experiments.scenario.Scenario`: the matching quarter car of the corner, which
+:func:`cosim.experiments.experiment.run_experiment` runs as it is. Errors name the file and
+the field.
 """
 
 from __future__ import annotations
@@ -39,7 +46,8 @@ from cosim.experiments.scenario import (
     scenario_from_table,
     scenario_path,
 )
-from cosim.fullcar.vehicle import CORNERS, GEOMETRY, Vehicle, VehicleError, default_vehicle
+from cosim.vehicle.car import CORNERS, GEOMETRY, Vehicle, VehicleError
+from cosim.vehicle.carfile import load_car
 
 #: The value of ``[scenario] kind`` that marks a four-corner file.
 KIND = "four-corners"
@@ -64,6 +72,7 @@ class CarScenario:
     speed: float  # m/s (nan for bumps given by their rear delay alone)
     sides: str  # bumps and potholes: "both", "left" or "right"
     delay: float  # s, how much later the rear wheels meet the front tracks
+    nominal: Vehicle | None = None  # the observers' car (the parameter file's, nominal)
 
     @property
     def base(self) -> Scenario:
@@ -81,6 +90,21 @@ class CarScenario:
     @property
     def metric_start(self) -> float:
         return self.base.metric_start
+
+    @property
+    def sample_time(self) -> float:
+        """s, the observers' sample time (the step, or a multiple of it: a rig's)."""
+        return self.base.sample_time
+
+    @property
+    def sampled(self) -> bool:
+        """True when the observers sample more slowly than the step."""
+        return self.base.sampled
+
+    @property
+    def observer_vehicle(self) -> Vehicle:
+        """The car the full-vehicle observer is designed for (nominal Table 1)."""
+        return self.nominal if self.nominal is not None else self.vehicle
 
     def plant_parameters(self) -> dict[str, float | int]:
         """FullVehiclePlant's parameters: the car, and the plant options every corner's
@@ -152,9 +176,6 @@ class _CarReader:
         sc = raw.get("scenario")
         if not isinstance(sc, dict) or sc.pop("kind", None) != KIND:
             self.fail("scenario.kind", f"{KIND!r} (a four-corner scenario)")
-        if "sensors" in raw:
-            self.fail("sensors", "no [sensors] section: the four-corner car's observers read "
-                      "the plant's noisy accelerations")
         vehicle_sec = raw.pop("vehicle", {})
         if not isinstance(vehicle_sec, dict):
             self.fail("vehicle", "a [vehicle] table")
@@ -193,53 +214,66 @@ class _CarReader:
         x0 = plant.setdefault("x0", [0.0] * 5)
         if isinstance(x0, list) and any(x != 0 for x in x0):
             self.fail("plant.x0", "[0, 0, 0, 0, 0]: the car starts at rest on its roads", x0)
+        plant_vehicle = plant.pop("vehicle", {})
+        if not isinstance(plant_vehicle, dict):
+            self.fail("plant.vehicle", "a [plant.vehicle] table")
         masses_in_plant = [k for k in ("m_s", "m_us") if k in plant.get("params", {})]
         base = scenario_from_table(self.path, raw)  # every quarter-car rule, this file named
-        if base.sampled:
-            self.fail("scenario.sample_time", "the step: the four corners' observers run in "
-                      "the car's co-simulation", base.sample_time)
         if speed is None and rear_delay is None:  # an ISO road: its own speed, validated
             speed = float(base.road["speed"])
         if decay is not None and (isinstance(decay, bool) or not isinstance(decay, int | float)
                                   or not math.isfinite(decay) or decay < 0):
             self.fail("road.coherence_decay", "a finite number >= 0", decay)
         nominal, plant_car = self.vehicles(vehicle_sec, base, masses_in_plant)
+        if plant_vehicle:  # the plant's car differs from the observers' (a rig-like car)
+            changes = self.changes(plant_vehicle, "plant.vehicle", masses_in_plant)
+            try:
+                plant_car = replace(plant_car, **changes)
+            except VehicleError as exc:
+                raise ScenarioError(f"{self.path}: [plant.vehicle] {exc}") from None
         delay = rear_delay if speed is None else plant_car.wheelbase / speed
         corners = tuple(self.corner(base, nominal, plant_car, c, float(delay), sides, decay)
                         for c in range(4))
         return CarScenario(name=self.path.stem, path=self.path, description=base.description,
                            vehicle=plant_car, corners=corners,  # type: ignore[arg-type]
                            speed=math.nan if speed is None else float(speed), sides=sides,
-                           delay=float(delay))
+                           delay=float(delay), nominal=nominal)
 
     def vehicles(self, sec: dict[str, Any], base: Scenario, masses_in_plant: list[str]
                  ) -> tuple[Vehicle, Vehicle]:
         """(the observers' car, the plant's car): the [vehicle] values on the nominal Table 1
         and on the plant's (scenario deviations)."""
-        known = {*GEOMETRY, "m_s", "m_us"}
-        changes: dict[str, Any] = {}
-        for key, value in sec.items():
-            if key not in known:
-                self.fail(f"vehicle.{key}", f"one of the known fields {sorted(known)}")
-            if key in ("m_s", "m_us"):
-                if key in masses_in_plant:
-                    self.fail(f"vehicle.{key}", f"no value beside plant.params.{key} (give the "
-                              "corner masses in one place)", value)
-                if not isinstance(value, list) or len(value) != 4:
-                    self.fail(f"vehicle.{key}", "a list of 4 masses [fl, fr, rl, rr] in kg",
-                              value)
-                changes[key] = tuple(self.mass(f"vehicle.{key}", x) for x in value)
-            else:
-                changes[key] = self.mass(f"vehicle.{key}", value)
+        changes = self.changes(sec, "vehicle", masses_in_plant)
+        car = load_car(base.params_file)  # the parameter file's [car]
         try:
-            nominal = default_vehicle(base.params, **changes)
-            plant = default_vehicle(base.plant_params, **changes)
+            nominal = replace(car, params=base.params, **changes)
+            plant = replace(car, params=base.plant_params, **changes)
             if masses_in_plant:  # every corner of the plant takes the deviated mass
                 plant = replace(plant, **{k: (getattr(base.plant_params, k),) * 4
                                           for k in masses_in_plant})
         except VehicleError as exc:
             raise ScenarioError(f"{self.path}: [vehicle] {exc}") from None
         return nominal, plant
+
+    def changes(self, sec: dict[str, Any], where: str, masses_in_plant: list[str]
+                ) -> dict[str, Any]:
+        """The car fields of a [vehicle] or [plant.vehicle] table, checked."""
+        known = {*GEOMETRY, "m_s", "m_us"}
+        changes: dict[str, Any] = {}
+        for key, value in sec.items():
+            if key not in known:
+                self.fail(f"{where}.{key}", f"one of the known fields {sorted(known)}")
+            if key in ("m_s", "m_us"):
+                if key in masses_in_plant:
+                    self.fail(f"{where}.{key}", f"no value beside plant.params.{key} (give "
+                              "the corner masses in one place)", value)
+                if not isinstance(value, list) or len(value) != 4:
+                    self.fail(f"{where}.{key}", "a list of 4 masses [fl, fr, rl, rr] in kg",
+                              value)
+                changes[key] = tuple(self.mass(f"{where}.{key}", x) for x in value)
+            else:
+                changes[key] = self.mass(f"{where}.{key}", value)
+        return changes
 
     def mass(self, fld: str, value: Any) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
@@ -263,14 +297,18 @@ class _CarReader:
         elif sides != "both" and (sides == "left") != left:
             road["bump_count"] = 0  # this side's wheels roll on a level road
         pwm = dict(base.pwm)
-        if pwm["mode"] == 1:
+        if pwm["mode"] in (1, 2):  # random and on/off: a sequence of the corner's own
             pwm["seed"] = int(pwm["seed"]) + c
         seed = int(base.plant["noise_seed"]) + c  # FullVehiclePlant's noise of corner c
         plant_params = plant.corner_params(c)
+        # corner c's sensor chains: the quarter car's seeds 2 s + k moved by 2 c
+        sensors = None if base.sensors is None else {
+            name_: {**p, "noise_seed": int(p["noise_seed"]) + 2 * c}
+            for name_, p in base.sensors.items()}
         return replace(
             base, name=f"{base.name}_{name}",
             description=f"{base.description} (the {name} corner as a quarter car)",
-            road=road, pwm=pwm,
+            road=road, pwm=pwm, sensors=sensors,
             plant={**base.plant, "noise_seed": seed, "m_s": plant_params.m_s,
                    "m_us": plant_params.m_us},
             params=nominal.corner_params(c), plant_params=plant_params)

@@ -1,6 +1,6 @@
 """The four-corner table: ESR and NRMSE of each corner's QoV observer on the car and on the
-corner's matching quarter car, per scenario, and the body's motion; its Markdown and CSV
-forms and the force figure of a car run."""
+corner's matching quarter car, and of the full-vehicle observer on the car, per scenario, and
+the body's motion; its Markdown and CSV forms and the force figure of a car run."""
 
 from __future__ import annotations
 
@@ -19,13 +19,14 @@ from cosim.experiments.experiment import ensure_fmus
 from cosim.fullcar.experiment import (
     CarResult,
     body_motion,
+    car_force_hat,
     force,
     force_hat,
     run_car,
     run_quarter_cars,
 )
 from cosim.fullcar.scenario import CarScenario, load_car_scenario, shipped_car_scenarios
-from cosim.fullcar.vehicle import CORNERS
+from cosim.vehicle.car import CORNERS
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -42,11 +43,18 @@ class CornerRow:
     nrmse_car: float
     esr_quarter: float  # nan: the corner's wheel rolls on a level road
     nrmse_quarter: float
+    esr_full: float = math.nan  # the full-vehicle observer on the car (nan: not run)
+    nrmse_full: float = math.nan
 
     @property
     def ratio(self) -> float:
         """ESR on the car over ESR on the quarter car (nan on a level road)."""
         return self.esr_car / self.esr_quarter if self.esr_quarter > 0 else math.nan
+
+    @property
+    def ratio_full(self) -> float:
+        """The full-vehicle observer's ESR over the quarter car's (nan on a level road)."""
+        return self.esr_full / self.esr_quarter if self.esr_quarter > 0 else math.nan
 
 
 @dataclass(frozen=True)
@@ -75,7 +83,8 @@ def run_scenario(scenario: CarScenario, fmus: dict[str, Path] | None = None,
             scenario=scenario.name, description=scenario.description, corner=c,
             esr_car=car.esr[c], nrmse_car=car.nrmse[c],
             esr_quarter=q.esr if q is not None else math.nan,
-            nrmse_quarter=q.nrmse if q is not None else math.nan))
+            nrmse_quarter=q.nrmse if q is not None else math.nan,
+            esr_full=car.car_esr.get(c, math.nan), nrmse_full=car.car_nrmse.get(c, math.nan)))
     return ScenarioRun(scenario=scenario, car=car, rows=tuple(rows),
                        body=body_motion(car.result, scenario.metric_start))
 
@@ -105,19 +114,25 @@ def _pct(x: float) -> str:
     return "—" if math.isnan(x) else f"{100 * x:.2f} %"
 
 
+def _ratio(x: float) -> str:
+    return "—" if math.isnan(x) else (f"{x:.2f}×" if x < 10 else f"{x:.1f}×")
+
+
 def format_table(runs: Sequence[ScenarioRun]) -> str:
-    """The Markdown tables: per corner, and the body's motion per scenario."""
+    """The Markdown tables: per corner (the QoV observer on its quarter car and on the car,
+    the full-vehicle observer on the car), and the body's motion per scenario."""
     lines = [
-        "| scenario | corner | ESR quarter car | ESR car | ESR car / quarter car "
-        "| NRMSE quarter car | NRMSE car |",
-        "|---|---|---|---|---|---|---|",
+        "| scenario | corner | ESR quarter car | ESR per-corner on car | ratio "
+        "| ESR full-vehicle on car | ratio | NRMSE quarter car | NRMSE per-corner "
+        "| NRMSE full-vehicle |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for run in runs:
         for r in run.rows:
-            ratio = "—" if math.isnan(r.ratio) else f"{r.ratio:.1f}×"
             lines.append(f"| {r.scenario} | {r.corner} | {_num(r.esr_quarter)} | "
-                         f"{_num(r.esr_car)} | {ratio} | {_pct(r.nrmse_quarter)} | "
-                         f"{_pct(r.nrmse_car)} |")
+                         f"{_num(r.esr_car)} | {_ratio(r.ratio)} | {_num(r.esr_full)} | "
+                         f"{_ratio(r.ratio_full)} | {_pct(r.nrmse_quarter)} | "
+                         f"{_pct(r.nrmse_car)} | {_pct(r.nrmse_full)} |")
     lines += ["", "| scenario | what | RMS heave [mm] | RMS pitch [mrad] | RMS roll [mrad] |",
               "|---|---|---|---|---|"]
     for run in runs:
@@ -128,8 +143,8 @@ def format_table(runs: Sequence[ScenarioRun]) -> str:
 
 
 CSV_COLUMNS = ("scenario", "corner", "esr_quarter_car", "esr_car", "esr_ratio",
-               "nrmse_quarter_car", "nrmse_car", "rms_heave_m", "rms_pitch_rad",
-               "rms_roll_rad")
+               "nrmse_quarter_car", "nrmse_car", "esr_full_vehicle", "esr_full_ratio",
+               "nrmse_full_vehicle", "rms_heave_m", "rms_pitch_rad", "rms_roll_rad")
 
 
 def write_table(runs: Sequence[ScenarioRun], out_dir: str | Path) -> tuple[Path, Path]:
@@ -143,8 +158,9 @@ def write_table(runs: Sequence[ScenarioRun], out_dir: str | Path) -> tuple[Path,
         for run in runs:
             for r in run.rows:
                 w.writerow([r.scenario, r.corner, r.esr_quarter, r.esr_car, r.ratio,
-                            r.nrmse_quarter, r.nrmse_car, run.body["z_b"],
-                            run.body["theta"], run.body["phi"]])
+                            r.nrmse_quarter, r.nrmse_car, r.esr_full, r.ratio_full,
+                            r.nrmse_full, run.body["z_b"], run.body["theta"],
+                            run.body["phi"]])
 
     md = write_text(out / "fullcar.md", format_table(runs) + "\n", what="four-corner table")
     csv_path = atomic_write(out / "fullcar.csv", table, what="four-corner table")
@@ -162,11 +178,16 @@ def force_figure(run: CarResult) -> Figure:
     by_corner = {c: inst for inst, c in run.observers.items()}
     for ax, c in zip(axes, CORNERS, strict=True):
         ax.plot(t, data[force(c)], lw=0.9, color="k", label="$F_D$ (car)")
+        title = [c]
         if c in by_corner:
             ax.plot(t, data[force_hat(by_corner[c])], lw=0.8, color="tab:red", alpha=0.85,
                     label=r"$\hat F_D$ (QoV observer)")
-            ax.set_title(f"{c}: ESR {run.esr[c]:.4f}, NRMSE {100 * run.nrmse[c]:.2f} %",
-                         fontsize=9)
+            title.append(f"QoV ESR {run.esr[c]:.4f}")
+        if c in run.car_esr:
+            ax.plot(t, data[car_force_hat(c)], lw=0.8, color="tab:blue", alpha=0.85,
+                    label=r"$\hat F_D$ (full-vehicle observer)")
+            title.append(f"full-vehicle ESR {run.car_esr[c]:.4f}")
+        ax.set_title(", ".join(title), fontsize=9)
         ax.axvspan(t[0], sc.metric_start, color="0.9")
         ax.grid(alpha=0.3)
         ax.set_ylabel("damper force [N]")

@@ -86,7 +86,7 @@ class Parameters:
         values = dict(data)
         values["dC"] = _noise_pair(data["dC"], source, "dC")
         for _, name, _, positive in _PHYSICAL:
-            values[name] = _number(data[name], source, name, positive)
+            values[name] = field_number(data[name], source, name, positive)
         _check_duty(values["u"], source, "u")
         for name in PLAUSIBLE:
             check_plausible(values[name], source, name, name)
@@ -109,10 +109,10 @@ def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
     src = str(path)
     values: dict[str, Any] = {}
     for section, name, unit, positive in _PHYSICAL:
-        entry = _entry(raw, src, section, name, unit)
-        values[name] = _number(entry, src, f"{section}.{name}", positive)
+        entry = field_entry(raw, src, section, name, unit)
+        values[name] = field_number(entry, src, f"{section}.{name}", positive)
     _check_duty(values["u"], src, "damper.u")
-    values["dC"] = _noise_pair(_entry(raw, src, "sensors", "dC", "m/s2"), src, "sensors.dC")
+    values["dC"] = _noise_pair(field_entry(raw, src, "sensors", "dC", "m/s2"), src, "sensors.dC")
     for section, name, _, _ in (*_PHYSICAL, ("sensors", "dC", "", True)):
         check_plausible(values[name], src, f"{section}.{name}", name)
     params = Parameters(**values)
@@ -135,7 +135,7 @@ def _design(raw: dict[str, Any], src: str) -> DesignSettings:
                                  f"{sorted(FIELDS)}")
     for name, f in FIELDS.items():
         if name in table or name in _REQUIRED_DESIGN:
-            values[name] = _entry(raw, src, "design", name, f.unit)
+            values[name] = field_entry(raw, src, "design", name, f.unit)
 
     def fail(name: str, expected: str, got: Any) -> None:
         raise ParameterError(f"{src}: field design.{name} must be {expected}, got {got!r}")
@@ -148,7 +148,9 @@ def load_parameters(path: str | Path | None = None) -> Parameters:
     return load_parameter_file(path).params
 
 
-def _entry(raw: dict[str, Any], src: str, section: str, name: str, unit: str) -> Any:
+def field_entry(raw: dict[str, Any], src: str, section: str, name: str, unit: str) -> Any:
+    """The value of a parameter-file entry ``{ value, unit, description }`` of [section],
+    its unit and description checked; :class:`ParameterError` names the file and field."""
     field = f"{section}.{name}"
     table = raw.get(section)
     if not isinstance(table, dict):
@@ -169,7 +171,9 @@ def _entry(raw: dict[str, Any], src: str, section: str, name: str, unit: str) ->
     return entry["value"]
 
 
-def _number(value: Any, src: str, field: str, positive: bool) -> float:
+def field_number(value: Any, src: str, field: str, positive: bool) -> float:
+    """``value`` as a finite float, > 0 (``positive``) or >= 0; else :class:`ParameterError`
+    naming the file and field."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ParameterError(f"{src}: field {field} must be a number, got {value!r}")
     try:
@@ -204,5 +208,5 @@ def _check_duty(value: float, src: str, field: str) -> None:
 def _noise_pair(value: Any, src: str, field: str) -> tuple[float, float]:
     if not isinstance(value, list | tuple) or len(value) != 2:
         raise ParameterError(f"{src}: field {field} must be a list of 2 numbers, got {value!r}")
-    a, b = (_number(v, src, field, True) for v in value)
+    a, b = (field_number(v, src, field, True) for v in value)
     return (a, b)

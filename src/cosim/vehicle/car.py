@@ -1,9 +1,9 @@
 """The 1:5 car of the FullVehiclePlant FMU: four corners, each the paper's quarter car.
 
-The default values are the FMU's own parameter start values (``fmu_src/fullcar/
-variables.toml``, where each names its source): Table 1 for every corner, a wheelbase,
-track and inertias chosen for a 1:5 passenger car. Corners are named ``fl``, ``fr``, ``rl``,
-``rr``; axes follow ISO 8855 (x forward, y left, z up).
+The default values are the shipped parameter file's ``[car]`` (:mod:`cosim.vehicle.carfile`,
+where each names its source; the FMUs' parameter defaults are the same): Table 1 for every
+corner, a wheelbase, track and inertias chosen for a 1:5 passenger car. Corners are named
+``fl``, ``fr``, ``rl``, ``rr``; axes follow ISO 8855 (x forward, y left, z up).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from cosim.errors import CosimUserError
-from cosim.vehicle.params import PLAUSIBLE, Parameters, load_parameters
+from cosim.vehicle.params import PLAUSIBLE, Parameters
 
 #: The corners in the FMU's order: front left, front right, rear left, rear right.
 CORNERS = ("fl", "fr", "rl", "rr")
@@ -108,21 +108,14 @@ def _plausible(name: str, value: float, limits: tuple[float, float], unit: str) 
 
 
 def default_vehicle(params: Parameters | None = None, **changes: Any) -> Vehicle:
-    """The FMU's default car for Table 1 ``params`` (the shipped set by default), with
-    ``changes`` (``wheelbase=0.6``, ``m_s=(...)``, ...)."""
-    from cosim.fmu import declarations
+    """The shipped parameter file's car ([car], the FMUs' defaults) on Table 1 ``params``
+    (the shipped set by default), with ``changes`` (``wheelbase=0.6``, ``m_s=(...)``, ...)."""
+    from cosim.vehicle.carfile import load_car
 
-    p = params if params is not None else load_parameters()
-    decl = declarations(models=["fullcar"], params=p)["fullcar"]
-
-    def start(name: str) -> float:
-        return float(decl.variable(name).start)
-
+    car = load_car()
     values: dict[str, Any] = {
-        "params": p,
-        "m_s": tuple(start(f"m_s_{c}") for c in CORNERS),
-        "m_us": tuple(start(f"m_us_{c}") for c in CORNERS),
-        **{name: start(name) for name in GEOMETRY},
+        "params": params if params is not None else car.params,
+        "m_s": car.m_s, "m_us": car.m_us, **{name: getattr(car, name) for name in GEOMETRY},
     }
     unknown = set(changes) - set(values)
     if unknown:
