@@ -40,6 +40,8 @@ CONTENDERS = [
     ("one gain, 0.5 ms sub-steps", {"schedule_points": 1, "robust_duty": 0.35}),
     ("default: schedule of 5 duties, 0.5 ms sub-steps", {}),
 ]
+#: The quarter car's inputs, fixed over the loop.
+QOV_INPUTS = {"acc_s": 0.3, "acc_us": -2.0, "u": 0.6}
 _DOSTEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
                            ctypes.c_int)
 
@@ -47,7 +49,8 @@ _DOSTEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctype
 class Observer:
     """One initialized observer instance with a design's parameters and a raw fmi2DoStep."""
 
-    def __init__(self, fmu: Path, unzip: Path, params: dict[str, float | int]) -> None:
+    def __init__(self, fmu: Path, unzip: Path, params: dict[str, float | int],
+                 inputs: dict[str, float] | None = None) -> None:
         md = read_model_description(str(fmu))
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(unzip)),
                              modelIdentifier=md.coSimulation.modelIdentifier,
@@ -62,8 +65,8 @@ class Observer:
                 self.fmu.setInteger([v.valueReference], [int(value)])
             else:
                 self.fmu.setReal([v.valueReference], [float(value)])
-        self.fmu.setReal([var[n].valueReference for n in ("acc_s", "acc_us", "u")],
-                         [0.3, -2.0, 0.6])
+        given = inputs if inputs is not None else QOV_INPUTS
+        self.fmu.setReal([var[n].valueReference for n in given], list(given.values()))
         self.fmu.exitInitializationMode()
         self.state = self.fmu.getFMUState()
         self.comp = ctypes.cast(self.fmu.component, ctypes.c_void_p).value

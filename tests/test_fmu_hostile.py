@@ -128,6 +128,9 @@ def test_state_handles_of_another_instance_or_fmu_are_refused(fmus: dict[str, Pa
     ("fullcar", "wheelbase", -1.0, "wheelbase"),
     ("fullcar", "n_substeps", INT_MAX, "n_substeps"),
     ("road", "delay", -1.0, "delay"),
+    ("carobserver", "I_xx", -1.0, "I_xx"),
+    ("carobserver", "warp_prior", 0, "warp_prior"),
+    ("carobserver", "x_rl", 0.3, "x_rl"),
 ])
 def test_a_crafted_state_with_invalid_parameters_is_refused(
     fmus: dict[str, Path], model: str, name: str, value: float, why: str

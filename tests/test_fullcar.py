@@ -25,8 +25,8 @@ from cosim.fullcar.scenario import (
     shipped_car_scenarios,
 )
 from cosim.fullcar.table import ScenarioRun, format_table, run_table, write_table
-from cosim.vehicle.car import CORNERS
 from cosim.master import Component, CoSimulation, System, SystemDefinitionError, simulate
+from cosim.vehicle.car import CORNERS
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

@@ -269,11 +269,11 @@ static void validate_geometry(const ModelData *d, void *ctx, ModelStatus *st)
     int c;
     struct { const char *name; double value, want, tol; const char *rule; } checks[] = {
         { "x_fr", r[R_x_fr], r[R_x_fl], tx, "x_fl (both front corners on the front axle)" },
-        { "x_rr", r[R_x_rr], r[R_x_rl], tx, "x_rl (both rear corners on the rear axle)" },
         { "x_rl", r[R_x_rl], r[R_x_fl] - lw, tx, "x_fl - wheelbase" },
+        { "x_rr", r[R_x_rr], r[R_x_rl], tx, "x_rl (both rear corners on the rear axle)" },
+        { "y_fr", r[R_y_fr], r[R_y_fl] - tw, ty, "y_fl - track" },
         { "y_rl", r[R_y_rl], r[R_y_fl], ty, "y_fl (both left corners on one side)" },
         { "y_rr", r[R_y_rr], r[R_y_fr], ty, "y_fr (both right corners on one side)" },
-        { "y_fr", r[R_y_fr], r[R_y_fl] - tw, ty, "y_fl - track" },
     };
     for (c = 0; c < (int)(sizeof(checks) / sizeof(checks[0])); c++) {
         if (fabs(checks[c].value - checks[c].want) <= checks[c].tol) continue;

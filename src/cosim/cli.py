@@ -143,6 +143,14 @@ def _add_design(sub: argparse._SubParsersAction) -> None:
                            metavar=name.upper(), help=f.help + unit)
     p.add_argument("--json", metavar="OUT", default=None,
                    help="write the verified design record to this JSON file")
+    p.add_argument("--car", action="store_true",
+                   help="design the full-vehicle observer of the parameter file's [car] "
+                   "instead (FullVehicleObserver: four body and four wheel accelerometers; "
+                   "a discrete design)")
+    p.add_argument("--imu", action="store_true",
+                   help="--car: the pitch and roll rates are measured too")
+    p.add_argument("--deflection", action="store_true",
+                   help="--car: the four deflections are measured too (then no warp prior)")
     p.set_defaults(handler=_run_design)
 
 
@@ -170,11 +178,39 @@ def _run_design(args: argparse.Namespace) -> int:
         raise UsageError("--robust-duty applies to designs with one gain, and this one is "
                          f"scheduled on {settings.schedule_points} duties, each made for "
                          "every slope at its duty (add --schedule-points 1)")
+    if args.car:
+        return _run_car_design(args, pfile.path, settings.for_step(DEFAULT_SAMPLE_TIME))
+    if args.imu or args.deflection:
+        raise UsageError("--imu and --deflection apply to the full-vehicle observer: add --car")
     result = design(pfile.params, settings.for_step(DEFAULT_SAMPLE_TIME))
     print(format_design(result, source=str(pfile.path)))
     if args.json:
         result.to_json(args.json)  # an unwritable path: OutputError, naming it
         print(f"design record written to {args.json}")
+    return 0
+
+
+def _run_car_design(args: argparse.Namespace, params_file: Any, settings: Any) -> int:
+    from cosim.design.car import design_car_observer
+    from cosim.vehicle.car_observer_model import CarSensors
+    from cosim.vehicle.carfile import load_car
+
+    car = load_car(params_file)
+    sensors = CarSensors(imu=args.imu, deflection=args.deflection)
+    d = design_car_observer(car, settings, sensors)
+    cm = d.model()
+    s = d.settings
+    print(f"full-vehicle observer of {params_file} ([car]): discrete {s.method} at "
+          f"{1e3 * s.sample_time:g} ms, {cm.n} states, measurements "
+          f"{', '.join(cm.measurements)}")
+    print(f"  solved      {d.solver} ({d.solver_status}) in {d.solve_time:.2f} s; the gain "
+          f"holds over the dampers' slopes up to duty {d.u_max:g}")
+    print(f"  verified    every error eigenvalue |z| <= {d.radius:.6f} over the slope box; "
+          f"H2 of the four force errors {d.h2_force:.4g} N, H-inf {d.hinf_force:.4g}"
+          + ("" if s.method == "h2" else f" (gamma {d.gamma:.4g})"))
+    if args.json:
+        d.to_json(args.json)
+        print(f"design record written to {args.json} (cosim build --car-design {args.json})")
     return 0
 
 

@@ -126,7 +126,7 @@ def design_car_observer(vehicle: Vehicle, settings: DesignSettings,
     sample time resolved) and ``sensors`` (default: the four body and four wheel
     accelerometers with the warp prior). Raises :class:`DesignError` with the reason."""
     sensors = sensors or CarSensors()
-    s = replace(settings, time="discrete")
+    s = settings
     check_settings(s)
     check_observable(vehicle, s, sensors)
     cm = car_observer_model(vehicle, s.structure, sensors)

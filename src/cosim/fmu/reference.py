@@ -4,7 +4,9 @@
 * the PWM sequence (PwmSignal), the road profiles (RoadProfile), the sensor noise (QoVPlant);
 * the discrete observer (HinfObserver): exact zero-order hold of the linear part of eq (8)
   without the road term (the road velocity is unknown);
-* the plant under a zero-order-hold road, integrated with scipy ``solve_ivp``.
+* the plant under a zero-order-hold road, integrated with scipy ``solve_ivp``;
+* the full-vehicle observer (FullVehicleObserver): its sub-stepped prediction with the four
+  dampers' forces and the a posteriori correction.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -396,3 +399,45 @@ def controller_duty(law: int, F: float, dz_s: float, dz_us: float, z_def: float,
         u = u_ff + k_f * (f_des - F) * math.copysign(1.0, th) / p.f_c
         return min(max(u, u_min), u_max), f_des
     return (u_max if (f_des - F) * F > 0.0 else u_min), f_des
+
+
+class ObserverModelLike(Protocol):
+    """The matrices of an observer model (:class:`cosim.vehicle.observer_model.ObserverModel`)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    J: np.ndarray
+
+
+def run_car_observer(model: ObserverModelLike, f_c: float, tau: float, K: np.ndarray,
+                     y: np.ndarray, u: np.ndarray, h: float, substep: float = 0.0,
+                     field_lag: bool = False, input_hold: int = 1,
+                     x0: np.ndarray | None = None) -> np.ndarray:
+    """FullVehicleObserver's estimates x^ after each step of h (rows of ``y``: the
+    measurements given before each step, in the model's C order; ``u``: the four duties):
+    ceil(h / substep) sub-steps x^ <- Ad x^ + Bd f(x^), f_c = f_c tanh(J_c x^) u'_c, and the
+    correction x^ += K (y - C x^) after (input_hold 1) or before (0) them. Row 0 is the
+    initial estimate."""
+    n, k = model.A.shape[0], model.B.shape[1]
+    m = math.ceil(h / substep - 1e-9) if substep > 0 and h / substep > 1.0 else 1
+    d = h / m
+    big = np.zeros((n + k, n + k))
+    big[:n, :n], big[:n, n:] = model.A * d, model.B * d
+    e = expm(big)
+    ad, bd = e[:n, :n], e[:n, n:]
+    x = np.zeros(n) if x0 is None else np.array(x0, dtype=float)
+    ueff = np.array(u[0], dtype=float)
+    out = [x.copy()]
+    for row in range(1, len(y)):
+        if input_hold == 0:
+            x = x + K @ (y[row] - model.C @ x)
+        duty = ueff if field_lag else u[row]
+        for _ in range(m):
+            x = ad @ x + bd @ (f_c * np.tanh(model.J @ x) * duty)
+        if input_hold == 1:
+            x = x + K @ (y[row] - model.C @ x)
+        if field_lag:
+            ueff = ueff + (u[row] - ueff) * -math.expm1(-h / tau)
+        out.append(x.copy())
+    return np.array(out)

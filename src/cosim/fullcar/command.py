@@ -29,14 +29,16 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     scenarios."""
     p = sub.add_parser(
         "fullcar",
-        help="four QoV observers on the full-vehicle plant beside their quarter cars: the "
-        "per-corner table",
-        description="Run each four-corner scenario (default: every shipped car_* scenario): "
-        "the FullVehiclePlant with a road and a PWM per corner and four HinfObserver "
-        "instances, each the QoV design of its corner; then each corner's matching quarter "
-        "car (QoVPlant with the corner's road, duty and noise, the same observer). Print "
-        "ESR (eq 20) and NRMSE (eq 21) per corner and scenario, and the body's RMS heave, "
-        "pitch and roll; write fullcar.md, fullcar.csv and a force figure per scenario.",
+        help="four QoV observers and the full-vehicle observer on the car beside the quarter "
+        "cars: the per-corner table",
+        description="Run each four-corner scenario (default: every shipped car_* scenario "
+        "but the rig-like ones): the FullVehiclePlant with a road and a PWM per corner, four "
+        "HinfObserver instances, each the QoV design of its corner, and the "
+        "FullVehicleObserver, one design for the coupled car; then each corner's matching "
+        "quarter car (QoVPlant with the corner's road, duty and noise, the same QoV "
+        "observer). Print ESR (eq 20) and NRMSE (eq 21) per corner and scenario, and the "
+        "body's RMS heave, pitch and roll; write fullcar.md, fullcar.csv and a force figure "
+        "per scenario. --rig: the rig-like cars' robustness table instead.",
     )
     p.add_argument("scenarios", metavar="SCENARIO", nargs="*",
                    help="four-corner scenarios (shipped names or files; default: all car_*)")
@@ -46,6 +48,11 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="co-simulation scheme (default gauss-seidel)")
     p.add_argument("--no-figures", dest="figures", action="store_false",
                    help="write no PNG figures")
+    p.add_argument("--rig", action="store_true",
+                   help="the rig-like cars instead (default: every shipped car_rig_*): every "
+                   "estimator (per-corner, full-vehicle, full-vehicle with deflection "
+                   "sensors, a Kalman filter on the car's model) on the same samples; write "
+                   "fullcar_rig.md and fullcar_rig.csv")
     add_fmu_dir(p)
     p.set_defaults(handler=_run_table)
     for name, handler in (("run", _run_car), ("export-ssp", _export_car),
@@ -75,6 +82,8 @@ def _run_table(args: argparse.Namespace) -> int:
     def progress(msg: str) -> None:
         print(f"  running {msg}", file=sys.stderr, flush=True)
 
+    if args.rig:
+        return _run_rig(args, progress)
     runs = run_table(args.scenarios or None, algorithm=args.algorithm, progress=progress,
                      fmus=fmus_of(args))
     out = Path(args.out)
@@ -86,6 +95,21 @@ def _run_table(args: argparse.Namespace) -> int:
 
         written += [save_figure(force_figure(r.car), out / f"{r.scenario.name}_force.png")
                     for r in runs]
+    print()
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def _run_rig(args: argparse.Namespace, progress: Callable[[str], None]) -> int:
+    from cosim.fullcar.rig import format_rig, run_rig, write_rig
+
+    if args.algorithm != "gauss-seidel":
+        raise UsageError("--rig runs the rig-like cars as a rig samples them (Gauss-Seidel: "
+                         "each sample before its step); --algorithm does not apply")
+    runs = run_rig(args.scenarios or None, fmus_of(args), progress)
+    written = write_rig(runs, Path(args.out))
+    print(format_rig(runs))
     print()
     for path in written:
         print(f"wrote {path}")
@@ -137,16 +161,19 @@ def _run_car(args: argparse.Namespace) -> int:
 
         written.append(save_figure(force_figure(car), out / f"{sc.name}_force.png"))
     labels = {d.label() for d in car.designs.values()}
+    n = _instances(sc)
     print(f"{sc.name}: {sc.description}")
-    print(f"  design      {' / '.join(sorted(labels))} (each corner's quarter car)")
+    print(f"  design      {' / '.join(sorted(labels))} (each corner's quarter car); the "
+          f"full-vehicle observer's: {_car_label(car.car_design)}")
     print(f"  run         {car.result.steps} steps of {sc.step:g} s, {args.algorithm}, "
-          f"{car.result.wall_time:.2f} s wall, {4 + 4 + 1 + len(car.observers)} FMU instances")
-    print(f"  corner  ESR car   ESR quarter car   NRMSE car   NRMSE quarter car   "
-          f"(eqs 20, 21, t >= {sc.metric_start:g} s)")
+          f"{car.result.wall_time:.2f} s wall, {n} FMU instances")
+    print(f"  corner  ESR full-vehicle  ESR per-corner  ESR quarter car   NRMSE full-vehicle  "
+          f"NRMSE per-corner  NRMSE quarter car   (eqs 20, 21, t >= {sc.metric_start:g} s)")
     for r in run.rows:
         q = "—" if r.esr_quarter != r.esr_quarter else f"{r.esr_quarter:.4f}"
         qn = "—" if r.nrmse_quarter != r.nrmse_quarter else f"{100 * r.nrmse_quarter:.2f} %"
-        print(f"  {r.corner:<6}  {r.esr_car:<8.4f}  {q:<16}  {100 * r.nrmse_car:5.2f} %     {qn}")
+        print(f"  {r.corner:<6}  {r.esr_full:<14.4f}  {r.esr_car:<14.4f}  {q:<16}  "
+              f"{100 * r.nrmse_full:5.2f} %             {100 * r.nrmse_car:5.2f} %           {qn}")
     b = run.body
     print(f"  body        RMS heave {1e3 * b['z_b']:.3f} mm, pitch {1e3 * b['theta']:.3f} mrad, "
           f"roll {1e3 * b['phi']:.3f} mrad")
@@ -168,10 +195,11 @@ def export_car_ssp(scenario: CarScenario, out: str | Path,
 def _jacobi_system(scenario: CarScenario, fmus: dict[str, Path] | None) -> Any:
     """The car with its four corners' designs, wired for a Jacobi master (SSP, container)."""
     from cosim.experiments.experiment import ensure_fmus
-    from cosim.fullcar.experiment import car_designs, car_system
+    from cosim.fullcar.experiment import car_designs, car_system, scenario_car_design
 
     return car_system(scenario, car_designs(scenario),
-                      fmus if fmus is not None else ensure_fmus(), algorithm="jacobi")
+                      fmus if fmus is not None else ensure_fmus(), algorithm="jacobi",
+                      car_design=scenario_car_design(scenario))
 
 
 def export_car_container(scenario: CarScenario, out: str | Path,
@@ -190,15 +218,33 @@ def _container_car(args: argparse.Namespace) -> int:
         raise UsageError(f"--design applies to quarter-car scenarios in export-container; "
                          f"{args.scenario}'s corners each take their own design")
     path = export_car_container(sc, args.out, fmus_of(args))
-    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU of 13 "
-          "instances: 4 roads, 4 PWM, the car, 4 observers)")
+    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU of "
+          f"{_instances(sc)} instances: 4 roads, 4 PWM, the car, {_sensors(sc)}4 QoV observers, "
+          "the full-vehicle observer)")
     return 0
+
+
+def _car_label(d: Any) -> str:
+    if d is None:
+        return "none"
+    s = d.settings
+    return (f"discrete {s.method} at {1e3 * s.sample_time:g} ms, {d.model().n} states, "
+            f"{len(d.sensors.measurements())} measurements")
+
+
+def _instances(sc: CarScenario) -> int:
+    return 14 + (8 if sc.base.sensors is not None else 0)
+
+
+def _sensors(sc: CarScenario) -> str:
+    return "8 sensor chains, " if sc.base.sensors is not None else ""
 
 
 def _export_car(args: argparse.Namespace) -> int:
     _no_params(args)
     sc = load_car_scenario(args.scenario)
     path = export_car_ssp(sc, args.out, fmus_of(args))
-    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, 13 FMU instances: "
-          "4 roads, 4 PWM, the car, 4 observers)")
+    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, {_instances(sc)} FMU "
+          f"instances: 4 roads, 4 PWM, the car, {_sensors(sc)}4 QoV observers, the "
+          "full-vehicle observer)")
     return 0

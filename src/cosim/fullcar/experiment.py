@@ -9,7 +9,8 @@ Instances: ``road_fl`` ... ``road_rr`` (RoadProfile), ``pwm_fl`` ... (PwmSignal)
 ``sensor_us_fl``, ...), ``observer_fl`` ... (HinfObserver) and ``car_observer``
 (FullVehicleObserver). Corner c's observer reads the corner's measured accelerations (the
 plant's noisy ``acc_s_c``, ``acc_us_c``, or the chains' samples) and ``pwm_c.u``, and
-estimates ``plant.F_D_c``; the car observer reads all eight and the four duties. A scenario
+estimates ``plant.F_D_c``; the car observer reads all eight and the four duties, and the
+plant's deflections and body rates (ideal sensors, read when its design has them). A scenario
 whose observers sample more slowly than the step runs them on their own clock (``sampling =
 1``), scored at their samples.
 """
@@ -178,8 +179,11 @@ def car_system(scenario: CarScenario, designs: Mapping[str, ObserverDesign],
         for c in CORNERS:
             acc_s, acc_us = measured(scenario, c)
             wires += [f"pwm_{c}.u -> {inst}.u_{c}", f"{acc_s} -> {inst}.acc_s_{c}",
-                      f"{acc_us} -> {inst}.acc_us_{c}"]
+                      f"{acc_us} -> {inst}.acc_us_{c}",
+                      f"{PLANT}.z_def_{c} -> {inst}.z_def_{c}"]  # read with deflection = 1
             record.append(f"{inst}.F_D_hat_{c}")
+        # an IMU's rates, read with imu = 1: the plant's (ideal sensors, as the deflections)
+        wires += [f"{PLANT}.dtheta -> {inst}.rate_pitch", f"{PLANT}.dphi -> {inst}.rate_roll"]
     return System.build(comps, wires, record, start=0.0, stop=scenario.duration,
                         step=scenario.step)
 
