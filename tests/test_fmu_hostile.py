@@ -336,3 +336,9 @@ def test_the_readme_limits_are_the_declared_ones() -> None:
                         ("fullcar", "noise_seed")):
         assert limits[model, name] == (0, None)
     assert limits["observer", "u"] == limits["qov", "u"] == (0.0, 1.0)
+    for corner in ("fl", "fr", "rl", "rr"):
+        for name, bound in (("acc_s", 2000.0), ("acc_us", 2000.0), ("z_def", 1.0)):
+            assert limits["carobserver", f"{name}_{corner}"] == (-bound, bound)
+        assert limits["carobserver", f"u_{corner}"] == (0.0, 1.0)
+    for name in ("rate_pitch", "rate_roll"):
+        assert limits["carobserver", name] == (-100.0, 100.0)

@@ -16,7 +16,14 @@ import pytest
 from cosim.cli import main
 from cosim.errors import EXIT_BAD_INPUT, EXIT_USAGE
 from cosim.experiments.scenario import ScenarioError
-from cosim.fullcar.experiment import car_designs, car_system, check_wiring, run_car
+from cosim.fullcar.experiment import (
+    car_designs,
+    car_force_hat,
+    car_system,
+    check_wiring,
+    run_car,
+    scenario_car_design,
+)
 from cosim.fullcar.scenario import (
     SHIPPED,
     CarScenario,
@@ -92,7 +99,9 @@ def test_shipped_scenarios_make_four_corners() -> None:
     ({"plant.x0": [0.001, 0.0, 0.0, 0.0, 0.0]}, "plant.x0: expected [0, 0, 0, 0, 0]"),
     ({"scenario.kind": "quarter"}, "scenario.kind: expected 'four-corners'"),
     ({"road.bump_height": -0.01}, "road.bump_height: expected a number > 0"),
-    ({"scenario.sample_time": 0.005}, "scenario.sample_time: expected the step"),
+    ({"scenario.sample_time": 0.0015}, "scenario.sample_time: expected a whole multiple"),
+    ({"plant.vehicle": {"I_yy": -1.0}}, "plant.vehicle.I_yy: expected an inertia > 0"),
+    ({"plant.vehicle": {"colour": 1}}, "plant.vehicle.colour: expected one of the known"),
 ])
 def test_bad_car_files_name_the_file_and_field(overrides: dict[str, object],
                                                message: str) -> None:
@@ -170,13 +179,51 @@ def test_the_quarter_car_assumption_costs_what_the_readme_says(
             assert math.isnan(rows[scen, c].esr_quarter) and rows[scen, c].esr_car > 0.2
 
 
+def test_the_full_vehicle_observer_holds_what_the_readme_says(
+        table: list[ScenarioRun]) -> None:
+    """One design for the coupled car: within 1.5x of the quarter car on the pitch
+    sequence and the random-duty rough road, 1.7x on the fixed-duty rough road (its front
+    corners miss 1.5x), every ESR <= 0.10 there; far better than the per-corner observers
+    everywhere, and the level side read within 11 % NRMSE (not the 2 % asked)."""
+    rows = _rows(table)
+    for scen, top in (("car_pitch", 1.5), ("car_rough_random", 1.5), ("car_rough", 1.7)):
+        for c in CORNERS:
+            r = rows[scen, c]
+            assert r.esr_full <= 0.10 and r.ratio_full <= top, (scen, c, r.ratio_full)
+    assert sum(rows["car_rough", c].ratio_full <= 1.5 for c in CORNERS) == 2
+    for (scen, c), r in rows.items():
+        if scen != "car_heave":
+            assert r.esr_full < r.esr_car, (scen, c)
+    for scen, corners in (("car_bumps_left", ("fr", "rr")), ("car_potholes_right",
+                                                             ("fl", "rl"))):
+        for c in corners:
+            assert 0.02 < rows[scen, c].nrmse_full < 0.11
+
+
+def test_the_warp_is_what_the_full_vehicle_observer_misses(table: list[ScenarioRun]) -> None:
+    """On car_rough the error of the four forces' warp combination (+, -, -, +) is the
+    largest: the body's accelerations see only heave, pitch and roll."""
+    run = next(r for r in table if r.scenario.name == "car_rough")
+    data = run.car.result
+    mask = data["time"] >= run.scenario.metric_start
+    err = np.column_stack([data[car_force_hat(c)][mask] - data[f"plant.F_D_{c}"][mask]
+                           for c in CORNERS])
+    modes = {"heave": (1, 1, 1, 1), "pitch": (1, 1, -1, -1), "roll": (1, -1, 1, -1),
+             "warp": (1, -1, -1, 1)}
+    rms = {k: float(np.sqrt(np.mean((err @ (np.array(w) / 2.0)) ** 2)))
+           for k, w in modes.items()}
+    assert rms["warp"] == pytest.approx(0.34, abs=0.01)
+    assert max(rms[k] for k in ("heave", "pitch", "roll")) < 0.16 < 2 * 0.16 < rms["warp"]
+
+
 def test_the_table_files_follow_the_naming_rule(table: list[ScenarioRun],
                                                 tmp_path: Path) -> None:
     md, csv_path = write_table(table, tmp_path)
     assert (md.name, csv_path.name) == ("fullcar.md", "fullcar.csv")
     header = csv_path.read_text(encoding="utf-8").splitlines()[0].split(",")
     assert [c for c in header if "esr" in c or "nrmse" in c] == [
-        "esr_quarter_car", "esr_car", "esr_ratio", "nrmse_quarter_car", "nrmse_car"]
+        "esr_quarter_car", "esr_car", "esr_ratio", "nrmse_quarter_car", "nrmse_car",
+        "esr_full_vehicle", "esr_full_ratio", "nrmse_full_vehicle"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fullcar.csv", "fullcar.md"]
 
 
@@ -240,7 +287,8 @@ def test_cosim_run_takes_a_four_corner_scenario(fmus: dict[str, Path], tmp_path:
     out = tmp_path / "run"
     assert main(["run", "car_heave", "--out", str(out), "--no-figures"]) == 0
     text = capsys.readouterr().out
-    assert "13 FMU instances" in text and "ESR quarter car" in text
+    assert "14 FMU instances" in text and "ESR quarter car" in text
+    assert "ESR full-vehicle" in text
     for c in CORNERS:
         assert f"\n  {c} " in text
     assert (out / "car_heave.csv").is_file()
@@ -270,12 +318,13 @@ def test_four_observers_run_in_libcosim_through_the_ssp_export(
     from test_ssp import _libcosim_series
 
     sc = _short(load_car_scenario("car_bumps_left"))
-    system = car_system(sc, car_designs(sc), fmus, algorithm="jacobi")
-    assert len(system.components) == 13
+    system = car_system(sc, car_designs(sc), fmus, algorithm="jacobi",
+                        car_design=scenario_car_design(sc))
+    assert len(system.components) == 14
     ssp = export_ssp(system, tmp_path / "car.ssp", name=sc.name)
     ours = simulate(system, "jacobi", progress=False)
     names = tuple(f"observer_{c}.F_D_hat" for c in CORNERS) + tuple(
-        f"plant.F_D_{c}" for c in CORNERS)
+        f"plant.F_D_{c}" for c in CORNERS) + tuple(car_force_hat(c) for c in CORNERS)
     lc = _libcosim_series(ssp, system, names)
     for name in names:
         ref = ours[name]
@@ -286,6 +335,8 @@ def test_four_observers_run_in_libcosim_through_the_ssp_export(
     out = tmp_path / "cli.ssp"
     assert main(["export-ssp", "car_pitch", str(out)]) == 0 and read_step(out) == 0.001
     with zipfile.ZipFile(out) as zf:
-        assert sorted(zf.namelist()) == ["SystemStructure.ssd", "resources/FullVehiclePlant.fmu",
+        assert sorted(zf.namelist()) == ["SystemStructure.ssd",
+                                         "resources/FullVehicleObserver.fmu",
+                                         "resources/FullVehiclePlant.fmu",
                                          "resources/HinfObserver.fmu",
                                          "resources/PwmSignal.fmu", "resources/RoadProfile.fmu"]
