@@ -12,6 +12,7 @@ import pytest
 import cosim.data as data
 from cosim.experiments.scenario import SCENARIO_DIR, load_scenario
 from cosim.fmu import FMU_SRC, MODELS
+from cosim.fullcar.rig import RIG_CARS
 from cosim.fullcar.scenario import SHIPPED
 from cosim.hil.replay import EXAMPLE, load_recording
 from cosim.sweep.spec import load_spec, shipped_specs
@@ -28,7 +29,7 @@ def test_every_location_is_package_data_on_disk() -> None:
         + [f"rig_{n}.toml" for n in ("bumps", "potholes", "rough", "tune", "tune_bumps",
                                      "tune_wheelhop", "wheelhop")]
         + [f"loop_{n}.toml" for n in ("bumps", "rough", "rig_bumps", "rig_rough")]
-        + [f"{n}.toml" for n in SHIPPED])
+        + [f"{n}.toml" for n in SHIPPED + RIG_CARS])
     assert (data.robustness_dir() / "suite.toml").is_file()
     assert data.paper_table2_file().is_file() and EXAMPLE.is_file()
     assert shipped_specs() == ["design_alpha", "design_outputs", "robustness_tau"]
