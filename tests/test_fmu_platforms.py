@@ -276,3 +276,17 @@ def test_a_container_of_win64_fmus_is_a_win64_fmu_too(both: dict[str, Path],
     assert {"binaries/linux64/Loop.so", "binaries/win64/Loop.dll"} <= set(names)
     embedded = [n for n in names if n.startswith("resources/") and n.endswith(".dll")]
     assert len(embedded) == 4, embedded  # road, PWM, plant and observer, each with its DLL
+
+
+def test_missing_host_compiler_names_the_compiler_not_the_platform_option(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from cosim.cli import main
+    from cosim.errors import EXIT_FMU
+
+    monkeypatch.setenv("CC", "no-such-gcc")
+    assert main(["build", "--out", str(tmp_path / "fmus")]) == EXIT_FMU
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("cosim: error: linux64 binaries need 'no-such-gcc', which is not "
+                          "installed"), err
+    assert "--platform" not in err and not (tmp_path / "fmus").exists()

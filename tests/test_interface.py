@@ -21,13 +21,14 @@ from cosim.errors import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
 )
-from cosim.experiments.options import FMU_DIR_HELP
+from cosim.experiments.options import FMU_DIR_HELP, NO_FIGURES_HELP
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Every command that runs or packs FMUs, and every one whose parameter set matters.
 USES_FMUS = {"run", "table2", "export-ssp", "export-container", "replay", "hil",
              "rig-emulator", "sweep", "robustness", "fullcar"}
+DRAWS = {"run", "table2", "replay", "sweep", "robustness", "closedloop", "fullcar"}
 USES_PARAMS = {"design", "build", "run", "table2", "export-ssp", "export-container", "replay",
                "hil", "rig-emulator"}
 
@@ -47,7 +48,33 @@ def test_fmu_dir_and_params_on_every_command_that_needs_them() -> None:
         if name in USES_PARAMS:
             assert "--params" in options, name
             assert "Table 1 parameter file" in options["--params"].help, name
+        if name in DRAWS:
+            assert options["--no-figures"].help == NO_FIGURES_HELP, name
+            assert parser.parse_args([*_required(parser), "--no-figures"]).figures is False
+        else:
+            assert "--no-figures" not in options, name
     assert USES_FMUS <= set(commands) and USES_PARAMS <= set(commands)
+    assert DRAWS <= set(commands)
+
+
+def _required(parser: argparse.ArgumentParser) -> list[str]:
+    """Placeholder values of a command's positional arguments."""
+    return ["x" for a in parser._actions if not a.option_strings and a.required]
+
+
+def test_help_counts_what_there_is(capsys: pytest.CaptureFixture[str]) -> None:
+    from cosim.fmu import MODELS
+
+    for argv in (["--help"], ["table2", "--help"]):
+        with pytest.raises(SystemExit):
+            main(argv)
+        out = " ".join(capsys.readouterr().out.split())
+        assert "two designs" not in out and "three designs" in out, argv
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    words = {8: "eight", 9: "nine"}
+    assert f"build the {words[len(MODELS)]} FMI 2.0" in out
 
 
 def test_fmu_dir_uses_the_folder_as_is_and_names_a_missing_fmu(

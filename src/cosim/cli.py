@@ -34,7 +34,7 @@ from cosim.errors import (
     CosimUserError,
     UsageError,
 )
-from cosim.experiments.options import add_fmu_dir, add_params
+from cosim.experiments.options import add_fmu_dir, add_no_figures, add_params
 from cosim.vehicle.design_settings import FIELDS, ONLY_FOR
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_DESIGN", "EXIT_FMU", "EXIT_INTERRUPTED", "EXIT_OK",
@@ -268,6 +268,8 @@ def _run_build(args: argparse.Namespace) -> int:
 
     platforms = parse_platforms(args.platform)
     missing = unavailable(platforms)
+    if "linux64" in missing:  # every FMU needs it (the build's reference run): nothing to build
+        raise PlatformUnavailable(unavailable_message(missing))
     designs = ([ObserverDesign.from_json(j) for j in args.design] if args.design
                else default_bank(args.params))
     starts = bank_parameters(designs)
@@ -310,13 +312,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
                    "--realtime) is real time, 0.5 half speed; prints the lateness statistics "
                    "and writes SCENARIO_lateness.csv")
-    _add_no_figures(p)
+    add_no_figures(p)
     p.set_defaults(handler=_run_run)
-
-
-def _add_no_figures(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--no-figures", dest="figures", action="store_false",
-                   help="write no PNG figures (they take longer than the runs)")
 
 
 def _run_run(args: argparse.Namespace) -> int:
@@ -414,9 +411,10 @@ def _figure_writer() -> Any:
 def _add_table2(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "table2",
-        help="reproduce the paper's Table 2: six experiments, two designs",
-        description="Run test1 ... test6 with the default design and with the literal paper "
-        "design (lumped w, I_n output, alpha = 10, default pole disk), print ESR and NRMSE "
+        help="reproduce the paper's Table 2: six experiments, three designs",
+        description="Run test1 ... test6 with three designs: the default, the continuous "
+        "LMI (19) with separate channels, and the literal paper design (lumped w, I_n output, "
+        "alpha = 10, default pole disk); print ESR and NRMSE "
         "beside the paper's simulation column, and write table2.md, table2.csv and one "
         "force and one acceleration figure per test.",
     )
@@ -425,7 +423,7 @@ def _add_table2(sub: argparse._SubParsersAction) -> None:
     add_params(p, "Table 1 parameter file (TOML) for all six tests (default: the shipped "
                "inove_1to5.toml)")
     add_fmu_dir(p)
-    _add_no_figures(p)
+    add_no_figures(p)
     p.set_defaults(handler=_run_table2)
 
 

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cosim.experiments.options import add_fmu_dir, add_params
+from cosim.experiments.options import add_fmu_dir, add_no_figures, add_params
 
 #: The scenarios run without arguments: rough roads and bumps, the paper's plant and the
 #: rig-like one.
@@ -30,7 +30,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="scenarios (default: " + " ".join(DEFAULT_SCENARIOS) + ")")
     p.add_argument("--out", metavar="DIR", default="results/closedloop",
                    help="output folder (default: results/closedloop)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    add_no_figures(p)
     add_params(p)
     add_fmu_dir(p)
     p.set_defaults(handler=_run)
@@ -57,7 +57,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"  running {msg}", file=sys.stderr, flush=True)
 
         runs += run_scenario(sc, scenario_design(sc), fmus, progress)
-    written = write_report(runs, Path(args.out), figures=not args.no_figures)
+    written = write_report(runs, Path(args.out), figures=args.figures)
     print(format_report([r.row for r in runs]))
     for path in written:
         print(f"  wrote {path}")

@@ -2,8 +2,8 @@
 
 :func:`cached_design` returns the design of a (parameter set, design settings) pair:
 
-- from this process's memo when it was asked before (``cosim table2`` asks for two designs
-  twelve times);
+- from this process's memo when it was asked before (``cosim table2`` asks for each of its
+  three designs once per test);
 - else from ``<cache>/designs/<key>.json`` (the per-user cache folder of the FMUs,
   :func:`cosim.fmu.cache_dir`), so that a repeat of ``cosim run`` needs no LMI solver
   (importing cvxpy alone takes about 0.8 s). The file holds the record and the SHA-256 of

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
 FMU_DIR_HELP = ("use the FMUs in this folder as they are (written by `cosim build --out DIR`); "
                 "default: build whatever is stale into the per-user FMU cache")
+NO_FIGURES_HELP = "write no PNG figures (they take longer than the runs)"
 PARAMS_HELP = ("Table 1 parameter file (TOML) to use instead of the scenario's "
                "(default: the shipped inove_1to5.toml)")
 
@@ -29,6 +30,12 @@ PARAMS_HELP = ("Table 1 parameter file (TOML) to use instead of the scenario's "
 def add_fmu_dir(p: argparse.ArgumentParser) -> None:
     """Add ``--fmu-dir DIR`` (:data:`FMU_DIR_HELP`)."""
     p.add_argument("--fmu-dir", metavar="DIR", default=None, help=FMU_DIR_HELP)
+
+
+def add_no_figures(p: argparse.ArgumentParser, *aliases: str) -> None:
+    """Add ``--no-figures`` (:data:`NO_FIGURES_HELP`), stored as ``args.figures``."""
+    p.add_argument("--no-figures", *aliases, dest="figures", action="store_false",
+                   help=NO_FIGURES_HELP)
 
 
 def add_params(p: argparse.ArgumentParser, help: str = PARAMS_HELP) -> None:

@@ -1,6 +1,7 @@
 """Table 2 of the paper, reproduced: the six experiments with three observer designs.
 
-``default`` is the scenario's design (the package default: the discrete H-infinity design);
+``default`` is the scenario's design (the package default: the discrete design of the
+parameter file's ``[design]``);
 ``continuous`` is cosim 0.1's default, LMI (19) with separate channels and the force output
 on eq (7); ``paper`` is the literal design of the paper: lumped w of eq (19), I_n performance
 output, alpha = 10, with the default pole disk (without a disk the LMI is ill-posed:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cosim.errors import CosimUserError, UsageError
-from cosim.experiments.options import add_fmu_dir, fmus_of
+from cosim.experiments.options import add_fmu_dir, add_no_figures, fmus_of
 from cosim.fullcar.scenario import CarScenario, is_car_scenario, load_car_scenario
 
 if TYPE_CHECKING:
@@ -46,8 +46,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default: results/fullcar)")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                    help="co-simulation scheme (default gauss-seidel)")
-    p.add_argument("--no-figures", dest="figures", action="store_false",
-                   help="write no PNG figures")
+    add_no_figures(p)
     p.add_argument("--rig", action="store_true",
                    help="the rig-like cars instead (default: every shipped car_rig_*): every "
                    "estimator (per-corner, full-vehicle, full-vehicle with deflection "

@@ -27,7 +27,7 @@ import numpy as np
 
 from cosim.data import recording_dir
 from cosim.errors import CosimUserError, UsageError
-from cosim.experiments.options import add_fmu_dir, add_params
+from cosim.experiments.options import add_fmu_dir, add_no_figures, add_params
 from cosim.experiments.sampled import ObserverStepper, estimate, input_limits
 
 if TYPE_CHECKING:
@@ -357,6 +357,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     add_params(p, "Table 1 parameter file (TOML) whose default design is used when no "
                "--design is given (default: the shipped inove_1to5.toml)")
     add_fmu_dir(p)
+    add_no_figures(p)
     p.set_defaults(handler=_run_replay)
 
 
@@ -382,7 +383,7 @@ def _run_replay(args: argparse.Namespace) -> int:
         raise ReplayError(f"{exc}; the estimate is in {path}") from None
     written = [write_csv(res.data, out / f"{rec.path.stem}_estimate.csv")]
     _print_replay(res)
-    if res.esr is not None:
+    if res.esr is not None and args.figures:
         fig = force_figure(figure_data(res.data), title=f"replay of {rec.path.name}",
                            metric_start=res.metric_start, esr=res.esr, nrmse=res.nrmse)
         written.append(save_figure(fig, out / f"{rec.path.stem}_force.png"))

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 from cosim.data.output import write_text
 from cosim.errors import UsageError
-from cosim.experiments.options import add_fmu_dir
+from cosim.experiments.options import add_fmu_dir, add_no_figures
 
 if TYPE_CHECKING:
     from cosim.robustness.spec import Suite
@@ -39,7 +39,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="run only the cases (and ablations) whose name matches this "
                    "shell-style pattern, e.g. 'rough*'")
     p.add_argument("--no-ablations", action="store_true", help="skip the ablation rows")
-    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    add_no_figures(p)
     p.add_argument("--tune", metavar="NAME", nargs="*", default=None,
                    help="tune the noise settings of these estimators (default: every "
                    "estimator with noise settings) on the tuning cases, print the grid")
@@ -69,7 +69,7 @@ def _run(args: argparse.Namespace) -> int:
             raise UsageError(f"--cases {args.cases!r} matches no case; cases: "
                                  f"{[c.name for c in suite.cases]}")
     results = run_suite(suite, fmus, cases, progress)
-    written = write_report(suite, results, out, figures=not args.no_figures)
+    written = write_report(suite, results, out, figures=args.figures)
     print(format_report(suite, results))
     for path in written:
         print(f"  wrote {path}")

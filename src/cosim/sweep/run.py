@@ -28,7 +28,7 @@ from typing import Any
 from cosim import __version__
 from cosim.data.output import folder_lock, write_text
 from cosim.errors import Interrupted, UsageError
-from cosim.experiments.options import add_fmu_dir
+from cosim.experiments.options import add_fmu_dir, add_no_figures
 from cosim.sweep.executors import CONNECT_TIMEOUT, Outcome, dask_cluster, local_pool, serial
 from cosim.sweep.spec import SweepSpec, Task, expand, load_spec
 from cosim.sweep.table import Record, ResultTable, columns, summary_markdown
@@ -254,7 +254,7 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="continue an interrupted sweep: skip rows already in DIR/sweep.csv")
     p.add_argument("--overwrite", action="store_true",
                    help="discard an existing DIR/sweep.csv and start again")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    add_no_figures(p, "--no-plots")
     p.add_argument("--dry-run", action="store_true",
                    help="validate the spec and print the number of runs, run nothing")
     p.set_defaults(handler=_run_cli)
@@ -286,7 +286,7 @@ def _run_cli(args: argparse.Namespace) -> int:
     try:
         res = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                         resume=args.resume, overwrite=args.overwrite, fmus=fmus,
-                        plots=not args.no_plots, connect_timeout=args.connect_timeout)
+                        plots=args.figures, connect_timeout=args.connect_timeout)
     except KeyboardInterrupt:
         raise Interrupted(f"finished rows are in {out / 'sweep.csv'} (continue with "
                           "--resume)") from None
