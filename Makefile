@@ -5,6 +5,10 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# setuptools warns on every editable install of a package whose data folders are mapped into
+# it (models/, fmu_src/) that same-named folders in the working directory could shadow it; the
+# package is under src/ and no folder is named cosim, so the warning does not apply here.
+EDITABLE := PYTHONWARNINGS="ignore:Editable installation"
 
 .PHONY: demo test lint bench clean
 
@@ -14,7 +18,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	-$(BIN)/pip uninstall --quiet --yes cosim >/dev/null 2>&1
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(EDITABLE) $(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
 demo: $(STAMP)

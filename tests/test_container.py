@@ -104,3 +104,29 @@ def test_a_four_corner_scenario_is_one_fmu_too(fmus: dict[str, Path], tmp_path: 
     assert main(["export-container", "car_pitch", str(tmp_path / "c.fmu"), "--params",
                  "x.toml"]) == EXIT_USAGE
     assert "four-corner" in capsys.readouterr().err
+
+
+def test_the_runtimes_only_error_line_is_the_one_explained(
+        fmus: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """fmu-manipulation-toolbox 2.0's runtime logs one false error per instance; the export
+    says what it is, and nothing else in a good run is an error or a warning of ours."""
+    from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+    from cosim.experiments.container import FALSE_ERROR, runtime_note
+
+    out = tmp_path / "loop.fmu"
+    assert main(["export-container", "test2", str(out), "--fmu-dir",
+                 str(fmus["observer"].parent)]) == 0
+    printed = capsys.readouterr().out
+    note = runtime_note()
+    assert (note is not None) == (f"note: {note}" in printed)
+    errors: list[str] = []
+
+    def log(env: object, name: bytes, status: int, category: bytes, message: bytes) -> None:
+        if status >= 3:  # fmi2Error and worse
+            errors.append(message.decode())
+
+    simulate_fmu(str(out), stop_time=0.1, step_size=0.001, output_interval=0.001,
+                 logger=fmi2CallbackLoggerTYPE(log))
+    expected = [FALSE_ERROR.removeprefix("[ERROR] ")] if note else []
+    assert errors == expected, errors

@@ -277,3 +277,20 @@ def test_table2_comparison_tolerates_only_the_flat_design() -> None:
     assert not same_table2([row.replace("0.0066", "0.0073")], [row])  # 10 % off
     assert not same_table2([row.replace("0.0038", "0.0039")], [row])  # the default's cell
     assert not same_table2([row.replace("0.55%", "0.56%")], [row])
+
+
+def test_the_makefiles_editable_install_prints_no_setuptools_warning(
+        dists: dict[str, Path], tmp_path: Path) -> None:
+    """``make demo`` and ``make test`` install the checkout editable; their output is quiet."""
+    recipe = next(line.strip() for line in (ROOT / "Makefile").read_text().splitlines()
+                  if "pip install --quiet -e" in line)
+    prefix = re.search(r'^EDITABLE\s*:=\s*(\S+)="([^"]*)"', (ROOT / "Makefile").read_text(),
+                       re.M)
+    assert recipe.startswith("$(EDITABLE) ") and prefix, recipe
+    venv = tmp_path / "venv"
+    _run([sys.executable, "-m", "venv", venv])
+    _run([venv / "bin" / "python", "-m", "pip", "install", "--quiet", "--upgrade", "pip"])
+    env = {**os.environ, prefix.group(1): prefix.group(2)}
+    res = _run([venv / "bin" / "pip", "install", "--quiet", "--no-deps", "-e",
+                dists["source"]], env=env)
+    assert "Editable installation" not in res.stderr + res.stdout, res.stderr

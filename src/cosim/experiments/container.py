@@ -33,6 +33,12 @@ if TYPE_CHECKING:
     from cosim.experiments.scenario import Scenario
     from cosim.master import System
 
+#: Versions of fmu-manipulation-toolbox whose container runtime logs "Solver configure...." as
+#: an error on every instantiation (an unconditional LOGGER_ERROR in solver_new, its
+#: container/solver.c): a debugging line, not a failure.
+NOISY_RUNTIMES = ("2.0",)
+FALSE_ERROR = "[ERROR] Solver configure...."
+
 #: FMI 2.0 section 2.1.2: the modelIdentifier names the binary, so a C identifier.
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
@@ -149,4 +155,19 @@ def _run_export_container(args: argparse.Namespace) -> int:
     design = ObserverDesign.from_json(args.design) if args.design else None
     path = export_container(sc, args.out, design=design, fmus=fmus_of(args))
     print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU)")
+    note = runtime_note()
+    if note:
+        print(f"  note: {note}")
     return 0
+
+
+def runtime_note() -> str | None:
+    """What to make of the container runtime's own false error line, if this toolbox's has it."""
+    from importlib.metadata import version
+
+    ver = version("fmu-manipulation-toolbox")
+    if ver not in NOISY_RUNTIMES:
+        return None
+    return (f"each instance of it logs '{FALSE_ERROR}' as an error when it starts: an "
+            f"unconditional debugging line of fmu-manipulation-toolbox {ver}'s container "
+            "runtime (solver_new in its container/solver.c), not a failure; the run is fine")
