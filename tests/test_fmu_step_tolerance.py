@@ -91,3 +91,68 @@ def test_jittering_steps_do_not_rediscretise(runs: dict[str, np.ndarray], base: 
     then bit for bit the constant-step run (whose h equals that first step)."""
     assert _time_bases()[base][1][0] == 1e-3
     assert runs[base].tobytes() == runs["constant"].tobytes()
+
+
+SLIVER = 2.2e-13  # s: a master's accumulated time short of the stop time by this much
+
+
+def _sliver_run(fmu: Path, tmp: Path, params: dict[str, float | int], inputs: dict[str, float],
+                outputs: list[str], sliver: bool, name: str) -> np.ndarray:
+    """200 steps of 1 ms with inputs that move, then (with ``sliver``) a step of SLIVER s,
+    then one more step of 1 ms: the outputs after each of the last steps."""
+    got = []
+    with slave(fmu, tmp, name) as (s, vr):
+        ins = [vr[k] for k in inputs]
+        s.setupExperiment(startTime=0.0)
+        for key, value in params.items():
+            (s.setInteger if isinstance(value, int) else s.setReal)([vr[key]], [value])
+        s.enterInitializationMode()
+        s.setReal(ins, list(inputs.values()))
+        s.exitInitializationMode()
+        t = 0.0
+        for k in range(200):
+            s.setReal(ins, [v * np.sin(0.05 * k + j) for j, v in enumerate(inputs.values())])
+            s.doStep(t, 1e-3)
+            t = (k + 1) * 1e-3
+        got.append(s.getReal([vr[o] for o in outputs]))
+        if sliver:
+            s.doStep(t, SLIVER)
+            got.append(s.getReal([vr[o] for o in outputs]))
+            t += SLIVER
+        s.doStep(t, 1e-3)
+        got.append(s.getReal([vr[o] for o in outputs]))
+    return np.array(got)
+
+
+@pytest.mark.parametrize("model", ["observer", "carobserver"])
+def test_a_sliver_step_is_held_without_a_warning(
+        model: str, fmus: dict[str, Path], tmp_path: Path,
+        capfd: pytest.CaptureFixture[str]) -> None:
+    """A final step 2e-10 of the design step long, as a master that accumulates its time
+    makes: no sample (the estimate holds), no warning, and the next step is the same as
+    without it."""
+    params: dict[str, float | int] = {}
+    if model == "observer":  # the default: the bank of discrete designs (1, 2, 5, 10 ms)
+        from cosim.design.bank import bank_parameters
+        from cosim.experiments.experiment import default_bank
+
+        params = bank_parameters(default_bank(None))
+        inputs = {"acc_s": 3.0, "acc_us": 20.0, "u": 0.4}
+        outputs = ["F_D_hat", "xhat_F_ER"]
+    else:
+        from cosim.vehicle.car import CORNERS
+
+        inputs = {**{f"acc_s_{c}": 3.0 for c in CORNERS}, **{f"acc_us_{c}": 20.0 for c in
+                                                               CORNERS},
+                  **{f"u_{c}": 0.4 for c in CORNERS}}
+        outputs = [f"F_D_hat_{c}" for c in CORNERS]
+    with_sliver = _sliver_run(fmus[model], tmp_path, params, inputs, outputs, True, "a")
+    without = _sliver_run(fmus[model], tmp_path, params, inputs, outputs, False, "b")
+    log = capfd.readouterr()
+    assert "design" not in log.out + log.err, log.out + log.err  # "differs from the design
+    # step", "the bank has no design for it"
+    assert with_sliver[1].tobytes() == with_sliver[0].tobytes()  # held
+    # the next step as without it: to rounding (on the own clock the next sample spans the
+    # time elapsed since the last, 1 ms + SLIVER)
+    np.testing.assert_allclose(with_sliver[2], without[1], rtol=1e-12, atol=0)
+    assert np.ptp(with_sliver[:, 0]) > 0 or np.any(with_sliver[0] != 0)

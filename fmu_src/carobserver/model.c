@@ -570,7 +570,12 @@ ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
 {
     double ts = d->r[R_design_step], t1 = t + h;
     ModelStatus st;
-    if (d->i[I_sampling] != 1) return take_sample(d, t, h, ctx);
+    if (d->i[I_sampling] != 1) {
+        /* A sliver (a master's accumulated time just short of the stop time, SAMPLE_RTOL of
+         * the design step) is no sample: the estimate holds, as on the own clock. */
+        if (h < SAMPLE_RTOL * ts) return MODEL_OK;
+        return take_sample(d, t, h, ctx);
+    }
     if (t1 < d->w[W_TLAST] + ts * (1.0 - SAMPLE_RTOL)) return MODEL_OK;
     st = take_sample(d, d->w[W_TLAST], t1 - d->w[W_TLAST], ctx);
     if (st == MODEL_OK) d->w[W_TLAST] = t1;

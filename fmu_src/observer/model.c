@@ -652,11 +652,28 @@ static ModelStatus take_sample(ModelData *d, double t, double h, void *ctx)
     return MODEL_OK;
 }
 
+/* The shortest sample time of the bank's discrete designs (0: a continuous gain). */
+static double shortest_design_step(const ModelData *d)
+{
+    double least = 0.0;
+    int e;
+    for (e = 1; e <= d->i[I_bank_size]; e++) {
+        double ts = entry_ts(d, e);
+        if (ts > 0.0 && (least == 0.0 || ts < least)) least = ts;
+    }
+    return least;
+}
+
 ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
 {
     double ts = d->r[R_design_step], t1 = t + h, due;
     ModelStatus st;
-    if (d->i[I_sampling] != 1) return take_sample(d, t, h, ctx);
+    if (d->i[I_sampling] != 1) {
+        /* A sliver (a master's accumulated time just short of the stop time, SAMPLE_RTOL of
+         * the design step) is no sample: the estimate holds, as on the own clock. */
+        if (h < SAMPLE_RTOL * shortest_design_step(d)) return MODEL_OK;
+        return take_sample(d, t, h, ctx);
+    }
     /* the own clock: a sample at the step that reaches the next instant */
     due = d->w[W_TLAST] + ts * (1.0 - SAMPLE_RTOL);
     if (t1 < due) return MODEL_OK;

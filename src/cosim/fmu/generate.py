@@ -364,7 +364,9 @@ design --sample-time Ts</code>, or for several rates and build them into one FMU
 <code>cosim build --design</code> repeated. A continuous gain (<code>design_step</code> 0) runs
 at any step; it is tested from 0.1 to 10 ms. A tool that steps faster than the observer samples
 sets <code>sampling = 1</code>: the observer then samples every design_step on its own
-clock.</p>
+clock. A sliver step, shorter than 1e-6 of the design step (a master whose accumulated time
+falls just short of its stop time makes one), is no sample: the estimate holds, without a
+warning.</p>
 <h3>Signs and units of the accelerations</h3>
 <p>acc_s and acc_us are in m/s2, positive upwards (the axis of z_s, z_us and the road height
 z_r), and gravity is removed: they are deviations from the static equilibrium, 0 at rest. A
