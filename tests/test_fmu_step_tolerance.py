@@ -156,3 +156,51 @@ def test_a_sliver_step_is_held_without_a_warning(
     # time elapsed since the last, 1 ms + SLIVER)
     np.testing.assert_allclose(with_sliver[2], without[1], rtol=1e-12, atol=0)
     assert np.ptp(with_sliver[:, 0]) > 0 or np.any(with_sliver[0] != 0)
+
+
+# ------------------------------------------------------------- seeded signals, any time base
+
+ACCUMULATED_N = 20_000  # steps of 1 ms: 20 s
+
+
+def _seeded_run(fmu: Path, tmp: Path, params: dict[str, float | int], inputs: dict[str, float],
+                outputs: list[str], accumulate: bool, name: str) -> np.ndarray:
+    """The outputs over 20 s of 1 ms steps, the time t_k = k h or, as OMSimulator keeps it,
+    accumulated by repeated addition (t += h)."""
+    h, t = 1e-3, 0.0
+    out = np.empty((ACCUMULATED_N, len(outputs)))
+    with slave(fmu, tmp, name) as (s, vr):
+        s.setupExperiment(startTime=0.0)
+        for key, value in params.items():
+            (s.setInteger if isinstance(value, int) else s.setReal)([vr[key]], [value])
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        ins, outs = [vr[k] for k in inputs], [vr[o] for o in outputs]
+        for k in range(ACCUMULATED_N):
+            s.setReal(ins, [v * np.sin(2e-3 * k) for v in inputs.values()])
+            s.doStep(t, h)
+            t = t + h if accumulate else (k + 1) * h
+            out[k] = s.getReal(outs)
+    return out
+
+
+@pytest.mark.parametrize("model", ["qov", "sensor", "pwm"])
+def test_seeded_signals_are_the_same_when_the_master_accumulates_its_time(
+        model: str, fmus: dict[str, Path], tmp_path: Path) -> None:
+    """The noise of the plant and the sensor chain and the PWM's random duty pick their
+    sample by the time: repeated addition drifts 3e-9 of a step below the grid in 20 s, and
+    must pick the same samples as t = k h."""
+    params, inputs, outputs = {
+        "qov": ({"noise_dt": 1e-3, "noise_std_s": 0.1, "noise_std_us": 0.1, "noise_seed": 7},
+                {"z_r": 0.002, "u": 0.5}, ["acc_s", "acc_us"]),
+        "sensor": ({"noise_dt": 1e-3, "noise_std": 0.1, "noise_seed": 7}, {"a": 1.0}, ["y"]),
+        "pwm": ({"mode": 1, "hold": 1e-3, "seed": 7}, {}, ["u"]),
+    }[model]
+    t_drift = 0.0
+    for _ in range(ACCUMULATED_N):
+        t_drift += 1e-3
+    assert t_drift != ACCUMULATED_N * 1e-3  # the accumulated time is off the grid
+    exact = _seeded_run(fmus[model], tmp_path, params, inputs, outputs, False, "exact")
+    summed = _seeded_run(fmus[model], tmp_path, params, inputs, outputs, True, "summed")
+    assert np.ptp(exact[:, 0]) > 0.1  # the signal moves
+    np.testing.assert_array_equal(summed, exact)

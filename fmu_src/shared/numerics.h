@@ -44,10 +44,15 @@ static inline double cosim_gauss(uint64_t key)
     return sqrt(-2.0 * log(u1)) * cos(2.0 * COSIM_PI * u2);
 }
 
-/* floor(t / dt + 1e-9) as a 64-bit counter, saturated for absurd values. */
+/* A time within this fraction of dt before a grid instant k dt counts as k: a master that
+ * accumulates its time by repeated addition drifts below the grid by up to 4e-5 dt in 2000 s
+ * of 1 ms steps (6e-7 in 200 s), so every master picks the same sample. */
+#define COSIM_COUNTER_RTOL 1e-3
+
+/* floor(t / dt + COSIM_COUNTER_RTOL) as a 64-bit counter, saturated for absurd values. */
 static inline int64_t cosim_counter(double t, double dt)
 {
-    double k = floor(t / dt + 1e-9);
+    double k = floor(t / dt + COSIM_COUNTER_RTOL);
     if (!(k > -9.0e18)) return INT64_MIN;
     if (!(k < 9.0e18)) return INT64_MAX;
     return (int64_t)k;

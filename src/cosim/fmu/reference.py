@@ -55,9 +55,14 @@ def gauss(k: int) -> float:
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
+#: cosim_counter's tolerance (fmu_src/shared/numerics.h): a time this fraction of dt before a
+#: grid instant is that instant.
+COUNTER_RTOL = 1e-3
+
+
 def counter(t: float, dt: float) -> int:
-    """floor(t / dt + 1e-9) (as cosim_counter)."""
-    return math.floor(t / dt + 1e-9)
+    """floor(t / dt + COUNTER_RTOL) (as cosim_counter)."""
+    return math.floor(t / dt + COUNTER_RTOL)
 
 
 # ---------------------------------------------------------------- PwmSignal
