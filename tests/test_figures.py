@@ -121,3 +121,67 @@ def test_run_figures_keep_their_text_inside_the_image(tmp_path: Path) -> None:
     for name, fig in (("acc", acc), ("force", force)):
         image = np.asarray(Image.open(save_figure(fig, tmp_path / f"{name}.png")).convert("L"))
         assert (image[:, -3:] < 200).sum() == 0, name
+
+
+def _bumps_run() -> np.ndarray:
+    """A 20 s run whose largest force is the last bump's, at the right edge (where the
+    legends sat)."""
+    t = np.arange(0.0, 20.0, 1e-3)
+    names = ("time", "plant.F_D", "observer.F_D_hat", "plant.acc_s", "plant.acc_us",
+             "observer.acc_s_hat", "observer.acc_us_hat")
+    data = np.zeros(len(t), dtype=[(n, "f8") for n in names])
+    data["time"] = t
+    pulse = sum(np.exp(-((t - c) / 0.05) ** 2) * (1 + 0.2 * k)
+                for k, c in enumerate((2.0, 8.0, 14.0, 19.6)))
+    for k, n in enumerate(names[1:]):
+        data[n] = 10.0 * pulse * (1 + 0.01 * k)
+    return data
+
+
+def test_legends_cover_no_data_not_even_the_last_bumps_peak() -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from cosim.experiments.plots import force_figure
+
+    data = _bumps_run()
+    for fig in (force_figure(data, title="bumps", metric_start=1.0),
+                acceleration_figure(data, title="bumps", metric_start=1.0)):
+        FigureCanvasAgg(fig).draw()
+        legends = [(ax, ax.get_legend()) for ax in fig.axes if ax.get_legend()]
+        assert legends
+        for ax, legend in legends:
+            box = legend.get_window_extent()
+            for line in ax.get_lines():
+                xy = ax.transData.transform(line.get_xydata())
+                inside = ((xy[:, 0] > box.x0) & (xy[:, 0] < box.x1) & (xy[:, 1] > box.y0)
+                          & (xy[:, 1] < box.y1))
+                assert not inside.any(), (line.get_label(), xy[inside][:3])
+
+
+def test_estimated_and_measured_accelerations_are_told_apart_and_zoomed() -> None:
+    from matplotlib.colors import to_rgb
+
+    from cosim.experiments.plots import ZOOM
+
+    fig = acceleration_figure(_bumps_run(), title="bumps", metric_start=1.0)
+    full = fig.axes[0]
+    colours = {line.get_label().split()[-1]: np.array(to_rgb(line.get_color()))
+               for line in full.get_lines()}
+    assert np.linalg.norm(colours["estimated"] - colours["measured"]) > 0.5
+    zooms = [ax for ax in fig.axes if ax.get_title().startswith("zoom")]
+    assert len(zooms) == 1 and len(fig.axes) == 4
+    assert np.isclose(np.diff(fig.axes[1].get_xlim())[0], ZOOM)
+    lo, hi = fig.axes[1].get_xlim()
+    assert lo <= 19.6 <= hi  # around the largest force
+
+
+def test_figures_name_the_design_they_show() -> None:
+    from cosim.experiments.plots import force_figure
+
+    data = _bumps_run()
+    label = "discrete h2 at 1 ms, scheduled on 5 duties"
+    force = force_figure(data, title="bumps", metric_start=1.0, design=label)
+    acc = acceleration_figure(data, title="bumps", metric_start=1.0, design=label)
+    for fig in (force, acc):
+        titles = [ax.get_title(loc) for ax in fig.axes for loc in ("center", "left")]
+        assert any(f"observer: {label}" in t for t in titles), titles

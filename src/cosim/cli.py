@@ -378,7 +378,8 @@ def _run_and_write(args: argparse.Namespace, sc: Any, out: Any, design: Any, fmu
     with folder_lock(out):  # the CSV and the figures of one run, never of two
         for writer in figures:
             writer.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
-                          metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+                          metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse,
+                          design=res.design.label())
         csv_path = res.result.to_csv(out / f"{sc.name}.csv")
         pngs = figures[0].close() if figures else []
         lateness = None

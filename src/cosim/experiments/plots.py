@@ -69,11 +69,40 @@ def envelope(t: np.ndarray, y: np.ndarray, points: int = TRACE_POINTS
     return np.concatenate([tt, t[m:]]), np.concatenate([vv, y[m:]])
 
 
+#: Head room above the data of a panel with a legend, as a fraction of the data's range
+#: (chosen: one legend row of 8 pt text fits in it on the 1.5-2.4 in panels, so the legend
+#: covers no peak, the last bump's included).
+LEGEND_ROOM = 0.45
+
+
+def _limits_with_room(ax: Any, *series: np.ndarray) -> None:
+    """y limits: the series' range, with :data:`LEGEND_ROOM` of it above for the legend."""
+    lo = min(float(np.min(y)) for y in series)
+    hi = max(float(np.max(y)) for y in series)
+    span = (hi - lo) or 1.0
+    ax.set_ylim(lo - 0.05 * span, hi + LEGEND_ROOM * span)
+
+
+def _legend_row(ax: Any) -> None:
+    """The panel's legend in one row in its head room (:func:`_limits_with_room`)."""
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles, labels, loc="upper right", fontsize=8, ncol=len(labels),
+              handlelength=1.5, columnspacing=1.2, borderaxespad=0.3)
+
+
+def _title(title: str, design: str | None, scores: str = "") -> str:
+    """The title line, then the observer design the figure shows."""
+    head = title + (f"   ({scores})" if scores else "")
+    return head + (f"\nobserver: {design}" if design else "")
+
+
 def force_figure(data: np.ndarray, *, title: str, metric_start: float,
-                 esr: float | None = None, nrmse: float | None = None) -> Figure:
+                 esr: float | None = None, nrmse: float | None = None,
+                 design: str | None = None) -> Figure:
     """True vs estimated damper force: the whole run (the excluded transient shaded), a zoom
     on :data:`ZOOM` s around the largest force where both traces can be told apart, and the
-    estimation error F_D_hat - F_D with its RMS over the metric window."""
+    estimation error F_D_hat - F_D with its RMS over the metric window. ``design`` (e.g.
+    :meth:`ObserverDesign.label`) is named under the title."""
     from matplotlib.figure import Figure
 
     t = data["time"]
@@ -81,7 +110,8 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
     fig = Figure(figsize=(9, 7.2))
     # fixed margins, not constrained layout: the layout pass cost half of the rendering time
     # (right: room for the last x tick label, "20.0" of a 20 s run, at 110 dpi)
-    fig.subplots_adjust(left=0.08, right=0.97, top=0.95, bottom=0.07, hspace=0.42)
+    fig.subplots_adjust(left=0.08, right=0.97, top=0.93 if design else 0.95, bottom=0.07,
+                        hspace=0.42)
     full, zoom, err = fig.subplots(3, 1, gridspec_kw={"height_ratios": [1.2, 1.0, 0.8]})
     lo, hi = zoom_window(t, true, metric_start)
     near = slice(max(int(np.searchsorted(t, lo)) - 1, 0), int(np.searchsorted(t, hi)) + 1)
@@ -89,7 +119,7 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
                        (zoom, ((t[near], true[near]), (t[near], est[near])))):
         ax.plot(*traces[0], lw=1.0, color="k", label="$F_D$ (plant)")
         ax.plot(*traces[1], lw=0.9, color="tab:red", alpha=0.85,
-                label=r"$\hat F_D$ (H$_\infty$ observer)")
+                label=r"$\hat F_D$ (observer)")
         ax.set_ylabel("damper force [N]")
         ax.grid(alpha=0.3)
     full.axvspan(t[0], metric_start, color="0.9", label="transient (excluded)")
@@ -101,9 +131,10 @@ def force_figure(data: np.ndarray, *, title: str, metric_start: float,
         scores.append(f"NRMSE {100 * nrmse:.2f} %")
     # y=1.0: where matplotlib puts a title when nothing is above the axes, without its
     # search for what might be (3 titles, 0.05 s)
-    full.set_title(title + (f"   ({', '.join(scores)})" if scores else ""), fontsize=10, y=1.0)
+    full.set_title(_title(title, design, ", ".join(scores)), fontsize=10, y=1.0)
     full.set_xlim(t[0], t[-1])
-    full.legend(loc="upper right", fontsize=8)
+    _limits_with_room(full, true, est)
+    _legend_row(full)
     inside = (t >= lo) & (t <= hi)
     zoom.set_xlim(lo, hi)
     span = np.concatenate([true[inside], est[inside]]) if inside.any() else true
@@ -160,12 +191,21 @@ def unsprung_note(data: np.ndarray, metric_start: float) -> str | None:
             "first: that is where its unsprung estimate can depart.")
 
 
+#: Colours of the acceleration figure: the measurement a light band under the estimate, which
+#: is the force figure's estimate colour (the two were both blue-black and could not be told
+#: apart where they overlap).
+MEASURED, ESTIMATED = "0.62", "tab:red"
+
+
 def acceleration_figure(data: np.ndarray, *, title: str,
-                        metric_start: float | None = None) -> Figure:
-    """Measured (noisy) vs estimated sprung and unsprung accelerations. With ``metric_start``
-    the transient is shaded and left out of the y range, and a note under the figure gives
-    the unsprung estimate's error where the road moves fast and elsewhere
-    (:func:`unsprung_note`)."""
+                        metric_start: float | None = None,
+                        design: str | None = None) -> Figure:
+    """Measured (noisy) vs estimated sprung and unsprung accelerations: the whole run on the
+    left, on the right a :data:`ZOOM` s window around the largest force (the force figure's,
+    else the largest measured sprung acceleration) where both traces can be told apart. With
+    ``metric_start`` the transient is shaded and left out of the y range, and a note under the
+    figure gives the unsprung estimate's error where the road moves fast and elsewhere
+    (:func:`unsprung_note`). ``design`` is named under the title."""
     from matplotlib.figure import Figure
 
     t = data["time"]
@@ -174,29 +214,49 @@ def acceleration_figure(data: np.ndarray, *, title: str,
     lines = [line for par in (note or "").split("\n") for line in
              textwrap.wrap(par, NOTE_WIDTH)]
     below = 0.3 + NOTE_LINE * len(lines) if lines else 0.0  # inches under the x label
-    height = 5.0 + below
+    above = 0.5 if design else 0.3  # inches over the panels: the title (and the design)
+    height = 5.2 + below + above - 0.3
     fig = Figure(figsize=(9, height))
     # fixed margins, not constrained layout (see force_figure)
-    fig.subplots_adjust(left=0.08, right=0.97, top=1 - 0.3 / height,
-                        bottom=(0.45 + below) / height, hspace=0.12)
-    axes = fig.subplots(2, 1, sharex=True)
-    for ax, key, label in ((axes[0], "acc_s", r"$\ddot z_s$"),
-                           (axes[1], "acc_us", r"$\ddot z_{us}$")):
-        # the estimate under the measurement, so that where they part both are seen
+    fig.subplots_adjust(left=0.08, right=0.97, top=1 - above / height,
+                        bottom=(0.45 + below) / height, hspace=0.16, wspace=0.16)
+    axes = fig.subplots(2, 2, sharex="col", gridspec_kw={"width_ratios": [2.3, 1.0]})
+    start = t[0] if metric_start is None else metric_start
+    names = data.dtype.names or ()
+    key = data["plant.F_D"] if "plant.F_D" in names else data["plant.acc_s"]
+    lo, hi = zoom_window(t, key, start)
+    near = slice(max(int(np.searchsorted(t, lo)) - 1, 0), int(np.searchsorted(t, hi)) + 1)
+    for row, (key, label) in enumerate((("acc_s", r"$\ddot z_s$"),
+                                        ("acc_us", r"$\ddot z_{us}$"))):
+        full, zoom = axes[row]
         est, meas = data[f"observer.{key}_hat"], data[f"plant.{key}"]
-        ax.plot(*envelope(t, est), lw=1.4, color="tab:blue", label=f"{label} estimated")
-        ax.plot(*envelope(t, meas), lw=0.5, color="k", alpha=0.7, label=f"{label} measured")
-        if metric_start is not None and (t >= metric_start).any():
-            ax.axvspan(t[0], metric_start, color="0.9", label="transient")
-            after = np.concatenate([est[t >= metric_start], meas[t >= metric_start]])
-            pad = 0.08 * (float(np.ptp(after)) or 1.0)
-            ax.set_ylim(float(after.min()) - pad, float(after.max()) + pad)
-        ax.set_ylabel(f"{label} [m/s$^2$]")
-        ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
-    axes[0].set_title(title, fontsize=10, y=1.0)  # y=1.0: see force_figure
-    axes[1].set_xlabel("time [s]   (accelerations positive upwards, gravity removed)")
-    axes[1].set_xlim(t[0], t[-1])
+        # the measurement a wide band, the estimate a thin line on it: both are seen where
+        # they coincide and where they part
+        full.plot(*envelope(t, meas), lw=1.6, color=MEASURED, label=f"{label} measured")
+        full.plot(*envelope(t, est), lw=0.6, color=ESTIMATED, label=f"{label} estimated")
+        zoom.plot(t[near], meas[near], lw=3.0, color=MEASURED, solid_capstyle="butt")
+        zoom.plot(t[near], est[near], lw=0.9, color=ESTIMATED)
+        after = t >= start
+        if metric_start is not None and after.any():
+            full.axvspan(t[0], metric_start, color="0.9", label="transient")
+        full.axvspan(lo, hi, color="tab:orange", alpha=0.15, label="zoom right")
+        _limits_with_room(full, est[after] if after.any() else est,
+                          meas[after] if after.any() else meas)
+        inside = (t >= lo) & (t <= hi)
+        if inside.any():
+            span = np.concatenate([est[inside], meas[inside]])
+            pad = 0.06 * (float(np.ptp(span)) or 1.0)
+            zoom.set_ylim(float(span.min()) - pad, float(span.max()) + pad)
+        zoom.set_xlim(lo, hi)
+        full.set_ylabel(f"{label} [m/s$^2$]")
+        for ax in (full, zoom):
+            ax.grid(alpha=0.3)
+        _legend_row(full)
+    axes[0][0].set_title(_title(title, design), fontsize=10, y=1.0, loc="left")
+    axes[0][1].set_title(f"zoom: {lo:.2f} - {hi:.2f} s", fontsize=9, y=1.0)
+    axes[1][0].set_xlabel("time [s]   (accelerations positive upwards, gravity removed)")
+    axes[1][1].set_xlabel("time [s]")
+    axes[1][0].set_xlim(t[0], t[-1])
     if lines:
         fig.text(0.01, 0.002, "\n".join(lines), fontsize=7.5, color="0.25", ha="left",
                  va="bottom")
@@ -204,12 +264,14 @@ def acceleration_figure(data: np.ndarray, *, title: str,
 
 
 def run_figures(data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
-                metric_start: float, esr: float, nrmse: float) -> tuple[Path, Path]:
+                metric_start: float, esr: float, nrmse: float,
+                design: str | None = None) -> tuple[Path, Path]:
     """Write NAME_force.png and NAME_accelerations.png of one experiment run in ``out_dir``."""
     out = Path(out_dir)
     return (save_figure(force_figure(data, title=title, metric_start=metric_start, esr=esr,
-                                     nrmse=nrmse), out / f"{name}_force.png"),
-            save_figure(acceleration_figure(data, title=title, metric_start=metric_start),
+                                     nrmse=nrmse, design=design), out / f"{name}_force.png"),
+            save_figure(acceleration_figure(data, title=title, metric_start=metric_start,
+                                            design=design),
                         out / f"{name}_accelerations.png"))
 
 
@@ -245,15 +307,16 @@ class FigureWriter:
         self._jobs: list[Future[Path]] = []
 
     def submit(self, data: np.ndarray, out_dir: str | Path, name: str, *, title: str,
-               metric_start: float, esr: float, nrmse: float) -> None:
+               metric_start: float, esr: float, nrmse: float,
+               design: str | None = None) -> None:
         """Queue the two figures of :func:`run_figures` (same arguments), one job each;
         errors surface in :meth:`close`."""
         out = Path(out_dir)
         self._jobs += [
             self._pool.submit(_force_png, data, out / f"{name}_force.png", title=title,
-                              metric_start=metric_start, esr=esr, nrmse=nrmse),
+                              metric_start=metric_start, esr=esr, nrmse=nrmse, design=design),
             self._pool.submit(_accelerations_png, data, out / f"{name}_accelerations.png",
-                              title=title, metric_start=metric_start)]
+                              title=title, metric_start=metric_start, design=design)]
 
     def close(self) -> list[Path]:
         """Wait for every figure; the paths in submission order."""
@@ -283,9 +346,8 @@ def _force_png(data: np.ndarray, path: Path, **kw: Any) -> Path:
     return save_figure(force_figure(data, **kw), path)
 
 
-def _accelerations_png(data: np.ndarray, path: Path, *, title: str,
-                       metric_start: float | None = None) -> Path:
-    return save_figure(acceleration_figure(data, title=title, metric_start=metric_start), path)
+def _accelerations_png(data: np.ndarray, path: Path, **kw: Any) -> Path:
+    return save_figure(acceleration_figure(data, **kw), path)
 
 
 def _import_matplotlib() -> None:

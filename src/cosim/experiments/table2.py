@@ -151,7 +151,8 @@ def _run_all(out: Path, paper: dict[int, tuple[float, float]], fmus: dict[str, P
 def _figures(res: ExperimentResult, out: Path, writer: FigureWriter) -> None:
     sc = res.scenario
     writer.submit(res.result.data, out, sc.name, title=f"Test {sc.test}: {sc.description}",
-                  metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse)
+                  metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse,
+                  design=res.design.label())
 
 
 def format_table2(rows: list[Table2Row], refused: dict[str, str] | None = None) -> str:

@@ -385,7 +385,8 @@ def _run_replay(args: argparse.Namespace) -> int:
     _print_replay(res)
     if res.esr is not None and args.figures:
         fig = force_figure(figure_data(res.data), title=f"replay of {rec.path.name}",
-                           metric_start=res.metric_start, esr=res.esr, nrmse=res.nrmse)
+                           metric_start=res.metric_start, esr=res.esr, nrmse=res.nrmse,
+                           design=design.label())
         written.append(save_figure(fig, out / f"{rec.path.stem}_force.png"))
     for p in written:
         print(f"  wrote       {p}")
