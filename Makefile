@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 # package is under src/ and no folder is named cosim, so the warning does not apply here.
 EDITABLE := PYTHONWARNINGS="ignore:Editable installation"
 
-.PHONY: demo test lint bench clean docs-figures
+.PHONY: demo test lint bench clean docs
 
 # The distribution was called cosim before it became cosim-er-observer: a .venv made before
 # the rename drops the old one (a no-op in a new .venv).
@@ -25,10 +25,12 @@ demo: $(STAMP)
 	$(BIN)/cosim design
 	$(BIN)/cosim table2 --out results/table2
 
-# The figures the docs show, drawn again by the package (docs/test4_force.png).
-docs-figures: $(STAMP)
-	$(BIN)/cosim run test4 --out results/docs-figures
-	cp results/docs-figures/test4_force.png docs/test4_force.png
+# The docs' generated parts, written again by the package: the README's figure
+# (docs/test4_force.png) and the FMU reference pages (docs/fmus/, from the declarations).
+docs: $(STAMP)
+	$(BIN)/cosim run test4 --out results/docs
+	cp results/docs/test4_force.png docs/test4_force.png
+	$(BIN)/python -c "from cosim.fmu.pages import write_pages; write_pages('docs/fmus')"
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples

@@ -57,6 +57,6 @@ def samples(fmus: dict[str, Path]) -> Any:
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--fuzz-calls", type=int, default=None, metavar="N",
                      help="random FMI calls per FMU in test_fmu_fuzz (default 20000; the "
-                     "README's long run uses 200000)")
+                     "the fuzzing guide's long run uses 200000)")
     parser.addoption("--fuzz-seed", type=int, default=2026, metavar="S",
                      help="seed of the FMI call-sequence fuzzer (default 2026)")

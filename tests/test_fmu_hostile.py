@@ -317,8 +317,8 @@ def test_declared_parameter_limits_are_checked_with_the_model_rules(fmus: dict[s
         assert "noise_seed" in h.errors()
 
 
-def test_the_readme_limits_are_the_declared_ones() -> None:
-    """The plausibility limits the README lists are those of the declarations."""
+def test_the_documented_limits_are_the_declared_ones() -> None:
+    """The plausibility limits docs/fmus.md lists are those of the declarations."""
     decls = declarations()
     limits = {(m, v.name): (v.min, v.max) for m, d in decls.items() for v in d.variables}
     for name in ("acc_s", "acc_us"):

@@ -1,5 +1,5 @@
 """Four corners: the car scenarios, four observers on the FullVehiclePlant beside their
-quarter cars, the table the README quotes, bad wiring and bad files, the CLI, and the
+quarter cars, the table its guide quotes, bad wiring and bad files, the CLI, and the
 four-instance run exported as SSP and run by libcosim."""
 
 from __future__ import annotations
@@ -35,12 +35,12 @@ from cosim.fullcar.table import ScenarioRun, format_table, run_table, write_tabl
 from cosim.master import Component, CoSimulation, System, SystemDefinitionError, simulate
 from cosim.vehicle.car import CORNERS
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+GUIDE = Path(__file__).resolve().parents[1] / "docs" / "fullcar.md"
 
 
 @pytest.fixture(scope="module")
 def table(fmus: dict[str, Path], monkeypatch_module: pytest.MonkeyPatch) -> list[ScenarioRun]:
-    """Every shipped four-corner scenario with its quarter cars (the README's table)."""
+    """Every shipped four-corner scenario with its quarter cars (the table of docs/fullcar.md)."""
     import cosim.fullcar.table
 
     monkeypatch_module.setattr(cosim.fullcar.table, "ensure_fmus", lambda *a, **k: fmus)
@@ -227,8 +227,8 @@ def test_the_table_files_follow_the_naming_rule(table: list[ScenarioRun],
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fullcar.csv", "fullcar.md"]
 
 
-def test_readme_quotes_the_table(table: list[ScenarioRun]) -> None:
-    text = README.read_text(encoding="utf-8")
+def test_the_guide_quotes_the_table(table: list[ScenarioRun]) -> None:
+    text = GUIDE.read_text(encoding="utf-8")
     for line in format_table(table).splitlines():
         assert line in text, line
 

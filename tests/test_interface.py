@@ -136,13 +136,13 @@ def test_each_kind_of_error_has_its_exit_code(tmp_path: Path, fmus: dict[str, Pa
     assert EXIT_INTERRUPTED == 130  # tests/test_interrupts.py sends the signals
 
 
-def test_help_and_readme_list_the_same_exit_codes() -> None:
+def test_help_and_the_docs_list_the_same_exit_codes() -> None:
     helptext = subprocess.run([sys.executable, "-m", "cosim.cli", "--help"],
                               capture_output=True, text=True, timeout=60).stdout
-    readme = (ROOT / "README.md").read_text()
+    page = (ROOT / "docs" / "errors.md").read_text()
     for code in EXIT_CODES:
         assert f"{code} " in helptext.split("exit codes:", 1)[1], code
-        assert re.search(rf"^\| {code} \|", readme, re.M), code
+        assert re.search(rf"^\| {code} \|", page, re.M), code
 
 
 def test_the_example_script_runs_from_another_folder(tmp_path: Path) -> None:

@@ -101,7 +101,7 @@ def test_suite_case_report_and_targets(fmus: dict[str, Path], tmp_path: Path) ->
     suite = replace(suite, figure_cases=(case.name,))
     written = write_report(suite, [res], tmp_path, figures=True)
     slug = "".join(c if c.isalnum() else "_" for c in case.name).strip("_")
-    # the README's naming rule: <command>.md/.csv, <command>_esr*.png, <run>_force.png
+    # the naming rule of docs/usage.md: <command>.md/.csv, <command>_esr*.png, <run>_force.png
     assert {p.name for p in written} == {"robustness.md", "robustness.csv",
                                          "robustness_duty.csv", "robustness_esr.png",
                                          f"{slug}_force.png"}
