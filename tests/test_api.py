@@ -91,7 +91,7 @@ def test_plot_helpers_return_figures_of_the_data() -> None:
     assert np.array_equal(err.get_lines()[0].get_ydata(),
                           envelope(t, data["observer.F_D_hat"] - data["plant.F_D"])[1])
     acc = acceleration_figure(data, title="t")
-    assert isinstance(acc, Figure) and len(acc.axes) == 2
+    assert isinstance(acc, Figure) and len(acc.axes) == 4  # per acceleration: run, zoom
 
 
 def test_no_import_or_plot_switches_the_matplotlib_backend(tmp_path: Path) -> None:

@@ -99,7 +99,8 @@ PAPER = (
 )
 
 
-def _num(x: float | int | bool) -> str:
+def number_text(x: float | int | bool) -> str:
+    """A start value or bound as modelDescription.xml spells it (shortest round-trip repr)."""
     if isinstance(x, bool):
         return "true" if x else "false"
     if isinstance(x, int):
@@ -154,8 +155,8 @@ def model_description(decl: ModelDeclaration, guid: str) -> str:
         out.append(f'    <Category name="{name}" description={quoteattr(desc)}/>')
     out.append("  </LogCategories>")
     out.append(
-        f'  <DefaultExperiment startTime="0.0" stopTime="{_num(decl.stop_time)}"'
-        f' stepSize="{_num(decl.step_size)}"/>'
+        f'  <DefaultExperiment startTime="0.0" stopTime="{number_text(decl.stop_time)}"'
+        f' stepSize="{number_text(decl.step_size)}"/>'
     )
     out.append("  <ModelVariables>")
     index: dict[str, int] = {}
@@ -191,11 +192,11 @@ def _scalar(v: Variable) -> str:
         attrs.append(f'initial="{v.initial}"')
     typ = [] if v.unit is None else [f'unit="{v.unit}"']
     if v.min is not None:
-        typ.append(f'min="{_num(v.min)}"')
+        typ.append(f'min="{number_text(v.min)}"')
     if v.max is not None:
-        typ.append(f'max="{_num(v.max)}"')
+        typ.append(f'max="{number_text(v.max)}"')
     if v.start is not None:
-        typ.append(f'start="{_num(v.start)}"')
+        typ.append(f'start="{number_text(v.start)}"')
     inner = f"<{v.type}{''.join(' ' + a for a in typ)}/>"
     return f"    <ScalarVariable {' '.join(attrs)}>{inner}</ScalarVariable>"
 
@@ -396,11 +397,11 @@ def documentation_html(decl: ModelDeclaration) -> str:
     """documentation/index.html: the model, its variables (from the declaration), the paper."""
     rows = []
     for v in decl.variables:
-        start = "" if v.start is None else _num(v.start)
+        start = "" if v.start is None else number_text(v.start)
         rng = ""
         if v.min is not None or v.max is not None:
-            lo = "" if v.min is None else _num(v.min)
-            hi = "" if v.max is None else _num(v.max)
+            lo = "" if v.min is None else number_text(v.min)
+            hi = "" if v.max is None else number_text(v.max)
             rng = f"[{lo}, {hi}]"
         rows.append(
             "<tr>"

@@ -12,7 +12,7 @@ import re
 from pathlib import Path
 
 from cosim.fmu.declaration import ModelDeclaration, Variable, load_declaration
-from cosim.fmu.generate import LOG_CATEGORIES, PAPER, _num
+from cosim.fmu.generate import LOG_CATEGORIES, PAPER, number_text
 
 #: Start values a build takes from the design, not from the declaration.
 DESIGN_STARTS = re.compile(r"^(L\d*_|b\d+_|K_)")
@@ -36,11 +36,11 @@ def _row(v: Variable) -> str:
     elif v.causality == "parameter" and DESIGN_STARTS.match(v.name):
         start = "(design)"
     else:
-        start = _num(v.start)
+        start = number_text(v.start)
     rng = ""
     if v.min is not None or v.max is not None:
-        rng = (f"[{'' if v.min is None else _num(v.min)}, "
-               f"{'' if v.max is None else _num(v.max)}]")
+        rng = (f"[{'' if v.min is None else number_text(v.min)}, "
+               f"{'' if v.max is None else number_text(v.max)}]")
     cells = (f"`{v.name}`", str(v.vr), v.type, v.causality, v.variability, v.unit or "",
              start, rng, v.description)
     return "| " + " | ".join(_cell(c) for c in cells) + " |"
