@@ -141,3 +141,26 @@ def test_ctrl_c_mid_simulation_exits_130_and_keeps_the_partial_run(tmp_path: Pat
     partial = tmp_path / "out" / "slow_partial.csv"
     assert partial.exists() and partial.read_text().count("\n") > 100
     assert "Traceback" not in err
+
+
+class _Interrupted:
+    """A figure job whose wait is interrupted (Ctrl-C inside Future.result)."""
+
+    def result(self) -> Path:
+        raise KeyboardInterrupt
+
+
+def test_an_interrupt_while_the_figures_are_awaited_stops_the_workers_cleanly() -> None:
+    """Ctrl-C inside FigureWriter.close() used to shut the pool down (its _processes became
+    None) and then crash stop_workers with an AttributeError traceback."""
+    from cosim.data.processes import stop_workers
+    from cosim.experiments.plots import FigureWriter
+
+    writer = FigureWriter(workers=1)
+    procs = list(writer._pool._processes.values())
+    writer._jobs = [_Interrupted()]  # type: ignore[list-item]
+    with pytest.raises(KeyboardInterrupt):
+        writer.close()
+    assert all(not p.is_alive() for p in procs)
+    writer.abandon()  # again, as __exit__ does after the interrupt: no error
+    stop_workers(writer._pool)  # a pool already shut down

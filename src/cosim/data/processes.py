@@ -46,7 +46,8 @@ def _stopped(signum: int, _frame: Any) -> None:
 def stop_workers(pool: ProcessPoolExecutor, grace: float = 2.0) -> None:
     """Stop the pool's workers now (SIGTERM, SIGKILL after ``grace`` s) and shut it down:
     an interrupted caller never waits for running jobs, and never hangs on its workers."""
-    procs = list(getattr(pool, "_processes", {}).values())  # the stdlib has no public handle
+    # the stdlib has no public handle; a pool already shut down holds None there
+    procs = list((getattr(pool, "_processes", None) or {}).values())
     for p in procs:
         if p.is_alive():
             p.terminate()

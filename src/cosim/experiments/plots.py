@@ -319,12 +319,16 @@ class FigureWriter:
                               title=title, metric_start=metric_start, design=design)]
 
     def close(self) -> list[Path]:
-        """Wait for every figure; the paths in submission order."""
+        """Wait for every figure; the paths in submission order. Interrupted (or a figure
+        failing) while it waits, it stops the workers at once (:meth:`abandon`) and raises."""
         try:
-            return [job.result() for job in self._jobs]
-        finally:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._jobs = []
+            paths = [job.result() for job in self._jobs]
+        except BaseException:
+            self.abandon()
+            raise
+        self._pool.shutdown(wait=True)
+        self._jobs = []
+        return paths
 
     def __enter__(self) -> FigureWriter:
         return self
