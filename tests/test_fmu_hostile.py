@@ -279,6 +279,17 @@ def test_a_step_below_the_time_resolution_is_refused(fmus: dict[str, Path], mode
         assert "time resolution" in h.errors()
 
 
+@pytest.mark.parametrize("model", list(MODELS))
+def test_the_smallest_subnormal_step_is_refused(fmus: dict[str, Path], model: str) -> None:
+    """h = 4.94e-324: 0.5 * h rounds to 0, so the resolution check passed and fmi2DoStep
+    returned fmi2OK without advancing the time."""
+    with host(fmus[model]) as h:
+        assert h.start() == OK
+        assert h.step(0.0, 1e-3) == OK
+        assert h.step(1e-3, 5e-324) == ERROR
+        assert "time resolution" in h.errors()
+
+
 # ------------------------------------------------- inputs: plausibility limits
 
 

@@ -1229,7 +1229,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         st = fmi2Error;
         goto end;
     }
-    if (!((t + h) - t >= 0.5 * h)) { /* t + h would not be t advanced by h */
+    /* t + h would not be t advanced by h: equal to t (a subnormal h, or any h below half an
+     * ulp of t; 0.5 * h rounds to 0 for the smallest subnormal), or rounded far from it */
+    if (!(t + h > t) || !((t + h) - t >= 0.5 * h)) {
         LOG_ERR(inst, "fmi2DoStep: step size %g is below the time resolution at t=%.17g",
                 h, t);
         st = fmi2Error;

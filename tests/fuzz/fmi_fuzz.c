@@ -101,7 +101,7 @@ static double any_step(Rng *r)
     case 2: return NAN;
     case 3: return HUGE_VAL;
     case 4: return 1e-300;
-    case 5: return 4.9e-324;
+    case 5: return 4.9e-324 * (double)(1 + below(r, 4)); /* the smallest subnormals */
     case 6: return 1e308;
     case 7: return pow(10.0, -18.0 + 22.0 * unit(r));
     case 8: return 1e-4;
@@ -433,6 +433,7 @@ static void one_call(Fuzz *f, long call)
         break;
     case 13: case 14: case 15: case 16: {
         double h = any_step(r), tc = chance(r, 0.9) ? in->t : any_real(r, NULL), t1 = -1.0;
+        if (chance(r, 0.05)) h = fabs(tc) * 1e-17; /* below half an ulp of t: t + h == t */
         g_current = "fmi2DoStep";
         if (N_REAL > 0 && chance(r, 0.5)) { /* inputs first, as a master does */
             const VarInfo *v = pick_var(r, VT_REAL);
@@ -448,6 +449,8 @@ static void one_call(Fuzz *f, long call)
         if (st == fmi2OK) {
             if (fmi2GetRealStatus(in->c, fmi2LastSuccessfulTime, &t1) != fmi2OK || t1 != tc + h)
                 violation(f, call, "fmi2DoStep returned fmi2OK but the FMU's time is not t + h");
+            else if (!(t1 > tc))
+                violation(f, call, "fmi2DoStep returned fmi2OK without advancing the time");
             in->t = t1;
             check_get(f, in, call);
         }
