@@ -329,13 +329,13 @@ def _battery(tmp: Path) -> list[tuple[list[str], str]]:
     spec.write_text(SPEC)
     d = str(tmp)
     return [
-        (["design", "--params", "/dev/zero"], "larger than 16 MiB"),
+        (["design", "--params", "/dev/zero"], "a device, not a regular file"),
         (["design", "--params", d], "cannot read parameter file"),
         (["design", "--alpha", "nan"], "--alpha: expected a finite number"),
         (["design", "--time", "continuous", "--alpha", "299", "--radius", "300"], ""),
         (["design", "--json", d], "cannot write design record"),
-        (["run", "/dev/zero"], "larger than 16 MiB"),
-        (["run", "test2", "--design", "/dev/zero"], "larger than 16 MiB"),
+        (["run", "/dev/zero"], "a device, not a regular file"),
+        (["run", "test2", "--design", "/dev/zero"], "a device, not a regular file"),
         (["run", "test2", "--out", str(f)], "is a file, not a folder"),
         (["run", "test2", "--realtime", "1e308"], "at most 1000"),
         (["run", "test2", "--realtime", "-1"], "factor must be a number > 0"),
@@ -352,14 +352,14 @@ def _battery(tmp: Path) -> list[tuple[list[str], str]]:
         (["sweep", str(spec), "--connect-timeout", "0", "--scheduler", "tcp://127.0.0.1:1"],
          "--connect-timeout: expected a number > 0"),
         (["sweep", str(spec), "--out", str(f)], "is a file, not a folder"),
-        (["sweep", "/dev/zero", "--dry-run"], "larger than 16 MiB"),
+        (["sweep", "/dev/zero", "--dry-run"], "a device, not a regular file"),
         (["hil", "--rig", "1.2.3"], "--rig: '1.2.3' is not HOST or HOST:PORT"),
         (["hil", "--max-time-jump", "-1"], "--max-time-jump: expected a number > 0"),
         (["hil", "--max-seq-jump", "0"], "--max-seq-jump: expected a number > 0"),
         (["hil", "--record", d, "--duration", "0.1"], "--record"),
         (["rig-emulator", "test2", "--duration", "nan"], "--duration"),
         (["export-ssp", "test2", d], "cannot write SSP package"),
-        (["export-ssp", "/dev/zero", str(tmp / "x.ssp")], "larger than 16 MiB"),
+        (["export-ssp", "/dev/zero", str(tmp / "x.ssp")], "a device, not a regular file"),
     ]
 
 
@@ -383,3 +383,67 @@ def test_a_battery_of_bad_cli_input_gives_one_line_each(tmp_path: Path,
         assert code == _expected_code(needle), (argv, code, err)
         lines = [line for line in err.splitlines() if line.startswith("cosim: error: ")]
         assert len(lines) == 1 and needle in lines[0] and "Traceback" not in err, (argv, err)
+
+
+# ------------------------------------------- round two: nested files, special files, caches
+
+DEEP_TOML = "a = " + "[" * 1000 + "]" * 1000 + "\n"  # 2 kB, depth 1000
+LONG_KEY = ".".join(["k"] * 100_000) + " = 1\n"  # 200 kB: 6 GiB in tomllib
+DEEP_JSON = "[" * 1000 + "]" * 1000
+
+
+@pytest.mark.parametrize(("argv", "text", "reason"), [
+    (["run", "{f}"], DEEP_TOML, "nested more than 64 levels deep"),
+    (["run", "{f}"], LONG_KEY, "a dotted key of more than 64 parts"),
+    (["design", "--params", "{f}"], DEEP_TOML, "nested more than 64 levels deep"),
+    (["sweep", "{f}", "--dry-run"], DEEP_TOML, "nested more than 64 levels deep"),
+    (["robustness", "--suite", "{f}"], LONG_KEY, "a dotted key of more than 64 parts"),
+    (["build", "--design", "{f}", "--out", "{o}"], DEEP_JSON, "nested more than 64 levels deep"),
+])
+def test_nested_files_are_refused_before_parsing(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str],
+                                                 argv: list[str], text: str, reason: str
+                                                 ) -> None:
+    """Every reader gave a RecursionError traceback on a file of depth 1000; a 100 000-part
+    dotted key took 6 GiB in 24 s."""
+    path = _file(tmp_path, "deep.json" if text is DEEP_JSON else "deep.toml", text)
+    start = time.perf_counter()
+    args = [a.format(f=path, o=tmp_path / "out") for a in argv]
+    assert main(args) == EXIT_BAD_INPUT, args
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"cosim: error: {path}: ") and reason in err and "\n" not in err, err
+    assert time.perf_counter() - start < 5.0
+
+
+@pytest.mark.parametrize("argv", [["run", "{f}"], ["replay", "{f}"], ["design", "--params", "{f}"],
+                                  ["identify", "{f}", "--out", "{o}"]])
+def test_a_fifo_given_as_input_is_refused_by_type(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str],
+                                                  argv: list[str]) -> None:
+    """Opening a FIFO blocks until something writes to it: the commands hung for ever."""
+    import os
+
+    fifo = tmp_path / "input.csv"
+    os.mkfifo(fifo)
+    args = [a.format(f=fifo, o=tmp_path / "id.toml") for a in argv]
+    assert main(args) == EXIT_BAD_INPUT, args
+    err = capsys.readouterr().err.strip()
+    assert str(fifo) in err and "a FIFO" in err, err
+
+
+def test_the_shape_bounds_leave_the_shipped_files_alone() -> None:
+    from cosim.data import models_dir
+    from cosim.data.shape import check_shape
+
+    files = sorted(models_dir().rglob("*.toml"))
+    assert len(files) > 30
+    for path in files:
+        check_shape(path.read_text(encoding="utf-8"))  # raises on a bound
+
+
+def test_a_regular_file_too_large_is_refused_by_size(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * (17 * 2**20) + "\n")
+    assert main(["run", str(big)]) == EXIT_BAD_INPUT
+    assert "larger than 16 MiB" in capsys.readouterr().err

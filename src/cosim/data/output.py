@@ -105,11 +105,29 @@ def remove_partial_files() -> None:
 MAX_TEXT_BYTES = 16 * 2**20
 
 
+def special_file(path: str | Path) -> str | None:
+    """What ``path`` is when it is not a regular file ("a FIFO", "a device", "a folder", "a
+    socket"), else None; raises FileNotFoundError (OSError) like ``os.stat``. An input is
+    checked by type before it is opened: opening a FIFO blocks until a writer comes."""
+    import stat
+
+    mode = os.stat(path).st_mode
+    if stat.S_ISREG(mode):
+        return None
+    return ("a FIFO" if stat.S_ISFIFO(mode) else "a folder" if stat.S_ISDIR(mode)
+            else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+            else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+
+
 def read_text(path: str | Path, limit: int = MAX_TEXT_BYTES) -> str:
     """The UTF-8 text of ``path`` (a byte-order mark is dropped), at most ``limit`` bytes.
 
     Raises OSError and UnicodeDecodeError like ``Path.read_text``, and ValueError when the
-    file is larger than ``limit`` (or endless, like /dev/zero)."""
+    file is larger than ``limit`` or is not a regular file (a FIFO would block the open
+    forever, a device such as /dev/zero never end), checked by type before it is opened."""
+    kind = special_file(path)
+    if kind:
+        raise ValueError(f"{kind}, not a regular file")
     with open(path, "rb") as fh:
         data = fh.read(limit + 1)
     if len(data) > limit:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data.output import read_text
+from cosim.data.shape import check_shape
 from cosim.errors import CosimUserError
 
 #: TOML integers are 64-bit (TOML 1.0: "an integer that cannot be represented losslessly
@@ -24,7 +25,9 @@ def read_toml(path: Path, noun: str, error: type[CosimUserError],
     integer outside the 64-bit range is an error naming its field.
     """
     try:
-        data = tomllib.loads(read_text(path))
+        text = read_text(path)
+        check_shape(text)
+        data = tomllib.loads(text)
     except FileNotFoundError:
         hint = not_found_hint() if not_found_hint else ""
         raise error(f"{path}: {noun} not found{hint}") from None

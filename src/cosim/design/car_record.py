@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from cosim.data.output import read_text, write_text
+from cosim.data.shape import checked_json
 from cosim.errors import RecordError
 from cosim.vehicle.car import CORNERS, GEOMETRY, Vehicle
 from cosim.vehicle.car_observer_model import (
@@ -110,7 +111,7 @@ class CarObserverDesign:
     @classmethod
     def from_json(cls, path: str | Path) -> CarObserverDesign:
         try:
-            data = json.loads(read_text(path))
+            data = json.loads(checked_json(read_text(path)))
         except (OSError, UnicodeDecodeError, ValueError) as exc:
             raise RecordError(f"{path}: cannot read car observer design record ({exc})"
                               ) from None

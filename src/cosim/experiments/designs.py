@@ -33,6 +33,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from cosim import __version__
+from cosim.data.output import read_text
+from cosim.data.shape import checked_json
 from cosim.design import ObserverDesign
 from cosim.design.car_record import CarObserverDesign
 from cosim.errors import CosimUserError
@@ -47,6 +49,9 @@ if TYPE_CHECKING:
 _MEMO: dict[str, Any] = {}
 #: Layout of a kept design file (its record, the record's digest).
 CACHE_FORMAT = "cosim-kept-design-1"
+#: The largest kept design read back (a car design's record is about 20 kB); a larger file
+#: is not one the cache wrote, and is solved again.
+MAX_KEPT_BYTES = 8 * 2**20
 _MAX_MEMO = 256
 T = TypeVar("T")
 #: The sample time of the FullVehicleObserver FMU's default design (its start values), s.
@@ -110,7 +115,7 @@ def _read(path: Path, parse: Callable[[dict[str, Any], str], T]) -> T | None:
     if not path.is_file():
         return None
     try:
-        kept = json.loads(path.read_text(encoding="utf-8"))
+        kept = json.loads(checked_json(read_text(path, MAX_KEPT_BYTES)))
         record = kept["record"]
         if kept.get("format") != CACHE_FORMAT or kept.get("sha256") != _digest(record):
             return None

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.data.output import folder_lock
+from cosim.data.output import folder_lock, read_text
+from cosim.data.shape import checked_json
 from cosim.errors import FmuError, UsageError
 from cosim.fmu.cache import ENV_VAR, fmu_cache_dir, writable_dir
 from cosim.fmu.declaration import (
@@ -92,6 +93,9 @@ PLATFORMS = tuple(TOOLCHAINS)
 DEFAULT_PLATFORMS = ("linux64",)
 LS_REF = "extra/org.fmi-standard.fmi-ls-ref"
 _CACHE_FILE = "build-hash.json"
+#: The largest build-hash.json read (it holds a digest per model: about 1 kB); a larger one
+#: is not the build's, and the set is rebuilt.
+MAX_CACHE_BYTES = 2**20
 
 
 class BuildError(FmuError):
@@ -257,7 +261,7 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
                ) -> dict[str, Path]:
     cache_path = out / _CACHE_FILE
     try:
-        cache = json.loads(cache_path.read_text())
+        cache = json.loads(checked_json(read_text(cache_path, MAX_CACHE_BYTES)))
     except (OSError, ValueError):
         cache = {}
     if not isinstance(cache, dict):

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cosim.data import recording_dir
+from cosim.data.output import special_file
 from cosim.errors import CosimUserError, UsageError
 from cosim.experiments.options import add_fmu_dir, add_no_figures, add_params
 from cosim.experiments.sampled import ObserverStepper, estimate, input_limits
@@ -129,9 +130,10 @@ def load_recording(path: str | Path, columns: Mapping[str, str] | None = None, *
     if want_force:
         must.add("F_D")
     bounds = dict(limits) if limits is not None else input_limits()
-    if path.exists() and (path.is_char_device() or path.is_block_device()):
-        raise ReplayError(f"{path}: not a recording (a device, not a file)")
     try:
+        kind = special_file(path)
+        if kind:
+            raise ReplayError(f"{path}: not a recording ({kind}, not a file)")
         with path.open(newline="", encoding="utf-8-sig") as fh:
             return _Reader(path, mapping, skip_bad_rows, must, bounds).read(fh)
     except FileNotFoundError:
