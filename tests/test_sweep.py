@@ -273,3 +273,29 @@ def test_ctrl_c_in_the_cli_keeps_finished_rows(tmp_path: Path, fmus: dict[str, P
     assert res.skipped == len(finished) and res.computed == 40 - len(finished)
     assert [r["row"] for r in res.rows] == list(range(40))
     assert all(r["status"] == "ok" for r in res.rows)
+
+
+def test_a_sweep_over_a_boolean_setting_writes_every_file_and_resumes(
+        tmp_path: Path, fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    """A grid over design.bias_states crashed at the end with KeyError: 'bool' in
+    write_parquet (sweep.md, sweep.json, the parquet file and the figures never written), and
+    --resume the same way."""
+    spec = _spec(tmp_path, '[sweep]\nscenarios = ["test2"]\nduration = 1.5\n[set]\n'
+                 '"design.time" = "continuous"\n"design.model_error_weight" = 0.0\n[grid]\n'
+                 '"design.bias_states" = [true, false]\n')
+    out = tmp_path / "out"
+    base = ["sweep", str(spec), "--out", str(out), "--fmu-dir", str(fmus["observer"].parent),
+            "--no-figures"]
+    assert main(base) == 0, capsys.readouterr().err
+    names = {p.name for p in out.iterdir()}
+    assert {"sweep.csv", "sweep.md", "sweep.json"} <= names
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        pq = None
+    if pq is not None:
+        table = pq.read_table(out / "sweep.parquet")
+        column = table.column("design.bias_states").to_pylist()
+        assert sorted(column) == [False, True]
+    capsys.readouterr()
+    assert main([*base, "--resume"]) == 0, capsys.readouterr().err

@@ -159,7 +159,7 @@ def write_parquet(rows: Sequence[Record], kinds: Mapping[str, str], path: Path) 
         import pyarrow.parquet as pq
     except ImportError:
         return None
-    types = {"int": pa.int64(), "float": pa.float64(), "str": pa.string()}
+    types = {"int": pa.int64(), "float": pa.float64(), "str": pa.string(), "bool": pa.bool_()}
     arrays = {}
     try:
         for col, kind in kinds.items():
@@ -188,8 +188,11 @@ def _parse(text: str, kind: str, path: Path, line: int, col: str) -> Any:
             return int(text)
         if kind == "float":
             return math.nan if text == "" else float(text)
-    except ValueError:
-        raise ResultsError(f"{path}: line {line}: field {col}: expected a number, got "
+        if kind == "bool":
+            return {"True": True, "False": False}[text]  # as _fmt writes them
+    except (ValueError, KeyError):
+        wanted = "True or False" if kind == "bool" else "a number"
+        raise ResultsError(f"{path}: line {line}: field {col}: expected {wanted}, got "
                            f"{text!r}") from None
     return text
 
