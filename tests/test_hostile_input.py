@@ -447,3 +447,31 @@ def test_a_regular_file_too_large_is_refused_by_size(tmp_path: Path,
     big.write_text("# " + "x" * (17 * 2**20) + "\n")
     assert main(["run", str(big)]) == EXIT_BAD_INPUT
     assert "larger than 16 MiB" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("option", "value", "expected"), [
+    ("--road-weight", "1e300", "a number in [1e-09, 1]"),
+    ("--model-error-weight", "1e300", "a number in [0, 1e+06]"),
+    ("--bias-weight", "1e-300", "a number in [1e-12, 1]"),
+    ("--robust-duty", "2", "a number in [0, 1]"),
+])
+def test_design_numbers_beyond_their_plausible_range_are_refused(
+        capsys: pytest.CaptureFixture[str], option: str, value: str, expected: str) -> None:
+    """--road-weight 1e300 gave a numpy LinAlgError traceback; --robust-duty 2 was taken."""
+    argv = ["design", "--time", "discrete", "--schedule-points", "1", option, value]
+    assert main(argv) == EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"cosim: error: {option}: expected {expected}") and "\n" not in err
+
+
+def test_a_parameter_file_weight_beyond_its_range_names_the_field(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import re
+
+    text, n = re.subn(r"^road_weight(\s*)= \{ value = [^,]+,", r"road_weight\1= { value = 1e300,",
+                      PARAMS, flags=re.M)
+    assert n == 1
+    path = _file(tmp_path, "p.toml", text)
+    assert main(["design", "--params", path]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert path in err and "road_weight" in err and "1e-09, 1]" in err, err

@@ -56,6 +56,8 @@ class Field:
     rule: str  # "pos", "nonneg", "bool", "choice" or "count" (an integer in 1..9)
     help: str
     choices: tuple[str, ...] = ()
+    #: the plausible range of a number (beyond it the LMIs' data overflow or lose every digit)
+    limits: tuple[float, float] | None = None
 
 
 #: Every design setting, in the order of DesignSettings.
@@ -75,14 +77,18 @@ FIELDS: dict[str, Field] = {
     "mixed_bound": Field("1", "pos", "mixed: the H-inf bound as a multiple of the best one"),
     "decay": Field("1/s", "nonneg", "discrete designs: every error mode decays at least as "
                    "e^(-decay t) (0: stable)"),
-    "road_weight": Field("m2/s", "pos", "intensity of the road velocity, white noise"),
+    "road_weight": Field("m2/s", "pos", "intensity of the road velocity, white noise",
+                         limits=(1e-9, 1.0)),  # chosen: 1e-6 to 1600 times the default 6e-4
     "model_error_weight": Field("N2/s", "nonneg", "intensity of the damper-model error on the "
                                 "F_ER equation, white noise (0: none; a continuous design "
                                 "weighs it sqrt(weight / road_weight) beside the paper's unit "
-                                "road and its dC noise)"),
-    "bias_weight": Field("m2/s5", "pos", "intensity of each sensor offset's random walk"),
+                                "road and its dC noise)",
+                                limits=(0.0, 1e6)),  # chosen: 3e4 times the default 30
+    "bias_weight": Field("m2/s5", "pos", "intensity of each sensor offset's random walk",
+                         limits=(1e-12, 1.0)),  # chosen: 1e-8 to 1e4 times the default 1e-4
     "robust_duty": Field("1", "nonneg", "discrete designs with one gain: also decay where "
-                         "the damper's slope is largest, for duties up to this (0: not asked)"),
+                         "the damper's slope is largest, for duties up to this (0: not asked)",
+                         limits=(0.0, 1.0)),  # a duty
     "predict_substep": Field("s", "nonneg", "discrete designs: the longest sub-step of the "
                              "prediction between samples, the damper's force evaluated anew "
                              "each (0: once per sample)"),
@@ -164,6 +170,8 @@ def check_value(name: str, value: Any, fail: Callable[[str, Any], None]) -> Any:
         fail("a number > 0", value)
     if f.rule == "nonneg" and value < 0.0:
         fail("a number >= 0", value)
+    if f.limits is not None and not f.limits[0] <= value <= f.limits[1]:
+        fail(f"a number in [{f.limits[0]:g}, {f.limits[1]:g}]", value)
     return float(value)
 
 
