@@ -326,6 +326,12 @@ def test_declared_parameter_limits_are_checked_with_the_model_rules(fmus: dict[s
         assert h.set_int("noise_seed", -1) == OK
         assert h.raw("fmi2ExitInitializationMode", h.c) == ERROR
         assert "noise_seed" in h.errors()
+    with host(fmus["sensor"]) as h:  # SensorChain took -5
+        h.s.setupExperiment(startTime=0.0)
+        h.s.enterInitializationMode()
+        assert h.set_int("noise_seed", -5) == OK
+        assert h.raw("fmi2ExitInitializationMode", h.c) == ERROR
+        assert "noise_seed" in h.errors()
 
 
 def test_the_documented_limits_are_the_declared_ones() -> None:
@@ -344,7 +350,7 @@ def test_the_documented_limits_are_the_declared_ones() -> None:
                              ("dz_us", 10.0), ("F_ER", 1e5)):
             assert limits[model, prefix + state] == (-bound, bound)
     for model, name in (("qov", "noise_seed"), ("road", "iso_seed"), ("pwm", "seed"),
-                        ("fullcar", "noise_seed")):
+                        ("fullcar", "noise_seed"), ("sensor", "noise_seed")):
         assert limits[model, name] == (0, None)
     assert limits["observer", "u"] == limits["qov", "u"] == (0.0, 1.0)
     for corner in ("fl", "fr", "rl", "rr"):
