@@ -218,6 +218,7 @@ def test_cli_errors_are_one_line(capsys: pytest.CaptureFixture[str]) -> None:
 
     for argv, expect in ((["hil", "--listen", "0.0.0.0"], "--listen: '0.0.0.0' is not"),
                          (["hil", "--idle-timeout", "-1"], "--idle-timeout: expected"),
+                         (["hil", "--rig", "127.0.0.1:0"], "a rig's port cannot be 0"),
                          (["rig-emulator", "test2", "--to", "x:1"], "--to: 'x:1' is not"),
                          (["rig-emulator", "test2", "--duration", "99"], "--duration")):
         assert main(argv) == 2

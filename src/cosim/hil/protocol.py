@@ -110,7 +110,11 @@ def parse_rig(text: str | None, option: str) -> tuple[str, int | None] | None:
     if text is None:
         return None
     if ":" in text:
-        return parse_address(text, option)
+        host, port = parse_address(text, option)
+        if port == 0:  # no datagram comes from port 0: the stream could never be admitted
+            raise HilOptionError(f"{option}: {text!r}: a rig's port cannot be 0 (give its "
+                                 "sending port, or HOST alone to take the first sender's)")
+        return host, port
     host = "127.0.0.1" if text == "localhost" else text
     try:
         ipaddress.IPv4Address(host)
