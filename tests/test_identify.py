@@ -269,3 +269,20 @@ def test_bad_options_fail_before_the_work(tmp_path: Path, short_csv: Path,
         assert main(["identify", str(short_csv), *args]) == code, args
         assert expect in _error(capsys.readouterr().err), args
     assert not (tmp_path / "id.toml").exists()
+
+
+def test_a_flat_force_column_is_named_not_a_scipy_traceback(
+        short_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An unplugged load cell (F_D all zero) gave scipy's "array must not contain infs or
+    NaNs" traceback."""
+    rows = list(csv.reader(short_csv.open()))
+    k = rows[0].index("F_D")
+    for row in rows[1:]:
+        row[k] = "0.0"
+    bad = tmp_path / "unplugged.csv"
+    with bad.open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    assert main(["identify", str(bad), "--out", str(tmp_path / "id.toml")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"cosim: error: {bad}: column F_D is constant") and "--outputs" in err
+    assert "\n" not in err and not (tmp_path / "id.toml").exists()

@@ -162,6 +162,13 @@ def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
         raise IdentificationError(f"{src}: the road z_r never moves in the fit part: nothing "
                                   "excites the damper")
     measured = {c: np.asarray(rec.column(c), dtype=float) for c in CHANNELS if c in chosen}
+    for c, values in measured.items():  # a flat channel has no scale to weigh its residual by
+        if float(np.ptp(values[first:n_fit])) == 0.0:
+            others = ",".join(k for k in measured if k != c)
+            raise IdentificationError(
+                f"{src}: column {c} is constant in the fit part (always {values[first]:g}): "
+                "is the sensor unplugged? Leave it out"
+                + (f" with --outputs {others}" if others else "") + " or fix the recording")
     return Data(src, t, np.asarray(z_r, dtype=float), rec.u, measured, n_fit, first)
 
 
