@@ -89,3 +89,65 @@ def test_run_without_figures(fmus: dict[str, Path], tmp_path: Path, capsys) -> N
     assert main(["run", "test1", "--out", str(tmp_path), "--no-figures"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["test1.csv"]
     assert "ESR" in capsys.readouterr().out
+
+
+_PROBE_ONE = """
+import json, sys
+from dataclasses import replace
+from cosim.experiments.experiment import design_for
+from cosim.experiments.scenario import load_scenario
+sc = load_scenario("test2")
+s = sc.design if sys.argv[1] == "discrete" else replace(sc.design, time="continuous",
+    model_error_weight=0.0, damper_lag="force", filter_cutoff=0.0, bias_states=False)
+d = design_for(sc.params, s)
+print(json.dumps({"design": d.to_json(), "solved": "cvxpy" in sys.modules}))
+"""
+
+
+def _probe_one(cache: Path, kind: str) -> tuple[dict, str]:
+    env = {**os.environ, "COSIM_CACHE_DIR": str(cache)}
+    proc = subprocess.run([sys.executable, "-c", _PROBE_ONE, kind], env=env, check=True,
+                          capture_output=True, text=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1]), proc.stderr
+
+
+def _tamper(path: Path, change) -> None:
+    """Change a kept record and recompute its digest, as a hand or a tool could."""
+    import hashlib
+
+    kept = json.loads(path.read_text(encoding="utf-8"))
+    change(kept["record"])
+    kept["sha256"] = hashlib.sha256(json.dumps(kept["record"], sort_keys=True).encode()
+                                    ).hexdigest()
+    path.write_text(json.dumps(kept), encoding="utf-8")
+
+
+def test_a_kept_record_with_its_digest_recomputed_must_still_be_what_was_asked(
+        tmp_path: Path) -> None:
+    """The cache trusted any record whose SHA-256 matched: another vehicle's record (ESR
+    0.2184 against 0.0039), a continuous design under a discrete key, or halved gains were
+    used silently. Each is now refused with a note, removed, and solved again."""
+    first, _ = _probe_one(tmp_path, "continuous")
+    (path,) = _kept(tmp_path)
+
+    def other_vehicle(rec: dict) -> None:
+        rec["params"]["m_s"] *= 1.3
+
+    def halved(rec: dict) -> None:
+        rec["L"] = [[0.5 * v for v in row] for row in rec["L"]]
+
+    for change in (other_vehicle, halved):
+        _tamper(path, change)
+        again, err = _probe_one(tmp_path, "continuous")
+        assert again["solved"] and "cosim: note: the kept design" in err and "refused" in err
+        a, b = json.loads(first["design"]), json.loads(again["design"])
+        a.pop("solve_time"), b.pop("solve_time")
+        assert a == b
+    # a continuous record put under the discrete design's key
+    discrete, _ = _probe_one(tmp_path, "discrete")
+    (key,) = [p for p in _kept(tmp_path) if p != path]
+    continuous = json.loads(path.read_text(encoding="utf-8"))
+    key.write_text(json.dumps(continuous), encoding="utf-8")
+    again, err = _probe_one(tmp_path, "discrete")
+    assert again["solved"] and "design settings are not the ones asked for" in err
+    assert json.loads(again["design"])["settings"] == json.loads(discrete["design"])["settings"]

@@ -23,9 +23,11 @@ cannot be written only costs the solve.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import sys
 import tempfile
 from collections.abc import Callable
 from importlib.resources import files
@@ -62,23 +64,56 @@ def cached_design(params: Parameters, settings: Any,
                   make: Callable[[], ObserverDesign]) -> ObserverDesign:
     """The verified design for ``params`` and ``settings`` (a frozen dataclass of design
     settings: its repr is part of the key); ``make()`` solves it when new."""
-    return cached_record(design_key(params, settings), make, _observer_design)
+    def mismatch(d: ObserverDesign) -> str | None:
+        if d.params != params or d.settings != settings:
+            return "its parameters or design settings are not the ones asked for"
+        return _poles_problem(d)
+
+    return cached_record(design_key(params, settings), make, _observer_design, mismatch)
 
 
 def _observer_design(record: dict[str, Any], source: str) -> ObserverDesign:
     return ObserverDesign.from_dict(record, source, reverify=False)
 
 
+def _poles_problem(d: ObserverDesign) -> str | None:
+    """The cheap part of the verification (numpy only): the recorded poles are stable, and
+    for a continuous gain they are the eigenvalues of A - L C of the record's model."""
+    import numpy as np
+
+    poles = np.asarray(d.poles)
+    if d.discrete:
+        return None if poles.size and bool(np.all(np.abs(poles) < 1.0)) else \
+            "its poles are not inside the unit circle"
+    from cosim.vehicle.observer_model import observer_model
+
+    model = observer_model(d.params, d.settings.structure)
+    eig = np.sort_complex(np.linalg.eigvals(model.A - np.asarray(d.L) @ model.C))
+    if eig.shape != poles.shape or not np.allclose(eig, np.sort_complex(poles), rtol=1e-6,
+                                                   atol=1e-9):
+        return "its poles are not those of its gain"
+    return None if bool(np.all(eig.real < 0.0)) else "its gain is not stable"
+
+
 def cached_record(key: str, make: Callable[[], T],
-                  parse: Callable[[dict[str, Any], str], T]) -> T:
+                  parse: Callable[[dict[str, Any], str], T],
+                  mismatch: Callable[[T], str | None] | None = None) -> T:
     """The verified design record of ``key`` (:func:`source_key`): from this process's memo,
-    else from the cache folder (``parse(record, path)`` rebuilds it without verifying again),
-    else ``make()`` solves and verifies it and it is kept. ``make()``'s result has
-    ``to_dict()``."""
+    else from the cache folder (``parse(record, path)`` rebuilds it without verifying again;
+    ``mismatch(record)`` says why a kept record is not the one asked for, and it is then
+    removed and solved again, with a note), else ``make()`` solves and verifies it and it is
+    kept. ``make()``'s result has ``to_dict()``."""
     found = _MEMO.get(key)
     if found is None:
         path = cache_dir() / "designs" / f"{key}.json"
         found = _read(path, parse)
+        reason = mismatch(found) if found is not None and mismatch is not None else None
+        if reason is not None:
+            print(f"cosim: note: the kept design {path} was refused ({reason}); solving it "
+                  "again", file=sys.stderr)
+            with contextlib.suppress(OSError):
+                path.unlink()
+            found = None
         if found is None:
             found = make()
             _write(found.to_dict(), path)  # type: ignore[attr-defined]
@@ -151,8 +186,14 @@ def car_observer_design(vehicle: Vehicle, settings: DesignSettings,
 
         return design_car_observer(vehicle, settings, se)
 
+    def mismatch(d: CarObserverDesign) -> str | None:
+        if d.vehicle != vehicle or d.settings != settings or d.sensors != se:
+            return "its car, design settings or sensors are not the ones asked for"
+        return None if 0.0 < d.radius < 1.0 else "its error dynamics do not decay"
+
     return cached_record(key, make,
-                         lambda rec, src: CarObserverDesign.from_dict(rec, src, reverify=False))
+                         lambda rec, src: CarObserverDesign.from_dict(rec, src, reverify=False),
+                         mismatch)
 
 
 def default_car_design(params_file: str | Path | None = None) -> CarObserverDesign:
