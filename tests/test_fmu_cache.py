@@ -110,3 +110,26 @@ def test_a_read_only_cache_folder_is_one_line(tmp_path: Path) -> None:
             (cache / "probe").write_text("")
         res = _build(cache, tmp_path)
     _one_line_naming(res, cache)
+
+
+def test_an_altered_or_truncated_cached_fmu_is_built_again(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A tampered FMU in the cache was used (ESR 85.8, exit 0), and a truncated one failed
+    with exit 3 on every run, never rebuilt: each FMU's SHA-256 is kept with its build key
+    and checked before the FMU is used again."""
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "cache"))
+    first = build_fmus(models=["pwm", "observer"])
+    good = {k: v.read_bytes() for k, v in first.items()}
+    capsys.readouterr()
+    first["observer"].write_bytes(good["observer"][:1000])  # truncated
+    data = bytearray(good["pwm"])
+    data[len(data) // 2] ^= 0xFF  # one byte altered
+    first["pwm"].write_bytes(bytes(data))
+    again = build_fmus(models=["pwm", "observer"])
+    assert again == first
+    assert {k: v.read_bytes() for k, v in again.items()} == good  # the builds, reproduced
+    err = capsys.readouterr().err
+    assert err.count("is not the FMU built there") == 2, err
+    assert build_fmus(models=["pwm", "observer"]) == first  # and then trusted again
+    assert capsys.readouterr().err == ""

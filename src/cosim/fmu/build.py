@@ -15,6 +15,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import zipfile
 from collections.abc import Iterable, Mapping
@@ -269,14 +270,29 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
     result: dict[str, Path] = {}
     for name, decl in decls.items():
         fmu = out / f"{decl.identifier}.fmu"
-        if not force and cache.get(name) == keys[name] and fmu.is_file():
-            result[name] = fmu
-            continue
+        entry = cache.get(name)
+        if not force and isinstance(entry, dict) and entry.get("key") == keys[name]:
+            if _file_digest(fmu) == entry.get("sha256"):
+                result[name] = fmu
+                continue
+            if fmu.exists():
+                print(f"cosim: note: {fmu} is not the FMU built there (altered or truncated); "
+                      "building it again", file=sys.stderr)
         _build_one(decl, guids[name], fmu, platforms)
-        cache[name] = keys[name]
+        cache[name] = {"key": keys[name], "sha256": _file_digest(fmu)}
         _write_atomic(cache_path, json.dumps(cache, indent=1, sort_keys=True).encode())
         result[name] = fmu
     return result
+
+
+def _file_digest(path: Path) -> str | None:
+    """SHA-256 of a file (None when it cannot be read): a built FMU's, kept beside its build
+    key, is checked before the FMU is used again."""
+    try:
+        with path.open("rb") as fh:
+            return hashlib.file_digest(fh, "sha256").hexdigest()
+    except OSError:
+        return None
 
 
 def set_digest(keys: Mapping[str, str]) -> str:
