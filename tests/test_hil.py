@@ -24,7 +24,7 @@ from cosim.design import ObserverDesign
 from cosim.experiments.experiment import scenario_system, score
 from cosim.experiments.metrics import esr
 from cosim.experiments.scenario import load_scenario
-from cosim.hil.bridge import Bridge
+from cosim.hil.bridge import RESYNC, Bridge
 from cosim.hil.protocol import (
     FLAG_GAP,
     REPLY,
@@ -95,11 +95,16 @@ def test_gap_is_stepped_over_and_a_new_stream_restarts(fmus: dict[str, Path],
         assert flags[keep.index(33)] == FLAG_GAP and flags[keep.index(101)] == FLAG_GAP
         assert flags[keep.index(34)] == 0
         np.testing.assert_allclose([got[k] for k in keep], offline, rtol=0, atol=1e-12)
-        # a restarted rig: new stream id, seq 0 again -> the observer starts over
+        # a restarted rig: new stream id, seq 0 again -> admitted after RESYNC samples that
+        # continue each other (a datagram posing as a restart is not enough), the observer
+        # starting over at the last of them
         again = _feed(bridge, packets(samples[:50], STREAM + 1))
-        fresh = estimate(st, *(samples[:50][n] for n in ("time", "acc_s", "acc_us", "u")))
-    np.testing.assert_allclose([again[k] for k in range(50)], fresh, rtol=0, atol=1e-12)
-    assert bridge.counts.streams == 2
+        fresh = estimate(st, *(samples[RESYNC - 1:50][n]
+                               for n in ("time", "acc_s", "acc_us", "u")))
+    assert sorted(again) == list(range(RESYNC - 1, 50))
+    np.testing.assert_allclose([again[k] for k in range(RESYNC - 1, 50)], fresh, rtol=0,
+                               atol=1e-12)
+    assert bridge.counts.streams == 2 and bridge.counts.rejected["switch"] == RESYNC - 1
 
 
 def test_addresses_and_binding() -> None:
@@ -200,7 +205,8 @@ def test_bridge_and_emulator_over_loopback(tmp_path: Path, fmus: dict[str, Path]
         f_hat = estimate(st, rows["time"], rows["acc_s"], rows["acc_us"], rows["u"])
     np.testing.assert_allclose(f_hat, rows["F_D_hat"], rtol=0, atol=1e-9)
     window = rows["time"] >= sc.metric_start
-    assert faulty["replies"] == len(rows["time"]) == 1501 - lost
+    # the restarted stream's first RESYNC - 1 samples await its admission, unanswered
+    assert faulty["replies"] == len(rows["time"]) == 1501 - lost - (RESYNC - 1)
     assert abs(faulty["esr"] - esr(f_hat[window], rows["F_D"][window])) <= 1e-9
 
 

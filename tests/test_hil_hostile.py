@@ -208,3 +208,59 @@ def test_sigterm_prints_the_summary_and_exits_130(tmp_path: Path, fmus: dict[str
     assert "hil bridge: 1 datagrams" in out and "1 truncated" in out
     assert "Traceback" not in err
     assert (tmp_path / "rec.csv").read_text().startswith("stream,seq,time")
+
+
+# ------------------------------------------------- round two: another process on the rig's host
+
+SPOOF = ("127.0.0.1", 40999)  # the rig's host, another port
+
+
+@pytest.mark.parametrize("spoof", [
+    "start",  # one start datagram of a new stream: the real rig was answered 0/200 after it
+    "three",  # three continuing samples of a new stream: 0/500
+    "within",  # one sample 998 ahead within the jump limits: 998 real samples dropped
+])
+def test_another_port_on_the_rigs_host_cannot_take_the_stream(
+        fmus: dict[str, Path], design: ObserverDesign, samples: np.ndarray, spoof: str) -> None:
+    good = packets(samples, STREAM)
+    clean = _clean(fmus, design, good)
+    head = SAMPLE.unpack(good[60])
+    fake = {"start": [_with(good[0], stream=777)],
+            "three": [_with(good[k], stream=777) for k in range(3)],
+            "within": [_with(good[60], seq=head[4] + 998, time=head[5] + 0.9)]}[spoof]
+    feed = [(p, RIG) for p in good[:60]] + [(p, SPOOF) for p in fake]
+    feed += [(p, RIG) for p in good[60:200]]
+    with ObserverStepper(fmus["observer"], design) as st:
+        bridge = Bridge(st)  # no --rig: the first good sample's host and port
+        got = _feed(bridge, feed)
+    assert [got[k] for k in range(200)] == [clean[k] for k in range(200)]
+    assert bridge.counts.rejected["foreign"] == len(fake) and bridge.counts.streams == 1
+
+
+def test_a_stream_switch_from_the_rig_needs_the_admission_of_a_jump(
+        fmus: dict[str, Path], design: ObserverDesign, samples: np.ndarray) -> None:
+    """With --rig HOST (any port, the explicit choice) one start datagram of another stream
+    took the bridge over; now it waits for RESYNC samples that continue each other."""
+    good = packets(samples, STREAM)
+    clean = _clean(fmus, design, good)
+    feed = [(p, RIG) for p in good[:60]] + [(_with(good[0], stream=777), SPOOF)]
+    feed += [(p, RIG) for p in good[60:200]]
+    with ObserverStepper(fmus["observer"], design) as st:
+        bridge = Bridge(st, rig=("127.0.0.1", None))
+        got = _feed(bridge, feed)
+    assert [got[k] for k in range(200)] == [clean[k] for k in range(200)]
+    assert bridge.counts.rejected["switch"] == 1 and bridge.counts.streams == 1
+
+
+def test_an_absurd_time_cannot_start_a_stream(fmus: dict[str, Path], design: ObserverDesign,
+                                             samples: np.ndarray) -> None:
+    """A start datagram at t = 1e308 from the rig's own socket: the stream could never step
+    again (t + dt == t)."""
+    good = packets(samples, STREAM)
+    clean = _clean(fmus, design, good)
+    absurd = _with(good[0], stream=777, time=1e308)
+    with ObserverStepper(fmus["observer"], design) as st:
+        bridge = Bridge(st)
+        got = _feed(bridge, [(absurd, RIG), *((p, RIG) for p in good[:100])])
+    assert [got[k] for k in range(100)] == [clean[k] for k in range(100)]
+    assert bridge.counts.rejected["implausible"] == 1

@@ -9,7 +9,8 @@ it reaches the observer:
 
 - wrong length (truncated), wrong version or kind (malformed), NaN or Inf in a field;
 - a sender other than the rig: the stream is bound to the rig's source address, given with
-  ``--rig HOST[:PORT]`` or else the host of the first sample;
+  ``--rig HOST:PORT``, else the host and port of the first good sample; ``--rig HOST`` alone
+  is the explicit choice of any port of that host;
 - a value outside the observer FMU's declared input limits (implausible);
 - a sequence number not above the last one (duplicated or out of order), a time not after
   the last one;
@@ -18,11 +19,16 @@ it reaches the observer:
   is dropped; when the rig really jumped, :data:`RESYNC` consecutive samples that continue
   each other resynchronise: the observer restarts at the last of them (reply flag bit 1).
 
+- a time beyond :data:`MAX_TIME` (1e9 s), at which a step of the observer would not
+  advance it (implausible).
+
 A sequence gap within the limit is counted as lost samples and stepped over by one longer
 step (reply flag bit 0). A sample flagged "first of a stream" with a new stream id, from the
-rig, re-initialises the observer (a restarted rig); a stale packet of an earlier stream is
-dropped as out of order. An error of the observer FMU on one sample drops that sample only:
-the observer restarts at the next good one (reply flag bit 1), and the session goes on.
+rig, is a stream switch: admitted as a jump is, after :data:`RESYNC` samples of the new stream
+that continue each other, it re-initialises the observer at the last of them (a restarted
+rig); a stale packet of an earlier stream is dropped as out of order. An error of the
+observer FMU on one sample drops that sample only: the observer restarts at the next good
+one (reply flag bit 1), and the session goes on.
 """
 
 from __future__ import annotations
@@ -73,13 +79,18 @@ REASONS = {
     "truncated": "truncated", "malformed": "malformed", "nan": "NaN/Inf",
     "duplicate": "duplicated", "out_of_order": "out of order", "bad_time": "time not after",
     "foreign": "from another source", "implausible": "implausible", "jump": "jumps",
+    "switch": "stream switch",
     "observer": "observer errors",
 }
 #: Default admission limits: lost samples in one gap, and seconds between accepted samples.
 MAX_SEQ_JUMP = 1000
 MAX_TIME_JUMP = 1.0
-#: Consecutive samples continuing each other, beyond a jump, that resynchronise the stream.
+#: Consecutive samples continuing each other, beyond a jump or of a new stream, that
+#: resynchronise the stream (or switch to the new one).
 RESYNC = 3
+#: s, the latest plausible rig time: 31 years of running, where a 1 ms step still moves the
+#: time by 1e9 of its ulps; at 1e308 (a hostile start) no step could advance it.
+MAX_TIME = 1e9
 
 
 @dataclass
@@ -112,8 +123,9 @@ class BridgeCounts:
 class Bridge:
     """Sample datagrams in, reply datagrams out; the observer advances only on good samples.
 
-    ``rig`` (host, port or None) is the only source accepted; None binds the host of the
-    first sample. ``record`` gets every accepted sample, flushed row by row.
+    ``rig`` (host, port or None) is the only source accepted (a port of None: any port of
+    the host); None binds the host and port of the first good sample. ``record`` gets every
+    accepted sample, flushed row by row.
     """
 
     def __init__(self, stepper: ObserverStepper, record: IO[str] | None = None, *,
@@ -146,12 +158,18 @@ class Bridge:
         if s is None:
             return None
         if source is not None and self.rig is None:
-            self.rig = (source[0], None)  # the first good sample names the rig's host
-            log.info("rig at %s (only its datagrams are accepted)", source[0])
+            self.rig = (source[0], source[1])  # the first good sample names the rig
+            log.info("rig at %s:%d (only its datagrams are accepted)", *source)
         last = self.last
-        if last is None or (s.start and s.stream != last.stream):
+        if last is None:
             return self._start(s)
-        if s.stream != last.stream or s.seq < last.seq:
+        if s.stream != last.stream:
+            if s.start or self._switching(s):
+                return self._switch(s, last)
+            return self._reject("out_of_order", f"seq {s.seq} of stream {s.stream}, not the "
+                                f"current stream {last.stream} (a packet of an earlier "
+                                "stream, or of one that never started)")
+        if s.seq < last.seq:
             return self._reject("out_of_order", f"seq {s.seq} is older than the last, "
                                 f"{last.seq} (stream {s.stream})")
         if s.seq == last.seq:
@@ -195,6 +213,35 @@ class Bridge:
                             f"samples and {s.time - last.time:.6g} s after the last accepted "
                             f"one (limits {self.max_seq_jump} samples, {self.max_time_jump:g} "
                             "s)")
+
+    def _switching(self, s: Sample) -> bool:
+        """True when ``s`` may continue the samples of a new stream awaiting admission."""
+        return bool(self._pending) and self._pending[0].start \
+            and self._pending[0].stream == s.stream
+
+    def _switch(self, s: Sample, last: Sample) -> bytes | None:
+        """A new stream (a restarted rig, or a datagram posing as one): admitted as a jump
+        is, after RESYNC of its samples that continue each other."""
+        p = self._pending[-1] if self._switching(s) else None
+        if s.start:
+            self._pending = [s]
+        elif p is not None and s.seq == p.seq + 1 and p.time < s.time <= \
+                p.time + self.max_time_jump:
+            self._pending.append(s)
+        else:
+            self._pending = []
+            return self._reject("switch", f"stream {s.stream} seq {s.seq}: does not continue "
+                                "the new stream's samples awaiting admission")
+        if len(self._pending) >= RESYNC:
+            self._pending = []
+            log.warning("stream %d replaces stream %d at seq %d, t = %.6g s (after %d samples "
+                        "that continue each other)", s.stream, last.stream, s.seq, s.time,
+                        RESYNC)
+            return self._start(s)
+        return self._reject("switch", f"stream {s.stream} seq {s.seq}: a new stream, admitted "
+                            f"after {RESYNC} samples that continue each other "
+                            f"({len(self._pending)} so far; stream {last.stream} goes on "
+                            "meanwhile)")
 
     def _start(self, s: Sample, restart: bool = False) -> bytes | None:
         if restart:
@@ -248,6 +295,10 @@ class Bridge:
         bad = [k for k, v in values.items() if not math.isfinite(v)]
         if bad:
             return self._reject("nan", f"seq {seq}: {bad[0]} = {values[bad[0]]!r}")
+        if not abs(t) <= MAX_TIME:
+            return self._reject("implausible", f"seq {seq}: time {t!r} s is beyond "
+                                f"{MAX_TIME:g} s, where the observer's steps could not advance "
+                                "it")
         out = [k for k, (lo, hi) in self.limits.items() if k in values
                and not lo <= values[k] <= hi]
         if out:
@@ -340,8 +391,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reply", default=DEFAULT_REPLY, metavar="HOST:PORT",
                    help=f"where replies go (default {DEFAULT_REPLY})")
     p.add_argument("--rig", default=None, metavar="HOST[:PORT]",
-                   help="accept samples only from this source (default: the host of the "
-                   "first sample)")
+                   help="accept samples only from this source; HOST alone: any port of it "
+                   "(default: the host and port of the first good sample)")
     p.add_argument("--max-seq-jump", type=int, default=MAX_SEQ_JUMP, metavar="N",
                    help=f"drop a sample after more than N lost ones (default {MAX_SEQ_JUMP}); "
                    f"{RESYNC} consecutive ones resynchronise")
