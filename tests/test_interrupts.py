@@ -164,3 +164,76 @@ def test_an_interrupt_while_the_figures_are_awaited_stops_the_workers_cleanly() 
     assert all(not p.is_alive() for p in procs)
     writer.abandon()  # again, as __exit__ does after the interrupt: no error
     stop_workers(writer._pool)  # a pool already shut down
+
+
+CONSOLE = "from cosim.console import main; raise SystemExit(main())"  # the console script
+
+
+@pytest.mark.parametrize(("sig", "delay"), [(signal.SIGINT, 0.06), (signal.SIGTERM, 0.06),
+                                            (signal.SIGINT, 0.15), (signal.SIGTERM, 0.25)])
+def test_a_signal_while_the_package_imports_exits_130_without_a_traceback(
+        tmp_path: Path, fmus: dict[str, Path], sig: int, delay: float) -> None:
+    """A signal before the command line had been read gave a KeyboardInterrupt traceback
+    from inside an import (SIGINT) or the default death, 143 (SIGTERM)."""
+    proc = subprocess.Popen([sys.executable, "-c", CONSOLE, "run", "test2", "--no-figures",
+                             "--out", str(tmp_path / "out"), "--fmu-dir",
+                             str(fmus["observer"].parent)],
+                            env={**os.environ, "PYTHONPATH": str(SRC)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode in (EXIT_INTERRUPTED, 0), (proc.returncode, err)
+    assert "Traceback" not in err, err
+
+
+def test_signals_after_the_command_are_ignored_while_python_exits() -> None:
+    """The console script ignores SIGINT and SIGTERM once its command is done (a late one
+    gave 143, or a traceback from an atexit hook): the command's status stands."""
+    code = ("import os, signal, sys\n"
+            "from cosim.console import main\n"
+            "sys.argv = ['cosim', '--version']\n"
+            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "print(signal.getsignal(signal.SIGINT) is signal.SIG_IGN,\n"
+            "      signal.getsignal(signal.SIGTERM) is signal.SIG_IGN)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, env={**os.environ, "PYTHONPATH": str(SRC)}).stdout
+    assert out.split()[-2:] == ["True", "True"], out
+
+
+def test_an_interrupt_as_the_temporary_file_is_created_leaves_none(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C inside mkstemp, after the file was made and before its name was returned, left
+    a .NAME.*.tmp beside the result (sweep.json, 1 of 50 signalled sweeps)."""
+    from cosim.data.output import atomic_write
+
+    real_open = os.open
+
+    def open_then_interrupted(path: str, flags: int, mode: int = 0o777) -> int:
+        os.close(real_open(path, flags, mode))  # the file exists ...
+        raise KeyboardInterrupt  # ... and the signal lands before its fd is returned
+
+    monkeypatch.setattr(os, "open", open_then_interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(tmp_path / "sweep.json", lambda fh: fh.write("{}"))
+    monkeypatch.undo()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_interrupt_while_an_fmu_is_extracted_leaves_no_folder(
+        tmp_path: Path, fmus: dict[str, Path]) -> None:
+    """A SIGTERM mid-extraction left the FMU's unzip folder in TMPDIR (fullcar, 1 of 50)."""
+    code = ("import fmpy, cosim.master.cosimulation as c\n"
+            "from pathlib import Path\n"
+            "def interrupted(path, unzipdir=None):\n"
+            "    (Path(unzipdir) / 'modelDescription.xml').write_text('partial')\n"
+            "    raise KeyboardInterrupt\n"
+            "c.extract = interrupted\n"
+            f"c._extracted(Path({str(fmus['pwm'])!r}), 'pwm')\n")
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60, env={**os.environ, "PYTHONPATH": str(SRC),
+                                           "TMPDIR": str(tmp)})
+    assert "KeyboardInterrupt" in proc.stderr
+    assert list(tmp.iterdir()) == []

@@ -116,7 +116,7 @@ def test_the_wheel_holds_the_package_its_data_and_license(dists: dict[str, Path]
         dist_info = f"cosim_er_observer-{cosim.__version__}.dist-info"
         assert z.read(f"{dist_info}/licenses/LICENSE") == (ROOT / "LICENSE").read_bytes()
         entry_points = z.read(f"{dist_info}/entry_points.txt").decode()
-    assert "cosim = cosim.cli:main" in entry_points
+    assert "cosim = cosim.console:main" in entry_points
     need = {"cosim/py.typed"}
     need |= {rel.removeprefix("src/") for rel in _tree(ROOT, "src")}
     need |= {"cosim/data/" + rel for rel in _tree(ROOT, "models") | _tree(ROOT, "fmu_src")}

@@ -41,15 +41,17 @@ __all__ = ["EXIT_BAD_INPUT", "EXIT_DESIGN", "EXIT_FMU", "EXIT_INTERRUPTED", "EXI
            "EXIT_USAGE", "main"]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``cosim`` console script; returns the exit code."""
+def main(argv: Sequence[str] | None = None, *, console: bool = False) -> int:
+    """Run a command line (default: ``sys.argv``); returns the exit code. ``console``: the
+    process is the command's (:mod:`cosim.console`), so signals are ignored once it is done,
+    not handed back to whoever handled them before."""
     parser = _parser()
     args = parser.parse_args(argv)
     if not hasattr(args, "handler"):
         parser.print_help()
         return EXIT_USAGE
     handler: Callable[[argparse.Namespace], int] = args.handler
-    with _interrupts():
+    with _interrupts(ignore_after=console):
         try:
             return handler(args)
         except CosimUserError as exc:
@@ -64,8 +66,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 @contextlib.contextmanager
-def _interrupts() -> Iterator[None]:
-    """SIGINT and SIGTERM raise KeyboardInterrupt once; later ones never raise again."""
+def _interrupts(ignore_after: bool = False) -> Iterator[None]:
+    """SIGINT and SIGTERM raise KeyboardInterrupt once; later ones never raise again. After
+    a signal, or with ``ignore_after``, they are ignored when the block is left."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -87,7 +90,7 @@ def _interrupts() -> Iterator[None]:
         for sig, handler in old.items():
             # After a signal the process is on its way out, with 130: a late one must not kill
             # it in the interpreter's exit (which restores the default handlers, not SIG_IGN).
-            signal.signal(sig, signal.SIG_IGN if count[0] else handler)
+            signal.signal(sig, signal.SIG_IGN if count[0] or ignore_after else handler)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -446,4 +449,6 @@ def _run_table2(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    from cosim.console import main as console_main
+
+    sys.exit(console_main())

@@ -63,9 +63,12 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
         if path.parent.exists() and not path.parent.is_dir():
             raise NotADirectoryError(20, "is a file, not a folder", str(path.parent))
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        made = tmp
+        # the name is held before the file exists, so that an interrupt at any moment of its
+        # creation (inside mkstemp it would be lost) leaves nothing behind
+        tmp = made = _temporary_name(path)
         _PARTIAL[made] = os.getpid()
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0),
+                     0o600)
         with os.fdopen(fd, "wb" if binary else "w", **({} if binary else {
                 "newline": "", "encoding": "utf-8"})) as fh:
             write(fh)
@@ -83,6 +86,13 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
         if made is not None:
             _PARTIAL.pop(made, None)
     return path
+
+
+def _temporary_name(path: Path) -> str:
+    """A fresh ``.NAME.XXXXXXXX.tmp`` beside ``path`` (created with O_EXCL by the caller)."""
+    import secrets
+
+    return str(path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp")
 
 
 #: The temporary files of the writes in progress -> the pid writing them (a forked worker

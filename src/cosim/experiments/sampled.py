@@ -42,13 +42,13 @@ class ObserverStepper:
         from fmpy import extract, read_model_description
         from fmpy.fmi1 import FMICallException
 
-        from cosim.master.cosimulation import fmu_callbacks
+        from cosim.master.cosimulation import fmu_callbacks, unzip_folder
         from cosim.master.slave import FMU2Instance
 
         self.path = Path(fmu)
         try:
             self.md = read_model_description(str(self.path), validate=False)
-            self._dir = extract(str(self.path))
+            self._dir = extract(str(self.path), unzipdir=unzip_folder())
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
             raise FmuError(f"{self.path}: cannot read the observer FMU ({exc})") from None
         self.vars = {v.name: v for v in self.md.modelVariables}

@@ -45,13 +45,13 @@ class PlantSimulator:
     def __init__(self, fmu: str | Path) -> None:
         from fmpy import extract, read_model_description
 
-        from cosim.master.cosimulation import fmu_callbacks
+        from cosim.master.cosimulation import fmu_callbacks, unzip_folder
         from cosim.master.slave import FMU2Instance
 
         self.path = Path(fmu)
         try:
             md = read_model_description(str(self.path), validate=False)
-            self._dir = extract(str(self.path))
+            self._dir = extract(str(self.path), unzipdir=unzip_folder())
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
             raise SimulationError(f"{self.path}: cannot read the plant FMU ({exc})") from None
         self.vars = {v.name: v for v in md.modelVariables}

@@ -37,6 +37,7 @@ import math
 import os
 import shutil
 import sys
+import tempfile
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -880,6 +881,15 @@ def _untyped(fn: Any) -> Any:
 _EXTRACTED: dict[tuple[str, int, int], tuple[Any, str]] = {}
 
 
+def unzip_folder() -> str:
+    """A new folder to extract an FMU into, removed at exit at the latest: its removal is
+    registered before anything is unzipped, so an interrupt mid-extraction (or in the
+    constructor of whatever uses it) leaves nothing behind in TMPDIR."""
+    folder = tempfile.mkdtemp(prefix="cosim-fmu-")
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder
+
+
 def _extracted(path: Path, name: str) -> tuple[Any, str]:
     """Model description and unzip folder of an FMU, extracted once per process."""
     try:
@@ -888,14 +898,14 @@ def _extracted(path: Path, name: str) -> tuple[Any, str]:
         raise SystemDefinitionError(f"instance {name}: FMU file {path} not found") from None
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     if key not in _EXTRACTED:
+        unzipdir = unzip_folder()
         try:
             md = read_model_description(str(path), validate=False)
-            unzipdir = extract(str(path))
+            extract(str(path), unzipdir=unzipdir)
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
             raise SystemDefinitionError(f"instance {name}: cannot read FMU {path}: {exc}") from None
         if md.coSimulation is None:
             raise SystemDefinitionError(f"instance {name}: {path} is not a co-simulation FMU")
-        atexit.register(shutil.rmtree, unzipdir, ignore_errors=True)
         _EXTRACTED[key] = (md, unzipdir)
     return _EXTRACTED[key]
 
