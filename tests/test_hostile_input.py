@@ -475,3 +475,27 @@ def test_a_parameter_file_weight_beyond_its_range_names_the_field(
     assert main(["design", "--params", path]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip()
     assert path in err and "road_weight" in err and "1e-09, 1]" in err, err
+
+
+def test_a_control_character_in_a_description_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A NUL in a scenario's description printed four matplotlib glyph warnings."""
+    path = _scenario(tmp_path, 'description = "Rough road with fixed 35 % PWM input"',
+                     'description = "Rough road\\u0000 with a NUL"')
+    assert main(["run", path]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert path in err and "scenario.description" in err and "control characters" in err
+
+
+def test_output_errors_name_what_the_user_gave(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """identify --out /proc/id.toml named its probe file (.write-test-XXXX); hil --record
+    under a file said "(File exists)"."""
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    assert main(["hil", "--record", str(blocker / "rec.csv"), "--duration", "0.1"]) != 0
+    err = capsys.readouterr().err.strip()
+    assert f"{blocker} is a file, not a folder" in err and "File exists" not in err, err
+    assert main(["identify", "example_recording", "--out", str(blocker / "id.toml")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert ".write-test" not in err and str(blocker) in err and "cannot write" in err, err

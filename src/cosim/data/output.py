@@ -167,7 +167,8 @@ def output_folder(folder: str | Path, what: str = "results") -> Path:
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise OutputError(f"{exc.filename or folder}: cannot write {what} there "
+        # the folder named, not the probe file inside it (a user never gave that name)
+        raise OutputError(f"{folder}: cannot write {what} there "
                           f"({exc.strerror or exc})") from None
     return folder
 

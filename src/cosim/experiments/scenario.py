@@ -294,6 +294,9 @@ class _Reader:
         desc = sc.get("description")
         if not isinstance(desc, str) or not desc.strip():
             self.fail("scenario.description", "a non-empty string", desc)
+        if any(ord(c) < 32 or ord(c) == 127 for c in desc):  # it titles figures and tables
+            self.fail("scenario.description", "one line of text without control characters",
+                      desc)
         duration = self.number(sc, "scenario", "duration", minimum=0.0, strict=True)
         step = self.number(sc, "scenario", "step", minimum=0.0, strict=True)
         if not 1e-4 - 1e-15 <= step <= 1e-2 + 1e-15:

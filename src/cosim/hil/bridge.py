@@ -426,6 +426,7 @@ def _run_hil(args: argparse.Namespace) -> int:
     for option in ("max_packets", "idle_timeout", "duration", "max_seq_jump",
                    "max_time_jump"):
         check_positive(getattr(args, option), "--" + option.replace("_", "-"))
+    _check_record(args.record)  # before the design and the FMU: a bad path fails at once
     _setup_logging("cosim hil")
     design = design_of(args.design, args.params)
     fmu = observer_fmu(args.fmu_dir)
@@ -452,9 +453,19 @@ def _run_hil(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_record(path: str | None) -> None:
+    """A --record path under a file is refused before any work is done."""
+    if path is None:
+        return
+    blocked = next((p for p in Path(path).parents if p.exists() and not p.is_dir()), None)
+    if blocked is not None:
+        raise HilError(f"--record {path}: cannot write ({blocked} is a file, not a folder)")
+
+
 def _open_record(path: str | None) -> IO[str] | None:
     if path is None:
         return None
+    _check_record(path)
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         return open(path, "w", newline="", encoding="utf-8")
