@@ -26,8 +26,8 @@ from cosim.sweep.spec import SweepSpecError, expand, load_spec
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-# test2 (ISO road) and test4 (bumps, random PWM) shortened to 3 s. Two injected failures:
-# plant tau < 0 (the plant FMU refuses it at initialisation) and alpha > radius (infeasible).
+# test2 (ISO road) and test4 (bumps, random PWM) shortened to 3 s. One injected failure,
+# alpha > radius (infeasible); an implausible value (tau < 0) would refuse the whole spec.
 SMALL = """
 [sweep]
 description = "test sweep"
@@ -40,7 +40,7 @@ duration = 3.0
 "design.model_error_weight" = 0.0  # no model-error channel
 
 [grid]
-"plant.tau" = [0.04, 0.06, -0.01]
+"plant.tau" = [0.04, 0.06, 0.08]
 design.alpha = [10.0, 1000.0]
 
 [random]
@@ -146,16 +146,13 @@ def test_serial_sweep_records_failures_and_goes_on(small: Any) -> None:
     rows = res.rows
     assert len(rows) == 24 and res.computed == 24 and res.skipped == 0
     by_status = {s: [r for r in rows if r["status"] == s] for s in ("ok", "failed")}
-    assert len(by_status["ok"]) == 8
+    assert len(by_status["ok"]) == 12
     for r in by_status["ok"]:
         assert r["plant.tau"] > 0 and r["design.alpha"] == 10.0 and 0 < r["esr"] < 1
         assert r["error"] == "" and r["wall_time_s"] > 0
     for r in by_status["failed"]:
         assert r["error"] and r["esr"] != r["esr"]  # NaN
-        if r["design.alpha"] == 1000.0:
-            assert "alpha" in r["error"]
-        else:
-            assert "plant" in r["error"] and "fmi2" in r["error"]
+        assert r["design.alpha"] == 1000.0 and "alpha" in r["error"]
     out = res.out_dir
     assert (out / "sweep.parquet").exists() and (out / "sweep.md").exists()
     assert json.loads((out / "sweep.json").read_text())["cosim"] == cosim.__version__
@@ -299,3 +296,32 @@ def test_a_sweep_over_a_boolean_setting_writes_every_file_and_resumes(
         assert sorted(column) == [False, True]
     capsys.readouterr()
     assert main([*base, "--resume"]) == 0, capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("body", "field", "why"), [
+    ('[grid]\n"plant.tau" = [0.05, 7e307]', "plant.tau", "7e+307 is implausible"),
+    ('[grid]\n"model.m_s" = [-1.0]', "model.m_s", "-1.0 is implausible"),
+    ('[set]\n"design.road_weight" = 1e300', "design.road_weight", "a number in [1e-09, 1]"),
+    ('[set]\n"plant.noise_std_s" = 1e9', "plant.noise_std_s", "is implausible"),
+])
+def test_sweep_values_meet_the_limits_of_a_scenario_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], body: str, field: str,
+        why: str) -> None:
+    """plant.tau = 7e307 ran "ok"; model.m_s = -1 solved, "verified" and kept a design."""
+    spec = _spec(tmp_path, f'[sweep]\nscenarios = ["test2"]\nduration = 1.5\n{body}\n')
+    assert main(["sweep", str(spec), "--dry-run"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"cosim: error: {spec}: field {field}: ") and why in err, err
+
+
+def test_a_random_draw_beyond_its_limits_fails_its_row_only(
+        tmp_path: Path, fmus: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    from cosim.sweep.executors import RowRunner
+
+    spec = load_spec(_spec(tmp_path, '[sweep]\nscenarios = ["test2"]\nduration = 1.5\n'
+                           '[random]\nsamples = 1\nseed = 1\n'
+                           '"model.m_s" = { uniform = [-2.0, -1.0] }\n'))
+    (task,) = expand(spec)
+    outcome = RowRunner(fmus).run(task)
+    assert outcome.status == "failed" and "model.m_s" in outcome.error
+    assert "implausible" in outcome.error

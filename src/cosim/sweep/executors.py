@@ -37,7 +37,7 @@ from typing import Any
 
 from cosim.data.processes import init_worker, stop_workers
 from cosim.errors import CosimUserError, FmuError, UsageError
-from cosim.sweep.spec import GROUPS, Task, Value
+from cosim.sweep.spec import GROUPS, Task, Value, implausible
 
 _MAX_DESIGNS = 512  # cached designs per runner
 _MAX_SYSTEMS = 8  # loaded co-simulations (one per base scenario) per runner
@@ -102,6 +102,9 @@ class RowRunner:
     def _simulate(self, task: Task) -> tuple[float, float]:
         from cosim.experiments.experiment import scenario_system, score
 
+        bad = implausible(task.values)  # a random draw beyond its limits: this row only
+        if bad is not None:
+            raise CosimUserError(f"{bad[0]}: {bad[1]}")
         model, settings, overrides = split_values(task)
         design = self._design(model, settings, task.scenario.sample_time)
         # The cached system may hold another row's design: this row's observer parameters

@@ -58,9 +58,16 @@ import numpy as np
 from cosim.data import sweep_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
-from cosim.experiments.scenario import INT32, ISO_CLASSES, SEED_MAX, Scenario, load_scenario
-from cosim.vehicle.design_settings import FIELDS
-from cosim.vehicle.params import MODEL_PARAMETERS
+from cosim.experiments.scenario import (
+    INT32,
+    ISO_CLASSES,
+    SEED_MAX,
+    Scenario,
+    fmu_limits,
+    load_scenario,
+)
+from cosim.vehicle.design_settings import FIELDS, check_value
+from cosim.vehicle.params import MODEL_PARAMETERS, PLAUSIBLE
 
 Value = float | int | str
 GROUPS = ("plant", "road", "pwm", "observer", "design", "model")
@@ -144,7 +151,52 @@ def load_spec(name_or_path: str | Path) -> SweepSpec:
     path = spec_path(name_or_path)
     raw = read_toml(path, "sweep spec", SweepSpecError,
                     lambda: " (shipped: " + ", ".join(shipped_specs()) + ")")
-    return _SpecReader(path, raw).spec()
+    spec = _SpecReader(path, raw).spec()
+    _check_given(spec)
+    return spec
+
+
+def _check_given(spec: SweepSpec) -> None:
+    """A set or grid value beyond its limits (:func:`implausible`) is a bad spec; a random
+    draw beyond them fails its row only."""
+    given = [*spec.fixed.items(), *((a.name, v) for a in spec.grid for v in a.values)]
+    for name, value in given:
+        bad = implausible({name: value})
+        if bad is not None:
+            raise SweepSpecError(f"{spec.path}: field {bad[0]}: {bad[1]}")
+
+
+#: The FMU (its declaration's limits) that a group's parameters go to.
+GROUP_FMUS = {"plant": "qov", "road": "road", "pwm": "pwm", "observer": "observer"}
+
+
+def implausible(values: Mapping[str, Value]) -> tuple[str, str] | None:
+    """(name, why) of the first value beyond the limits a scenario or parameter file would
+    hold it to (Table 1's plausibility, the FMUs' declared ranges, the design settings'
+    rules), else None: a sweep value is no way around them."""
+    for name, v in values.items():
+        group, _, p = name.partition(".")
+        if group == "design":
+            try:
+                check_value(p, v, _refuse)
+            except ValueError as exc:
+                return name, str(exc)
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            continue
+        if group in ("model", "plant") and p in PLAUSIBLE:
+            lo, hi = PLAUSIBLE[p]
+        elif group in GROUP_FMUS:
+            lo, hi = fmu_limits(GROUP_FMUS[group]).get(p, (-math.inf, math.inf))
+        else:
+            continue
+        if not lo <= v <= hi:
+            return name, f"{v!r} is implausible: outside [{lo:g}, {hi:g}]"
+    return None
+
+
+def _refuse(expected: str, got: Any) -> None:
+    raise ValueError(f"expected {expected}, got {got!r}")
 
 
 def expand(spec: SweepSpec) -> list[Task]:
