@@ -286,3 +286,33 @@ def test_a_flat_force_column_is_named_not_a_scipy_traceback(
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"cosim: error: {bad}: column F_D is constant") and "--outputs" in err
     assert "\n" not in err and not (tmp_path / "id.toml").exists()
+
+
+def test_a_time_column_in_milliseconds_is_named_at_once(
+        short_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A recording timed in ms ran for more than 300 s with no output."""
+    rows = list(csv.reader(short_csv.open()))
+    k = rows[0].index("time")
+    for row in rows[1:]:
+        row[k] = repr(float(row[k]) * 1000.0)
+    bad = tmp_path / "ms.csv"
+    with bad.open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    assert main(["identify", str(bad), "--out", str(tmp_path / "id.toml")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip()
+    assert str(bad) in err and "milliseconds" in err and "\n" not in err
+
+
+def test_a_road_beyond_the_plants_limits_is_named(
+        short_csv: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """z_r jumping by a kilometre gave "(no message)": the plant's own message was filtered
+    out by a wrong label."""
+    rows = list(csv.reader(short_csv.open()))
+    k = rows[0].index("z_r")
+    rows[1500][k] = "1000.0"
+    bad = tmp_path / "road.csv"
+    with bad.open("w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+    assert main(["identify", str(bad), "--out", str(tmp_path / "id.toml")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert "no message" not in err and "dz_r" in err and "z_r column" in err, err

@@ -108,6 +108,11 @@ class Data:
         return float(self.time[self.n_fit])
 
 
+#: s, the widest median sample spacing a fit takes (chosen: 50 Hz, five samples per period
+#: of a 1:5 rig's 10 Hz wheel-hop mode; a time column in ms reads 1 000 times wider).
+MAX_SPACING = 0.02
+
+
 def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
             outputs: Sequence[str] | None = None) -> Data:
     """Check a recording (loaded with :data:`FIELDS`) for identification and split it.
@@ -139,6 +144,12 @@ def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
                                   "deflection (z_def, an LVDT) to fit the damper to (map the "
                                   "columns with --columns F_D=NAME,z_def=NAME)")
     t = rec.time
+    spacing = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    if spacing > MAX_SPACING:
+        raise IdentificationError(
+            f"{src}: the samples are {spacing:g} s apart (the median spacing of the time "
+            f"column): the fit needs at least {1 / MAX_SPACING:g} samples per second. Is the "
+            "time in milliseconds? cosim reads seconds: convert the column")
     duration = float(t[-1] - t[0])
     t_val = float(t[0]) + (1.0 - validation) * duration
     n_fit = int(np.searchsorted(t, t_val))

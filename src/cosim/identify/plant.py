@@ -120,13 +120,17 @@ class PlantSimulator:
             inbuf[0], inbuf[1] = dz, uk
             if (setr(c, ivr, 2, inbuf) or step(c, t[k - 1], t[k] - t[k - 1], 1)
                     or getr(c, ovr, no, base + 8 * no * k)):
+                why = self._last("no message")
+                hint = ("; dz_r is the recording's z_r differentiated: check the z_r column "
+                        "there") if "dz_r" in why else ""
                 raise SimulationError(f"{self.path.name}: the plant failed in the step to "
-                                      f"t = {t[k]:.6g} s ({self._last('no message')})")
+                                      f"t = {t[k]:.6g} s ({why}){hint}")
 
     def _last(self, default: object) -> str:
         """The FMU's last error message (or ``default``)."""
-        errors = [m for m in self.log if m.startswith("[ERROR]") and "see above" not in m]
-        return errors[-1].removeprefix("[ERROR] ") if errors else str(default)
+        errors = [m for m in self.log if m.startswith(("[Error]", "[Fatal]"))
+                  and "see above" not in m]  # as cosim.master.cosimulation labels them
+        return errors[-1].split("] ", 1)[1] if errors else str(default)
 
     def close(self) -> None:
         """Free the instance and remove the extracted files (safe twice)."""
