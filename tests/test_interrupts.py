@@ -117,16 +117,15 @@ def test_ctrl_c_mid_simulation_exits_130_and_keeps_the_partial_run(tmp_path: Pat
                                                                    fmus: dict[str, Path]
                                                                    ) -> None:
     """Ctrl-C mid-simulation exited 2, as if the input had been bad."""
-    from cosim.experiments.experiment import design_for, ensure_fmus
-    from cosim.experiments.scenario import load_scenario
+    from cosim.cli import main
 
-    # the design kept and its FMUs built, as a second command finds them: it starts in about
-    # 1 s, not after a solve and a build (alone, this test ran 0.4 of its 5 s)
-    test2 = load_scenario("test2")
-    ensure_fmus(design=design_for(test2.params, test2.design))
     sc = tmp_path / "slow.toml"
     sc.write_text((scenario_dir() / "test2.toml").read_text().replace("duration = 20.0",
                                                                       "duration = 2.0"))
+    # the designs kept and the FMUs built as `cosim run` builds them (the bank of four
+    # designs), as a second command finds them: it then starts in about 1 s, not after the
+    # solves and the build (alone, this test ran 0.4 of its 5 s)
+    assert main(["run", str(sc), "--no-figures", "--out", str(tmp_path / "warm")]) == 0
     # paced at a fifth of real time: 10 s of run after a start-up of about 1 s
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(sc), "--realtime",
                              "0.2", "--out", str(tmp_path / "out")],

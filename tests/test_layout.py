@@ -1,7 +1,7 @@
 """The package layout: packages by concern, and data flowing one way between them.
 
 parameters (vehicle) -> design -> FMU build -> master -> experiments -> estimators ->
-hil, sweep, robustness, fullcar, closedloop -> identify -> cli.
+hil, sweep, robustness, fullcar, closedloop -> identify -> cli -> console.
 A module may import from its own package and from the layers before its own, never after,
 and never another module's underscore names.
 """
@@ -27,9 +27,10 @@ LAYERS = (
     ("cosim.hil", "cosim.sweep", "cosim.robustness", "cosim.fullcar", "cosim.closedloop"),
     ("cosim.identify",),
     ("cosim.cli",),
+    ("cosim.console",),
 )
 PACKAGES = [name for layer in LAYERS for name in layer
-            if name not in ("cosim.errors", "cosim.lazy", "cosim.cli")]
+            if name not in ("cosim.errors", "cosim.lazy", "cosim.cli", "cosim.console")]
 
 
 def _modules() -> dict[str, Path]:

@@ -448,7 +448,5 @@ def _run_table2(args: argparse.Namespace) -> int:
     return 0
 
 
-if __name__ == "__main__":  # pragma: no cover
-    from cosim.console import main as console_main
-
-    sys.exit(console_main())
+if __name__ == "__main__":  # pragma: no cover (python -m cosim.cli: the console script's rules)
+    sys.exit(main(console=True))
