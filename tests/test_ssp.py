@@ -76,6 +76,16 @@ def test_package_layout_and_schema(case: tuple[System, Path, object]) -> None:
     with zipfile.ZipFile(ssp) as zf:
         root = ET.fromstring(zf.read(SSD_NAME))
     assert root.get("generationTool") == f"cosim {cosim.__version__}"
+    # OMSimulator's loader makes a system only of one that carries its master (else its
+    # command line stops with "[NewSystem] internal error")
+    from cosim.master.ssp import NS
+
+    (master,) = root.findall("ssd:System/ssd:Annotations/ssc:Annotation[@type="
+                             "'org.openmodelica']/oms:Annotations/oms:SimulationInformation/"
+                             "oms:FixedStepMaster", NS)
+    assert master.get("description") == "oms-ma"
+    assert float(master.get("stepSize")) == system.step
+    assert list(root.find("ssd:System", NS))[-1].tag.endswith("Annotations")  # schema order
 
 
 def test_parameter_bindings_carry_every_value_with_its_type(

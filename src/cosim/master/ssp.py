@@ -17,6 +17,11 @@ the same system as this package's master. For an experiment
   the communication step, so it travels in two annotations of the DefaultExperiment: the OSP
   one that libcosim reads (``com.opensimulationplatform``: ``osp:FixedStepAlgorithm
   baseStepSize``) and this package's own (``cosim.experiment``: ``cosim:FixedStep stepSize``).
+- on the ``ssd:System``, the annotation OMSimulator's loader needs to make a system of it
+  (``org.openmodelica``: ``oms:FixedStepMaster`` "oms-ma", the weakly coupled co-simulation
+  master, at the same step; without it OMSimulator's command line stops with
+  ``[NewSystem] internal error``). The format is the one OMSimulator writes and its
+  maintainers give for imported packages (OpenModelica/OMSimulator issues 1094 and 1318).
 """
 
 from __future__ import annotations
@@ -42,11 +47,16 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
     "cosim": "urn:cosim:ssp:1",
+    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
 }
 SSD_NAME = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 STEP_ANNOTATION = "cosim.experiment"  # our annotation type: <cosim:FixedStep stepSize=...>
 OSP_ANNOTATION = "com.opensimulationplatform"  # libcosim's: <osp:FixedStepAlgorithm ...>
+OMS_ANNOTATION = "org.openmodelica"  # OMSimulator's, on the system: <oms:FixedStepMaster ...>
+#: OMSimulator's default tolerances, written as it writes them (unused by a fixed-step master
+#: of co-simulation FMUs, which only steps them).
+OMS_TOLERANCE = "0.0001"
 _SSV_TYPES = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
 
 for _prefix, _uri in NS.items():  # libcosim matches the literal prefixes ssd:, ssc:, ssv:, osp:
@@ -102,6 +112,7 @@ def ssd_xml(system: System, infos: Mapping[str, dict[str, Any]], *, name: str,
             ET.SubElement(conns, _q("ssd", "Connection"), {
                 "startElement": c.src, "startConnector": c.src_var,
                 "endElement": c.dst, "endConnector": c.dst_var})
+    _oms_annotation(sys_el, system)
     _default_experiment(root, system, worker_threads)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
@@ -191,6 +202,18 @@ def _literal(inst: str, var: str, kind: str, value: float | int | bool) -> str:
     if not math.isfinite(x):
         raise SspExportError(f"{inst}.{var}: parameter value {value!r} is not finite")
     return repr(x)
+
+
+def _oms_annotation(sys_el: ET.Element, system: System) -> None:
+    """The system's annotation for OMSimulator: its fixed-step master at the system's step
+    (the last child of ssd:System, where the SSP 1.0 schema puts its Annotations)."""
+    anns = ET.SubElement(sys_el, _q("ssd", "Annotations"))
+    ann = ET.SubElement(anns, _q("ssc", "Annotation"), {"type": OMS_ANNOTATION})
+    info = ET.SubElement(ET.SubElement(ann, _q("oms", "Annotations")),
+                         _q("oms", "SimulationInformation"))
+    ET.SubElement(info, _q("oms", "FixedStepMaster"), {
+        "description": "oms-ma", "stepSize": repr(system.step),
+        "absoluteTolerance": OMS_TOLERANCE, "relativeTolerance": OMS_TOLERANCE})
 
 
 def _default_experiment(root: ET.Element, system: System, worker_threads: int | None) -> None:
