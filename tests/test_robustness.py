@@ -154,3 +154,35 @@ def test_default_design_holds_over_the_duty(fmus: dict[str, Path]) -> None:
             esr[name, duty] = run.esr
     assert esr["default", 0.9] <= 1.5 * esr["default", 0.35] and esr["default", 0.9] < 0.01
     assert esr["paper", 0.9] > 10 * esr["paper", 0.35]
+
+
+def test_cases_by_number_and_bad_numbers(capsys: pytest.CaptureFixture[str]) -> None:
+    """`cosim robustness --cases 1` was refused ("matches no case")."""
+    from cosim.robustness.command import select_cases as _select
+
+    suite = load_suite(None)
+    cases = suite.cases + suite.ablations
+    assert _select(cases, "1") == cases[:1]
+    assert _select(cases, "2-3, 5") == (cases[1], cases[2], cases[4])
+    assert _select(cases, "rough*") == tuple(c for c in cases if c.name.startswith("rough"))
+    from cosim.cli import main
+    from cosim.errors import EXIT_USAGE
+
+    assert main(["robustness", "--cases", f"{len(cases) + 1}"]) == EXIT_USAGE
+    assert f"is not within 1-{len(cases)}" in capsys.readouterr().err
+
+
+def test_the_suite_keeps_its_designs_between_runs(fmus: dict[str, Path], tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """The suite solved its designs again on every run (70 % of a one-case run): they are
+    now kept per user, as `cosim run` keeps its own."""
+    import cosim.robustness.run as run_module
+    from cosim.robustness.run import DesignCache
+
+    sc = load_scenario("rig_rough")
+    spec = next(e for e in load_suite(None).estimators if e.kind == "design")
+    first = DesignCache().get(sc, spec)
+    solved = []
+    monkeypatch.setattr(run_module, "design", lambda *a: solved.append(a))  # must not run
+    again = DesignCache().get(sc, spec)  # a new suite run: a new in-process cache
+    assert not solved and again.to_json() == first.to_json()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -14,7 +15,7 @@ from cosim.errors import UsageError
 from cosim.experiments.options import add_fmu_dir, add_no_figures
 
 if TYPE_CHECKING:
-    from cosim.robustness.spec import Suite
+    from cosim.robustness.spec import Case, Suite
 
 
 def register_cli(sub: argparse._SubParsersAction) -> None:
@@ -37,7 +38,8 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="output folder (default: results/robustness)")
     p.add_argument("--cases", metavar="PATTERN", default=None,
                    help="run only the cases (and ablations) whose name matches this "
-                   "shell-style pattern, e.g. 'rough*'")
+                   "shell-style pattern, e.g. 'rough*', or numbers in the report's order, "
+                   "e.g. 1 or 1-4,9")
     p.add_argument("--no-ablations", action="store_true", help="skip the ablation rows")
     add_no_figures(p)
     p.add_argument("--tune", metavar="NAME", nargs="*", default=None,
@@ -45,6 +47,22 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    "estimator with noise settings) on the tuning cases, print the grid")
     add_fmu_dir(p)
     p.set_defaults(handler=_run)
+
+
+def select_cases(cases: tuple[Case, ...], wanted: str) -> tuple[Case, ...]:
+    """The cases named by a shell-style pattern, or by numbers (1-based, the report's
+    order): ``3``, ``1-4,9``."""
+    if not re.fullmatch(r"\s*\d+(\s*-\s*\d+)?(\s*,\s*\d+(\s*-\s*\d+)?)*\s*", wanted):
+        return tuple(c for c in cases if fnmatch.fnmatch(c.name, wanted))
+    chosen: set[int] = set()
+    for part in wanted.split(","):
+        lo, _, hi = part.partition("-")
+        first, last = int(lo), int(hi or lo)
+        if not 1 <= first <= last <= len(cases):
+            raise UsageError(f"--cases {wanted!r}: {part.strip()} is not within 1-{len(cases)} "
+                             "(the cases in the report's order)")
+        chosen.update(range(first, last + 1))
+    return tuple(c for k, c in enumerate(cases, start=1) if k in chosen)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -64,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
         return _tune(suite, fmus, args.tune, out, progress)
     cases = suite.cases + (() if args.no_ablations else suite.ablations)
     if args.cases:
-        cases = tuple(c for c in cases if fnmatch.fnmatch(c.name, args.cases))
+        cases = select_cases(cases, args.cases)
         if not cases:
             raise UsageError(f"--cases {args.cases!r} matches no case; cases: "
                                  f"{[c.name for c in suite.cases]}")

@@ -13,6 +13,7 @@ import numpy as np
 from cosim.design import ObserverDesign, design
 from cosim.errors import CosimUserError, DesignError
 from cosim.estimators import ExtendedKalmanFilter, FmuObserver, KalmanFilter, Samples
+from cosim.experiments.designs import cached_design
 from cosim.experiments.experiment import FORCE, measured, run_physics, samples
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.scenario import Scenario, load_scenario
@@ -39,7 +40,9 @@ class CaseResult:
 
 
 class DesignCache:
-    """Designs made once per (parameter set, settings) over a suite run."""
+    """Designs made once per (parameter set, settings) over a suite run, each solved once per
+    user and kept (:func:`cosim.experiments.designs.cached_design`, as `cosim run` keeps its
+    own): a second run of the suite solves none. A refused design is remembered for the run."""
 
     def __init__(self) -> None:
         self._cache: dict[tuple[object, DesignSettings], ObserverDesign | DesignError] = {}
@@ -49,7 +52,8 @@ class DesignCache:
         key = (sc.params, settings)
         if key not in self._cache:
             try:
-                self._cache[key] = design(sc.params, settings)
+                self._cache[key] = cached_design(sc.params, settings,
+                                                 lambda: design(sc.params, settings))
             except DesignError as exc:
                 self._cache[key] = exc
         found = self._cache[key]
