@@ -143,9 +143,13 @@ def test_a_kept_record_with_its_digest_recomputed_must_still_be_what_was_asked(
         a, b = json.loads(first["design"]), json.loads(again["design"])
         a.pop("solve_time"), b.pop("solve_time")
         assert a == b
-    # a continuous record put under the discrete design's key
+    # a discrete design's halved gains (its recorded poles are e^(A Ts)'s with the old gain)
     discrete, _ = _probe_one(tmp_path, "discrete")
     (key,) = [p for p in _kept(tmp_path) if p != path]
+    _tamper(key, halved)
+    again, err = _probe_one(tmp_path, "discrete")
+    assert again["solved"] and "its poles are not those of its gain" in err
+    # a continuous record put under the discrete design's key
     continuous = json.loads(path.read_text(encoding="utf-8"))
     key.write_text(json.dumps(continuous), encoding="utf-8")
     again, err = _probe_one(tmp_path, "discrete")

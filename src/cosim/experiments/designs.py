@@ -77,22 +77,52 @@ def _observer_design(record: dict[str, Any], source: str) -> ObserverDesign:
 
 
 def _poles_problem(d: ObserverDesign) -> str | None:
-    """The cheap part of the verification (numpy only): the recorded poles are stable, and
-    for a continuous gain they are the eigenvalues of A - L C of the record's model."""
+    """The cheap part of the verification (numpy only): the recorded poles are those of the
+    record's gain (of its first schedule point) on the record's model, and stable:
+    eig(A - L C) for a continuous gain, eig((I - Ts L C) e^(A Ts)) for a discrete one."""
     import numpy as np
 
-    poles = np.asarray(d.poles)
-    if d.discrete:
-        return None if poles.size and bool(np.all(np.abs(poles) < 1.0)) else \
-            "its poles are not inside the unit circle"
     from cosim.vehicle.observer_model import observer_model
 
+    poles = np.asarray(d.poles)
     model = observer_model(d.params, d.settings.structure)
-    eig = np.sort_complex(np.linalg.eigvals(model.A - np.asarray(d.L) @ model.C))
-    if eig.shape != poles.shape or not np.allclose(eig, np.sort_complex(poles), rtol=1e-6,
-                                                   atol=1e-9):
+    L = np.asarray(d.L)
+    if d.discrete:
+        ts = d.sample_time
+        eig = np.linalg.eigvals((np.eye(model.n) - ts * L @ model.C) @ _expm(model.A * ts))
+        stable = bool(np.all(np.abs(eig) < 1.0))
+    else:
+        eig = np.linalg.eigvals(model.A - L @ model.C)
+        stable = bool(np.all(eig.real < 0.0))
+    if eig.shape != poles.shape or not _same_set(eig, poles):
         return "its poles are not those of its gain"
-    return None if bool(np.all(eig.real < 0.0)) else "its gain is not stable"
+    return None if stable else "its gain is not stable"
+
+
+def _same_set(a: Any, b: Any, rtol: float = 1e-6) -> bool:
+    """Each of ``b`` within rtol (of max(1, |z|)) of one of ``a`` (eigenvalues in any
+    order)."""
+    import numpy as np
+
+    gap = np.abs(np.asarray(b)[:, None] - np.asarray(a)[None, :]).min(axis=1)
+    return bool(np.all(gap <= rtol * np.maximum(1.0, np.abs(b))))
+
+
+def _expm(M: Any) -> Any:
+    """e^M by scaling and squaring a Taylor series (numpy only: scipy's import is what a kept
+    design spares a command). Relative error about 1e-13, for a check at 1e-6."""
+    import numpy as np
+
+    norm = float(np.linalg.norm(M, 1))
+    squarings = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
+    X = M / 2.0**squarings
+    term = out = np.eye(M.shape[0])
+    for k in range(1, 19):  # 0.25^19 / 19! < 1e-27
+        term = term @ X / k
+        out = out + term
+    for _ in range(squarings):
+        out = out @ out
+    return out
 
 
 def cached_record(key: str, make: Callable[[], T],
