@@ -82,9 +82,7 @@ def main() -> int:
 
                     times[label4].append(median_time(four, 1)[0] / args.samples)
                     for label, o in cars:
-                        o.fmu.setFMUState(o.state)
-                        times[label].append(median_time(o.loop(args.samples, ts), 1)[0]
-                                            / args.samples)
+                        times[label].append(o.per_sample(args.samples, ts))
             finally:
                 for o in qov + [o for _, o in cars]:
                     o.close()

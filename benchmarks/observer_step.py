@@ -84,6 +84,11 @@ class Observer:
 
         return run
 
+    def per_sample(self, n: int, h: float) -> float:
+        """s per sample of one timed loop of ``n`` samples, from the initialized state."""
+        self.fmu.setFMUState(self.state)
+        return median_time(self.loop(n, h), 1)[0] / n
+
     def close(self) -> None:
         self.fmu.freeFMUState(self.state)
         self.fmu.terminate()
@@ -116,9 +121,7 @@ def main() -> int:
             try:
                 for _ in range(args.repeats):
                     for label, o in obs:
-                        o.fmu.setFMUState(o.state)
-                        times[label].append(median_time(o.loop(args.samples, ts), 1)[0]
-                                            / args.samples)
+                        times[label].append(o.per_sample(args.samples, ts))
             finally:
                 for _, o in obs:
                     o.close()

@@ -200,14 +200,7 @@ def test_fmu_matches_the_python_reference(fmus, settings, structure, sensors, ho
                                 structure.damper_lag == "field", hold)
     want_f = want @ cm.model.cF.T
     with host(fmus["carobserver"]) as o:
-        o.s.setupExperiment(startTime=0.0)
-        o.s.enterInitializationMode()
-        types = {x.name: x.type for x in o.md.modelVariables}
-        for name, value in params.items():
-            if types[name] == "Integer":
-                assert o.set_int(name, int(value)) == OK
-            else:
-                assert o.set_real([name], [float(value)]) == OK
+        assert o.enter_with(params) == OK
         assert o.set_real([f"u_{c}" for c in CORNERS], list(u[0])) == OK
         assert o.raw("fmi2ExitInitializationMode", o.c) == OK, o.errors()
         got = [o.get_real([f"F_D_hat_{c}" for c in CORNERS])[1]]
@@ -228,12 +221,7 @@ def test_the_own_clock_samples_every_design_step(fmus, settings):
     params = {**fmu_parameters(v, s, CarSensors(), kalman_gain(cm, s)), "sampling": 1}
     y, _ = _signals(60, 9, seed=5)
     with host(fmus["carobserver"]) as o:
-        o.s.setupExperiment(startTime=0.0)
-        o.s.enterInitializationMode()
-        types = {x.name: x.type for x in o.md.modelVariables}
-        for name, value in params.items():
-            (o.set_int(name, int(value)) if types[name] == "Integer"
-             else o.set_real([name], [float(value)]))
+        o.enter_with(params)
         assert o.raw("fmi2ExitInitializationMode", o.c) == OK
         seen = []
         for k in range(1, 26):
@@ -246,14 +234,7 @@ def test_the_own_clock_samples_every_design_step(fmus, settings):
 
 def _refused(fmus, setting: dict[str, float], message: str) -> None:
     with host(fmus["carobserver"]) as o:
-        o.s.setupExperiment(startTime=0.0)
-        o.s.enterInitializationMode()
-        types = {x.name: x.type for x in o.md.modelVariables}
-        for name, value in setting.items():
-            if types[name] == "Integer":
-                assert o.set_int(name, int(value)) == OK
-            else:
-                assert o.set_real([name], [value]) == OK
+        assert o.enter_with(setting) == OK
         assert o.raw("fmi2ExitInitializationMode", o.c) == ERROR
         assert message in o.errors(), o.errors()
         assert o.raw("fmi2Reset", o.c) == OK

@@ -87,6 +87,15 @@ class Host:
             assert self.set_real(list(reals), list(reals.values())) == OK
         return self.raw("fmi2ExitInitializationMode", self.c)
 
+    def enter_with(self, params: dict[str, float | int]) -> int:
+        """Set up at t = 0 and enter Initialization Mode with ``params`` set, each by its
+        declared type; the worst status of the sets (Initialization Mode is not left)."""
+        self.s.setupExperiment(startTime=0.0)
+        self.s.enterInitializationMode()
+        types = {v.name: v.type for v in self.md.modelVariables}
+        return max([OK, *(self.set_int(n, int(v)) if types[n] == "Integer"
+                          else self.set_real([n], [float(v)]) for n, v in params.items())])
+
     def step(self, t: float, h: float) -> int:
         return self.raw("fmi2DoStep", self.c, t, h, 1)
 
@@ -280,14 +289,7 @@ def test_invalid_parameters_fail_in_exit_initialization(
         ss = state_space(load_parameters())
         assert np.linalg.eigvals(ss.A - L @ ss.C).real.max() > 0
     with host(fmus[model]) as h:
-        h.s.setupExperiment(startTime=0.0)
-        h.s.enterInitializationMode()
-        types = {v.name: v.type for v in h.md.modelVariables}
-        for name, value in setting.items():
-            if types[name] == "Integer":
-                assert h.set_int(name, int(value)) == OK
-            else:
-                assert h.set_real([name], [value]) == OK
+        assert h.enter_with(setting) == OK
         assert h.raw("fmi2ExitInitializationMode", h.c) == ERROR
         assert message in h.errors()
         assert h.raw("fmi2Reset", h.c) == OK

@@ -65,16 +65,14 @@ def _required(parser: argparse.ArgumentParser) -> list[str]:
 def test_help_counts_what_there_is(capsys: pytest.CaptureFixture[str]) -> None:
     from cosim.fmu import MODELS
 
+    outs = {}
     for argv in (["--help"], ["table2", "--help"]):
         with pytest.raises(SystemExit):
             main(argv)
-        out = " ".join(capsys.readouterr().out.split())
+        outs[argv[0]] = out = " ".join(capsys.readouterr().out.split())
         assert "two designs" not in out and "three designs" in out, argv
-    with pytest.raises(SystemExit):
-        main(["--help"])
-    out = " ".join(capsys.readouterr().out.split())
     words = {8: "eight", 9: "nine"}
-    assert f"build the {words[len(MODELS)]} FMI 2.0" in out
+    assert f"build the {words[len(MODELS)]} FMI 2.0" in outs["--help"]
 
 
 def test_fmu_dir_uses_the_folder_as_is_and_names_a_missing_fmu(

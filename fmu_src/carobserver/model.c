@@ -243,20 +243,12 @@ static int discretise(const Car *m, double h, int ns, double *ad, double *bd)
     return 0;
 }
 
-/* 1 if M^k -> 0 for the n x n matrix M (repeated squaring). */
+/* 1 if M^k -> 0 for the n x n matrix M. */
 static int decays(int n, const double *mat)
 {
-    double e[NX * NX], tmp[NX * NX], nrm;
-    int j;
+    double e[NX * NX], tmp[NX * NX];
     memcpy(e, mat, sizeof(double) * (size_t)(n * n));
-    for (j = 0; j < 200; j++) {
-        nrm = cosim_norm1(n, e);
-        if (nrm < 1e-8) return 1;
-        if (!(nrm < 1e100)) return 0;
-        cosim_matmul(n, e, e, tmp);
-        memcpy(e, tmp, sizeof(double) * (size_t)(n * n));
-    }
-    return 0;
+    return cosim_decays(n, e, tmp);
 }
 
 /* The geometry closes: the corners on a rectangle of the wheelbase and track, the centre of

@@ -276,7 +276,7 @@ static int error_matrix(const ModelData *d, const Lin *m, const double *l, doubl
 static int decays(int n, const double *mat, int continuous)
 {
     double e[NX * NX], tmp[NX * NX], s[NX * NX], nrm;
-    int j, k;
+    int k;
     if (continuous) {
         nrm = cosim_norm1(n, mat);
         if (!(nrm > 0.0) || !(nrm < 1e200)) return 0;
@@ -285,14 +285,7 @@ static int decays(int n, const double *mat, int continuous)
     } else {
         memcpy(e, mat, sizeof(double) * (size_t)(n * n));
     }
-    for (j = 0; j < 200; j++) {
-        nrm = cosim_norm1(n, e);
-        if (nrm < 1e-8) return 1;
-        if (!(nrm < 1e100)) return 0;
-        cosim_matmul(n, e, e, tmp);
-        for (k = 0; k < n * n; k++) e[k] = tmp[k];
-    }
-    return 0;
+    return cosim_decays(n, e, tmp);
 }
 
 /* The settings of a discrete design e: prediction sub-steps, the duty schedule and the own
@@ -671,7 +664,9 @@ ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
     if (d->i[I_sampling] != 1) {
         /* A sliver (a master's accumulated time just short of the stop time, SAMPLE_RTOL of
          * the design step) is no sample: the estimate holds, as on the own clock. */
-        if (h < SAMPLE_RTOL * shortest_design_step(d)) return MODEL_OK;
+        if ((!(ts > 0.0) || h < SAMPLE_RTOL * ts) /* cheap first: the bank's shortest */
+            && h < SAMPLE_RTOL * shortest_design_step(d)) /* is at most design_step */
+            return MODEL_OK;
         return take_sample(d, t, h, ctx);
     }
     /* the own clock: a sample at the step that reaches the next instant */

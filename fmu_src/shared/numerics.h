@@ -184,4 +184,21 @@ static inline int cosim_expm_balanced(int n, const double *a, double *e)
     return 0;
 }
 
+/* 1 if M^k -> 0 for the n x n matrix held in e (overwritten), by repeated squaring: the
+ * 1-norm falls below 1e-8 within 200 squarings (M^(2^200)), 0 if it grows past 1e100. tmp
+ * is n x n work space. */
+static inline int cosim_decays(int n, double *e, double *tmp)
+{
+    double nrm;
+    int j;
+    for (j = 0; j < 200; j++) {
+        nrm = cosim_norm1(n, e);
+        if (nrm < 1e-8) return 1;
+        if (!(nrm < 1e100)) return 0;
+        cosim_matmul(n, e, e, tmp);
+        memcpy(e, tmp, sizeof(double) * (size_t)(n * n));
+    }
+    return 0;
+}
+
 #endif

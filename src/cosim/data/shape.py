@@ -8,7 +8,12 @@ parts takes gigabytes. No file of the package comes near these bounds: the deepe
 
 from __future__ import annotations
 
+import json
 import re
+from pathlib import Path
+from typing import Any
+
+from cosim.data.output import read_text
 
 #: Most levels of [ and { (arrays, inline tables, JSON objects) one within another.
 MAX_DEPTH = 64
@@ -52,6 +57,15 @@ def check_shape(text: str, toml: bool = True) -> None:
         i += 1
     if toml and _DOTTED.search("".join(plain)):
         raise ValueError(f"a dotted key of more than {MAX_KEY_PARTS} parts")
+
+
+def read_json(path: str | Path, what: str, error: type[Exception]) -> Any:
+    """The JSON document at ``path`` (size and shape bounded); ``error`` names the file and
+    ``what`` it is when it cannot be read or parsed."""
+    try:
+        return json.loads(checked_json(read_text(path)))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError too
+        raise error(f"{path}: cannot read {what} ({exc})") from None
 
 
 def checked_json(text: str) -> str:

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from cosim.data.output import read_text, write_text
-from cosim.data.shape import checked_json
+from cosim.data.output import write_text
+from cosim.data.shape import read_json
 from cosim.errors import RecordError
 from cosim.vehicle.car import CORNERS, GEOMETRY, Vehicle
 from cosim.vehicle.car_observer_model import (
@@ -110,12 +110,8 @@ class CarObserverDesign:
 
     @classmethod
     def from_json(cls, path: str | Path) -> CarObserverDesign:
-        try:
-            data = json.loads(checked_json(read_text(path)))
-        except (OSError, UnicodeDecodeError, ValueError) as exc:
-            raise RecordError(f"{path}: cannot read car observer design record ({exc})"
-                              ) from None
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_json(path, "car observer design record", RecordError),
+                             str(path))
 
 
 def gain_parameters(cm: CarObserverModel, K: np.ndarray) -> dict[str, float]:

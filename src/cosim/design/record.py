@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from cosim.data.output import read_text, write_text
-from cosim.data.shape import checked_json
+from cosim.data.output import write_text
+from cosim.data.shape import read_json
 from cosim.errors import RecordError
 from cosim.vehicle.design_settings import MAX_SCHEDULE_POINTS, DesignSettings, settings_from
 from cosim.vehicle.observer_model import (
@@ -184,11 +184,7 @@ class ObserverDesign:
     @classmethod
     def from_json(cls, path: str | Path) -> ObserverDesign:
         """Read a design record written by :meth:`to_json` (re-verified)."""
-        try:
-            data = json.loads(checked_json(read_text(path)))
-        except (OSError, UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError too
-            raise RecordError(f"{path}: cannot read design record ({exc})") from None
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_json(path, "design record", RecordError), str(path))
 
 
 def _parse(data: dict[str, Any], source: str) -> ObserverDesign:

@@ -128,9 +128,9 @@ class PlantSimulator:
 
     def _last(self, default: object) -> str:
         """The FMU's last error message (or ``default``)."""
-        errors = [m for m in self.log if m.startswith(("[Error]", "[Fatal]"))
-                  and "see above" not in m]  # as cosim.master.cosimulation labels them
-        return errors[-1].split("] ", 1)[1] if errors else str(default)
+        from cosim.master.cosimulation import last_error
+
+        return last_error(self.log, str(default))
 
     def close(self) -> None:
         """Free the instance and remove the extracted files (safe twice)."""

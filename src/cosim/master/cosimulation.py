@@ -926,6 +926,13 @@ def _dispatch(env: Any, _instance: bytes, status: int, _category: bytes, message
         log.append(f"[{label}] {message.decode('utf-8', 'replace')}")
 
 
+def last_error(log: Iterable[str], default: str) -> str:
+    """The text of the last error (or fatal) message of a log :func:`fmu_callbacks` fills,
+    without its label and without the layer's "see above" echoes; ``default`` if none."""
+    errors = [m for m in log if m.startswith(("[Error] ", "[Fatal] ")) and "see above" not in m]
+    return errors[-1].split("] ", 1)[1] if errors else default
+
+
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
 
 

@@ -45,21 +45,20 @@ class DesignCache:
     own): a second run of the suite solves none. A refused design is remembered for the run."""
 
     def __init__(self) -> None:
-        self._cache: dict[tuple[object, DesignSettings], ObserverDesign | DesignError] = {}
+        # the kept designs are cached_design's (its memo and the per-user folder); only the
+        # refusals, which it does not keep, are remembered here
+        self._refused: dict[tuple[object, DesignSettings], DesignError] = {}
 
     def get(self, sc: Scenario, spec: EstimatorSpec) -> ObserverDesign:
         settings = settings_from(spec.settings, base=sc.design).for_step(sc.sample_time)
         key = (sc.params, settings)
-        if key not in self._cache:
-            try:
-                self._cache[key] = cached_design(sc.params, settings,
-                                                 lambda: design(sc.params, settings))
-            except DesignError as exc:
-                self._cache[key] = exc
-        found = self._cache[key]
-        if isinstance(found, DesignError):
-            raise found
-        return found
+        if key in self._refused:
+            raise self._refused[key]
+        try:
+            return cached_design(sc.params, settings, lambda: design(sc.params, settings))
+        except DesignError as exc:
+            self._refused[key] = exc
+            raise
 
 
 def run_suite(suite: Suite, fmus: dict[str, Path], cases: Iterable[Case] | None = None,
