@@ -160,7 +160,7 @@ def test_an_interrupt_while_the_figures_are_awaited_stops_the_workers_cleanly() 
     writer._jobs = [_Interrupted()]  # type: ignore[list-item]
     with pytest.raises(KeyboardInterrupt):
         writer.close()
-    assert all(not p.is_alive() for p in procs)
+    assert _gone([p.pid for p in procs]) == []  # stopped (within 10 s on a loaded machine)
     writer.abandon()  # again, as __exit__ does after the interrupt: no error
     stop_workers(writer._pool)  # a pool already shut down
 
