@@ -42,6 +42,8 @@ CASES: list[tuple[str, str, dict[str, int]]] = [
     ("qov (default sub-steps)", "qov", {}),
     ("road profile 1 (bumps)", "road", {"profile": 1}),
     ("road profile 2 (ISO 8608)", "road", {"profile": 2}),
+    ("road ISO, 250 sinusoids", "road", {"profile": 2, "iso_count": 250}),
+    ("road ISO, 2000 sinusoids", "road", {"profile": 2, "iso_count": 2000}),
     ("road profile 3 (chirp)", "road", {"profile": 3}),
     ("pwm mode 0 (fixed duty)", "pwm", {"mode": 0}),
     ("pwm mode 1 (random)", "pwm", {"mode": 1}),

@@ -43,6 +43,8 @@ CONTENDERS = {"C floor: fmi2DoStep only": "floor_steps*",
               "C loop, master's calls": "floor_steps*",
               "ours g-s": "run_steps*"}
 FUNCTIONS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "model_step", "model_outputs")
+#: Instructions per macro step of the master's whole step (issue 26: the models' cost).
+TARGETS = {"test1": 7000, "test2": 12000}
 
 
 def child(system_name: str, contender: str, steps: int, reference: str | None) -> None:
@@ -163,6 +165,10 @@ def main() -> int:
                 for fmu in fmus:
                     print(f"  {fmu:<14}" + "".join(
                         f"{parts.get((fmu, f), 0) / args.steps:>14.0f}" for f in FUNCTIONS))
+            if name in TARGETS:
+                ours = res["ours g-s"][0] / args.steps
+                print(f"target {name} <= {TARGETS[name]} instructions per macro step "
+                      f"(issue 26): {ours:.0f}, {'met' if ours <= TARGETS[name] else 'MISSED'}")
     return 0
 
 

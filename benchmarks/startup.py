@@ -1,4 +1,5 @@
-"""Wall time of whole commands: `cosim run test2` and `cosim table2`, with and without figures.
+"""Wall and CPU time of whole commands: `cosim run test2` and `cosim table2`, with and without
+figures.
 
 Run: python benchmarks/startup.py [--repeats N]
 
@@ -8,13 +9,17 @@ command finds). Medians of the repeats, the commands taking turns. Besides the c
 time of a bare interpreter and of importing what a run needs, to show where the time goes.
 The commands run with Python's bytecode cache on, in the benchmark's temporary folder, as
 a user's Python keeps one (see ``bytecode_env``).
-Targets (issue 11): `cosim table2` <= 3 s and `cosim run test2` <= 1.5 s on this machine.
+CPU is the child's user + system time (getrusage). Targets (issue 11): `cosim table2` <= 3 s
+and `cosim run test2` <= 1.5 s wall on this machine; (issue 26) `cosim run test2 --no-figures`
+<= 0.25 s CPU, printed both whole and beyond the interpreter and the imports of a run (the
+command's own work).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -38,6 +43,8 @@ def commands(out: Path) -> dict[str, list[str]]:
         "cosim run test2": [*py, "-m", "cosim.cli", "run", "test2", "--out", str(out / "r")],
         "cosim run test2 --no-figures": [*py, "-m", "cosim.cli", "run", "test2", "--out",
                                          str(out / "rn"), "--no-figures"],
+        "... --format npz": [*py, "-m", "cosim.cli", "run", "test2", "--out", str(out / "rz"),
+                             "--no-figures", "--format", "npz"],
         "cosim table2": [*py, "-m", "cosim.cli", "table2", "--out", str(out / "t")],
         "cosim table2 --no-figures": [*py, "-m", "cosim.cli", "table2", "--out",
                                       str(out / "tn"), "--no-figures"],
@@ -56,11 +63,15 @@ def bytecode_env(tmp: Path) -> dict[str, str]:
     return env
 
 
-def wall(cmd: list[str], env: dict[str, str]) -> float:
+def wall(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """Wall and CPU (user + system) seconds of one run of cmd."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                    env=env)
-    return time.perf_counter() - t0
+    w = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return w, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
 def main() -> int:
@@ -78,19 +89,30 @@ def main() -> int:
             wall(cmd, env)         # bytecode compiled
         before = os.getloadavg()
         times: dict[str, list[float]] = {k: [] for k in cmds}
+        cpus: dict[str, list[float]] = {k: [] for k in cmds}
         for _ in range(args.repeats):
             for name, cmd in cmds.items():
-                times[name].append(wall(cmd, env))
+                w, c = wall(cmd, env)
+                times[name].append(w)
+                cpus[name].append(c)
         after = os.getloadavg()
     print(f"# load average before {before[0]:.2f} {before[1]:.2f}, "
           f"after {after[0]:.2f} {after[1]:.2f}")
-    print(f"{'command':<32}{'median s':>10}{'min':>8}{'max':>8}")
+    print(f"{'command':<32}{'median s':>10}{'min':>8}{'max':>8}{'CPU s':>8}")
     for name, ts in times.items():
-        print(f"{name:<32}{statistics.median(ts):>10.2f}{min(ts):>8.2f}{max(ts):>8.2f}")
+        print(f"{name:<32}{statistics.median(ts):>10.2f}{min(ts):>8.2f}{max(ts):>8.2f}"
+              f"{statistics.median(cpus[name]):>8.2f}")
     for name, target in (("cosim run test2", 1.5), ("cosim table2", 3.0)):
         med = statistics.median(times[name])
         print(f"target {name} <= {target:g} s: {med:.2f} s, "
               f"{'met' if med <= target else 'MISSED'}")
+    imports = statistics.median(cpus["imports of a run"])
+    for name in ("cosim run test2 --no-figures", "... --format npz"):
+        cpu = statistics.median(cpus[name])
+        print(f"target {name} <= 0.25 s CPU (issue 26): {cpu:.2f} s whole, "
+              f"{cpu - imports:.2f} s beyond the imports of a run ({imports:.2f} s), "
+              f"{'met' if cpu <= 0.25 else 'MISSED'} whole, "
+              f"{'met' if cpu - imports <= 0.25 else 'MISSED'} beyond the imports")
     return 0
 
 

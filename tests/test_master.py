@@ -115,7 +115,8 @@ def test_csv_round_trip(fmus: dict[str, Path], gain: np.ndarray, tmp_path: Path)
 
 def test_csv_is_the_csv_modules_output_to_the_byte(tmp_path: Path) -> None:
     """write_csv formats numeric rows itself (faster): the file is what csv.writer writes,
-    over more rows than one formatting chunk, with extremes; text columns keep its quoting."""
+    over more rows than one formatting chunk, with extremes and a view with offsets (the
+    master's results); text columns keep its quoting."""
     import csv
     import io
 
@@ -129,7 +130,15 @@ def test_csv_is_the_csv_modules_output_to_the_byte(tmp_path: Path) -> None:
     data["b.n"] = rng.integers(-2**62, 2**62, 9000)
     data["c.on"] = rng.random(9000) < 0.5
     text = np.array([(1.0, 'say "hi", then go')], dtype=[("time", "f8"), ("note", "U20")])
-    for table in (data, text):
+    floats = np.zeros(9000, dtype=[("time", "f8"), ("a.x", "f8"), ("a.y", "f8")])
+    floats["time"], floats["a.x"] = data["time"], data["a.x"]
+    floats["a.y"] = rng.standard_normal(9000)
+    floats["a.y"][:5] = [np.inf, -np.inf, np.nan, 1e16, 1e-5]
+    padded = np.ndarray(shape=(9000,), buffer=np.column_stack(  # a view with offsets, as
+        [floats["a.y"], floats["time"], floats["a.x"]]),  # the master's results are
+        dtype=np.dtype({"names": ["time", "a.x"], "formats": ["f8", "f8"],
+                        "offsets": [8, 16], "itemsize": 24}))
+    for table in (data, text, floats, padded):
         expected = io.StringIO(newline="")
         writer = csv.writer(expected)
         writer.writerow(table.dtype.names)
@@ -212,12 +221,14 @@ def test_unknown_parameter_and_missing_file(fmus: dict[str, Path], tmp_path: Pat
 
 def test_failure_mid_run_keeps_partial_results(fmus: dict[str, Path]) -> None:
     # RK4 with one sub-step of 20 ms (max_substep lifted; c_0 = 0, so no damping rate asks
-    # for more sub-steps) is unstable for the 36 Hz wheel-hop mode: the plant's state
-    # overflows after some steps and its doStep returns fmi2Error.
+    # for more sub-steps; the lag on the field keeps the plant on RK4, the exponential
+    # sub-steps being stable) is unstable for the 36 Hz wheel-hop mode: the plant's state overflows
+    # after some steps and its doStep returns fmi2Error.
     sysm = System.build(
         [
             Component("road", fmus["road"], {**BUMP, "bump_start": 0.0}),
-            Component("plant", fmus["qov"], {"n_substeps": 1, "max_substep": 1.0, "c_0": 0.0}),
+            Component("plant", fmus["qov"], {"n_substeps": 1, "max_substep": 1.0, "c_0": 0.0,
+                                              "damper_lag": 1, "u": 0.0}),
         ],
         ["road.z_r -> plant.z_r"],
         ["plant.F_D"],

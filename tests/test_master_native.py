@@ -81,11 +81,14 @@ def test_per_step_callback_and_reruns(fmus: dict[str, Path]) -> None:
 
 def test_failure_names_instance_function_time_and_keeps_rows(fmus: dict[str, Path]) -> None:
     """RK4 with one 20 ms sub-step diverges (c_0 = 0: no damping rate asks for more
-    sub-steps): the plant's doStep fails in both engines at the same step, with the same
+    sub-steps; the lag on the field keeps RK4, the exponential sub-steps are
+    stable): the plant's
+    doStep fails in both engines at the same step, with the same
     partial rows."""
     system = System.build(
         [Component("road", fmus["road"], {"profile": 1, "bump_start": 0.0}),
-         Component("plant", fmus["qov"], {"n_substeps": 1, "max_substep": 1.0, "c_0": 0.0})],
+         Component("plant", fmus["qov"], {"n_substeps": 1, "max_substep": 1.0, "c_0": 0.0,
+                                          "damper_lag": 1, "u": 0.0})],
         ["road.z_r -> plant.z_r"], ["plant.F_D"], stop=200.0, step=0.02)
     errors = []
     for engine in ("python", "native"):

@@ -541,7 +541,7 @@ static ModelStatus take_sample(ModelData *d, double t, double h, void *ctx)
         for (c = 0; c < NCORNER; c++) {
             double arg = 0.0, u = d->i[I_damper_lag] == 1 ? d->w[W_UEFF + c] : r[R_u_fl + c];
             for (j = 0; j < N0; j++) arg += m.j[c * n + j] * x[j];
-            f[c] = r[R_f_c] * tanh(arg) * u;
+            f[c] = r[R_f_c] * cosim_tanh(arg) * u;
         }
         for (i = 0; i < n; i++) {
             double sm = 0.0;

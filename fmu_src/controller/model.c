@@ -5,6 +5,7 @@
 #include <math.h>
 
 #include "model.h"
+#include "numerics.h"
 
 enum { W_U = 0, W_FDES = 1, W_TLAST = 2 };
 enum { LAW_FIXED = 0, LAW_SKYHOOK = 1, LAW_GROUNDHOOK = 2, LAW_TRACKING = 3 };
@@ -55,7 +56,7 @@ static double duty(const ModelData *d, double f_des)
     if (d->i[I_law] == LAW_FIXED) return r[R_duty];
     if (d->i[I_law] == LAW_TRACKING) {
         /* eqs 2-5 inverted at the measured deflection: F_D = k_0 z + c_0 dz + f_c tanh u */
-        double th = tanh(r[R_a_vel] * r[R_dz_def] + r[R_a_disp] * r[R_z_def]);
+        double th = cosim_tanh(r[R_a_vel] * r[R_dz_def] + r[R_a_disp] * r[R_z_def]);
         double passive = r[R_k_0] * r[R_z_def] + r[R_c_0] * r[R_dz_def];
         double sgn = th > 0.0 ? 1.0 : (th < 0.0 ? -1.0 : 0.0), u_ff;
         if (fabs(th) < 1e-9) return lo; /* no controllable force at rest */

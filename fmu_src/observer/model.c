@@ -170,22 +170,66 @@ static double schedule_duty(const ModelData *d)
     return u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
 }
 
-/* The gain of design e at duty u: its one gain, else interpolated linearly between the two
- * schedule points around u. */
-static void gain(const ModelData *d, const Lin *m, int e, double u, double *l)
+/* The gains of design e's schedule points (its one gain, else each point's), pts[k - 1] at
+ * 2 NX doubles apart. */
+static void entry_gains(const ModelData *d, const Lin *m, int e, double *pts)
+{
+    int np = entry_points(d, e), k;
+    if (np < 2 || np > MAX_POINTS) np = 1;
+    for (k = 1; k <= np; k++) gain_point(d, m, e, k, pts + (k - 1) * 2 * NX);
+}
+
+/* The gain of design e at duty u from its points' gains (entry_gains): its one gain, else
+ * interpolated linearly between the two schedule points around u. */
+static void gain(const ModelData *d, const Lin *m, int e, const double *pts, double u,
+                 double *l)
 {
     int np = entry_points(d, e), k = 1, j;
-    double lo[2 * NX], hi[2 * NX], a;
+    double a;
+    const double *lo, *hi;
     if (np < 2 || np > MAX_POINTS) {
-        gain_point(d, m, e, 1, l);
+        memcpy(l, pts, 2 * (size_t)m->n * sizeof(double));
         return;
     }
     while (k < np - 1 && u > entry_u(d, e, k + 1)) k++;
     a = (u - entry_u(d, e, k)) / (entry_u(d, e, k + 1) - entry_u(d, e, k));
     a = a < 0.0 ? 0.0 : (a > 1.0 ? 1.0 : a);
-    gain_point(d, m, e, k, lo);
-    gain_point(d, m, e, k + 1, hi);
+    lo = pts + (k - 1) * 2 * NX;
+    hi = lo + 2 * NX;
     for (j = 0; j < 2 * m->n; j++) l[j] = lo[j] + a * (hi[j] - lo[j]);
+}
+
+/* The cache (model_cache): the parameters' version it was computed for, the structure (Lin)
+ * and every design's points' gains, all functions of the parameters alone. */
+#define C_VERSION 0
+#define C_LIN 1
+#define C_LIN_SIZE ((sizeof(Lin) + sizeof(double) - 1) / sizeof(double))
+#define C_GAINS (C_LIN + C_LIN_SIZE)
+#define C_ENTRY (MAX_POINTS * 2 * NX)
+typedef char cache_fits[N_CACHE_REAL >= C_GAINS + MAX_BANK * C_ENTRY ? 1 : -1];
+
+/* The structure and design e's points' gains: from the cache when the parameters have not
+ * changed since it was filled, else computed (into the cache, or into own and pts without
+ * one). The cache's Lin is read in place (memcpy gave that region Lin's type). */
+static const double *prepared(const ModelData *d, void *ctx, int e, const Lin **m, Lin *own,
+                              double *pts)
+{
+    double *c = model_cache(ctx), version = model_parameters_version(ctx);
+    int k, nb = d->i[I_bank_size] >= 2 && d->i[I_bank_size] <= MAX_BANK ? d->i[I_bank_size] : 1;
+    if (c == NULL || version == 0.0) {
+        build_lin(d, own);
+        entry_gains(d, own, e, pts);
+        *m = own;
+        return pts;
+    }
+    if (c[C_VERSION] != version) {
+        build_lin(d, own);
+        memcpy(c + C_LIN, own, sizeof(*own));
+        for (k = 1; k <= nb; k++) entry_gains(d, own, k, c + C_GAINS + (k - 1) * C_ENTRY);
+        c[C_VERSION] = version;
+    }
+    *m = (const Lin *)(const void *)(c + C_LIN);
+    return c + C_GAINS + (e - 1) * C_ENTRY;
 }
 
 /* The bank's design for a step h: the one whose sample time is h (within BANK_RTOL), else the
@@ -537,7 +581,7 @@ static double f_nl_u(const ModelData *d, const double *x)
 {
     const double *r = d->r;
     double u = d->i[I_damper_lag] == 1 ? d->w[W_UEFF] : r[R_u];
-    return r[R_f_c] * tanh(r[R_a_vel] * (x[1] - x[3]) + r[R_a_disp] * x[0]) * u;
+    return r[R_f_c] * cosim_tanh(r[R_a_vel] * (x[1] - x[3]) + r[R_a_disp] * x[0]) * u;
 }
 
 /* x += Ts L (y - C x) for the measurements y of the inputs (the discrete gain K = Ts L). */
@@ -614,15 +658,16 @@ static int design_of_step(ModelData *d, double h, double t, void *ctx)
 /* One sample: the observer from the last sample's time over h with the inputs given. */
 static ModelStatus take_sample(ModelData *d, double t, double h, void *ctx)
 {
-    const double *r = d->r;
-    double l[2 * NX], ts;
+    const double *r = d->r, *pts;
+    double l[2 * NX], ts, own_pts[C_ENTRY];
     int e = design_of_step(d, h, t, ctx);
-    Lin m;
-    build_lin(d, &m);
+    const Lin *m;
+    Lin own;
+    pts = prepared(d, ctx, e, &m, &own, own_pts);
     ts = entry_ts(d, e);
-    gain(d, &m, e, schedule_duty(d), l);
+    gain(d, m, e, pts, schedule_duty(d), l);
     if (fabs(d->w[W_H] - h) > H_RTOL * h || (int)d->w[W_ENTRY] != e) {
-        if (discretise(d, &m, l, h, ts) != 0) {
+        if (discretise(d, m, l, h, ts) != 0) {
             model_log(ctx, MODEL_ERROR, "cannot discretise the observer for step %g at t=%.17g",
                       h, t);
             return MODEL_ERROR;
@@ -636,8 +681,8 @@ static ModelStatus take_sample(ModelData *d, double t, double h, void *ctx)
                       "(reported once)", h, t, ts);
         }
     }
-    if (ts > 0.0) step_discrete(d, &m, l, ts);
-    else step_continuous(d, &m, l);
+    if (ts > 0.0) step_discrete(d, m, l, ts);
+    else step_continuous(d, m, l);
     if (d->i[I_damper_lag] == 1) /* exact for u held over the step */
         d->w[W_UEFF] += (r[R_u] - d->w[W_UEFF]) * -expm1(-h / r[R_tau]);
     d->w[W_Y0] = r[R_acc_s];

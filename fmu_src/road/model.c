@@ -1,6 +1,7 @@
-/* RoadProfile: bumps, ISO 8608 random road (sum of sinusoids), chirp. A pure function of time;
- * the work area only caches the sinusoid coefficients, themselves a pure function of the
- * parameters.
+/* RoadProfile: bumps, ISO 8608 random road (sum of sinusoids), chirp. A function of time (the
+ * ISO road's, to the bit, of time and the step that reached it: below); the work area only
+ * holds the sinusoid coefficients, themselves a pure function of the parameters, and the last
+ * step's size.
  *
  * ISO road, fast and exact. Sinusoid k = m L + r (lane r < L, term m) has the spatial frequency
  * n_k = n_min + (k + s_r) dn, dn = (n_max - n_min) / iso_count: one sinusoid per bin, placed
@@ -21,9 +22,31 @@
  * independent phase psi_k, c_k = a_k (g_k e^(j phi_k) + sqrt(1 - g_k^2) e^(j psi_k)), with
  * g_k^2 = exp(-coherence_decay n_k track_width) the squared coherence with track 0 (the same
  * seed). Every profile can be delayed: the output at t is the profile at t - delay (a rear
- * wheel, wheelbase / speed behind the front one). */
+ * wheel, wheelbase / speed behind the front one).
+ *
+ * ISO road at a fixed step, O(1) per step. A master steps at one step h, so the outputs are
+ * asked on a grid t_a + j h. For a block of J = ISO_FFT - terms + 1 grid times the lanes'
+ * sums are the chirp z-transform of each lane's coefficients (Bluestein: m j = (m^2 + j^2 -
+ * (j - m)^2) / 2 turns the sum into a convolution), one FFT convolution per lane and output:
+ *     Z_r(j) = e^(j pi th j^2) sum_m y_m g(j - m),  th = L dn speed h, phi_r = nu_r h,
+ *     y_m = c_k e^(j 2 pi ((nu_r + m L dn speed) tau_a + th m^2 / 2 + phi_r m)),
+ *     g(k) = e^(j 2 pi (phi_r k - th k^2 / 2)),  tau_a = t_a - delay,
+ * the lanes summed in the frequency domain (6 FFTs of ISO_FFT points per block: about 1 500
+ * instructions per step instead of 19 000 for 1 000 sinusoids). Every phase is reduced in
+ * cycles with its product's rounding kept (cosim_cycles_of), so a block value differs from the
+ * term-by-term sum by rounding only (tests: 1e-12 of the peak).
+ *
+ * Which value a time gets is a function of that time and of the step h that reached it, never
+ * of the history (reruns, FMU states, workers give the same bits): a time t within 4 eps |t|
+ * of a multiple k h takes block floor(k / J)'s value (anchored at t_a = floor(k / J) J h) moved
+ * to t to first order (z + (t - t_j) dz); any other time (a jittered step, the start, a master
+ * whose accumulated time drifted off the grid) is summed by Horner as above. The step h is
+ * the FMU state's (w[W_STEP]); the blocks live in the FMU's cache (model_cache), keyed on the
+ * parameters, h and the block, and are rebuilt when these change. */
 #include "model.h"
 #include "numerics.h"
+
+#include <float.h>
 
 #define ISO_MAX 2000 /* sinusoids at most */
 #define ISO_N0 0.1   /* cycles/m, ISO 8608 reference spatial frequency */
@@ -33,11 +56,29 @@
  * iw[0]: the number of terms per lane (0 unless the ISO road is initialized). */
 #define ISO_TERMS ((ISO_MAX + ISO_LANES - 1) / ISO_LANES)
 #define ISO_HEAD (ISO_LANES + 1)
-#define ISO_WORK (ISO_HEAD + 2 * ISO_LANES * ISO_TERMS)
+#define W_STEP (ISO_HEAD + 2 * ISO_LANES * ISO_TERMS) /* the last step's size (0: none) */
+#define ISO_WORK (W_STEP + 1)
 #if N_WORK_REAL < ISO_WORK
 #error "n_work_real in road/variables.toml is too small for ISO_MAX sinusoids"
 #endif
 #define BUMP_OVERLAP 1000 /* bumps under the tire at once, at most (bump_length / spacing) */
+
+#define ISO_FFT 2048 /* FFT length of a block: ISO_FFT - terms + 1 >= 1549 grid times */
+/* The cache (model_cache): the key (the parameters the blocks come from), the kernels' step,
+ * the block's step, number and length (0: none), then the arrays. */
+enum { C_KEY = 0, C_NKEY = 13, C_HB = C_NKEY, C_BH, C_BLOCK, C_J, C_HEAD };
+#define C_TW C_HEAD                              /* twiddles, ISO_FFT */
+#define C_G (C_TW + ISO_FFT)                     /* spectra of g_r, per lane 2 ISO_FFT */
+#define C_H (C_G + ISO_LANES * 2 * ISO_FFT)      /* spectra of h_r, per lane 2 ISO_FFT */
+#define C_SZ (C_H + ISO_LANES * 2 * ISO_FFT)     /* conj sum_r Y_r G_r, 2 ISO_FFT */
+#define C_SD (C_SZ + 2 * ISO_FFT)                /* conj sum_r Y_r H_r, 2 ISO_FFT */
+#define C_Y (C_SD + 2 * ISO_FFT)                 /* a lane's y_m, then Y_r, 2 ISO_FFT */
+#define C_TZ (C_Y + 2 * ISO_FFT)                 /* the block's z_r, ISO_FFT */
+#define C_TDZ (C_TZ + ISO_FFT)                   /* the block's dz_r, ISO_FFT */
+#define ISO_CACHE (C_TDZ + ISO_FFT)
+#if N_CACHE_REAL < ISO_CACHE
+#error "n_cache_real in road/variables.toml is too small for the ISO road's blocks"
+#endif
 
 ModelStatus model_validate(const ModelData *d, void *ctx)
 {
@@ -100,6 +141,7 @@ ModelStatus model_initialize(ModelData *d, void *ctx)
     double *c = d->w + ISO_HEAD;
     (void)ctx;
     d->iw[0] = 0;
+    d->w[W_STEP] = 0.0;
     if (d->i[I_profile] != 2 || n < 1 || n > ISO_MAX || !(r[R_n_max] > r[R_n_min])
         || !(r[R_n_min] > 0.0) || d->i[I_iso_class] < 1 || d->i[I_iso_class] > 8)
         return MODEL_OK;
@@ -174,7 +216,129 @@ static void iso_road(const double *w, int terms, double t, double *z, double *dz
     *dz = dzs;
 }
 
-MODEL_STEP_NONE
+/* The parameters the ISO road's coefficients come from, as the cache's key. */
+static void iso_key(const ModelData *d, double *key)
+{
+    const double *r = d->r;
+    const int *i = d->i;
+    double k[C_NKEY] = {i[I_profile], i[I_iso_class], i[I_iso_count], i[I_iso_seed],
+                        i[I_track], r[R_speed], r[R_iso_scale], r[R_n_min], r[R_n_max],
+                        r[R_coherence_decay], r[R_track_width], r[R_delay], d->iw[0]};
+    memcpy(key, k, sizeof(k));
+}
+
+/* The kernels of the step h: the spectra of g_r(k) and h_r(k) = (nu_r - k Omega) g_r(k),
+ * k = 0 .. J - 1 at index k and k = -(terms - 1) .. -1 at index ISO_FFT + k. */
+static void iso_kernels(const double *w, int terms, double h, double *c)
+{
+    double th2 = 0.5 * w[ISO_LANES] * h;
+    int lane, k;
+    for (lane = 0; lane < ISO_LANES; lane++) {
+        double *g = c + C_G + 2 * ISO_FFT * lane, *hk = c + C_H + 2 * ISO_FFT * lane;
+        double phi = w[lane] * h;
+        for (k = 0; k < ISO_FFT; k++) {
+            double kk = k < ISO_FFT - terms + 1 ? (double)k : (double)(k - ISO_FFT);
+            double f = w[lane] - kk * w[ISO_LANES];
+            cosim_cis_cycles(cosim_cycles_of(phi, kk) - cosim_cycles_of(th2, kk * kk),
+                             g + 2 * k, g + 2 * k + 1);
+            hk[2 * k] = f * g[2 * k];
+            hk[2 * k + 1] = f * g[2 * k + 1];
+        }
+        cosim_fft(ISO_FFT, g, c + C_TW);
+        cosim_fft(ISO_FFT, hk, c + C_TW);
+    }
+    c[C_HB] = h;
+}
+
+/* Block b of z_r, dz_r at the model times t_a + j h, t_a = b J h, j < J, from the kernels of
+ * h. With
+ * Z_j = sum_r (y_r * g_r)_j and (nu_r + m Omega) = (nu_r + j Omega) - (j - m) Omega, the
+ * derivative's sum is j Omega Z_j + sum_r (y_r * h_r)_j: one forward FFT per lane, two
+ * inverse ones (conj(FFT(conj S)), the conj taken when S is summed). */
+static void iso_block(const ModelData *d, int terms, double b, double *c)
+{
+    const double *w = d->w, *cf = d->w + ISO_HEAD;
+    int n = ISO_FFT - terms + 1;
+    double h = c[C_HB], th2 = 0.5 * w[ISO_LANES] * h, tau = b * n * h - d->r[R_delay];
+    double *sz = c + C_SZ, *sd = c + C_SD, *y = c + C_Y;
+    double om_tau = cosim_cycles_of(w[ISO_LANES], tau), scale = 1.0 / ISO_FFT;
+    int lane, m, k, j;
+    memset(sz, 0, 4 * ISO_FFT * sizeof(double));
+    for (lane = 0; lane < ISO_LANES; lane++) {
+        const double *g = c + C_G + 2 * ISO_FFT * lane, *hk = c + C_H + 2 * ISO_FFT * lane;
+        double base = cosim_cycles_of(w[lane], tau), phi = w[lane] * h;
+        memset(y, 0, 2 * ISO_FFT * sizeof(double));
+        for (m = 0; m < terms; m++) {
+            double cr, ci, re = cf[2 * ISO_LANES * m + lane];
+            double im = cf[2 * ISO_LANES * m + ISO_LANES + lane], dm = (double)m;
+            cosim_cis_cycles(base + cosim_cycles_of(om_tau, dm) + cosim_cycles_of(th2, dm * dm)
+                             + cosim_cycles_of(phi, dm), &cr, &ci);
+            y[2 * m] = re * cr - im * ci;
+            y[2 * m + 1] = re * ci + im * cr;
+        }
+        cosim_fft(ISO_FFT, y, c + C_TW);
+        for (k = 0; k < 2 * ISO_FFT; k += 2) { /* conj(Y G), conj(Y H) summed */
+            sz[k] += y[k] * g[k] - y[k + 1] * g[k + 1];
+            sz[k + 1] -= y[k] * g[k + 1] + y[k + 1] * g[k];
+            sd[k] += y[k] * hk[k] - y[k + 1] * hk[k + 1];
+            sd[k + 1] -= y[k] * hk[k + 1] + y[k + 1] * hk[k];
+        }
+    }
+    cosim_fft(ISO_FFT, sz, c + C_TW); /* conj of N times the convolutions */
+    cosim_fft(ISO_FFT, sd, c + C_TW);
+    for (j = 0; j < n; j++) {
+        /* p = e^(j pi th j^2); Z = conj(sz) / N, D = j Omega Z + conj(sd) / N;
+         * z = Re(p Z), dz = Re(j 2 pi p D) = -2 pi Im(p D) */
+        double pr, pi, dj = (double)j, zr, zi, dr, di;
+        cosim_cis_cycles(cosim_cycles_of(th2, dj * dj), &pr, &pi);
+        zr = sz[2 * j] * scale;
+        zi = -sz[2 * j + 1] * scale;
+        dr = sd[2 * j] * scale + dj * w[ISO_LANES] * zr;
+        di = -sd[2 * j + 1] * scale + dj * w[ISO_LANES] * zi;
+        c[C_TZ + j] = pr * zr - pi * zi;
+        c[C_TDZ + j] = -2.0 * COSIM_PI * (pr * di + pi * dr);
+    }
+    c[C_BH] = h;
+    c[C_BLOCK] = b;
+    c[C_J] = n;
+}
+
+/* z_r, dz_r at the model time t reached by a step h from its block, built if the cache does
+ * not hold it; 0 when t is not on the grid of h (Horner then). */
+static int iso_from_block(const ModelData *d, int terms, double t, double h, double *c,
+                          double *z, double *dz)
+{
+    double key[C_NKEY], k, b, tj, dt;
+    int n = ISO_FFT - terms + 1, j;
+    if (!(h > 0.0)) return 0;
+    k = floor(t / h + 0.5);
+    if (!(fabs(k) < 4503599627370496.0)) return 0; /* 2^52: k h no grid any more */
+    b = floor(k / n);
+    j = (int)(k - b * n);
+    tj = b * n * h + j * h;
+    dt = t - tj;
+    if (j < 0 || j >= n || !(fabs(dt) <= 4.0 * DBL_EPSILON * fabs(t))) return 0;
+    iso_key(d, key);
+    if (memcmp(key, c + C_KEY, sizeof(key)) != 0) { /* new parameters: an empty cache */
+        memset(c, 0, C_HEAD * sizeof(double));
+        memcpy(c + C_KEY, key, sizeof(key));
+        cosim_fft_twiddles(ISO_FFT, c + C_TW);
+    }
+    if (c[C_HB] != h) iso_kernels(d->w, terms, h, c);
+    if (c[C_J] != n || c[C_BH] != h || c[C_BLOCK] != b) iso_block(d, terms, b, c);
+    *z = c[C_TZ + j] + dt * c[C_TDZ + j];
+    *dz = c[C_TDZ + j];
+    return 1;
+}
+
+/* The step's size, the FMU state's: which grid the outputs at t + h lie on. */
+ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
+{
+    (void)t;
+    (void)ctx;
+    d->w[W_STEP] = h;
+    return MODEL_OK;
+}
 
 /* z_r and dz_r of the bumps under the tire at t: only bumps k whose interval
  * [t_k, t_k + length] can hold t are visited (at most BUMP_OVERLAP + 2 of them, whatever
@@ -210,14 +374,15 @@ static void bumps(const double *r, int count, double t, double *z, double *dz)
 
 ModelStatus model_outputs(ModelData *d, void *ctx)
 {
-    double *r = d->r;
+    double *r = d->r, *c = model_cache(ctx);
     double t = d->time - r[R_delay], z = 0.0, dz = 0.0;
-    (void)ctx;
     if (d->i[I_profile] == 1 && r[R_bump_length] > 0.0) {
         bumps(r, d->i[I_bump_count], t, &z, &dz);
     } else if (d->i[I_profile] == 2) {
         int terms = d->iw[0];
-        if (terms > 0 && terms <= ISO_TERMS) iso_road(d->w, terms, t, &z, &dz);
+        if (terms > 0 && terms <= ISO_TERMS
+            && (c == NULL || !iso_from_block(d, terms, d->time, d->w[W_STEP], c, &z, &dz)))
+            iso_road(d->w, terms, t, &z, &dz);
     } else if (d->i[I_profile] == 3 && r[R_chirp_duration] > 0.0) {
         double tau = t - r[R_chirp_start], T = r[R_chirp_duration];
         if (tau >= 0.0 && tau <= T) {

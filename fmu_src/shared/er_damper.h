@@ -17,6 +17,7 @@
 #include <math.h>
 
 #include "model.h"
+#include "numerics.h"
 
 enum { ER_TANH = 0, ER_BOUC_WEN = 1, ER_SPENCER = 2 };
 enum { ER_LAG_FORCE = 0, ER_LAG_FIELD = 1 };
@@ -124,6 +125,13 @@ static inline double er_bouc_wen(double z, double v, double A, double beta, doub
     return -gamma * fabs(v) * z * fabs(z) - beta * v * z * z + A * v;
 }
 
+/* The controllable force of the paper's damper, f_c tanh(a_vel dz_def + a_disp z_def) u
+ * (eqs 3, 5): the target of F_ER's lag (eq 4). */
+static inline double er_tanh_force(const ErDamper *p, double z_def, double dz_def, double u)
+{
+    return p->f_c * cosim_tanh(p->a_vel * dz_def + p->a_disp * z_def) * u;
+}
+
 /* Damper force F_D at deflection z_def, dz_def with the duty u held, from the internal states
  * x[ER_NS]; their rates go to dx[ER_NS] and *f_er is the force beyond Table 1's passive part
  * k_0 z_def + c_0 dz_def. */
@@ -152,7 +160,7 @@ static inline double er_force(const ErDamper *p, const double *x, double u, doub
         dx[ER_ZBW] = er_bouc_wen(x[ER_ZBW], dz_def, p->bw_A, p->bw_beta, p->bw_gamma);
         f_ctrl = p->bw_alpha * ue * x[ER_ZBW];
     } else {
-        f_ctrl = p->f_c * tanh(p->a_vel * dz_def + p->a_disp * z_def) * ue; /* eqs 3, 5 */
+        f_ctrl = er_tanh_force(p, z_def, dz_def, ue);
     }
     f_d = p->k_0 * z_def + p->c_0 * dz_def;
     if (lag_field) {

@@ -118,6 +118,8 @@ typedef struct {
     char msg[MSG_LEN];
     char fmt[MSG_LEN];
     ModelData cand;                     /* a state being checked before it replaces d */
+    double *cache;                      /* N_CACHE_REAL doubles, no state (model_cache) */
+    unsigned long param_version;        /* bumped when parameters may change (model.h) */
     Resolved get_real, set_real;        /* the last fmi2GetReal, fmi2SetReal requests */
 } Instance;
 
@@ -166,6 +168,16 @@ static void log_msg(Instance *inst, fmi2Status status, int category, const char 
 }
 
 #define LOG_ERR(inst, ...) log_msg((inst), fmi2Error, LOG_ERROR, __VA_ARGS__)
+
+double *model_cache(void *ctx)
+{
+    return ctx == NULL ? NULL : ((Instance *)ctx)->cache;
+}
+
+double model_parameters_version(void *ctx)
+{
+    return ctx == NULL ? 0.0 : (double)((Instance *)ctx)->param_version;
+}
 
 void model_log(void *ctx, ModelStatus status, const char *fmt, ...)
 {
@@ -242,6 +254,7 @@ static void set_start_values(Instance *inst)
     inst->stop_defined = 0;
     inst->outputs_dirty = 1;
     inst->params_ok = 0;
+    inst->param_version++;
 }
 
 /* The Real outputs of the table, found once (fmi2Instantiate) for check_outputs. */
@@ -515,7 +528,10 @@ static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference 
         } else {
             inst->d.b[v->index] = ((const fmi2Boolean *)value)[n] != fmi2False;
         }
-        if (v->causality == CA_PARAMETER) inst->params_ok = 0; /* validated before use */
+        if (v->causality == CA_PARAMETER) { /* validated before use */
+            inst->params_ok = 0;
+            inst->param_version++;
+        }
         inst->outputs_dirty = 1;
     }
     return st;
@@ -752,6 +768,7 @@ static void commit_state(Instance *inst, const Saved *sv)
     inst->stop_time = sv->stop_time;
     inst->params_ok = (sv->state & ST_INITIALIZED) != 0;
     inst->outputs_dirty = 1;
+    inst->param_version++;
 }
 
 /* ---------------------------------------------------------------- the instance's states */
@@ -876,6 +893,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     memcpy(inst->name, name, len + 1);
+    if (N_CACHE_REAL > 0) {
+        inst->cache = (double *)functions->allocateMemory(COSIM_ALLOC(N_CACHE_REAL),
+                                                          sizeof(double));
+        if (inst->cache == NULL) {
+            functions->freeMemory(inst->name);
+            functions->freeMemory(inst);
+            return NULL;
+        }
+        memset(inst->cache, 0, COSIM_ALLOC(N_CACHE_REAL) * sizeof(double)); /* empty */
+    }
     find_outputs(inst);
     inst->log_mask = (1u << LOG_ERROR) | (1u << LOG_FATAL);
     if (loggingOn) inst->log_mask = LOG_DEFAULT_ON;
@@ -897,6 +924,7 @@ void fmi2FreeInstance(fmi2Component c)
     while (inst->n_states > 0) state_free(inst, (int)inst->n_states - 1);
     if (inst->states) freeMemory(inst->states);
     if (inst->name) freeMemory(inst->name);
+    if (inst->cache) freeMemory(inst->cache);
     freeMemory(inst);
 }
 

@@ -94,6 +94,17 @@ ModelStatus model_outputs(ModelData *d, void *ctx);
  * logStatusWarning, MODEL_DISCARD -> logStatusDiscard, MODEL_ERROR -> logStatusError. */
 void model_log(void *ctx, ModelStatus status, const char *fmt, ...) COSIM_PRINTF(3, 4);
 
+/* The model's cache: N_CACHE_REAL doubles (n_cache_real of variables.toml; NULL when 0),
+ * zeroed at instantiation and then left to the model. It is no part of the FMU state (FMU
+ * states, fmi2Reset and restores leave it as it is), so it may hold only what the model can
+ * recompute from its parameters: the model keys each entry on what it was computed from and
+ * recomputes on a mismatch. For work that outputs repeat, never for state. */
+double *model_cache(void *ctx);
+/* A number that changes whenever the parameters may have changed (a parameter set, fmi2Reset,
+ * an FMU state restored) and is never 0: a cache entry computed from the parameters alone
+ * may be keyed on it. 0 without an instance (ctx NULL). */
+double model_parameters_version(void *ctx);
+
 /* --- parameter checks for model_validate --- */
 /* Unless ok: log "invalid parameter <name> = <value>: must be <rule>" and set *st to
  * MODEL_ERROR. */

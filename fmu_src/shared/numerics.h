@@ -1,7 +1,7 @@
 /*
  * Numerical helpers shared by the models: a counter-based random generator (pure functions of
  * their arguments, so every signal built on them is a pure function of time), a dense matrix
- * exponential, and cos/sin of a phase given in cycles. Header-only, no state.
+ * exponential, cos/sin of a phase given in cycles and a radix-2 FFT. Header-only, no state.
  * cosim/reference.py mirrors the generator.
  */
 #ifndef COSIM_NUMERICS_H
@@ -65,6 +65,89 @@ static inline void cosim_cis_cycles(double u, double *c, double *s)
     double a = 2.0 * COSIM_PI * (u - floor(u));
     *c = cos(a);
     *s = sin(a);
+}
+
+/* tanh(x) to 2.5e-16 relative (Moshier's Cephes tanh: for |x| <= 0.625 x + x z P(z) / Q(z),
+ * z = x^2, its minimax coefficients; beyond, 1 - 2 / (e^(2|x|) + 1)), a third of libm's cost
+ * (its expm1), and the same bits on every platform's libm. */
+static inline double cosim_tanh(double x)
+{
+    double a = fabs(x), z;
+    if (!(a <= 0.625)) {
+        if (!(a <= 22.0)) return x != x ? x : (x > 0.0 ? 1.0 : -1.0); /* 1 - tanh < 2^-63 */
+        z = 1.0 - 2.0 / (exp(2.0 * a) + 1.0);
+        return x < 0.0 ? -z : z;
+    }
+    z = x * x;
+    return x + x * z * ((-9.64399179425052238628e-1 * z - 9.92877231001918586564e1) * z
+                        - 1.61468768441708447952e3)
+               / (((z + 1.12811678491632931402e2) * z + 2.23548839060100448583e3) * z
+                  + 4.84406305325125486048e3);
+}
+
+/* a k in cycles, reduced: a k - floor(a k) plus the rounding error of the product a k (fma),
+ * so the phase of a k is kept to an ulp of 1 however large a k is (k an integer value). */
+static inline double cosim_cycles_of(double a, double k)
+{
+    double p = a * k;
+    return (p - floor(p)) + fma(a, k, -p);
+}
+
+/* Twiddles of an n-point FFT (n a power of 2): tw[2k] + j tw[2k+1] = e^(-j 2 pi k / n),
+ * k < n / 2 (n doubles), each computed directly. */
+static inline void cosim_fft_twiddles(int n, double *tw)
+{
+    int k;
+    for (k = 0; k < n / 2; k++) cosim_cis_cycles(-(double)k / n, tw + 2 * k, tw + 2 * k + 1);
+}
+
+/* In-place forward complex FFT of x (n interleaved re, im pairs; n a power of 2 >= 4),
+ * radix 2, decimation in time: X_k = sum_m x_m e^(-j 2 pi k m / n). (The inverse is
+ * conj(FFT(conj(x))) / n.) Each stage runs twiddle by twiddle, the first two without one. */
+static inline void cosim_fft(int n, double *x, const double *tw)
+{
+    int i, j = 0, k, len;
+    double *a, *b, *end = x + 2 * n;
+    for (i = 1; i < n; i++) { /* bit-reversed order */
+        int bit = n >> 1;
+        for (; j & bit; bit >>= 1) j ^= bit;
+        j ^= bit;
+        if (i < j) {
+            double re = x[2 * i], im = x[2 * i + 1];
+            x[2 * i] = x[2 * j];
+            x[2 * i + 1] = x[2 * j + 1];
+            x[2 * j] = re;
+            x[2 * j + 1] = im;
+        }
+    }
+    for (a = x; a < end; a += 8) { /* stages 1 and 2: twiddles 1 and -j */
+        double r0 = a[0] + a[2], i0 = a[1] + a[3], r1 = a[0] - a[2], i1 = a[1] - a[3];
+        double r2 = a[4] + a[6], i2 = a[5] + a[7], r3 = a[4] - a[6], i3 = a[5] - a[7];
+        a[0] = r0 + r2;
+        a[1] = i0 + i2;
+        a[4] = r0 - r2;
+        a[5] = i0 - i2;
+        a[2] = r1 + i3; /* (r1, i1) + (-j)(r3, i3) */
+        a[3] = i1 - r3;
+        a[6] = r1 - i3;
+        a[7] = i1 + r3;
+    }
+    for (len = 8; len <= n; len <<= 1) {
+        int half = len >> 1, step = n / len;
+        for (k = 0; k < half; k++) {
+            double wr = tw[2 * k * step], wi = tw[2 * k * step + 1];
+            for (a = x + 2 * k; a < end; a += 2 * len) {
+                double tr, ti;
+                b = a + 2 * half;
+                tr = b[0] * wr - b[1] * wi;
+                ti = b[0] * wi + b[1] * wr;
+                b[0] = a[0] - tr;
+                b[1] = a[1] - ti;
+                a[0] += tr;
+                a[1] += ti;
+            }
+        }
+    }
 }
 
 #define COSIM_EXPM_MAX 48

@@ -298,8 +298,9 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
         help="run one scenario (e.g. test2) and print ESR and NRMSE",
         description="Build whatever is stale, run the scenario's road, PWM, plant and observer "
         "FMUs with the co-simulation master, print ESR (eq 20) and NRMSE (eq 21) over the "
-        "metric window, and write a CSV of the run and PNG figures of the force and the "
-        "accelerations. SCENARIO is a shipped name (test1 ... test6) or a TOML file.",
+        "metric window, and write a CSV of the run (or an .npz, --format) and PNG figures of "
+        "the force and the accelerations. SCENARIO is a shipped name (test1 ... test6) or a "
+        "TOML file.",
     )
     p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
     p.add_argument("--out", metavar="DIR", default=None,
@@ -315,6 +316,10 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
                    "--realtime) is real time, 0.5 half speed; prints the lateness statistics "
                    "and writes SCENARIO_lateness.csv")
+    p.add_argument("--format", choices=("csv", "npz"), default="csv",
+                   help="the run's table: csv (default; repr precision) or npz (numpy's "
+                   "binary zip, one float64 array per column named as the CSV header: exact, "
+                   "about 50 times faster to write and read for long runs)")
     add_no_figures(p)
     p.set_defaults(handler=_run_run)
 
@@ -383,7 +388,8 @@ def _run_and_write(args: argparse.Namespace, sc: Any, out: Any, design: Any, fmu
             writer.submit(res.result.data, out, sc.name, title=f"{sc.name}: {sc.description}",
                           metric_start=sc.metric_start, esr=res.esr, nrmse=res.nrmse,
                           design=res.design.label())
-        csv_path = res.result.to_csv(out / f"{sc.name}.csv")
+        csv_path = (res.result.to_npz(out / f"{sc.name}.npz") if args.format == "npz"
+                    else res.result.to_csv(out / f"{sc.name}.csv"))
         pngs = figures[0].close() if figures else []
         lateness = None
         if pacer is not None:

@@ -294,7 +294,8 @@ def observe(scenario: Scenario, design: ObserverDesign, fmus: dict[str, Path],
 
 def append_columns(data: np.ndarray, columns: dict[str, np.ndarray]) -> np.ndarray:
     """A structured array with ``columns`` (float) added after those of ``data``."""
-    dtype = list(data.dtype.descr) + [(name, np.float64) for name in columns]
+    dtype = [(n, data.dtype[n]) for n in data.dtype.names or ()]
+    dtype += [(name, np.float64) for name in columns]
     out = np.empty(len(data), dtype=dtype)
     for name in data.dtype.names:
         out[name] = data[name]

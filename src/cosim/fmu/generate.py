@@ -242,6 +242,7 @@ def variables_h(decl: ModelDeclaration, guid: str) -> str:
         f"#define N_BOOLEAN {n['Boolean']}",
         f"#define N_WORK_REAL {decl.n_work_real}",
         f"#define N_WORK_INTEGER {decl.n_work_integer}",
+        f"#define N_CACHE_REAL {decl.n_cache_real}",
         "",
         "/* value references */",
     ]

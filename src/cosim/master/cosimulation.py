@@ -659,10 +659,13 @@ class _Plan:
         self, buf: np.ndarray, k_done: int, algorithm: str, wall: float, complete: bool
     ) -> SimulationResult:
         rows = buf[: max(k_done, -1) + 1]
-        dtype = np.dtype([(n, "f8") for n in ("time", *self.record)])
-        # one gather of the kept columns into a C-ordered copy, viewed as the structured
-        # rows (a copy per column cost about a tenth of a 4-FMU run's stepping)
-        data = np.take(rows, [0, *self._keep], axis=1).view(dtype).reshape(-1)
+        # the buffer itself, viewed as structured rows of the kept columns (no copy: one
+        # table in memory, the buffer's row of every column the master reads)
+        names = ("time", *self.record)
+        dtype = np.dtype({"names": list(names), "formats": ["f8"] * len(names),
+                          "offsets": [8 * c for c in (0, *self._keep)],
+                          "itemsize": 8 * rows.shape[1]})
+        data = np.ndarray(shape=(rows.shape[0],), dtype=dtype, buffer=rows)
         return SimulationResult(
             data=data, algorithm=algorithm, wall_time=wall, complete=complete, steps=max(k_done, 0)
         )

@@ -40,6 +40,10 @@ class SimulationResult:
         """Write the result as CSV (header: column names), full double precision."""
         return write_csv(self.data, path)
 
+    def to_npz(self, path: str | Path) -> Path:
+        """Write the result as ``.npz``: one float64 array per column, exact (write_npz)."""
+        return write_npz(self.data, path)
+
 
 #: Rows formatted per write (bounds the text held in memory at once).
 _CHUNK = 4096
@@ -66,6 +70,19 @@ def write_csv(data: np.ndarray, path: str | Path) -> Path:
                               for row in data[start:start + _CHUNK].tolist()]))
 
     return atomic_write(path, rows, what="CSV")
+
+
+def write_npz(data: np.ndarray, path: str | Path) -> Path:
+    """Write a structured array as an uncompressed ``.npz`` (numpy's zip of ``.npy``), one
+    float64 array per column named as the CSV header: the exact values, about 50 times
+    faster to write and read than CSV (``numpy.load(path)[name]``).
+
+    Atomically, as :func:`write_csv`."""
+
+    def arrays(fh: Any) -> None:
+        np.savez(fh, **{n: np.ascontiguousarray(data[n]) for n in data.dtype.names or ()})
+
+    return atomic_write(path, arrays, what="npz", binary=True)
 
 
 def read_csv(path: str | Path) -> np.ndarray:
