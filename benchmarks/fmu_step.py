@@ -61,13 +61,13 @@ def _raw(proto: Any, fn: Any) -> Any:
 
 
 def step_loop(do_step: Any, comp: int, steps: int, h: float) -> Callable[[], None]:
-    """A closure calling ``do_step(comp, t, h, 1)`` ``steps`` times from t = 0."""
+    """A closure calling ``do_step(comp, t, h, 1)`` ``steps`` times from t = 0, at t = k h as
+    cosim's master and fmpy compute it (a time accumulated by t += h, as OMSimulator does,
+    drifts off the ISO road's grid, where the road sums by Horner)."""
 
     def run() -> None:
-        t = 0.0
-        for _ in range(steps):
-            do_step(comp, t, h, 1)
-            t += h
+        for k in range(steps):
+            do_step(comp, k * h, h, 1)
 
     return run
 

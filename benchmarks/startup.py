@@ -11,8 +11,8 @@ The commands run with Python's bytecode cache on, in the benchmark's temporary f
 a user's Python keeps one (see ``bytecode_env``).
 CPU is the child's user + system time (getrusage). Targets (issue 11): `cosim table2` <= 3 s
 and `cosim run test2` <= 1.5 s wall on this machine; (issue 26) `cosim run test2 --no-figures`
-<= 0.25 s CPU, printed both whole and beyond the interpreter and the imports of a run (the
-command's own work).
+<= 0.25 s CPU, printed both whole and beyond the interpreter and the imports of a run without
+figures (the command's own work).
 """
 
 from __future__ import annotations
@@ -33,6 +33,8 @@ from _common import header
 
 IMPORTS = ("import numpy, fmpy.fmi2, matplotlib.figure, "
            "matplotlib.backends.backend_agg, cosim.experiments.experiment")
+#: What a run without figures imports (no matplotlib): the base of its own work's CPU.
+IMPORTS_NO_FIGURES = "import numpy, fmpy.fmi2, cosim.cli, cosim.experiments.experiment"
 
 
 def commands(out: Path) -> dict[str, list[str]]:
@@ -40,6 +42,7 @@ def commands(out: Path) -> dict[str, list[str]]:
     return {
         "python -c pass": [*py, "-c", "pass"],
         "imports of a run": [*py, "-c", IMPORTS],
+        "imports of a run, no figures": [*py, "-c", IMPORTS_NO_FIGURES],
         "cosim run test2": [*py, "-m", "cosim.cli", "run", "test2", "--out", str(out / "r")],
         "cosim run test2 --no-figures": [*py, "-m", "cosim.cli", "run", "test2", "--out",
                                          str(out / "rn"), "--no-figures"],
@@ -106,11 +109,11 @@ def main() -> int:
         med = statistics.median(times[name])
         print(f"target {name} <= {target:g} s: {med:.2f} s, "
               f"{'met' if med <= target else 'MISSED'}")
-    imports = statistics.median(cpus["imports of a run"])
+    imports = statistics.median(cpus["imports of a run, no figures"])
     for name in ("cosim run test2 --no-figures", "... --format npz"):
         cpu = statistics.median(cpus[name])
         print(f"target {name} <= 0.25 s CPU (issue 26): {cpu:.2f} s whole, "
-              f"{cpu - imports:.2f} s beyond the imports of a run ({imports:.2f} s), "
+              f"{cpu - imports:.2f} s beyond its imports ({imports:.2f} s), "
               f"{'met' if cpu <= 0.25 else 'MISSED'} whole, "
               f"{'met' if cpu - imports <= 0.25 else 'MISSED'} beyond the imports")
     return 0

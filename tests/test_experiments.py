@@ -47,6 +47,21 @@ def test_run_writes_csv_and_figures(tmp_path: Path) -> None:
     assert (tmp_path / "test4_accelerations.png").exists()
 
 
+def test_run_format_npz_holds_the_csv_values(tmp_path: Path) -> None:
+    """--format npz: one float64 array per CSV column, the same values to the bit."""
+    import numpy as np
+
+    for fmt in ("csv", "npz"):
+        res = _cosim("run", "test4", "--out", str(tmp_path), "--no-figures", "--format", fmt)
+        assert res.returncode == 0, res.stderr
+        assert f"test4.{fmt}" in res.stdout
+    data, arrays = read_csv(tmp_path / "test4.csv"), np.load(tmp_path / "test4.npz")
+    assert list(arrays.files) == list(data.dtype.names)
+    for name in data.dtype.names:
+        assert arrays[name].dtype == np.float64
+        np.testing.assert_array_equal(arrays[name], data[name])
+
+
 def test_build_from_a_design_record(tmp_path: Path) -> None:
     design = tmp_path / "d.json"
     assert _cosim("design", "--time", "continuous", "--alpha", "20", "--json",

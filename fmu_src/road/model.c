@@ -36,13 +36,13 @@
  * cycles with its product's rounding kept (cosim_cycles_of), so a block value differs from the
  * term-by-term sum by rounding only (tests: 1e-12 of the peak).
  *
- * Which value a time gets is a function of that time and of the step h that reached it, never
- * of the history (reruns, FMU states, workers give the same bits): a time t within 4 eps |t|
- * of a multiple k h takes block floor(k / J)'s value (anchored at t_a = floor(k / J) J h) moved
- * to t to first order (z + (t - t_j) dz); any other time (a jittered step, the start, a master
- * whose accumulated time drifted off the grid) is summed by Horner as above. The step h is
- * the FMU state's (w[W_STEP]); the blocks live in the FMU's cache (model_cache), keyed on the
- * parameters, h and the block, and are rebuilt when these change. */
+ * Which value a time gets is a function of the FMU state and that time, never of the cache
+ * (reruns, FMU states, workers give the same bits). The grid's step h is the first step's
+ * size since initialization (w[W_GRID]). After a step within GRID_RTOL of h, a time t within
+ * 4 eps |t| of a multiple k h takes block floor(k / J)'s value (anchored at t_a = floor(k / J)
+ * J h) moved to t to first order (z + (t - t_j) dz); any other time (another step, the start,
+ * a master whose accumulated time drifted off the grid) is summed by Horner as above. The
+ * blocks live in the FMU's cache (model_cache), keyed on the parameters, h and the block. */
 #include "model.h"
 #include "numerics.h"
 
@@ -57,7 +57,10 @@
 #define ISO_TERMS ((ISO_MAX + ISO_LANES - 1) / ISO_LANES)
 #define ISO_HEAD (ISO_LANES + 1)
 #define W_STEP (ISO_HEAD + 2 * ISO_LANES * ISO_TERMS) /* the last step's size (0: none) */
-#define ISO_WORK (W_STEP + 1)
+#define W_GRID (W_STEP + 1) /* the blocks' step: the first step's size (0: none yet) */
+#define GRID_RTOL 1e-9      /* a step this close to the grid's is the grid's (a master's h */
+                            /* computed as t_k+1 - t_k differs from it in the last bits) */
+#define ISO_WORK (W_GRID + 1)
 #if N_WORK_REAL < ISO_WORK
 #error "n_work_real in road/variables.toml is too small for ISO_MAX sinusoids"
 #endif
@@ -142,6 +145,7 @@ ModelStatus model_initialize(ModelData *d, void *ctx)
     (void)ctx;
     d->iw[0] = 0;
     d->w[W_STEP] = 0.0;
+    d->w[W_GRID] = 0.0;
     if (d->i[I_profile] != 2 || n < 1 || n > ISO_MAX || !(r[R_n_max] > r[R_n_min])
         || !(r[R_n_min] > 0.0) || d->i[I_iso_class] < 1 || d->i[I_iso_class] > 8)
         return MODEL_OK;
@@ -303,8 +307,8 @@ static void iso_block(const ModelData *d, int terms, double b, double *c)
     c[C_J] = n;
 }
 
-/* z_r, dz_r at the model time t reached by a step h from its block, built if the cache does
- * not hold it; 0 when t is not on the grid of h (Horner then). */
+/* z_r, dz_r at the model time t from its block of the grid step h (built if the cache does
+ * not hold it); 0 when there is no grid (h 0) or t is not on it (Horner then). */
 static int iso_from_block(const ModelData *d, int terms, double t, double h, double *c,
                           double *z, double *dz)
 {
@@ -331,13 +335,21 @@ static int iso_from_block(const ModelData *d, int terms, double t, double h, dou
     return 1;
 }
 
-/* The step's size, the FMU state's: which grid the outputs at t + h lie on. */
+/* The step's size, and the first one's as the grid's: the FMU state's. */
 ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
 {
     (void)t;
     (void)ctx;
     d->w[W_STEP] = h;
+    if (d->w[W_GRID] == 0.0) d->w[W_GRID] = h;
     return MODEL_OK;
+}
+
+/* The blocks' step for the outputs after the last step: the grid's, if that step was it. */
+static double grid_step(const ModelData *d)
+{
+    double h = d->w[W_STEP], g = d->w[W_GRID];
+    return g > 0.0 && fabs(h - g) <= GRID_RTOL * g ? g : 0.0;
 }
 
 /* z_r and dz_r of the bumps under the tire at t: only bumps k whose interval
@@ -381,7 +393,7 @@ ModelStatus model_outputs(ModelData *d, void *ctx)
     } else if (d->i[I_profile] == 2) {
         int terms = d->iw[0];
         if (terms > 0 && terms <= ISO_TERMS
-            && (c == NULL || !iso_from_block(d, terms, d->time, d->w[W_STEP], c, &z, &dz)))
+            && (c == NULL || !iso_from_block(d, terms, d->time, grid_step(d), c, &z, &dz)))
             iso_road(d->w, terms, t, &z, &dz);
     } else if (d->i[I_profile] == 3 && r[R_chirp_duration] > 0.0) {
         double tau = t - r[R_chirp_start], T = r[R_chirp_duration];

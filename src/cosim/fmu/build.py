@@ -48,7 +48,7 @@ from cosim.fmu.generate import (
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters, load_parameters
 
 CFLAGS = (
-    "-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
+    "-std=c99", "-Wall", "-Wextra", "-Werror", "-O3", "-fPIC", "-shared",
     "-fvisibility=hidden", "-Wl,-z,defs",
 )
 
@@ -85,7 +85,7 @@ TOOLCHAINS = {
                          "gcc (Debian: apt-get install gcc)"),
     "win64": Toolchain(
         "win64", "CC_WIN64", "x86_64-w64-mingw32-gcc",
-        ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-shared", "-static-libgcc",
+        ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O3", "-shared", "-static-libgcc",
          "-s"),
         ".dll", "mingw-w64 (Debian/Ubuntu: apt-get install gcc-mingw-w64-x86-64)"),
 }
