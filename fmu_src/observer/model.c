@@ -598,19 +598,35 @@ static void correct(const ModelData *d, const Lin *m, const double *l, double ts
     for (i = 0; i < n; i++) x[i] += ts * (l[2 * i] * inn[0] + l[2 * i + 1] * inn[1]);
 }
 
-static void step_discrete(ModelData *d, const Lin *m, const double *l, double ts)
+/* ns prediction sub-steps x <- Phi x + Gam F_NL(x) U' of n states (inlined per n: the loops
+ * of a constant n unroll; the same operations in the same order). */
+static inline void predict(const ModelData *d, double *x, int ns, const int n)
 {
-    double *x = d->w + W_X, xn[NX], f;
-    int n = m->n, i, j, k, ns = (int)d->w[W_NSUB];
-    if (d->i[I_input_hold] == 0) correct(d, m, l, ts, x);
+    const double *phi = d->w + W_PHI, *gam = d->w + W_GAM;
+    double xn[NX], f;
+    int i, j, k;
     for (k = 0; k < ns; k++) {
         f = f_nl_u(d, x);
         for (i = 0; i < n; i++) {
-            double s = d->w[W_GAM + i * n] * f;
-            for (j = 0; j < n; j++) s += d->w[W_PHI + i * n + j] * x[j];
+            double s = gam[i * n] * f;
+            for (j = 0; j < n; j++) s += phi[i * n + j] * x[j];
             xn[i] = s;
         }
         for (i = 0; i < n; i++) x[i] = xn[i];
+    }
+}
+
+static void step_discrete(ModelData *d, const Lin *m, const double *l, double ts)
+{
+    double *x = d->w + W_X;
+    int ns = (int)d->w[W_NSUB];
+    if (d->i[I_input_hold] == 0) correct(d, m, l, ts, x);
+    switch (m->n) { /* the structures' sizes: 5 + 4 filter + 2 offset states */
+    case 5: predict(d, x, ns, 5); break;
+    case 7: predict(d, x, ns, 7); break;
+    case 9: predict(d, x, ns, 9); break;
+    case 11: predict(d, x, ns, 11); break;
+    default: predict(d, x, ns, m->n);
     }
     if (d->i[I_input_hold] == 1) correct(d, m, l, ts, x);
 }
