@@ -63,6 +63,24 @@ def test_noise_free_recording_is_recovered_to_1e_6(fmus: dict[str, Path]) -> Non
     assert ident.parameters().tau == fit.values["tau"] and ident.parameters().m_s == BASE.m_s
 
 
+def test_a_jittering_clock_is_accepted_and_said(fmus: dict[str, Path]) -> None:
+    """A DAQ's sample times jitter: the recording is fitted (the plant steps at the recorded
+    times) and the report says the clock jitters, with its spread; a uniform one says so."""
+    from cosim.identify.report import sampling
+
+    data = rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, noise=False, fmus=fmus)
+    assert sampling(data["time"]) == "1000 Hz, uniform"
+    jittered = data.copy()
+    jittered["time"][1:-1] += 2e-7 * np.random.default_rng(4).uniform(-1, 1, len(data) - 2)
+    ident = identify(prepare(_recording(jittered)), BASE, fmus["qov"], models=("tanh",))
+    for name, true in EXAMPLE_DAMPER.items():
+        assert abs(ident.best.values[name] / true - 1) < 0.02, name
+    report = format_report(ident, Path("daq.csv"))
+    line = next(r for r in report.splitlines() if r.startswith("  sampling"))
+    assert "Hz median, jittered: spacing 0.9996" in line and "ms (std 0.1" in line
+    assert line.endswith("the plant is stepped at the recorded times")
+
+
 def test_an_lvdt_without_a_load_cell_is_enough(fmus: dict[str, Path]) -> None:
     """No force column: the deflection and the accelerations determine the damper, and the
     ranking goes by the deflection."""

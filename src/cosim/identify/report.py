@@ -158,6 +158,23 @@ def _round(x: float) -> float:
     return float(f"{x:.6g}") if math.isfinite(x) else x
 
 
+#: Sample spacings within this fraction of their median are a uniform clock (a time column
+#: written in decimal differs from k h in its last digits).
+UNIFORM_RTOL = 1e-6
+
+
+def sampling(t: np.ndarray) -> str:
+    """How the recording was sampled: its rate, and whether its clock jitters (a real DAQ's:
+    accepted, the plant is stepped at the recorded times, so it says so)."""
+    dt = np.diff(np.asarray(t, dtype=float))
+    med = float(np.median(dt))
+    if float(np.max(dt) - np.min(dt)) <= UNIFORM_RTOL * med:
+        return f"{1.0 / med:.6g} Hz, uniform"
+    return (f"{1.0 / med:.6g} Hz median, jittered: spacing {1e3 * float(np.min(dt)):.6g} ... "
+            f"{1e3 * float(np.max(dt)):.6g} ms (std {1e6 * float(np.std(dt)):.3g} us); the "
+            "plant is stepped at the recorded times")
+
+
 def format_report(ident: Identification, recording: Path) -> str:
     """The terminal report: parts, the best fit's values and scores, warnings, the ranking."""
     d, best = ident.data, ident.best
@@ -165,6 +182,7 @@ def format_report(ident: Identification, recording: Path) -> str:
     out = [f"identification from {recording}",
            f"  samples     {len(t)} over {t[-1] - t[0]:.3f} s; fit part {t[d.first]:.3f} ... "
            f"{t[d.n_fit - 1]:.3f} s, validation part {t[d.n_fit]:.3f} ... {t[-1]:.3f} s",
+           f"  sampling    {sampling(t)}",
            f"  channels    {', '.join(d.measured)} (ranked by the validation NRMSE of "
            f"{d.primary})",
            "",
