@@ -47,15 +47,19 @@ def test_run_writes_csv_and_figures(tmp_path: Path) -> None:
     assert (tmp_path / "test4_accelerations.png").exists()
 
 
-def test_run_format_npz_holds_the_csv_values(tmp_path: Path) -> None:
-    """--format npz: one float64 array per CSV column, the same values to the bit."""
+def test_run_format_npz_holds_the_run_values(tmp_path: Path) -> None:
+    """--format npz: one float64 array per result column, the run's values to the bit (the
+    same run in process), and no CSV."""
     import numpy as np
 
-    for fmt in ("csv", "npz"):
-        res = _cosim("run", "test4", "--out", str(tmp_path), "--no-figures", "--format", fmt)
-        assert res.returncode == 0, res.stderr
-        assert f"test4.{fmt}" in res.stdout
-    data, arrays = read_csv(tmp_path / "test4.csv"), np.load(tmp_path / "test4.npz")
+    from cosim.experiments.experiment import run_experiment
+    from cosim.experiments.scenario import load_scenario
+
+    res = _cosim("run", "test4", "--out", str(tmp_path), "--no-figures", "--format", "npz")
+    assert res.returncode == 0, res.stderr
+    assert "test4.npz" in res.stdout and not (tmp_path / "test4.csv").exists()
+    data = run_experiment(load_scenario("test4")).result.data
+    arrays = np.load(tmp_path / "test4.npz")
     assert list(arrays.files) == list(data.dtype.names)
     for name in data.dtype.names:
         assert arrays[name].dtype == np.float64
