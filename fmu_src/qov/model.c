@@ -98,7 +98,8 @@ static double deriv(const ModelData *d, const ErDamper *p, const double *s, doub
 #define NL 5 /* the states that move with the paper's damper and the road held */
 static const int LIN[NL] = {S_ZS, S_DZS, S_ZUS, S_DZUS, S_DAMPER + ER_FER};
 #define FER 4 /* F_ER's place among them */
-/* The cache: the parameters' version and sub-step it holds, then e^(A d), e^(A d / 2),
+/* The cache: the parameters' version and sub-step it holds (a negative sub-step: its
+ * exponential could not be formed, RK4 then), then e^(A d), e^(A d / 2),
  * Q = (d / 2) phi_1(A d / 2) and F = d phi_1(A d) (NL x NL each), then the columns of Q and of
  * f1 = d (phi_1 - 3 phi_2 + 4 phi_3), f2 = d (phi_2 - 2 phi_3), f3 = d (4 phi_3 - phi_2) that
  * f_ctrl / tau drives (NL each). */
@@ -116,7 +117,7 @@ static int exponential(const ModelData *d, const ErDamper *p)
            && d->i[I_road_input] == 0;
 }
 
-/* y = m x for an NL x NL matrix m (NL = 5, written out: the loops do not unroll at -O2). */
+/* y = m x for an NL x NL matrix m (NL = 5, each row written out). */
 static inline void matvec(const double *m, const double *x, double *y)
 {
     double x0 = x[0], x1 = x[1], x2 = x[2], x3 = x[3], x4 = x[4];
@@ -157,7 +158,8 @@ static int etd_prepare(const ModelData *d, const ErDamper *p, double dt, double 
     double a[NL * NL], z[N4 * N4], e[N4 * N4], z2[N2 * N2], e2[N2 * N2];
     double inv_tau = 1.0 / p->tau;
     int i, j, k;
-    c[C_VERSION] = 0.0;
+    c[C_VERSION] = version; /* refused until complete: RK4, without forming it again */
+    c[C_D] = -dt;
     linear_part(d, p, a);
     memset(z, 0, sizeof(z));
     memset(z2, 0, sizeof(z2));
@@ -187,7 +189,6 @@ static int etd_prepare(const ModelData *d, const ErDamper *p, double dt, double 
         }
     }
     c[C_D] = dt;
-    c[C_VERSION] = version;
     return 0;
 }
 
@@ -248,6 +249,7 @@ static int etd_step(ModelData *d, const ErDamper *p, double h, double u, void *c
     double *c = model_cache(ctx), version = model_parameters_version(ctx);
     int n = er_substeps(h / (ETD_SUBSTEP_FACTOR * d->r[R_max_substep]), d->i[I_n_substeps]);
     if (c == NULL || version == 0.0 || !exponential(d, p)) return 0;
+    if (c[C_VERSION] == version && c[C_D] == -(h / n)) return 0; /* refused before */
     if ((c[C_VERSION] != version || c[C_D] != h / n)
         && etd_prepare(d, p, h / n, c, version) != 0)
         return 0;

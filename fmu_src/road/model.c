@@ -68,8 +68,8 @@
 
 #define ISO_FFT 2048 /* FFT length of a block: ISO_FFT - terms + 1 >= 1549 grid times */
 /* The cache (model_cache): the key (the parameters the blocks come from), the kernels' step,
- * the block's step, number and length (0: none), then the arrays. */
-enum { C_KEY = 0, C_NKEY = 13, C_HB = C_NKEY, C_BH, C_BLOCK, C_J, C_HEAD };
+ * the block of those kernels (number, length; length 0: none), then the arrays. */
+enum { C_KEY = 0, C_NKEY = 13, C_HB = C_NKEY, C_BLOCK, C_J, C_HEAD };
 #define C_TW C_HEAD                              /* twiddles, ISO_FFT */
 #define C_G (C_TW + ISO_FFT)                     /* spectra of g_r, per lane 2 ISO_FFT */
 #define C_H (C_G + ISO_LANES * 2 * ISO_FFT)      /* spectra of h_r, per lane 2 ISO_FFT */
@@ -252,6 +252,7 @@ static void iso_kernels(const double *w, int terms, double h, double *c)
         cosim_fft(ISO_FFT, hk, c + C_TW);
     }
     c[C_HB] = h;
+    c[C_J] = 0.0; /* the block was of other kernels */
 }
 
 /* Block b of z_r, dz_r at the model times t_a + j h, t_a = b J h, j < J, from the kernels of
@@ -302,7 +303,6 @@ static void iso_block(const ModelData *d, int terms, double b, double *c)
         c[C_TZ + j] = pr * zr - pi * zi;
         c[C_TDZ + j] = -2.0 * COSIM_PI * (pr * di + pi * dr);
     }
-    c[C_BH] = h;
     c[C_BLOCK] = b;
     c[C_J] = n;
 }
@@ -329,7 +329,7 @@ static int iso_from_block(const ModelData *d, int terms, double t, double h, dou
         cosim_fft_twiddles(ISO_FFT, c + C_TW);
     }
     if (c[C_HB] != h) iso_kernels(d->w, terms, h, c);
-    if (c[C_J] != n || c[C_BH] != h || c[C_BLOCK] != b) iso_block(d, terms, b, c);
+    if (c[C_J] != n || c[C_BLOCK] != b) iso_block(d, terms, b, c);
     *z = c[C_TZ + j] + dt * c[C_TDZ + j];
     *dz = c[C_TDZ + j];
     return 1;
