@@ -49,16 +49,21 @@ def test_run_writes_csv_and_figures(tmp_path: Path) -> None:
 
 def test_run_format_npz_holds_the_run_values(tmp_path: Path) -> None:
     """--format npz: one float64 array per result column, the run's values to the bit (the
-    same run in process), and no CSV."""
+    same run in process, with the same design record), and no CSV."""
     import numpy as np
 
-    from cosim.experiments.experiment import run_experiment
+    from cosim.experiments.experiment import run_experiment, scenario_design
     from cosim.experiments.scenario import load_scenario
 
-    res = _cosim("run", "test4", "--out", str(tmp_path), "--no-figures", "--format", "npz")
+    sc = load_scenario("test4")
+    design = scenario_design(sc)
+    record = tmp_path / "design.json"
+    design.to_json(record)
+    res = _cosim("run", "test4", "--out", str(tmp_path), "--no-figures", "--format", "npz",
+                 "--design", str(record))
     assert res.returncode == 0, res.stderr
     assert "test4.npz" in res.stdout and not (tmp_path / "test4.csv").exists()
-    data = run_experiment(load_scenario("test4")).result.data
+    data = run_experiment(sc, design=design).result.data
     arrays = np.load(tmp_path / "test4.npz")
     assert list(arrays.files) == list(data.dtype.names)
     for name in data.dtype.names:
