@@ -1,20 +1,35 @@
-"""cosim identify: coverage of the reported standard errors over seeds, and the chain
-identify -> design -> replay on the shipped example beside the Table 1 observer.
+"""cosim identify on recordings of an independent quarter car: accuracy, coverage of the
+reported standard errors over seeds, and the chain identify -> design -> replay beside the
+Table 1 observer.
 
-Run: python benchmarks/identify.py [--seeds N] [--duration S] [--chain-only] [--ranking]
-Targets (issue 13): >= 80 % of the 2-sigma intervals hold the true value (over seeds x the six
-damper parameters, recordings of the example's damper with the package's own plant); the
-observer of the identified parameters estimates the example's validation part better than the
-Table 1 observer of the same design method. ``--ranking`` also fits and ranks every damper
-structure on the example (``cosim identify identify_example --model all``) and times it.
+Run: python benchmarks/identify.py [--seeds N] [--duration S] [--quick] [--chain-only]
+[--ranking]
+
+The recordings come from :mod:`cosim.identify.independent` (not the QoVPlant FMU): its own
+continuous ISO road, the duty acting from its sample, DOP853/LSODA at 1e-10, the recording
+starting in motion, white noise 0.05 m/s2 on both accelerometers, 0.2 N on the load cell,
+10 um on the LVDT. Targets (issue 21):
+
+1. on the tanh recordings, every fitted parameter within 3 reported standard errors of the
+   truth or within 5 %;
+2. >= 90 % of the 2-sigma intervals hold the truth over >= 20 seeds;
+3. on every recording (tanh over the whole duty range, on/off duty, a duty on a free clock,
+   and the hysteretic dampers, which the tanh only approximates) the observer designed from
+   the identified file (`cosim design --params id.toml`, its defaults) estimates the
+   validation part with an ESR <= that of Table 1's observer (the shipped defaults).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import re
 import sys
 import tempfile
 import time
+import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
@@ -24,85 +39,188 @@ import numpy as np
 from _common import header
 from cosim.experiments.experiment import design_for, ensure_fmus
 from cosim.hil.replay import Recording, load_recording, replay
-from cosim.identify.example import EXAMPLE, EXAMPLE_DAMPER, rig_recording
 from cosim.identify.fit import identify, prepare
+from cosim.identify.independent import independent_recording
 from cosim.vehicle.design_settings import settings_from
 from cosim.vehicle.params import load_parameter_file, load_parameters
 
+#: The damper of the recordings: the tanh with values off Table 1 (the issue's).
+TRUTH = {"f_c": 35.0, "a_vel": 17.0, "a_disp": 10.0, "tau": 0.04, "k_0": 170.0, "c_0": 26.0}
 
-def coverage(seeds: int, duration: float, fmus: dict[str, Path]) -> bool:
+
+def _recording(data: np.ndarray, name: str) -> Recording:
+    return Recording(Path(name), data["time"], data["acc_s"], data["acc_us"], data["u"],
+                     data["F_D"], extra={"z_r": data["z_r"], "z_def": data["z_def"]})
+
+
+def coverage(seeds: int, duration: float, fmus: dict[str, Path]) -> tuple[bool, bool]:
     base = load_parameters()
-    names = tuple(EXAMPLE_DAMPER)
+    truth = replace(base, **TRUTH)
+    names = (*TRUTH, "u_delay")
+    true = {**TRUTH, "u_delay": 0.0}
     z = np.zeros((seeds, len(names)))
+    off = np.zeros((seeds, len(names)))
+    noise = np.zeros((seeds, 4))
     t0 = time.perf_counter()
     for k in range(seeds):
-        d = rig_recording(duration=duration, plant=EXAMPLE_DAMPER, seed=1000 + k, fmus=fmus)
-        rec = Recording(Path(f"seed{1000 + k}"), d["time"], d["acc_s"], d["acc_us"], d["u"],
-                        d["F_D"], extra={"z_r": d["z_r"], "z_def": d["z_def"]})
-        fit = identify(prepare(rec), base, fmus["qov"], models=("tanh",)).best
-        z[k] = [(fit.values[n] - EXAMPLE_DAMPER[n]) / fit.std_errors[n] for n in names]
+        d = independent_recording("tanh", parameters=truth, duration=duration, seed=100 + k)
+        fit = identify(prepare(_recording(d, f"seed{100 + k}")), base, fmus["qov"],
+                       models=("tanh",)).best
+        z[k] = [(fit.values[n] - true[n]) / fit.std_errors[n] for n in names]
+        off[k] = [abs(fit.values[n] / true[n] - 1) if true[n] else 0.0 for n in names]
+        noise[k] = [fit.sigma[c] for c in ("F_D", "z_def", "acc_s", "acc_us")]
     inside = np.abs(z) <= 2.0
-    print(f"\ncoverage of the 2-sigma intervals: {seeds} seeds (1000...{999 + seeds}) of "
-          f"{duration:g} s recordings, tanh fit ({time.perf_counter() - t0:.0f} s)")
-    print(f"{'parameter':<10} {'inside':>8} {'rms z':>7}")
+    print(f"\ncoverage: {seeds} seeds (100...{99 + seeds}) of {duration:g} s independent tanh "
+          f"recordings, default fit ({time.perf_counter() - t0:.0f} s)")
+    print(f"{'parameter':<10} {'in 2 sigma':>10} {'rms z':>7} {'max |z|':>8} {'max off':>8}")
     for j, n in enumerate(names):
-        print(f"{n:<10} {inside[:, j].mean():>7.0%} {np.sqrt(np.mean(z[:, j] ** 2)):>7.2f}")
+        print(f"{n:<10} {inside[:, j].mean():>10.0%} {np.sqrt(np.mean(z[:, j] ** 2)):>7.2f} "
+              f"{np.max(np.abs(z[:, j])):>8.2f} "
+              + (f"{100 * np.max(off[:, j]):>7.2f}%" if true[n] else f"{'':>8}"))
     total = inside.mean()
-    print(f"{'all':<10} {total:>7.1%}   (target >= 80 %: {'met' if total >= 0.8 else 'MISSED'};"
-          f" rms z: the scatter in standard errors, 1 exact, below 1 conservative)")
-    return bool(total >= 0.8)
+    physical = slice(0, len(TRUTH))  # the delay is 0: no relative criterion, counted apart
+    each = bool(np.all((np.abs(z[:, physical]) <= 3.0) | (off[:, physical] <= 0.05)))
+    delay_ok = float(np.mean(np.abs(z[:, -1]) <= 3.0))
+    print("residual RMS / noise (F_D 0.2 N, z_def 10 um, acc 0.05 m/s2): "
+          + ", ".join(f"{c} {np.median(noise[:, j]) / s:.3f}" for j, (c, s) in enumerate(
+              (("F_D", 0.2), ("z_def", 1e-5), ("acc_s", 0.05), ("acc_us", 0.05)))))
+    print(f"target 1, every damper parameter within 3 sigma or 5 %: "
+          f"{'met' if each else 'MISSED'} (the duty's delay, true 0: within 3 sigma in "
+          f"{delay_ok:.0%} of the seeds)")
+    print(f"target 2, 2-sigma coverage {total:.1%} >= 90 %: "
+          f"{'met' if total >= 0.9 else 'MISSED'} (rms z: 1 exact, below 1 conservative)")
+    return each, bool(total >= 0.9)
 
 
-def chain(fmus: dict[str, Path], ranking: bool) -> bool:
+#: The chain's recordings: (label, damper, independent_recording options).
+CASES = (
+    ("tanh, random duty", "tanh", {}),
+    ("tanh, 30 s (issue 21's case)", "tanh", {"duration": 30.0}),
+    ("tanh, on/off duty 20 ms", "tanh", {"duty": "onoff", "hold": 0.02}),
+    ("tanh, duty on a free clock", "tanh", {"duty_clock": "free"}),
+    ("tanh, 5 ms sampling", "tanh", {"rate": 200.0}),
+    ("tanh-field", "tanh-field", {}),
+    ("bouc-wen", "bouc-wen", {}),
+    ("spencer", "spencer", {}),
+)
+
+
+def chain(duration: float, fmus: dict[str, Path], quick: bool) -> bool:
     from cosim.cli import main as cosim
+
+    base = load_parameters()
+    truth = replace(base, **TRUTH)
+    print(f"\nchain: cosim identify REC --out id.toml, then the observer of id.toml (its "
+          f"defaults) and Table 1's on the validation part; {duration:g} s recordings")
+    print(f"{'recording':<29} {'model':<11} {'identify':>8} {'ESR identified':>15} "
+          f"{'ESR Table 1':>12} {'NRMSE id.':>10} {'NRMSE T1':>9}")
+    ok = True
+    table1 = load_parameter_file(None)
+    for label, damper, options in CASES[:2] if quick else CASES:
+        with tempfile.TemporaryDirectory() as tmp:
+            d = independent_recording(damper, parameters=truth, seed=7,
+                                      **{"duration": duration, **options})
+            rec = Path(tmp) / "rec.csv"
+            np.savetxt(rec, np.column_stack([d[n] for n in d.dtype.names]), delimiter=",",
+                       header=",".join(d.dtype.names), comments="", fmt="%.9g")
+            out = Path(tmp) / "id.toml"
+            t0 = time.perf_counter()
+            with contextlib.redirect_stdout(io.StringIO()):  # its report: in id_report.md
+                status = cosim(["identify", str(rec), "--out", str(out), "--no-figure"])
+            if status != 0:
+                print(f"{label}: cosim identify failed")
+                ok = False
+                continue
+            took = time.perf_counter() - t0
+            validation = load_recording(Path(tmp) / "id_validation.csv", force_required=True)
+            identified = load_parameter_file(out)
+            scores = []
+            for pfile in (identified, table1):
+                dsg = design_for(pfile.params, settings_from({}, base=pfile.design))
+                res = replay(validation, dsg, fmus["observer"], transient=1.0)
+                scores.append((res.esr, res.nrmse))
+            model = identified.design.damper_lag
+            met = scores[0][0] <= scores[1][0]
+            ok = ok and met
+            truth_note = ""
+            if damper == "tanh":  # a truth to compare with: the worst parameter
+                raw = tomllib.loads(out.read_text())["damper"]
+                z = max(abs(raw[n]["value"] - t) / raw[n]["std_error"] for n, t in TRUTH.items())
+                off = max(abs(raw[n]["value"] / t - 1) for n, t in TRUTH.items())
+                truth_note = f"  worst: {z:.1f} sigma, {100 * off:.2f} %"
+            print(f"{label:<29} {'tanh/' + model:<11} {took:>7.0f}s {scores[0][0]:>15.4f} "
+                  f"{scores[1][0]:>12.4f} {100 * scores[0][1]:>9.2f}% {100 * scores[1][1]:>8.2f}%"
+                  + ("" if met else "  MISSED") + truth_note)
+    print(f"target 3, identified observer's ESR <= Table 1's on every recording: "
+          f"{'met' if ok else 'MISSED'}")
+    return ok
+
+
+def example(fmus: dict[str, Path], ranking: bool) -> bool:
+    """The shipped example through the README's commands: the ranking, the fitted values
+    against the truth, and both observers on its validation part."""
+    from cosim.cli import main as cosim
+    from cosim.identify.example import EXAMPLE, EXAMPLE_DAMPER
+    from cosim.identify.fit import DUTY_DELAY
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "id.toml"
         args = ["identify", str(EXAMPLE), "--out", str(out), "--no-figure"]
+        args += ["--model", "all"] if ranking else []
         t0 = time.perf_counter()
-        if cosim(args) != 0:
-            return False
+        with contextlib.redirect_stdout(io.StringIO()) as printed:
+            status = cosim(args)
         took = time.perf_counter() - t0
+        if status != 0:
+            print("cosim identify identify_example failed")
+            return False
+        report = printed.getvalue()
+        # the ranking: its header and one row per candidate
+        table = [r for r in report.splitlines() if r.startswith("| rank")
+                 or re.match(r"\| \d+ \| ", r)]
+        raw = tomllib.loads(out.read_text())
+        print(f"\nexample: cosim identify identify_example{' --model all' if ranking else ''} "
+              f"({took:.0f} s)")
+        print("\n".join(table))
+        print(f"{'parameter':<9} {'true':>8} {'fitted':>11} {'std error':>10} {'z':>6}")
+        for n, true in EXAMPLE_DAMPER.items():
+            e = raw["damper"][n]
+            print(f"{n:<9} {true:>8g} {e['value']:>11.6g} {e['std_error']:>10.3g} "
+                  f"{(e['value'] - true) / e['std_error']:>6.2f}")
+        ident = raw["identification"]
+        print(f"{DUTY_DELAY:<9} {0:>8g} {ident['duty_delay']:>11.3g}   noise "
+              + ", ".join(f"{c} {v:.3g}" for c, v in ident["noise"].items()))
         validation = load_recording(Path(tmp) / "id_validation.csv", force_required=True)
-        identified = load_parameter_file(out)
         table1 = load_parameter_file(None)
-        print(f"\nchain on {EXAMPLE.name} (identify: {took:.0f} s): replay of the validation "
-              f"part ({validation.time[0]:g} ... {validation.time[-1]:g} s), 1 s transient")
-        print(f"{'parameters':<12} {'method':<7} {'H-inf':>7} {'H2 N':>7} {'ESR':>8} "
-              f"{'NRMSE':>8}")
-        esr = {}
+        identified = load_parameter_file(out)
+        esr = []
         for label, pfile in (("identified", identified), ("Table 1", table1)):
-            for method in ("hinf", "mixed"):
-                settings = settings_from({"method": method}, base=pfile.design)
-                d = design_for(pfile.params, settings)
-                res = replay(validation, d, fmus["observer"], transient=1.0)
-                esr[label, method] = res.esr
-                print(f"{label:<12} {method:<7} {d.hinf_force:>7.3f} {d.h2_force:>7.3f} "
-                      f"{res.esr:>8.4f} {100 * res.nrmse:>7.2f}%")
-        if ranking:
-            t0 = time.perf_counter()
-            if cosim(["identify", str(EXAMPLE), "--out", str(Path(tmp) / "all.toml"),
-                      "--model", "all", "--no-figure"]) != 0:
-                return False
-            print(f"--model all: {time.perf_counter() - t0:.0f} s")
-    met = esr["identified", "mixed"] < esr["Table 1", "mixed"]
-    print(f"identified (mixed) better than Table 1 (mixed): {'met' if met else 'MISSED'}")
-    return met
+            d = design_for(pfile.params, settings_from({}, base=pfile.design))
+            res = replay(validation, d, fmus["observer"], transient=1.0)
+            esr.append(res.esr)
+            print(f"observer of {label:<10}: H2 {d.h2_force:.3f} N, validation ESR "
+                  f"{res.esr:.4f}, NRMSE {100 * res.nrmse:.2f} %")
+    return esr[0] <= esr[1]
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--duration", type=float, default=3.0)
-    ap.add_argument("--chain-only", action="store_true")
-    ap.add_argument("--ranking", action="store_true")
+    ap.add_argument("--duration", type=float, default=8.0)
+    ap.add_argument("--quick", action="store_true", help="5 seeds, two chain recordings")
+    ap.add_argument("--chain-only", action="store_true", help="only the chain's recordings")
+    ap.add_argument("--ranking", action="store_true",
+                    help="fit every damper structure on the shipped example (slow)")
     args = ap.parse_args()
     print(header("cosim identify benchmark"))
     fmus = ensure_fmus()
-    ok = chain(fmus, args.ranking)
-    if not args.chain_only:
-        ok = coverage(args.seeds, args.duration, fmus) and ok
-    return 0 if ok else 1
+    seeds = 5 if args.quick else args.seeds
+    if args.chain_only:
+        return 0 if chain(args.duration, fmus, args.quick) else 1
+    each, covered = coverage(seeds, args.duration, fmus)
+    ok = chain(args.duration, fmus, args.quick)
+    ok = example(fmus, args.ranking) and ok
+    return 0 if (each and covered and ok) else 1
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ a verified design and a replay, the ranking of damper structures, and bad record
 from __future__ import annotations
 
 import csv
+import math
 import tomllib
 from dataclasses import replace
 from pathlib import Path
@@ -21,7 +22,8 @@ from cosim.identify.example import (
     make_identification_recording,
     rig_recording,
 )
-from cosim.identify.fit import FIELDS, identify, prepare
+from cosim.identify.fit import FIELDS, INITIAL_STATE, Data, identify, prepare
+from cosim.identify.independent import independent_recording
 from cosim.identify.report import format_report, residual_figure
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.params import load_parameter_file, load_parameters
@@ -35,6 +37,12 @@ def _recording(data: np.ndarray, path: Path = Path("memory.csv")) -> Recording:
                      data["F_D"], extra=extra)
 
 
+def _own(data: np.ndarray, **options: float) -> Data:
+    """A recording of the package's own co-simulation, prepared as it was made: the road
+    straight between samples, the duty fitted (it acts over the step to its sample)."""
+    return prepare(_recording(data), road="linear", **options)
+
+
 def _write(data: np.ndarray, path: Path) -> Path:
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -45,22 +53,116 @@ def _write(data: np.ndarray, path: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def short_csv(tmp_path_factory: pytest.TempPathFactory, fmus: dict[str, Path]) -> Path:
-    """A 3.5 s noisy recording of the example's damper, written as a file."""
-    data = rig_recording(duration=3.5, plant=EXAMPLE_DAMPER, seed=11, fmus=fmus)
+    """A 3.5 s noisy recording of the example's damper by the independent plant, written as
+    a file."""
+    data = independent_recording(parameters=replace(BASE, **EXAMPLE_DAMPER), duration=3.5,
+                                 seed=11)
     return _write(data, tmp_path_factory.mktemp("identify") / "rig.csv")
 
 
 def test_noise_free_recording_is_recovered_to_1e_6(fmus: dict[str, Path]) -> None:
+    """The package's own plant: every parameter, and the duty acting one step before its
+    sample (the Gauss-Seidel order), to 1e-6."""
     data = rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, noise=False, fmus=fmus)
-    ident = identify(prepare(_recording(data)), BASE, fmus["qov"], models=("tanh",))
+    ident = identify(_own(data), BASE, fmus["qov"], models=("tanh",))
     fit = ident.best
-    assert fit.names == tuple(EXAMPLE_DAMPER)
+    assert fit.names == (*EXAMPLE_DAMPER, "u_delay", *INITIAL_STATE)
+    assert all(abs(fit.values[n]) < 1e-6 * INITIAL_STATE[n][0] for n in INITIAL_STATE)  # rest
     for name, true in EXAMPLE_DAMPER.items():
         start = getattr(BASE, name)
         assert abs(start / true - 1) > 0.05  # the fit starts from Table 1, far from the truth
         assert abs(fit.values[name] / true - 1) < 1e-6, name
+    assert fit.values["u_delay"] == pytest.approx(-1e-3, rel=1e-6) == fit.u_delay
     assert fit.validation_nrmse["F_D"] < 1e-6 and not fit.warnings
     assert ident.parameters().tau == fit.values["tau"] and ident.parameters().m_s == BASE.m_s
+
+
+TRUTH = {"f_c": 35.0, "a_vel": 17.0, "a_disp": 10.0, "tau": 0.04, "k_0": 170.0, "c_0": 26.0}
+QUIET = {"acc_s": 0.0, "acc_us": 0.0, "F_D": 0.0, "z_def": 0.0}
+
+
+@pytest.fixture(scope="module")
+def independent_clean() -> np.ndarray:
+    """4 s of the independent quarter car with the issue's damper, noise-free."""
+    return independent_recording(parameters=replace(BASE, **TRUTH), duration=4.0, seed=5,
+                                 noise=QUIET)
+
+
+def test_an_independent_noise_free_recording_is_recovered(
+        independent_clean: np.ndarray, fmus: dict[str, Path]) -> None:
+    """Another integrator, a continuous road, the duty acting from its sample, a recording
+    that starts in motion: the default rules (a spline road, fitted delay) recover every
+    parameter to 0.05 % and the delay to 2 us; the co-simulation's own rules (straight road,
+    the duty over the step to its sample) miss a_disp by 10 times as much or more."""
+    rec = _recording(independent_clean)
+    fit = identify(prepare(rec), BASE, fmus["qov"], models=("tanh",)).best
+    errors = {n: abs(fit.values[n] / t - 1) for n, t in TRUTH.items()}
+    assert max(errors.values()) < 5e-4, errors
+    assert abs(fit.u_delay) < 2e-6
+    old = identify(prepare(rec, road="linear", u_delay=-1e-3), BASE, fmus["qov"],
+                   models=("tanh",)).best
+    assert abs(old.values["a_disp"] / TRUTH["a_disp"] - 1) > 10 * errors["a_disp"]
+    assert old.sigma["acc_us"] > 5 * fit.sigma["acc_us"]
+
+
+def test_an_independent_recording_is_fitted_to_its_noise(fmus: dict[str, Path]) -> None:
+    """Noisy (the independent plant's default sensors): every parameter within 3 standard
+    errors or 5 %, each channel's residual at its sensor's noise (white: no warning), and the
+    autocorrelation-consistent standard errors near the classical ones."""
+    from cosim.identify.independent import NOISE
+
+    data = independent_recording(parameters=replace(BASE, **TRUTH), duration=5.0, seed=6)
+    fit = identify(prepare(_recording(data)), BASE, fmus["qov"], models=("tanh",)).best
+    for n, true in {**TRUTH, "u_delay": 0.0}.items():
+        se = fit.std_errors[n]
+        assert abs(fit.values[n] - true) <= 3 * se or abs(fit.values[n] / true - 1) < 0.05, n
+        assert 0.7 < se / fit.white_std_errors[n] < 1.4, n
+    for c, level in fit.sigma.items():
+        assert level == pytest.approx(NOISE[c], rel=0.05), c
+    assert not fit.warnings
+
+
+def test_the_timeline_splits_the_step_where_the_duty_acts() -> None:
+    """Road pieces of at most ROAD_PIECE; the duty of sample k acts at t_k + u_delay, in a
+    step split there (0: from its sample on; -dt: over the step that ends at it)."""
+    from cosim.identify.plant import ROAD_PIECE, timeline
+
+    t = np.arange(5) * 1e-3
+    z = np.array([0.0, 1.0, 4.0, 9.0, 16.0]) * 1e-6
+    u = np.array([0.1, 0.1, 0.7, 0.7, 0.7])
+    zoh = timeline(t, z, u, road="linear")  # one straight piece a sample
+    assert list(zoh.times) == list(t) and list(zoh.samples) == list(range(5))
+    assert list(zoh.inputs[:, 1]) == [0.1, 0.1, 0.7, 0.7]
+    assert np.allclose(zoh.inputs[:, 0], [1e-3, 3e-3, 5e-3, 7e-3])
+    early = timeline(t, z, u, road="linear", u_delay=-1e-3)
+    assert list(early.inputs[:, 1]) == [0.1, 0.7, 0.7, 0.7]
+    late = timeline(t, z, u, road="linear", u_delay=0.3e-3)
+    assert len(late.times) == 6 and late.times[3] == pytest.approx(2.3e-3)
+    assert list(late.inputs[:, 1]) == [0.1, 0.1, 0.1, 0.7, 0.7]
+    assert list(late.samples) == [0, 1, 2, 4, 5]
+    # the spline road: pieces of at most ROAD_PIECE through the samples (z = t^2: exact)
+    pieces = round(1e-3 / ROAD_PIECE)
+    t = np.arange(12) * 1e-3
+    spline = timeline(t, t**2, np.full(12, 0.5))
+    assert len(spline.times) == 11 * pieces + 1
+    assert list(spline.samples) == [pieces * k for k in range(12)]
+    mid = spline.times[:-1] + 0.5 * np.diff(spline.times)
+    assert np.allclose(spline.inputs[:, 0], 2 * mid, rtol=1e-9)
+
+
+def test_the_compiled_loop_and_the_python_one_agree(fmus: dict[str, Path]) -> None:
+    from cosim.identify.models import CANDIDATES
+    from cosim.identify.plant import PlantSimulator
+
+    data = rig_recording(duration=0.5, plant=EXAMPLE_DAMPER, fmus=fmus)
+    values = CANDIDATES["tanh"].plant_values(BASE)
+    runs = []
+    for compiled in (True, False):
+        with PlantSimulator(fmus["qov"], compiled=compiled) as sim:
+            assert sim.compiled == compiled  # a compiler is on every machine the suite runs on
+            runs.append(sim.run(values, data["time"], data["z_r"], data["u"], u_delay=2.5e-4))
+    native, python = runs
+    assert np.array_equal(native, python)
 
 
 def test_a_jittering_clock_is_accepted_and_said(fmus: dict[str, Path]) -> None:
@@ -72,7 +174,7 @@ def test_a_jittering_clock_is_accepted_and_said(fmus: dict[str, Path]) -> None:
     assert sampling(data["time"]) == "1000 Hz, uniform"
     jittered = data.copy()
     jittered["time"][1:-1] += 2e-7 * np.random.default_rng(4).uniform(-1, 1, len(data) - 2)
-    ident = identify(prepare(_recording(jittered)), BASE, fmus["qov"], models=("tanh",))
+    ident = identify(_own(jittered), BASE, fmus["qov"], models=("tanh",))
     for name, true in EXAMPLE_DAMPER.items():
         assert abs(ident.best.values[name] / true - 1) < 0.02, name
     report = format_report(ident, Path("daq.csv"))
@@ -87,7 +189,7 @@ def test_an_lvdt_without_a_load_cell_is_enough(fmus: dict[str, Path]) -> None:
     data = rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, noise=False, fmus=fmus)
     rec = Recording(Path("lvdt.csv"), data["time"], data["acc_s"], data["acc_us"], data["u"],
                     None, extra={"z_r": data["z_r"], "z_def": data["z_def"]})
-    prepared = prepare(rec)
+    prepared = prepare(rec, road="linear")
     assert prepared.primary == "z_def" and "F_D" not in prepared.measured
     fit = identify(prepared, BASE, fmus["qov"], models=("tanh",)).best
     for name, true in EXAMPLE_DAMPER.items():
@@ -98,10 +200,10 @@ def test_noise_free_vehicle_is_recovered_too(fmus: dict[str, Path]) -> None:
     """--fit-vehicle: the masses and stiffnesses with the damper (two of them off Table 1)."""
     truth = {**EXAMPLE_DAMPER, "m_s": 1.1 * BASE.m_s, "k_t": 0.9 * BASE.k_t}
     data = rig_recording(duration=3.0, plant=truth, noise=False, fmus=fmus)
-    fit = identify(prepare(_recording(data)), BASE, fmus["qov"], models=("tanh",),
+    fit = identify(_own(data, u_delay=-1e-3), BASE, fmus["qov"], models=("tanh",),
                    fit_vehicle=True).best
-    assert fit.names == (*EXAMPLE_DAMPER, "m_s", "m_us", "k_s", "k_t")
-    for name in fit.names:
+    assert fit.names == (*EXAMPLE_DAMPER, "m_s", "m_us", "k_s", "k_t", *INITIAL_STATE)
+    for name in fit.names[:-len(INITIAL_STATE)]:
         true = truth.get(name, getattr(BASE, name))
         assert abs(fit.values[name] / true - 1) < 1e-6, name
 
@@ -112,7 +214,7 @@ def test_noisy_standard_errors_cover_the_truth(fmus: dict[str, Path]) -> None:
     inside, total = 0, 0
     for seed in range(1, 6):
         data = rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, seed=seed, fmus=fmus)
-        fit = identify(prepare(_recording(data)), BASE, fmus["qov"], models=("tanh",)).best
+        fit = identify(_own(data), BASE, fmus["qov"], models=("tanh",)).best
         for name, true in EXAMPLE_DAMPER.items():
             se = fit.std_errors[name]
             assert 0 < se < 0.2 * true, name  # finite, and the data do determine it
@@ -125,10 +227,10 @@ def test_noisy_standard_errors_cover_the_truth(fmus: dict[str, Path]) -> None:
 def test_standard_errors_do_not_depend_on_the_start(fmus: dict[str, Path]) -> None:
     """From Table 1 or from the optimum, the same fit and the same standard errors (the
     Jacobian is taken anew at the optimum)."""
-    data = prepare(_recording(rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, seed=7,
-                                            fmus=fmus)))
+    data = _own(rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, seed=7, fmus=fmus))
     first = identify(data, BASE, fmus["qov"], models=("tanh",)).best
-    again = identify(data, replace(BASE, **first.values), fmus["qov"], models=("tanh",)).best
+    optimum = {k: v for k, v in first.values.items() if k in EXAMPLE_DAMPER}
+    again = identify(data, replace(BASE, **optimum), fmus["qov"], models=("tanh",)).best
     for name in first.names:
         # the same optimum, to a small part of its standard error (the weights settle to 5 %)
         assert abs(again.values[name] - first.values[name]) < 0.05 * first.std_errors[name]
@@ -138,14 +240,15 @@ def test_standard_errors_do_not_depend_on_the_start(fmus: dict[str, Path]) -> No
 def test_identify_design_build_replay(tmp_path: Path, short_csv: Path, fmus: dict[str, Path],
                                       capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "id.toml"
-    assert main(["identify", str(short_csv), "--out", str(out), "--transient", "0.5",
-                 "--no-figure"]) == 0
+    assert main(["identify", str(short_csv), "--out", str(out), "--no-figure"]) == 0
     printed = capsys.readouterr().out
     assert "cosim design --params" in printed and "| 1 | tanh (observer's) |" in printed
     raw = tomllib.loads(out.read_text())
     ident = raw["identification"]
-    assert ident["model"] == "tanh" and ident["fitted"] == list(EXAMPLE_DAMPER)
-    assert len(ident["correlation"]["matrix"]) == 6
+    assert ident["model"] == "tanh"
+    assert ident["fitted"] == [*EXAMPLE_DAMPER, "u_delay", *INITIAL_STATE]
+    assert len(ident["correlation"]["matrix"]) == 12
+    assert abs(ident["duty_delay"]) < 2e-4  # the independent plant's duty acts at its sample
     for name, true in EXAMPLE_DAMPER.items():
         entry = raw["damper"][name]
         assert entry["std_error"] > 0
@@ -158,8 +261,7 @@ def test_identify_design_build_replay(tmp_path: Path, short_csv: Path, fmus: dic
     assert validation.time[0] == pytest.approx(ident["validation_part"][0])
 
     design = tmp_path / "id_design.json"
-    assert main(["design", "--params", str(out), "--method", "mixed", "--json",
-                 str(design)]) == 0
+    assert main(["design", "--params", str(out), "--json", str(design)]) == 0
     assert "PASSED" in capsys.readouterr().out
     assert main(["replay", str(tmp_path / "id_validation.csv"), "--design", str(design),
                  "--transient", "0.3", "--out", str(tmp_path / "replay")]) == 0
@@ -173,7 +275,7 @@ def test_ranking_finds_the_hysteretic_damper(tmp_path: Path, fmus: dict[str, Pat
     parameter file still takes the tanh (the observer's), and the report says so."""
     plant = {**plant_defaults(BASE), "damper_model": 1, "damper_lag": 1}
     data = rig_recording(duration=2.5, plant=plant, seed=3, fmus=fmus)
-    ident = identify(prepare(_recording(data), transient=0.5), BASE, fmus["qov"],
+    ident = identify(_own(data, transient=0.5), BASE, fmus["qov"],
                      models=("tanh", "bouc-wen"))
     assert [f.candidate.name for f in ident.fits] == ["bouc-wen", "tanh"]
     bw, tanh = ident.fits
@@ -186,13 +288,15 @@ def test_ranking_finds_the_hysteretic_damper(tmp_path: Path, fmus: dict[str, Pat
     assert figure.stat().st_size > 10_000
 
 
-def test_shipped_example_is_regenerated_from_the_plant(tmp_path: Path,
-                                                       fmus: dict[str, Path]) -> None:
-    """Its first second, made again by make_identification_recording, to the digit."""
-    path = make_identification_recording(tmp_path / "ex.csv", duration=1.0, fmus=fmus)
-    made = path.read_text().splitlines()[3:]
-    assert len(made) == 1001
-    assert made == EXAMPLE.read_text().splitlines()[3:3 + len(made)]
+def test_shipped_example_is_regenerated_from_the_independent_plant(tmp_path: Path) -> None:
+    """Its first second, made again by make_identification_recording: the same values to
+    the 6 digits written (a last-digit flip allowed: the integrator's steps in the last duty
+    segment end elsewhere in a shorter run)."""
+    path = make_identification_recording(tmp_path / "ex.csv", duration=1.0)
+    made = np.loadtxt(path, delimiter=",", skiprows=3)
+    shipped = np.loadtxt(EXAMPLE, delimiter=",", skiprows=3, max_rows=len(made))
+    assert made.shape == (1001, len(FIELDS))
+    np.testing.assert_allclose(made, shipped, rtol=2e-6, atol=1e-12)
 
 
 def test_shipped_example_is_what_the_readme_says() -> None:
@@ -281,7 +385,12 @@ def test_bad_options_fail_before_the_work(tmp_path: Path, short_csv: Path,
              (["--out", out, "--outputs", "F_D,strain"], "unknown channel 'strain'", usage),
              (["--out", out, "--validation", "0.95"], "--validation", usage),
              (["--out", out, "--transient", "nan"], "--transient", usage),
-             (["--out", out, "--max-evaluations", "0"], "--max-evaluations", usage)]
+             (["--out", out, "--max-evaluations", "0"], "--max-evaluations", usage),
+             (["--out", out, "--duty-delay", "soon"], "--duty-delay: 'fit' or a time", usage),
+             (["--out", out, "--duty-delay", "inf"], "--duty-delay: a finite time", usage),
+             (["--out", out, "--duty-delay", "0.5"], "--duty-delay: fit, or a time in [-0.002",
+              usage),
+             (["--out", out, "--road", "bezier"], "--road: one of spline, linear", usage)]
     (tmp_path / "folder.toml").mkdir()
     for args, expect, code in cases:
         assert main(["identify", str(short_csv), *args]) == code, args
@@ -334,3 +443,73 @@ def test_a_road_beyond_the_plants_limits_is_named(
     assert main(["identify", str(bad), "--out", str(tmp_path / "id.toml")]) != 0
     err = capsys.readouterr().err.strip()
     assert "no message" not in err and "dz_r" in err and "z_r column" in err, err
+
+
+def test_profile_intervals_match_a_brute_force_profile() -> None:
+    """On a curve fit whose cost is not quadratic (y = a e^(-b t), few noisy points), the
+    intervals are those of re-fitting the other parameter at every value: the cost's rise
+    is the likelihood-ratio bound at both ends, and they are not symmetric."""
+    from scipy.optimize import least_squares
+
+    from cosim.identify.uncertainty import covariance, profile_intervals
+
+    t = np.linspace(0.0, 3.0, 12)
+    rng = np.random.default_rng(3)
+    y = 2.0 * np.exp(-1.3 * t) + 0.15 * rng.standard_normal(len(t))
+
+    def f(x: np.ndarray) -> np.ndarray:  # x: log a, log b; unit noise weights
+        return (np.exp(x[0]) * np.exp(-np.exp(x[1]) * t) - y) / 0.15
+
+    bounds = (np.full(2, -5.0), np.full(2, 5.0))
+    fit = least_squares(f, np.zeros(2), method="trf", xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    x, fun = fit.x, fit.fun
+    jac = least_squares(f, x, max_nfev=1).jac  # the Jacobian at the optimum
+    _, white, _, _ = covariance(jac, fun, 2, 1)
+    ends = profile_intervals(f, x, fun, jac, white, white, [1], bounds)
+    s2 = float(fun @ fun) / (len(t) - 2)
+    base = 0.5 * float(fun @ fun)
+    for end in ends[1]:
+        # brute force: the best a for this b; its cost rose by the 2-sigma bound, 2 s^2
+        best = least_squares(lambda z, e=end: f(np.array([z[0], e])), [x[0]])
+        assert 0.5 * float(best.fun @ best.fun) - base == pytest.approx(2.0 * s2, rel=0.1)
+    lo, hi = ends[1]
+    assert abs((hi - x[1]) / (x[1] - lo) - 1) > 0.02  # a cost that is not quadratic
+
+
+def test_a_confounded_pair_names_the_combination_the_data_fix() -> None:
+    from cosim.identify.uncertainty import confounded
+
+    cov = np.array([[1.0, 0.99], [0.99, 1.0]]) * 1e-4  # log a_disp, log k_0
+    text = confounded(("a_disp", "k_0"), {"a_disp": 10.0, "k_0": 170.0}, cov, 0, 1, 0.99)
+    # the regression of log a_disp on log k_0: b = -0.99, and what is left of the variance
+    value = 10.0 * 170.0 ** -0.99
+    assert f"a_disp * k_0^-0.99 = {value:.6g} +- 0.14 %" in text
+
+
+def test_coloured_residuals_widen_the_standard_errors_to_the_scatter() -> None:
+    """A straight-line fit to AR(1) noise (rho 0.8) over 400 draws: the classical standard
+    error of the slope is far below its scatter, the autocorrelation-consistent one holds it
+    (within 20 %); on white noise the two agree."""
+    from cosim.identify.uncertainty import covariance
+
+    t = np.linspace(0.0, 1.0, 2000)
+    jac = np.column_stack([np.ones_like(t), t])
+    rng = np.random.default_rng(11)
+    for rho in (0.8, 0.0):
+        slopes, hac, white = [], [], []
+        for _ in range(400):
+            e = rng.standard_normal(len(t))
+            for k in range(1, len(t)):
+                e[k] += rho * e[k - 1] if rho else 0.0
+            coef, *_ = np.linalg.lstsq(jac, e, rcond=None)
+            fun = jac @ coef - e
+            cov, cov_white, _, _ = covariance(jac, fun, 2, 1)
+            slopes.append(coef[1])
+            hac.append(math.sqrt(cov[1, 1]))
+            white.append(math.sqrt(cov_white[1, 1]))
+        scatter = float(np.std(slopes))
+        assert np.median(hac) == pytest.approx(scatter, rel=0.2), rho
+        if rho:
+            assert np.median(white) < 0.5 * scatter
+        else:
+            assert np.median(white) == pytest.approx(np.median(hac), rel=0.1)

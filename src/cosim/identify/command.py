@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -57,9 +58,18 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    "(default: all the recording has)")
     p.add_argument("--validation", type=float, default=0.3, metavar="FRACTION",
                    help="fraction of the recording at its end kept for validation (default 0.3)")
-    p.add_argument("--transient", type=float, default=1.0, metavar="S",
-                   help="seconds at the start left out of the fit: the simulated plant starts "
-                   "at rest (default 1)")
+    p.add_argument("--transient", type=float, default=0.0, metavar="S",
+                   help="seconds at the start left out of the fit (default 0: the plant's "
+                   "state at the first sample is fitted with the tanh models)")
+    p.add_argument("--road", default="spline", metavar="spline|linear",
+                   help="how the road moves between samples: spline (a spline of degree 7 "
+                   "through them, the continuous motion a rig's actuator makes; default) or "
+                   "linear (straight "
+                   "from sample to sample, as the package's own co-simulation steps it)")
+    p.add_argument("--duty-delay", default="fit", metavar="fit|S",
+                   help="when the duty acts after its sample, s: fit (default: estimated, "
+                   "reported as u_delay), or a given time (0: held from its sample on, a "
+                   "zero-order hold; -0.001: over the 1 ms step that ends at it)")
     p.add_argument("--max-evaluations", type=int, default=None, metavar="N",
                    help="model evaluations per least-squares pass before a tanh fit counts as "
                    "not converged (default 100)")
@@ -74,6 +84,20 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
 def _models(text: str) -> tuple[str, ...]:
     names = tuple(m.strip() for m in text.split(",") if m.strip())
     return tuple(CANDIDATES) if names == ("all",) else names
+
+
+def _delay(text: str) -> float | None:
+    from cosim.errors import UsageError
+
+    if text.strip() == "fit":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise UsageError(f"--duty-delay: 'fit' or a time in s, got {text!r}") from None
+    if not math.isfinite(value):
+        raise UsageError(f"--duty-delay: a finite time in s, got {text!r}")
+    return value
 
 
 def _run_identify(args: argparse.Namespace) -> int:
@@ -103,7 +127,8 @@ def _run_identify(args: argparse.Namespace) -> int:
     rec = load_recording(path, parse_columns(args.columns, FIELDS),
                          skip_bad_rows=args.skip_bad_rows, required=("z_r",))
     data = prepare(rec, validation=args.validation, transient=args.transient,
-                   outputs=args.outputs.split(",") if args.outputs else None)
+                   outputs=args.outputs.split(",") if args.outputs else None, road=args.road,
+                   u_delay=_delay(args.duty_delay))
     fmu = fmus_in(args.fmu_dir, ("qov",))["qov"]
 
     def progress(model: str) -> None:
@@ -140,7 +165,7 @@ def _write(ident: Identification, rec: Recording, out: Path, base_raw: dict[str,
     design = Path(f"{stem}_design.json")
     fmus = Path(f"{stem}_fmus")
     print("\nnext: design, build and validate the observer on the validation part:")
-    print(f"  cosim design --params {out} --method mixed --json {design}")
+    print(f"  cosim design --params {out} --json {design}")
     print(f"  cosim build --design {design} --out {fmus}")
     print(f"  cosim replay {targets['validation']} --design {design} --fmu-dir {fmus}")
 

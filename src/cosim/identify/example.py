@@ -5,7 +5,8 @@ amplifier and car would, with a damper of given parameters, and returns what the
 sensors see: the accelerations (with the plant's sensor noise unless noise-free), the duty,
 the road displacement under the wheel (the actuator's position), and optionally a load cell's
 force and an LVDT's deflection with seeded white noise. :func:`make_identification_recording`
-writes the shipped ``identify_example.csv`` from it.
+writes the shipped ``identify_example.csv`` from the independent plant instead
+(:mod:`cosim.identify.independent`).
 """
 
 from __future__ import annotations
@@ -80,31 +81,36 @@ def rig_recording(scenario: str = "test5", *, duration: float = 8.0,
     return out
 
 
-def make_identification_recording(path: str | Path, *, scenario: str = "test5",
-                                  duration: float = 7.0, seed: int = 2026,
-                                  fmus: dict[str, Path] | None = None) -> Path:
+def make_identification_recording(path: str | Path, *, duration: float = 7.0,
+                                  seed: int = 2026) -> Path:
     """Write an identification recording like the shipped one (:data:`EXAMPLE`). To
     regenerate the shipped file, run it in a checkout with
     ``path="models/identify_example.csv"``.
 
-    The scenario's road (test5: ISO 8608 class C at 1:5, 10 m/s), its random PWM (held
-    0.5 s) and the QoVPlant FMU with :data:`EXAMPLE_DAMPER` in place of Table 1's damper run
-    for ``duration`` s at 1 ms; the plant's sensor noise is on; the load cell and the LVDT get
-    :data:`LOAD_CELL_NOISE` and :data:`LVDT_NOISE` (seeded). 6 significant digits: their
-    rounding is far below every channel's noise.
+    The independent quarter car of :mod:`cosim.identify.independent` (not the QoVPlant FMU)
+    with :data:`EXAMPLE_DAMPER` in place of Table 1's damper: its own ISO class C road at 1:5
+    and 10 m/s, a random duty over [0, 1] held 0.5 s, ``duration`` s at 1 kHz from 1 s after
+    rest, its default sensor noise (seeded). 6 significant digits: their rounding is far
+    below every channel's noise.
     """
-    data = rig_recording(scenario, duration=duration, plant=EXAMPLE_DAMPER, seed=seed,
-                         fmus=fmus)
+    from dataclasses import replace as with_values
+
+    from cosim.identify.independent import NOISE, independent_recording
+    from cosim.vehicle.params import load_parameters
+
+    data = independent_recording("tanh", parameters=with_values(load_parameters(),
+                                                                **EXAMPLE_DAMPER),
+                                 duration=duration, seed=seed)
     damper = ", ".join(f"{k} = {v:g}" for k, v in EXAMPLE_DAMPER.items())
+    noise = ", ".join(f"{k} {v:g}" for k, v in NOISE.items() if v)
 
     def rows(fh: Any) -> None:
-        fh.write(f"# made by cosim.identify.example.make_identification_recording("
-                 f"scenario={scenario!r}, duration={duration:g}, seed={seed}): the RoadProfile,"
-                 f" PwmSignal and QoVPlant FMUs of {scenario} at a 1 ms step, with a damper "
+        fh.write(f"# made by cosim.identify.example.make_identification_recording(duration="
+                 f"{duration:g}, seed={seed}): the independent quarter car of "
+                 "cosim.identify.independent (not the QoVPlant FMU), at 1 kHz, with a damper "
                  f"that is NOT Table 1's: the tanh damper with {damper} (SI units)\n")
-        fh.write(f"# acc_s, acc_us: the plant's sensor noise; F_D: load cell, +{LOAD_CELL_NOISE:g}"
-                 f" N noise; z_def: LVDT, +{LVDT_NOISE:g} m noise; z_r: the road under the wheel"
-                 " (the actuator's position); u: the duty\n")
+        fh.write(f"# white noise (std, SI units): {noise}; z_r: the road under the wheel (the "
+                 "actuator's position); u: the duty, acting from its sample on\n")
         w = csv.writer(fh)
         w.writerow(data.dtype.names)
         w.writerows([[f"{v:.6g}" for v in row] for row in data.tolist()])

@@ -9,16 +9,18 @@ channel counts by its own spread, and the fit is repeated with the levels of the
 until they settle (within :data:`WEIGHT_TOLERANCE`). scipy's
 ``least_squares`` (trust-region reflective) adjusts the logarithms of the parameters, which
 keeps them positive and the steps relative, each within a factor :data:`BOUND_FACTOR` of its
-start value.
+start value. With them, linearly, the nuisances a real recording has: when the duty acts
+after its sample (:data:`DUTY_DELAY`) and the plant's state at the first sample
+(:data:`INITIAL_STATE`: a recording starts in motion).
 
-The fit sees the first part of the recording, after a transient (the plant starts at rest on
-the first sample: a recording that starts in motion needs the transient to forget that); the
-last part, the validation part, is simulated on from there and scored only (NRMSE of eq 21,
-ESR of eq 20, simulated against measured).
+The fit sees the first part of the recording, after an optional transient; the last part,
+the validation part, is simulated on from there and scored only (NRMSE of eq 21, ESR of eq
+20, simulated against measured).
 
-Standard errors come from the Jacobian J of the weighted residuals at the optimum,
-cov = (J^T J)^-1 s^2 with s^2 the residual variance per degree of freedom, mapped from the
-logarithms to the values (sigma_p = p sigma_log p); the correlations from the same matrix. A
+Standard errors come from the Jacobian J of the weighted residuals at the optimum: the
+autocorrelation-consistent sandwich (J^T J)^-1 S (J^T J)^-1 (:mod:`cosim.identify.uncertainty`;
+for white residuals the classical (J^T J)^-1 s^2, also reported), mapped from the logarithms to the
+values (sigma_p = p sigma_log p); the correlations from the same matrix. A
 parameter whose relative standard error is large, a pair whose correlation is near +-1 and a
 direction of (numerically) zero sensitivity are reported as not determined by the data.
 """
@@ -42,7 +44,8 @@ from cosim.identify.models import (
     VEHICLE_PARAMETERS,
     Candidate,
 )
-from cosim.identify.plant import OUTPUTS, PlantSimulator, SimulationError
+from cosim.identify.plant import OUTPUTS, ROADS, PlantSimulator, SimulationError
+from cosim.identify.uncertainty import confounded, covariance, profile_intervals
 from cosim.vehicle.params import Parameters
 
 #: The logical fields of an identification recording (``--columns`` maps them): replay's,
@@ -68,6 +71,9 @@ MAX_EVALUATIONS = 100
 RANKING_SECONDS = 3.0
 RANKING_EVALUATIONS = 25
 TOLERANCE = 1e-10
+#: Half the mean square of the weighted residual below which a pass that ran out of
+#: evaluations is exact (chosen: residuals 1.4e-6 of the noise levels they are weighted by).
+EXACT_COST = 1e-12
 DIFF_STEP = 1e-6
 #: Reweighted passes after the first (at most), and the relative change of every channel's
 #: noise level that ends them (chosen: the standard errors scale with the weights, 5 % is
@@ -79,6 +85,22 @@ WEIGHT_TOLERANCE = 0.05
 #: tanh is a sign function and the plant's sub-steps take minutes a simulation). A value
 #: that ends on a bound is reported.
 BOUND_FACTOR = 10.0
+#: The duty's delay, fitted by default: the name it has among the fitted values, and its
+#: search range, s (chosen: from two samples before its sample at 1 kHz, the package's own
+#: Gauss-Seidel order being one, to 20 ms of amplifier latency) and its start (0: a
+#: zero-order hold from the sample, as a DAQ's command acts).
+DUTY_DELAY = "u_delay"
+MAX_DUTY_LEAD = 0.002
+MAX_DUTY_DELAY = 0.02
+#: The plant's state at the first sample (QoVPlant's x0 parameters), fitted with a tanh
+#: candidate when the fit starts there (no --transient): a recording starts in motion, and
+#: the body mode's transient outlasts any one would leave out (at 1 s, 0.6 % of a_disp on a
+#: noise-free recording; after a transient, the start's fast parts are undetermined). Each:
+#: (scale the search steps in, bound of the search), SI units (chosen: a rig's motions).
+INITIAL_STATE = {"x0_z_def": (1e-3, 0.05), "x0_dz_s": (0.1, 1.0), "x0_t_def": (1e-4, 0.01),
+                 "x0_dz_us": (0.1, 1.0), "x0_F_ER": (1.0, 1000.0)}
+#: Fitted quantities that are not parameters of the damper or the vehicle.
+NUISANCE = (DUTY_DELAY, *INITIAL_STATE)
 
 
 class IdentificationError(CosimUserError, ValueError):
@@ -96,6 +118,13 @@ class Data:
     measured: dict[str, np.ndarray]  # channel -> samples, the channels of the residual
     n_fit: int  # samples [0, n_fit) are the fit part, [n_fit, n) the validation part
     first: int  # first sample of the fit part's residual (after the transient)
+    road: str = "spline"  # how the road is taken between samples (cosim.identify.plant)
+    u_delay: float | None = None  # s, when the duty acts after its sample; None: fitted
+
+    @property
+    def spacing(self) -> float:
+        """The median sample spacing, s."""
+        return float(np.median(np.diff(self.time)))
 
     @property
     def primary(self) -> str:
@@ -113,13 +142,19 @@ class Data:
 MAX_SPACING = 0.02
 
 
-def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
-            outputs: Sequence[str] | None = None) -> Data:
+def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 0.0,
+            outputs: Sequence[str] | None = None, road: str = "spline",
+            u_delay: float | None = None) -> Data:
     """Check a recording (loaded with :data:`FIELDS`) for identification and split it.
+
+    ``road`` and ``u_delay`` say how the road and the duty are taken between samples
+    (:mod:`cosim.identify.plant`); ``u_delay`` None fits the duty's delay.
 
     Raises :class:`IdentificationError` naming the file for: no road column, neither force nor
     deflection, too short a recording, a duty or a road that never varies in the fit part.
     """
+    if road not in ROADS:
+        raise UsageError(f"--road: one of {', '.join(ROADS)}, got {road!r}")
     src = rec.path
     z_r = rec.column("z_r")
     if z_r is None:
@@ -150,6 +185,10 @@ def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
             f"{src}: the samples are {spacing:g} s apart (the median spacing of the time "
             f"column): the fit needs at least {1 / MAX_SPACING:g} samples per second. Is the "
             "time in milliseconds? cosim reads seconds: convert the column")
+    lead = duty_lead(spacing)
+    if u_delay is not None and not -lead <= u_delay <= MAX_DUTY_DELAY:
+        raise UsageError(f"--duty-delay: fit, or a time in [{-lead:g}, {MAX_DUTY_DELAY:g}] s "
+                         f"(at this recording's {spacing:g} s spacing), got {u_delay!r}")
     duration = float(t[-1] - t[0])
     t_val = float(t[0]) + (1.0 - validation) * duration
     n_fit = int(np.searchsorted(t, t_val))
@@ -180,7 +219,27 @@ def prepare(rec: Recording, *, validation: float = 0.3, transient: float = 1.0,
                 f"{src}: column {c} is constant in the fit part (always {values[first]:g}): "
                 "is the sensor unplugged? Leave it out"
                 + (f" with --outputs {others}" if others else "") + " or fix the recording")
-    return Data(src, t, np.asarray(z_r, dtype=float), rec.u, measured, n_fit, first)
+    return Data(src, t, np.asarray(z_r, dtype=float), rec.u, measured, n_fit, first, road,
+                u_delay)
+
+
+def duty_lead(spacing: float) -> float:
+    """s, how far before its sample a duty may act in the search: MAX_DUTY_LEAD, or two
+    samples of a slower recording."""
+    return max(MAX_DUTY_LEAD, 2.0 * spacing)
+
+
+def initial_bounds(data: Data) -> dict[str, float]:
+    """The search bound of each initial state: :data:`INITIAL_STATE`'s, narrowed to twice
+    what the recording shows where it measures the quantity (the deflection by the LVDT,
+    the ER force by the load cell's whole force): a wrong damper structure otherwise buys a
+    better fit of its first second with a start no rig had."""
+    out = {n: v[1] for n, v in INITIAL_STATE.items()}
+    for name, channel in (("x0_z_def", "z_def"), ("x0_F_ER", "F_D")):
+        if channel in data.measured:
+            seen = 2.0 * float(np.max(np.abs(data.measured[channel][:data.n_fit])))
+            out[name] = min(out[name], max(seen, 10 * INITIAL_STATE[name][0]))
+    return out
 
 
 @dataclass(frozen=True)
@@ -191,7 +250,10 @@ class Fit:
     names: tuple[str, ...]  # fitted parameters, FMU names
     start: dict[str, float]  # start values
     values: dict[str, float]  # fitted values
-    std_errors: dict[str, float]  # standard errors (inf: not determined)
+    std_errors: dict[str, float]  # standard errors (inf: not determined), autocorrelation-
+    # consistent (cosim.identify.uncertainty.covariance)
+    white_std_errors: dict[str, float]  # the classical ones, right only for white residuals
+    intervals: dict[str, tuple[float, float]]  # 2-sigma profile intervals (profile_intervals)
     correlation: np.ndarray  # correlations of the fitted parameters, in ``names`` order
     condition: float  # condition number of the weighted Jacobian (log parameters)
     sigma: dict[str, float]  # channel -> noise level the residual was weighted by
@@ -200,6 +262,7 @@ class Fit:
     validation_esr: dict[str, float]  # channel -> ESR on the validation part
     simulated: np.ndarray  # plant OUTPUTS over the whole recording, fitted values
     plant: dict[str, float | int]  # every plant parameter of the fitted model
+    u_delay: float  # s, when the duty acts after its sample (fitted or given)
     evaluations: int
     warnings: list[str] = field(default_factory=list)
 
@@ -226,7 +289,7 @@ class Identification:
         v = self.best.values
         from dataclasses import replace
 
-        return replace(self.base, **{k: v[k] for k in v})
+        return replace(self.base, **{k: v[k] for k in v if k not in NUISANCE})
 
 
 def identify(data: Data, base: Parameters, fmu: str | Path, *,
@@ -257,15 +320,20 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
             if progress:
                 progress(m)
             sigma = fits[0].sigma if fits else None
+            # the hysteretic ones take the tanh's timing and initial state
+            delay = fits[0].u_delay if fits else None
+            initial = ({n: fits[0].values.get(n, 0.0) for n in INITIAL_STATE} if fits
+                       else None)
             fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma,
-                                      max_evaluations))
+                                      max_evaluations, delay, initial))
     fits.sort(key=lambda f: (not math.isfinite(f.score(data.primary)), f.score(data.primary)))
     return Identification(data, base, fits, fit_vehicle)
 
 
 def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candidate,
                   fit_vehicle: bool = False, sigma: dict[str, float] | None = None,
-                  max_evaluations: int = MAX_EVALUATIONS) -> Fit:
+                  max_evaluations: int = MAX_EVALUATIONS, u_delay: float | None = None,
+                  initial: dict[str, float] | None = None) -> Fit:
     """The output-error fit of one candidate.
 
     A tanh candidate (the observer's) is fitted to :data:`TOLERANCE` with each channel
@@ -279,14 +347,24 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     """
     from scipy.optimize import least_squares
 
-    fixed = cand.plant_values(base)
-    names = cand.free + (VEHICLE_PARAMETERS if fit_vehicle else ())
-    start = {n: float(fixed[n]) for n in names}
+    fixed = {**cand.plant_values(base), **(initial or {})}
+    delay = data.u_delay if u_delay is None else u_delay
+    names = (cand.free + (VEHICLE_PARAMETERS if fit_vehicle else ())
+             + ((DUTY_DELAY,) if delay is None else ())
+             + (tuple(INITIAL_STATE) if initial is None and cand.observer
+                and data.first == 0 else ()))
+    start = {n: 0.0 if n in NUISANCE else float(fixed[n]) for n in names}
     for n, v in start.items():
-        if not v > 0:
+        if n not in NUISANCE and not v > 0:
             raise IdentificationError(f"--params: the start value of {n} is {v!r}; the fit "
                                       "needs positive start values")
-    p0 = np.array([start[n] for n in names])
+    # log parameters, except the nuisance ones: linear, in their scale (the delay's: samples)
+    linear = np.array([n in NUISANCE for n in names])
+    dt = data.spacing
+    scale = {DUTY_DELAY: dt, **{n: v[0] for n, v in INITIAL_STATE.items()}}
+    reach = {DUTY_DELAY: (-duty_lead(dt), MAX_DUTY_DELAY),
+             **{n: (-b, b) for n, b in initial_bounds(data).items()}}
+    p0 = np.array([scale[n] if n in NUISANCE else start[n] for n in names])
     first = data.first
     nf = data.n_fit
     if not cand.observer:
@@ -295,16 +373,28 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     meas = {c: v[first:nf] for c, v in data.measured.items()}
     sl = slice(0, nf)
 
+    def values_of(x: np.ndarray) -> np.ndarray:
+        return np.where(linear, p0 * x, p0 * np.exp(np.where(linear, 0.0, x)))
+
+    def value_at(i: int, xi: float) -> float:
+        return float(p0[i] * xi) if linear[i] else float(p0[i] * math.exp(xi))
+
     def plant(x: np.ndarray) -> dict[str, float | int]:
-        out = {**fixed, **dict(zip(names, (p0 * np.exp(x)).tolist(), strict=True))}
+        v = dict(zip(names, values_of(x).tolist(), strict=True))
+        v.pop(DUTY_DELAY, None)  # a timing, not a plant parameter
+        out = {**fixed, **v}
         for name, src in cand.tied:
             # the ratio first: 1.0 keeps the two equal to the last bit (the plant refuses
             # |gamma| > beta)
             out[name] = out[src] * (float(fixed[name]) / float(fixed[src]))
         return out
 
+    def delay_of(x: np.ndarray) -> float:
+        return float(values_of(x)[names.index(DUTY_DELAY)]) if delay is None else delay
+
     def simulate(x: np.ndarray, part: slice) -> np.ndarray:
-        return sim.run(plant(x), data.time[part], data.z_r[part], data.u[part])
+        return sim.run(plant(x), data.time[part], data.z_r[part], data.u[part],
+                       road=data.road, u_delay=delay_of(x))
 
     def scaled(out: np.ndarray, sigma: dict[str, float]) -> np.ndarray:
         """The weighted residual of simulated outputs (from the first fitted sample)."""
@@ -320,6 +410,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
 
     spread = {c: max(float(np.std(v)), 1e-300) for c, v in meas.items()}
     bound = math.log(BOUND_FACTOR)
+    lower = np.array([reach[n][0] / scale[n] if n in NUISANCE else -bound for n in names])
+    upper = np.array([reach[n][1] / scale[n] if n in NUISANCE else bound for n in names])
     x = np.zeros(len(names))
     evaluations = 0
     warnings: list[str] = []
@@ -335,17 +427,21 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         try:
             res = least_squares(residual, x, args=(weights,), method="trf", diff_step=step,
                                 ftol=tol, xtol=tol, gtol=tol, max_nfev=budget,
-                                bounds=(np.full(len(x), -bound), np.full(len(x), bound)))
+                                bounds=(lower, upper))
         except SimulationError as exc:
             raise IdentificationError(f"{data.path}: the {cand.name} fit failed: {exc}") from None
         evaluations += res.nfev
-        if not np.all(np.isfinite(res.x)) or (res.status <= 0 and cand.observer):
+        # a residual at rounding level has nothing left to gain: the fit is exact (a
+        # noise-free recording), whatever the tolerances' test made of its last digits
+        exact = res.status == 0 and res.cost <= EXACT_COST * len(res.fun)
+        if not np.all(np.isfinite(res.x)) or (res.status <= 0 and not exact
+                                                and cand.observer):
             raise IdentificationError(
                 f"{data.path}: the {cand.name} fit did not converge in {evaluations} "
                 f"evaluations (cost {res.cost:.4g}): the recording may not excite the damper "
                 f"enough, or the start values (--params) are too far off (allow more with "
                 f"--max-evaluations, or leave the model out with --model)")
-        if res.status <= 0:
+        if res.status <= 0 and not exact:
             warnings.append(f"the fit stopped after {evaluations} evaluations without "
                             "converging: its scores are what it reached, not the best the "
                             f"{cand.name} structure can do")
@@ -358,7 +454,7 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
                                  for c in meas):
             break  # the noise levels the fit was weighted by are the residuals' own
     assert res is not None
-    values = p0 * np.exp(x)
+    values = values_of(x)
     # the Jacobian anew at the optimum, by central differences: least_squares' own res.jac
     # can be one from an earlier iterate (a fit started at the optimum reported standard
     # errors up to 8x too small)
@@ -369,16 +465,25 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         e = np.zeros(len(x))
         e[j] = h
         jac[:, j] = (residual(x + e, weights) - residual(x - e, weights)) / (2 * h)
-    cov, cond, dead = _covariance(jac, fun, len(names))
+    cov, white, cond, dead = covariance(jac, fun, len(names), len(meas))
     se_log = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    se = values * se_log
+    se = np.where(linear, p0, values) * se_log
     se[dead] = math.inf
+    se_white = np.where(linear, p0, values) * np.sqrt(np.clip(np.diag(white), 0.0, None))
+    se_white[dead] = math.inf
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se_log, se_log)
     corr[dead, :] = np.nan
     corr[:, dead] = np.nan
     np.fill_diagonal(corr, 1.0)
-    full = sim.run(plant(x), data.time, data.z_r, data.u)
+    intervals: dict[str, tuple[float, float]] = {}
+    if cand.observer:  # the ranking fits report no intervals
+        which = [i for i, n in enumerate(names) if n not in NUISANCE and not dead[i]]
+        ends = profile_intervals(lambda z: residual(z, weights), x, fun, jac, cov, white,
+                                 which, (lower, upper))
+        intervals = {names[i]: (value_at(i, lo), value_at(i, hi)) for i, (lo, hi) in ends.items()}
+    full = sim.run(plant(x), data.time, data.z_r, data.u, road=data.road,
+                   u_delay=delay_of(x))
     fit_nrmse, val_nrmse, val_esr = {}, {}, {}
     n_fit = data.n_fit
     for c, col in cols.items():
@@ -391,11 +496,17 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     warnings += [f"{n}: at the bound of the search ({values_d[n]:.6g}, {BOUND_FACTOR:g} times "
                  f"or 1/{BOUND_FACTOR:g} of its start {start[n]:g}): the data want a value "
                  "further off, or this structure does not fit them (start elsewhere with "
-                 "--params)" for i, n in enumerate(names) if abs(x[i]) > 0.999 * bound]
-    warnings += _warnings(names, values_d, se_d, corr, dead)
+                 "--params)" for i, n in enumerate(names)
+                 if not linear[i] and abs(x[i]) > 0.999 * bound]
+    warnings += [f"{n}: at the bound of the search ({values_d[n]:.6g} s): the duty acts "
+                 "further off its sample than the search allows; check the u column's timing"
+                 for i, n in enumerate(names) if n == DUTY_DELAY
+                 and min(x[i] - lower[i], upper[i] - x[i]) < 1e-3 * (upper[i] - lower[i])]
+    warnings += _warnings(names, values_d, se_d, corr, dead, cov)
     warnings += _whiteness(cand.name, out, cols, meas, spread)
-    return Fit(cand, names, start, values_d, se_d, corr, cond, weights, fit_nrmse, val_nrmse,
-               val_esr, full, plant(x), evaluations, warnings)
+    se_w = dict(zip(names, se_white.tolist(), strict=True))
+    return Fit(cand, names, start, values_d, se_d, se_w, intervals, corr, cond, weights, fit_nrmse,
+               val_nrmse, val_esr, full, plant(x), delay_of(x), evaluations, warnings)
 
 
 def _safe(metric: Callable[[np.ndarray, np.ndarray], float], est: np.ndarray,
@@ -406,39 +517,25 @@ def _safe(metric: Callable[[np.ndarray, np.ndarray], float], est: np.ndarray,
         return math.nan
 
 
-def _covariance(jac: np.ndarray, fun: np.ndarray, n: int
-                ) -> tuple[np.ndarray, float, np.ndarray]:
-    """(cov of the log parameters, condition number, mask of undetermined parameters)."""
-    dof = max(len(fun) - n, 1)
-    s2 = float(fun @ fun) / dof
-    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
-    tol = sv[0] * max(jac.shape) * np.finfo(float).eps if sv.size and sv[0] > 0 else 0.0
-    keep = sv > tol
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-    inv = (vt[keep].T / sv[keep] ** 2) @ vt[keep]
-    # a parameter is undetermined when it has a component along a null direction
-    dead = np.zeros(n, dtype=bool)
-    if not keep.all():
-        dead = np.any(np.abs(vt[~keep]) > 1e-3, axis=0)
-    return inv * s2, cond, dead
-
-
 def _warnings(names: Sequence[str], values: dict[str, float], se: dict[str, float],
-              corr: np.ndarray, dead: np.ndarray) -> list[str]:
+              corr: np.ndarray, dead: np.ndarray, cov: np.ndarray) -> list[str]:
     out = []
     for i, n in enumerate(names):
+        if n in INITIAL_STATE:
+            continue  # a nuisance the fit needs, not a finding
         if dead[i]:
             out.append(f"{n}: not determined by the data (the outputs do not change with it, "
                        "alone or with the others)")
-        elif se[n] > MAX_RELATIVE_ERROR * abs(values[n]):
+        elif n not in NUISANCE and se[n] > MAX_RELATIVE_ERROR * abs(values[n]):
             out.append(f"{n}: poorly determined (standard error {se[n] / abs(values[n]):.0%} "
                        "of its value)")
     for i in range(len(names)):
         for j in range(i + 1, len(names)):
+            if names[i] in INITIAL_STATE or names[j] in INITIAL_STATE:
+                continue
             r = corr[i, j]
             if np.isfinite(r) and abs(r) > MAX_CORRELATION:
-                out.append(f"{names[i]} and {names[j]}: confounded (correlation {r:+.3f}): the "
-                           "data determine a combination of the two, not each")
+                out.append(confounded(names, values, cov, i, j, r, DUTY_DELAY))
     return out
 
 
@@ -455,5 +552,6 @@ def _whiteness(model: str, out: np.ndarray, cols: dict[str, int],
         if rho > 0.5:
             warn.append(f"residual of {c}: correlated from sample to sample (lag-1 "
                         f"autocorrelation {rho:.2f}): the {model} model misses part of what the "
-                        "damper does, and the standard errors are optimistic")
+                        "damper does; the standard errors allow for the correlation, not for "
+                        "the bias a wrong model gives")
     return warn

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cosim import __version__
-from cosim.identify.fit import CHANNELS, UNITS, Identification
+from cosim.identify.fit import CHANNELS, DUTY_DELAY, INITIAL_STATE, UNITS, Identification
 from cosim.identify.plant import OUTPUTS
 
 if TYPE_CHECKING:
@@ -92,7 +92,7 @@ def parameter_file_text(ident: Identification, base_raw: dict[str, Any], base_pa
             lines.append(f"{n} = {toml_value(table)}")
         lines.append("")
     lines.append("[sensors]")
-    lines.append(f"dC = {toml_value(dict(base_raw['sensors']['dC']))}")
+    lines.append(f"dC = {toml_value(_noise_entry(ident, base_raw['sensors']['dC'], rec))}")
     lines.append("")
     lines.append("[design]")
     for name, entry in base_raw["design"].items():
@@ -114,6 +114,18 @@ def parameter_file_text(ident: Identification, base_raw: dict[str, Any], base_pa
     return "\n".join(lines) + "\n"
 
 
+def _noise_entry(ident: Identification, base: dict[str, Any], rec: str) -> dict[str, Any]:
+    """[sensors] dC: the accelerometers' noise as the fit found it (the residual RMS on the
+    fit part), so that the observer designed from the file weighs its sensors by what they
+    are; the base file's when the fit did not see both."""
+    sigma = ident.best.sigma
+    if not all(c in sigma for c in ("acc_s", "acc_us")):
+        return dict(base)
+    return {"value": [sigma["acc_s"], sigma["acc_us"]], "unit": base["unit"],
+            "description": f"Noise std of acc_s and acc_us (eq 7 dC); identified from {rec}: "
+            "the residual RMS of the fit"}
+
+
 def _identification_tables(ident: Identification, rec: str) -> list[str]:
     best, d = ident.best, ident.data
     t = d.time
@@ -126,10 +138,13 @@ def _identification_tables(ident: Identification, rec: str) -> list[str]:
         "fit_part": [float(t[d.first]), float(t[d.n_fit - 1])],
         "validation_part": [float(t[d.n_fit]), float(t[-1])],
         "transient": float(t[d.first] - t[0]),
+        "road": d.road,
+        "duty_delay": best.u_delay,
         "noise": best.sigma,
         "fit_nrmse": best.fit_nrmse,
         "validation_nrmse": best.validation_nrmse,
         "validation_esr": best.validation_esr,
+        "intervals": {n: list(v) for n, v in best.intervals.items()},
         "condition": best.condition,
         "evaluations": best.evaluations,
         "warnings": best.warnings,
@@ -195,11 +210,27 @@ def format_report(ident: Identification, recording: Path) -> str:
         out.append(f"| {rank} | {f.candidate.name}{mark} | {scores} | {len(f.warnings)} |")
     out += ["", f"parameter file: the {best.candidate.name} fit ({best.candidate.description}),"
             f" {best.evaluations} evaluations, condition number {best.condition:.3g}", "",
-            "| parameter | start | fitted | std error | relative |", "|---|---|---|---|---|"]
+            "| parameter | start | fitted | std error | relative | if white | 2-sigma "
+            "profile interval |", "|---|---|---|---|---|---|---|"]
     for n in best.names:
+        if n in INITIAL_STATE:
+            continue
         v, se = best.values[n], best.std_errors[n]
+        lo, hi = best.intervals.get(n, (math.nan, math.nan))
         out.append(f"| {n} | {best.start[n]:.6g} | {v:.6g} | {se:.3g} | "
-                   f"{_pct(se / abs(v)) if v else 'n/a'} |")
+                   f"{_pct(se / abs(v)) if v and n != DUTY_DELAY else 'n/a'} | "
+                   f"{best.white_std_errors[n]:.3g} | "
+                   + (f"{lo:.6g} ... {hi:.6g} |" if math.isfinite(lo) else "n/a |"))
+    start = [n for n in best.names if n in INITIAL_STATE]
+    out += ["", "  std error   autocorrelation-consistent (Newey-West); 'if white': the "
+            "classical one, right only if the residuals were white; the interval: profile "
+            "likelihood, scaled likewise"]
+    if start:
+        out.append("  start       fitted, the plant's state at the first sample: "
+                   + ", ".join(f"{n[3:]} {best.values[n]:.3g}" for n in start))
+    out += [f"  timing      road {d.road} between samples; the duty acts "
+            f"{1e3 * best.u_delay:+.4g} ms after its sample"
+            + (" (fitted)" if d.u_delay is None else " (given)")]
     out += ["", "  validation  " + ", ".join(
         f"{c} NRMSE {_pct(best.validation_nrmse[c])} ESR {best.validation_esr[c]:.4f}"
         for c in d.measured)]

@@ -86,6 +86,21 @@ class Failure:
     status: int
 
 
+def _fill(rec: InstanceRecord, p: InstancePlan, keep: list[object]) -> None:
+    """Fill ``rec`` from plan ``p``; the arrays it points to go into ``keep``."""
+    in_vr = (ctypes.c_uint * max(len(p.in_vr), 1))(*p.in_vr)
+    in_src = (ctypes.c_long * max(len(p.in_src), 1))(*p.in_src)
+    in_buf = (ctypes.c_double * max(len(p.in_vr), 1))()
+    out_vr = (ctypes.c_uint * max(len(p.out_vr), 1))(*p.out_vr)
+    keep += [in_vr, in_src, in_buf, out_vr]
+    adjacent = all(b - a == 1 for a, b in zip(p.in_src, p.in_src[1:], strict=False))
+    rec.component, rec.set_real, rec.do_step, rec.get_real = (
+        p.component, p.set_real, p.do_step, p.get_real)
+    rec.n_in, rec.in_direct = len(p.in_vr), int(adjacent)
+    rec.in_vr, rec.in_src, rec.in_buf = (ctypes.addressof(a) for a in (in_vr, in_src, in_buf))
+    rec.n_out, rec.out_vr, rec.out_at = len(p.out_vr), ctypes.addressof(out_vr), p.out_at
+
+
 class NativeSteps:
     """``steps(k0, k1)`` runs macro steps k0 ... k1 - 1 in C; returns None or a Failure.
 
@@ -100,25 +115,12 @@ class NativeSteps:
         self._keep: list[object] = [buf]
         self._records = (InstanceRecord * max(len(plans), 1))()
         for rec, p in zip(self._records, plans, strict=False):
-            self._fill(rec, p)
+            _fill(rec, p, self._keep)
         self._fn = lib.cosim_steps
         self._out = Outcome()
         self._args = (self._records, ctypes.c_size_t(len(plans)),
                       ctypes.c_void_p(buf.ctypes.data), ctypes.c_size_t(buf.shape[1]),
                       ctypes.c_double(start), ctypes.c_double(h))
-
-    def _fill(self, rec: InstanceRecord, p: InstancePlan) -> None:
-        in_vr = (ctypes.c_uint * max(len(p.in_vr), 1))(*p.in_vr)
-        in_src = (ctypes.c_long * max(len(p.in_src), 1))(*p.in_src)
-        in_buf = (ctypes.c_double * max(len(p.in_vr), 1))()
-        out_vr = (ctypes.c_uint * max(len(p.out_vr), 1))(*p.out_vr)
-        self._keep += [in_vr, in_src, in_buf, out_vr]
-        adjacent = all(b - a == 1 for a, b in zip(p.in_src, p.in_src[1:], strict=False))
-        rec.component, rec.set_real, rec.do_step, rec.get_real = (
-            p.component, p.set_real, p.do_step, p.get_real)
-        rec.n_in, rec.in_direct = len(p.in_vr), int(adjacent)
-        rec.in_vr, rec.in_src, rec.in_buf = (ctypes.addressof(a) for a in (in_vr, in_src, in_buf))
-        rec.n_out, rec.out_vr, rec.out_at = len(p.out_vr), ctypes.addressof(out_vr), p.out_at
 
     @property
     def reached(self) -> int:
@@ -131,6 +133,35 @@ class NativeSteps:
         if not self._fn(*self._args, k0, k1, ctypes.byref(out)):
             return None
         return Failure(out.k, out.instance, FUNCTIONS[out.function], out.status)
+
+
+class TimelineSteps:
+    """``steps(times, inputs, outputs)`` steps one instance from ``times[i]`` to
+    ``times[i + 1]`` with row i of ``inputs`` set before and row i of ``outputs`` read after
+    (C-contiguous float64 arrays, len(times) - 1 rows); returns None or a Failure (its ``k``
+    the failing step: rows before it are complete)."""
+
+    def __init__(self, lib: ctypes.CDLL, plan: InstancePlan) -> None:
+        self._keep: list[object] = []
+        self._record = InstanceRecord()
+        _fill(self._record, plan, self._keep)
+        self._fn = lib.cosim_steps_at
+        self._out = Outcome()
+        self._n_in, self._n_out = len(plan.in_vr), len(plan.out_vr)
+
+    def __call__(self, times: np.ndarray, inputs: np.ndarray, outputs: np.ndarray
+                 ) -> Failure | None:
+        n = len(times) - 1
+        for a, cols in ((times, None), (inputs, self._n_in), (outputs, self._n_out)):
+            if (a.dtype != np.float64 or not a.flags.c_contiguous
+                    or (cols is not None and a.shape != (n, cols))):
+                raise ValueError("times, inputs and outputs: C-contiguous float64, one row "
+                                 "per step")
+        out = self._out
+        if not self._fn(ctypes.byref(self._record), times.ctypes.data, n, inputs.ctypes.data,
+                        outputs.ctypes.data, ctypes.byref(out)):
+            return None
+        return Failure(out.k, 0, FUNCTIONS[out.function], out.status)
 
 
 _LIBRARY: list[ctypes.CDLL | None] = []  # loaded once per process: [] not tried yet
@@ -149,6 +180,10 @@ def library() -> ctypes.CDLL | None:
             fn.argtypes = [ctypes.POINTER(InstanceRecord), ctypes.c_size_t, ctypes.c_void_p,
                            ctypes.c_size_t, ctypes.c_double, ctypes.c_double, ctypes.c_long,
                            ctypes.c_long, ctypes.POINTER(Outcome)]
+            at = lib.cosim_steps_at
+            at.restype = ctypes.c_int
+            at.argtypes = [ctypes.POINTER(InstanceRecord), ctypes.c_void_p, ctypes.c_long,
+                           ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(Outcome)]
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 

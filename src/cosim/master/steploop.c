@@ -126,3 +126,34 @@ COSIM_EXPORT int cosim_steps(const cosim_instance *inst, size_t n_inst, double *
 {
     return run_steps(inst, n_inst, buf, ncols, start, h, k0, k1, out);
 }
+
+/* One instance over explicit communication points: step i goes from times[i] to times[i + 1]
+ * with the n_in values of row i of `inputs` set before it, and writes the n_out outputs after
+ * it into row i of `outputs`. Returns 0 (out->k = n), or 1 with the failing step in *out. For
+ * a plant driven along a given timeline (cosim.identify.plant), not a co-simulation. */
+COSIM_EXPORT int cosim_steps_at(const cosim_instance *s, const double *times, long n,
+                                const double *inputs, double *outputs, cosim_outcome *out)
+{
+    out->k = 0;
+    out->instance = -1;
+    out->function = 0;
+    out->status = 0;
+    for (long i = 0; i < n; i++) {
+        int st = 0;
+        if (s->n_in) {
+            st = s->set_real(s->component, s->in_vr, s->n_in, inputs + (size_t)i * s->n_in);
+            if (st >= 2)
+                return failed(out, i, 0, COSIM_SET_REAL, st);
+        }
+        st = s->do_step(s->component, times[i], times[i + 1] - times[i], 1);
+        if (st >= 2)
+            return failed(out, i, 0, COSIM_DO_STEP, st);
+        if (s->n_out) {
+            st = s->get_real(s->component, s->out_vr, s->n_out, outputs + (size_t)i * s->n_out);
+            if (st >= 2)
+                return failed(out, i, 0, COSIM_GET_REAL, st);
+        }
+    }
+    out->k = n;
+    return 0;
+}
