@@ -3,7 +3,7 @@ reported standard errors over seeds, and the chain identify -> design -> replay 
 Table 1 observer.
 
 Run: python benchmarks/identify.py [--seeds N] [--duration S] [--quick] [--chain-only]
-[--ranking]
+[--ranking] [--misspecified SEEDS]
 
 The recordings come from :mod:`cosim.identify.independent` (not the QoVPlant FMU): its own
 continuous ISO road, the duty acting from its sample, DOP853/LSODA at 1e-10, the recording
@@ -92,6 +92,43 @@ def coverage(seeds: int, duration: float, fmus: dict[str, Path]) -> tuple[bool, 
     return each, bool(total >= 0.9)
 
 
+#: The damper structures the tanh forms are fitted to without a truth, and the tanh form the
+#: identification picks for each (the chain's ranking).
+MISSPECIFIED = (("bouc-wen", "tanh-field"), ("spencer", "tanh"))
+QUIET = {"acc_s": 0.0, "acc_us": 0.0, "F_D": 0.0, "z_def": 0.0}
+
+
+def misspecified(seeds: int, duration: float, fmus: dict[str, Path]) -> float:
+    """Coverage where the tanh is the wrong structure: no true tanh parameters, so each noisy
+    fit is judged against the pseudo-true values, the fit of the same recording without its
+    noise (what the noisy fit would converge to with endless data of that motion)."""
+    base = load_parameters()
+    truth = replace(base, **TRUTH)
+    print(f"\nmisspecified: the tanh fitted to hysteretic dampers, {seeds} seeds of "
+          f"{duration:g} s; each noisy fit against the noise-free fit of the same motion")
+    print(f"{'damper':<10} {'model':<11} {'in 2 sigma':>10} {'rms z':>7} {'max |z|':>8}")
+    inside = []
+    for damper, model in MISSPECIFIED:
+        z = []
+        for k in range(seeds):
+            fits = []
+            for noise in (QUIET, None):
+                d = independent_recording(damper, parameters=truth, duration=duration,
+                                          seed=200 + k, noise=noise)
+                fits.append(identify(prepare(_recording(d, f"{damper}{k}")), base,
+                                     fmus["qov"], models=(model,)).best)
+            clean, noisy = fits
+            z += [(noisy.values[n] - clean.values[n]) / noisy.std_errors[n] for n in TRUTH]
+        za = np.abs(np.array(z))
+        inside += list(za <= 2.0)
+        print(f"{damper:<10} {model:<11} {np.mean(za <= 2.0):>10.0%} "
+              f"{np.sqrt(np.mean(za ** 2)):>7.2f} {np.max(za):>8.2f}")
+    share = float(np.mean(inside))
+    print(f"all: {share:.1%} of the 2-sigma intervals hold the pseudo-true value (reported; "
+          "the target of 90 % is the tanh recordings')")
+    return share
+
+
 #: The chain's recordings: (label, damper, independent_recording options).
 CASES = (
     ("tanh, random duty", "tanh", {}),
@@ -143,7 +180,7 @@ def chain(duration: float, fmus: dict[str, Path], quick: bool) -> bool:
             met = scores[0][0] <= scores[1][0]
             ok = ok and met
             truth_note = ""
-            if damper == "tanh":  # a truth to compare with: the worst parameter
+            if damper.startswith("tanh"):  # a truth to compare with: the worst parameter
                 raw = tomllib.loads(out.read_text())["damper"]
                 z = max(abs(raw[n]["value"] - t) / raw[n]["std_error"] for n, t in TRUTH.items())
                 off = max(abs(raw[n]["value"] / t - 1) for n, t in TRUTH.items())
@@ -209,6 +246,9 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--quick", action="store_true", help="5 seeds, two chain recordings")
     ap.add_argument("--chain-only", action="store_true", help="only the chain's recordings")
+    ap.add_argument("--misspecified", type=int, default=0, metavar="SEEDS",
+                    help="also the coverage of tanh fits to hysteretic dampers over SEEDS "
+                    "seeds of 4 s (slow: two fits a seed)")
     ap.add_argument("--ranking", action="store_true",
                     help="fit every damper structure on the shipped example (slow)")
     args = ap.parse_args()
@@ -216,10 +256,15 @@ def main() -> int:
     fmus = ensure_fmus()
     seeds = 5 if args.quick else args.seeds
     if args.chain_only:
-        return 0 if chain(args.duration, fmus, args.quick) else 1
+        ok = chain(args.duration, fmus, args.quick)
+        if args.misspecified:
+            misspecified(args.misspecified, 4.0, fmus)
+        return 0 if ok else 1
     each, covered = coverage(seeds, args.duration, fmus)
     ok = chain(args.duration, fmus, args.quick)
     ok = example(fmus, args.ranking) and ok
+    if args.misspecified:
+        misspecified(args.misspecified, 4.0, fmus)
     return 0 if (each and covered and ok) else 1
 
 
