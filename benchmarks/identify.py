@@ -115,8 +115,9 @@ def misspecified(seeds: int, duration: float, fmus: dict[str, Path]) -> float:
             for noise in (QUIET, None):
                 d = independent_recording(damper, parameters=truth, duration=duration,
                                           seed=200 + k, noise=noise)
+                # a wrong structure converges slowly, noise-free most: a wider budget
                 fits.append(identify(prepare(_recording(d, f"{damper}{k}")), base,
-                                     fmus["qov"], models=(model,)).best)
+                                     fmus["qov"], models=(model,), max_evaluations=400).best)
             clean, noisy = fits
             z += [(noisy.values[n] - clean.values[n]) / noisy.std_errors[n] for n in TRUTH]
         za = np.abs(np.array(z))

@@ -248,6 +248,12 @@ def test_identify_design_build_replay(tmp_path: Path, short_csv: Path, fmus: dic
     assert ident["model"] == "tanh"
     assert ident["fitted"] == [*EXAMPLE_DAMPER, "u_delay", *INITIAL_STATE]
     assert len(ident["correlation"]["matrix"]) == 12
+    # each tanh form fits its own timing and first state (not the first fit's), or is left
+    # out with the reason
+    fitted = [c["model"] for c in ident["candidates"]]
+    assert fitted[0] == "tanh" and (fitted[1:] == ["tanh-field"]
+                                    or "tanh-field: left out" in ident["left_out"][0])
+    assert all({"u_delay", *INITIAL_STATE} <= set(c["values"]) for c in ident["candidates"])
     assert abs(ident["duty_delay"]) < 2e-4  # the independent plant's duty acts at its sample
     for name, true in EXAMPLE_DAMPER.items():
         entry = raw["damper"][name]

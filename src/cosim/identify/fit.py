@@ -278,6 +278,7 @@ class Identification:
     base: Parameters
     fits: list[Fit]  # best first
     fit_vehicle: bool
+    left_out: list[str] = field(default_factory=list)  # candidates whose fit failed, and why
 
     @property
     def best(self) -> Fit:
@@ -300,8 +301,10 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
 
     The tanh candidates (the observer's) come first, each to convergence; the hysteretic
     ones after them, weighted by the noise levels the first tanh fit found (see
-    :func:`fit_candidate`). Raises :class:`~cosim.errors.UsageError` for an unknown model or
-    no tanh candidate, :class:`IdentificationError` for a tanh fit that does not converge
+    :func:`fit_candidate`); a later candidate starts its nuisances at the first fit's, and
+    one whose fit fails is left out of the ranking with the reason (``left_out``). Raises
+    :class:`~cosim.errors.UsageError` for an unknown model or no tanh candidate,
+    :class:`IdentificationError` when the first tanh candidate's fit does not converge
     within ``max_evaluations`` per pass.
     """
     if max_evaluations < 1:
@@ -315,25 +318,35 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
                                   "the parameter file, carries the tanh damper")
     order = sorted(dict.fromkeys(models), key=lambda m: not CANDIDATES[m].observer)
     fits: list[Fit] = []
+    left_out: list[str] = []
     with PlantSimulator(fmu) as sim:
         for m in order:
             if progress:
                 progress(m)
             sigma = fits[0].sigma if fits else None
-            # the hysteretic ones take the tanh's timing and initial state
-            delay = fits[0].u_delay if fits else None
-            initial = ({n: fits[0].values.get(n, 0.0) for n in INITIAL_STATE} if fits
+            # the hysteretic ones take the first tanh fit's timing and initial state; a
+            # tanh form fits its own
+            ranking = bool(fits) and not CANDIDATES[m].observer
+            delay = fits[0].u_delay if ranking else None
+            initial = ({n: fits[0].values.get(n, 0.0) for n in INITIAL_STATE} if ranking
                        else None)
-            fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma,
-                                      max_evaluations, delay, initial))
+            begin = {n: v for n, v in fits[0].values.items() if n in NUISANCE} if fits else None
+            try:
+                fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma,
+                                          max_evaluations, delay, initial, begin))
+            except IdentificationError as exc:
+                if not fits:  # the first tanh form must converge: it makes the file
+                    raise
+                left_out.append(f"{m}: left out of the ranking: {exc}")
     fits.sort(key=lambda f: (not math.isfinite(f.score(data.primary)), f.score(data.primary)))
-    return Identification(data, base, fits, fit_vehicle)
+    return Identification(data, base, fits, fit_vehicle, left_out)
 
 
 def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candidate,
                   fit_vehicle: bool = False, sigma: dict[str, float] | None = None,
                   max_evaluations: int = MAX_EVALUATIONS, u_delay: float | None = None,
-                  initial: dict[str, float] | None = None) -> Fit:
+                  initial: dict[str, float] | None = None,
+                  begin: dict[str, float] | None = None) -> Fit:
     """The output-error fit of one candidate.
 
     A tanh candidate (the observer's) is fitted to :data:`TOLERANCE` with each channel
@@ -343,7 +356,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     tanh fit), on at most :data:`RANKING_SECONDS` of the fit part, to
     :data:`~cosim.identify.models.RANKING_TOLERANCE` and within :data:`RANKING_EVALUATIONS`;
     one that stops there is kept with a warning that says so (its validation error is then
-    what it reached, an upper bound of what the structure can do).
+    what it reached, an upper bound of what the structure can do). ``u_delay`` and
+    ``initial`` fix the nuisances (else they are fitted), ``begin`` gives their start.
     """
     from scipy.optimize import least_squares
 
@@ -353,7 +367,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
              + ((DUTY_DELAY,) if delay is None else ())
              + (tuple(INITIAL_STATE) if initial is None and cand.observer
                 and data.first == 0 else ()))
-    start = {n: 0.0 if n in NUISANCE else float(fixed[n]) for n in names}
+    start = {n: (begin or {}).get(n, 0.0) if n in NUISANCE else float(fixed[n])
+             for n in names}
     for n, v in start.items():
         if n not in NUISANCE and not v > 0:
             raise IdentificationError(f"--params: the start value of {n} is {v!r}; the fit "
@@ -412,7 +427,7 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     bound = math.log(BOUND_FACTOR)
     lower = np.array([reach[n][0] / scale[n] if n in NUISANCE else -bound for n in names])
     upper = np.array([reach[n][1] / scale[n] if n in NUISANCE else bound for n in names])
-    x = np.zeros(len(names))
+    x = np.array([start[n] / scale[n] if n in NUISANCE else 0.0 for n in names])
     evaluations = 0
     warnings: list[str] = []
     if cand.observer:

@@ -148,6 +148,7 @@ def _identification_tables(ident: Identification, rec: str) -> list[str]:
         "condition": best.condition,
         "evaluations": best.evaluations,
         "warnings": best.warnings,
+        "left_out": ident.left_out,
     }
     lines = ["[identification]",
              "# what the fit saw and how well the fitted model predicts the part it did not see"]
@@ -244,6 +245,7 @@ def format_report(ident: Identification, recording: Path) -> str:
     if others:
         out.append(f"  ({sum(len(f.warnings) for f in others)} warnings of the other "
                    "candidates: see the parameter file's [identification] table)")
+    out += [f"  note: {why}" for why in ident.left_out]
     if ident.fits[0] is not best:
         top = ident.fits[0]
         out += ["", f"  note: the {top.candidate.name} model predicts the validation part "
