@@ -93,13 +93,10 @@ def make_identification_recording(path: str | Path, *, duration: float = 7.0,
     rest, its default sensor noise (seeded). 6 significant digits: their rounding is far
     below every channel's noise.
     """
-    from dataclasses import replace as with_values
-
     from cosim.identify.independent import NOISE, independent_recording
     from cosim.vehicle.params import load_parameters
 
-    data = independent_recording("tanh", parameters=with_values(load_parameters(),
-                                                                **EXAMPLE_DAMPER),
+    data = independent_recording("tanh", parameters=replace(load_parameters(), **EXAMPLE_DAMPER),
                                  duration=duration, seed=seed)
     damper = ", ".join(f"{k} = {v:g}" for k, v in EXAMPLE_DAMPER.items())
     noise = ", ".join(f"{k} {v:g}" for k, v in NOISE.items() if v)

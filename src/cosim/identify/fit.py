@@ -380,6 +380,9 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     reach = {DUTY_DELAY: (-duty_lead(dt), MAX_DUTY_DELAY),
              **{n: (-b, b) for n, b in initial_bounds(data).items()}}
     p0 = np.array([scale[n] if n in NUISANCE else start[n] for n in names])
+    bound = math.log(BOUND_FACTOR)
+    lower = np.array([reach[n][0] / scale[n] if n in NUISANCE else -bound for n in names])
+    upper = np.array([reach[n][1] / scale[n] if n in NUISANCE else bound for n in names])
     first = data.first
     nf = data.n_fit
     if not cand.observer:
@@ -424,9 +427,6 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         return scaled(out, sigma)
 
     spread = {c: max(float(np.std(v)), 1e-300) for c, v in meas.items()}
-    bound = math.log(BOUND_FACTOR)
-    lower = np.array([reach[n][0] / scale[n] if n in NUISANCE else -bound for n in names])
-    upper = np.array([reach[n][1] / scale[n] if n in NUISANCE else bound for n in names])
     x = np.array([start[n] / scale[n] if n in NUISANCE else 0.0 for n in names])
     evaluations = 0
     warnings: list[str] = []

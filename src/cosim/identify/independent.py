@@ -27,6 +27,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from cosim.fmu.reference import ISO_N0, iso_gd0
 from cosim.identify.fit import FIELDS
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.params import Parameters, load_parameters
@@ -38,9 +39,6 @@ DAMPERS = ("tanh", "tanh-field", "bouc-wen", "spencer")
 NOISE = {"acc_s": 0.05, "acc_us": 0.05, "F_D": 0.2, "z_def": 1e-5, "z_r": 0.0}
 #: s, spacing of the road's exact knots (its Hermite error at 50 Hz is 1e-10 of the value).
 ROAD_KNOT = 2e-5
-#: ISO 8608: reference spatial frequency (cycles/m) and class A's Gd(n0) (m^3).
-ISO_N0 = 0.1
-ISO_GD0_A = 16e-6
 RTOL = 1e-10
 
 
@@ -54,7 +52,7 @@ def road_table(seed: int, *, iso_class: str = "C", speed: float = 10.0, scale: f
     rng = np.random.default_rng([seed, 1])
     edges = np.geomspace(n_min, n_max, count + 1)
     n = edges[:-1] * (edges[1:] / edges[:-1]) ** rng.random(count)
-    gd0 = ISO_GD0_A * 4.0 ** ("ABCDEFGH".index(iso_class.upper()))
+    gd0 = iso_gd0("ABCDEFGH".index(iso_class.upper()) + 1)
     amp = scale * np.sqrt(2.0 * gd0 * (ISO_N0 / n) ** 2 * np.diff(edges))
     return amp, 2.0 * math.pi * n * speed, 2.0 * math.pi * rng.random(count)
 

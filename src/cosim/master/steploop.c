@@ -67,14 +67,16 @@ static int failed(cosim_outcome *out, long k, size_t i, int function, int status
     return 1;
 }
 
-/* One instance's macro step from t over h; 0, or the failing function + 1 (status in *st). */
-static int step_instance(const cosim_instance *s, double *rowk, double t, double h, int *st)
+/* One instance's step from t over h, its inputs read at offsets in_src from `in`, its
+ * outputs written to `out`; 0, or the failing function + 1 (status in *st). */
+static int step_instance(const cosim_instance *s, const double *in, double *out, double t,
+                         double h, int *st)
 {
     if (s->n_in) {
-        const double *values = rowk + s->in_src[0];
+        const double *values = in + s->in_src[0];
         if (!s->in_direct) {
             for (size_t j = 0; j < s->n_in; j++)
-                s->in_buf[j] = rowk[s->in_src[j]];
+                s->in_buf[j] = in[s->in_src[j]];
             values = s->in_buf;
         }
         *st = s->set_real(s->component, s->in_vr, s->n_in, values);
@@ -85,7 +87,7 @@ static int step_instance(const cosim_instance *s, double *rowk, double t, double
     if (*st >= 2)
         return COSIM_DO_STEP + 1;
     if (s->n_out) {
-        *st = s->get_real(s->component, s->out_vr, s->n_out, rowk + s->out_at);
+        *st = s->get_real(s->component, s->out_vr, s->n_out, out);
         if (*st >= 2)
             return COSIM_GET_REAL + 1;
     }
@@ -110,7 +112,7 @@ static int run_steps(const cosim_instance *inst, size_t n_inst, double *buf, siz
         double t = start + (double)k * h;
         for (size_t i = 0; i < n_inst; i++) {
             int st = 0;
-            int fn = step_instance(&inst[i], rowk, t, h, &st);
+            int fn = step_instance(&inst[i], rowk, rowk + inst[i].out_at, t, h, &st);
             if (fn)
                 return failed(out, k, i, fn - 1, st);
         }
@@ -128,9 +130,10 @@ COSIM_EXPORT int cosim_steps(const cosim_instance *inst, size_t n_inst, double *
 }
 
 /* One instance over explicit communication points: step i goes from times[i] to times[i + 1]
- * with the n_in values of row i of `inputs` set before it, and writes the n_out outputs after
- * it into row i of `outputs`. Returns 0 (out->k = n), or 1 with the failing step in *out. For
- * a plant driven along a given timeline (cosim.identify.plant), not a co-simulation. */
+ * with its inputs read from row i of `inputs` (n_in values a row, at the offsets in_src) and
+ * its n_out outputs written into row i of `outputs`. Returns 0 (out->k = n), or 1 with the
+ * failing step in *out. For a plant driven along a given timeline (cosim.identify.plant),
+ * not a co-simulation. */
 COSIM_EXPORT int cosim_steps_at(const cosim_instance *s, const double *times, long n,
                                 const double *inputs, double *outputs, cosim_outcome *out)
 {
@@ -140,19 +143,10 @@ COSIM_EXPORT int cosim_steps_at(const cosim_instance *s, const double *times, lo
     out->status = 0;
     for (long i = 0; i < n; i++) {
         int st = 0;
-        if (s->n_in) {
-            st = s->set_real(s->component, s->in_vr, s->n_in, inputs + (size_t)i * s->n_in);
-            if (st >= 2)
-                return failed(out, i, 0, COSIM_SET_REAL, st);
-        }
-        st = s->do_step(s->component, times[i], times[i + 1] - times[i], 1);
-        if (st >= 2)
-            return failed(out, i, 0, COSIM_DO_STEP, st);
-        if (s->n_out) {
-            st = s->get_real(s->component, s->out_vr, s->n_out, outputs + (size_t)i * s->n_out);
-            if (st >= 2)
-                return failed(out, i, 0, COSIM_GET_REAL, st);
-        }
+        int fn = step_instance(s, inputs + (size_t)i * s->n_in, outputs + (size_t)i * s->n_out,
+                               times[i], times[i + 1] - times[i], &st);
+        if (fn)
+            return failed(out, i, 0, fn - 1, st);
     }
     out->k = n;
     return 0;
