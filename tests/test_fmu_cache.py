@@ -3,6 +3,7 @@ builds, cheap repeats, and a one-line error when it cannot be written."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import subprocess
@@ -133,3 +134,55 @@ def test_an_altered_or_truncated_cached_fmu_is_built_again(
     assert err.count("is not the FMU built there") == 2, err
     assert build_fmus(models=["pwm", "observer"]) == first  # and then trusted again
     assert capsys.readouterr().err == ""
+
+
+def test_a_set_with_every_start_given_is_found_without_resolving_it(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """A built set is found again from its inputs as given (the quick key), without reading
+    and resolving its declarations, which was most of a warm run's FMU cost; a changed start,
+    parameter, source or FMU file is not found that way but built or checked in full."""
+    from cosim.fmu import build, declaration
+    from cosim.vehicle.params import load_parameters
+
+    monkeypatch.setenv(ENV_VAR, str(tmp_path / "cache"))
+    starts = build.gain_starts(build.placeholder_gain(load_parameters()))
+    first = build_fmus(observer_starts=starts, models=["pwm", "observer"])
+    original = build.load_declaration
+
+    def refused(*args: object, **kw: object) -> None:
+        raise AssertionError("declarations resolved")
+
+    monkeypatch.setattr(build, "load_declaration", refused)
+    assert build_fmus(observer_starts=starts, models=["pwm", "observer"]) == first
+    assert build_fmus(first["pwm"].parent, observer_starts=starts,
+                      models=["pwm", "observer"]) == first  # the folder given: the same
+    resolved: list[str] = []
+
+    def counted(model: Path, *args: object, **kw: object) -> object:
+        resolved.append(Path(model).name)
+        return original(model, *args, **kw)
+
+    monkeypatch.setattr(build, "load_declaration", counted)
+    changed = {**starts, "L_11": starts["L_11"] * 1.01}
+    other = build_fmus(observer_starts=changed, models=["pwm", "observer"])
+    assert resolved and other["observer"].parent != first["observer"].parent
+    resolved.clear()
+    stiffer = dataclasses.replace(load_parameters(), k_s=load_parameters().k_s * 1.1)
+    build_fmus(observer_starts=starts, models=["pwm", "observer"], params=stiffer)
+    assert resolved
+    resolved.clear()
+    data = bytearray(first["pwm"].read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    first["pwm"].write_bytes(bytes(data))
+    assert build_fmus(observer_starts=starts, models=["pwm", "observer"]) == first
+    assert resolved  # the altered FMU: checked and built again in full
+    key = build._quick_keys(("pwm",), None, None, None, ("linux64",))
+    source = tmp_path / "src"
+    shutil.copytree(declaration.FMU_SRC, source)
+    assert build._quick_keys(("pwm",), None, None, None, ("linux64",)) == key
+    (source / "pwm" / "model.c").write_text((source / "pwm" / "model.c").read_text() + "\n")
+    monkeypatch.setattr(build, "FMU_SRC", source)
+    monkeypatch.setattr(declaration, "FMU_SRC", source)
+    assert build._quick_keys(("pwm",), None, None, None, ("linux64",)) != key
+    (source / "shared" / "model.h").write_text("/* changed */\n")
+    assert build._quick_keys(("pwm",), None, None, None, ("linux64",)) != key

@@ -114,9 +114,10 @@ def test_csv_round_trip(fmus: dict[str, Path], gain: np.ndarray, tmp_path: Path)
 
 
 def test_csv_is_the_csv_modules_output_to_the_byte(tmp_path: Path) -> None:
-    """write_csv formats numeric rows itself (faster): the file is what csv.writer writes,
-    over more rows than one formatting chunk, with extremes and a view with offsets (the
-    master's results); text columns keep its quoting."""
+    """write_csv formats numeric rows itself (orjson, faster): the file is what csv.writer
+    writes, over more rows than one formatting chunk, with extremes, every magnitude around
+    where orjson and repr spell numbers differently (1e-4, 1e-5, 1e-10, 1e16), any bit
+    pattern, and a view with offsets (the master's results); text columns keep its quoting."""
     import csv
     import io
 
@@ -133,7 +134,11 @@ def test_csv_is_the_csv_modules_output_to_the_byte(tmp_path: Path) -> None:
     floats = np.zeros(9000, dtype=[("time", "f8"), ("a.x", "f8"), ("a.y", "f8")])
     floats["time"], floats["a.x"] = data["time"], data["a.x"]
     floats["a.y"] = rng.standard_normal(9000)
-    floats["a.y"][:5] = [np.inf, -np.inf, np.nan, 1e16, 1e-5]
+    floats["a.y"] = rng.standard_normal(9000) * 10.0 ** rng.uniform(-12, 20, 9000)
+    floats["a.y"][:9] = [np.inf, -np.inf, np.nan, 1e16, 1e-5, -1e-4, 9.999999999999999e-05,
+                         1e-10, 9999999999999998.0]
+    bits = rng.integers(0, 2**63, 9000, dtype=np.uint64).view(np.float64)
+    floats["time"][4500:] = np.where(np.isfinite(bits), bits, 1.0)[4500:]
     padded = np.ndarray(shape=(9000,), buffer=np.column_stack(  # a view with offsets, as
         [floats["a.y"], floats["time"], floats["a.x"]]),  # the master's results are
         dtype=np.dtype({"names": ["time", "a.x"], "formats": ["f8", "f8"],

@@ -28,7 +28,7 @@ import numpy as np
 from cosim.data.output import folder_lock, read_text
 from cosim.data.shape import checked_json
 from cosim.errors import FmuError, UsageError
-from cosim.fmu.cache import ENV_VAR, fmu_cache_dir, writable_dir
+from cosim.fmu.cache import ENV_VAR, cache_dir, fmu_cache_dir, writable_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
     MODELS,
@@ -245,6 +245,12 @@ def build_fmus(
     missing = unavailable(targets)
     if missing:
         raise PlatformUnavailable(unavailable_message(missing))
+    models = tuple(models)
+    quick = _quick_keys(models, observer_starts, params, car_starts, targets)
+    if quick and not force:
+        found = _quick_found(Path(out_dir) if out_dir is not None else None, quick)
+        if found is not None:
+            return found
     decls = declarations(observer_starts, models, params, car_starts)
     guids = {name: model_guid(decl) for name, decl in decls.items()}
     keys = {name: _build_key(decl, guids[name], targets) for name, decl in decls.items()}
@@ -254,12 +260,96 @@ def build_fmus(
         out = writable_dir(fmu_cache_dir() / set_digest(keys),
                            f"set {ENV_VAR} to a writable folder")
     with folder_lock(out, what="building FMUs"):  # one build at a time in a folder
-        return _build_all(out, decls, guids, keys, force, targets)
+        result = _build_all(out, decls, guids, keys, force, targets, quick or {})
+    if quick and out_dir is None:
+        _remember(quick, out)
+    return result
+
+
+# A set found again from its inputs as given. Resolving the declarations (reading and
+# checking every variables.toml, applying the parameters and starts) is most of the time a
+# run spends on FMUs that are already built; the quick key hashes those inputs instead: the
+# declaration and source files, the parameters, the starts, the build flags and the
+# generator. It stands for the build key when every input is given: a default gain (the
+# placeholder, or the car's) is computed by code outside the generator, so a set built
+# without given starts is always resolved.
+
+
+def _quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | None,
+                params: Parameters | None, car_starts: Mapping[str, float | int] | None,
+                platforms: tuple[str, ...]) -> dict[str, str] | None:
+    """{model: quick key}, or None when some start would be a computed default."""
+    if "observer" in models and not set(gain_names()) <= set(observer_starts or {}):
+        return None
+    if "carobserver" in models and car_starts is None:
+        return None
+    common = hashlib.sha256()
+    common.update(repr(params).encode())  # None: the default file, hashed below
+    if DEFAULT_PARAMS_FILE.exists():
+        common.update(DEFAULT_PARAMS_FILE.read_bytes())
+    for p in platforms:
+        tc = TOOLCHAINS[p]
+        common.update(f"{p} {tc.command()} {' '.join(tc.flags)}\n".encode())
+    for code in _generator_sources():
+        common.update(code)
+    out = {}
+    for name in models:
+        if name not in MODELS:
+            return None  # the full path names it
+        h = common.copy()
+        folder = FMU_SRC / name
+        starts = {"observer": observer_starts, "carobserver": car_starts}.get(name) or {}
+        h.update(repr(sorted(starts.items())).encode())
+        for f in (folder / "variables.toml", *source_files(folder)):
+            try:
+                h.update(f"{f.name}\n".encode() + f.read_bytes())
+            except OSError:
+                return None
+        out[name] = h.hexdigest()
+    return out
+
+
+def _quick_link(quick: Mapping[str, str]) -> Path:
+    """The file naming the FMU cache's folder of the set with these quick keys (beside the
+    FMU cache, which holds one folder per set and nothing else)."""
+    return cache_dir() / "fmu-sets" / set_digest(quick)
+
+
+def _remember(quick: Mapping[str, str], out: Path) -> None:
+    """Write the quick link to ``out`` (none where it cannot be written: the next run then
+    resolves the declarations, nothing else)."""
+    link = _quick_link(quick)
+    try:
+        link.parent.mkdir(exist_ok=True)
+        _write_atomic(link, out.name.encode())
+    except (OSError, BuildError):
+        pass
+
+
+def _quick_found(out_dir: Path | None, quick: Mapping[str, str]) -> dict[str, Path] | None:
+    """The set's FMUs when its folder (``out_dir``, else the cache's folder that the quick
+    link names) holds every one, built from these inputs and unaltered; else None."""
+    try:
+        out = out_dir if out_dir is not None else (
+            fmu_cache_dir() / Path(read_text(_quick_link(quick), 64).strip()).name)
+        cache = json.loads(checked_json(read_text(out / _CACHE_FILE, MAX_CACHE_BYTES)))
+    except (OSError, ValueError):
+        return None
+    found = {}
+    for name, key in quick.items():
+        entry = cache.get(name) if isinstance(cache, dict) else None
+        if not isinstance(entry, dict) or entry.get("quick") != key:
+            return None
+        fmu = out / str(entry.get("fmu"))
+        if fmu.parent != out or _file_digest(fmu) != entry.get("sha256"):
+            return None
+        found[name] = fmu
+    return found
 
 
 def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[str, str],
-               keys: Mapping[str, str], force: bool, platforms: tuple[str, ...]
-               ) -> dict[str, Path]:
+               keys: Mapping[str, str], force: bool, platforms: tuple[str, ...],
+               quick: Mapping[str, str]) -> dict[str, Path]:
     cache_path = out / _CACHE_FILE
     try:
         cache = json.loads(checked_json(read_text(cache_path, MAX_CACHE_BYTES)))
@@ -274,12 +364,18 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
         if not force and isinstance(entry, dict) and entry.get("key") == keys[name]:
             if _file_digest(fmu) == entry.get("sha256"):
                 result[name] = fmu
+                if name in quick and entry.get("quick") != quick[name]:
+                    entry.update(quick=quick[name], fmu=fmu.name)
+                    _write_atomic(cache_path, json.dumps(cache, indent=1,
+                                                         sort_keys=True).encode())
                 continue
             if fmu.exists():
                 print(f"cosim: note: {fmu} is not the FMU built there (altered or truncated); "
                       "building it again", file=sys.stderr)
         _build_one(decl, guids[name], fmu, platforms)
         cache[name] = {"key": keys[name], "sha256": _file_digest(fmu)}
+        if name in quick:
+            cache[name].update(quick=quick[name], fmu=fmu.name)
         _write_atomic(cache_path, json.dumps(cache, indent=1, sort_keys=True).encode())
         result[name] = fmu
     return result

@@ -22,11 +22,14 @@ offset.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
 import math
+import os
 import re
+import tempfile
 import tomllib
 import uuid
 from collections.abc import Mapping
@@ -186,6 +189,38 @@ def model_guid(decl: ModelDeclaration) -> str:
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
 
 
+def parsed_toml(path: Path) -> dict[str, Any]:
+    """The parsed TOML of a declaration, kept as JSON in the per-user cache by the digest of
+    its text: parsing the TOML was most of what a run spends on the FMUs' declarations (JSON
+    reads back five times faster), and a declaration is the same file run after run."""
+    from cosim.fmu.cache import cache_dir
+
+    data = path.read_bytes()
+    kept = cache_dir() / "declarations" / f"{hashlib.sha256(data).hexdigest()[:32]}.json"
+    try:
+        raw = json.loads(kept.read_bytes())
+        if isinstance(raw, dict):
+            return raw
+    except (OSError, ValueError):
+        pass
+    raw = tomllib.loads(data.decode("utf-8"))
+    tmp = None
+    try:
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=kept.parent, prefix=".", suffix=".tmp")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(raw, fh)
+        os.replace(tmp, kept)
+        tmp = None
+    except OSError:
+        pass  # a read-only cache costs the parse, nothing else
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+    return raw
+
+
 def load_declaration(
     model: str | Path,
     params: Parameters | None = None,
@@ -201,7 +236,7 @@ def load_declaration(
     path = folder / "variables.toml"
     src = str(path)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = parsed_toml(path)
     except FileNotFoundError:
         raise DeclarationError(f"{src}: declaration not found") from None
     except tomllib.TOMLDecodeError as exc:

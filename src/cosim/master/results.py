@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import orjson
 
 from cosim.data.output import atomic_write
 from cosim.errors import CosimUserError
@@ -47,29 +49,62 @@ class SimulationResult:
 
 #: Rows formatted per write (bounds the text held in memory at once).
 _CHUNK = 4096
+#: Below this magnitude orjson spells a number unlike repr (0.00001, 1e-7 for 1e-05, 1e-07).
+_REPR_BELOW = 1e-4
 
 
 def write_csv(data: np.ndarray, path: str | Path) -> Path:
-    """Write a structured array as CSV with a header row; values in repr precision.
+    """Write a structured array as CSV with a header row; each value as its repr (the
+    shortest text that reads back to the same double), CRLF rows: the csv module's output to
+    the byte.
 
     Atomically (:mod:`cosim.data.output`): an interrupt mid-write leaves the previous file."""
 
     names = data.dtype.names or ()
-    numeric = all(data.dtype[n].kind in "biuf" for n in names)
+    table = _float_table(data)
 
     def rows(fh: Any) -> None:
-        writer = csv.writer(fh)
-        writer.writerow(names)
-        if not numeric:  # text columns may need the csv module's quoting
-            writer.writerows(data.tolist())
+        header = io.StringIO(newline="")
+        csv.writer(header).writerow(names)
+        fh.write(header.getvalue().encode())
+        if table is None:  # text or integer columns: the csv module's quoting and spelling
+            text = io.StringIO(newline="")
+            csv.writer(text).writerows(data.tolist())
+            fh.write(text.getvalue().encode())
             return
-        # the csv module's output to the byte (str of a float is its repr, CRLF rows), in
-        # 0.17 s instead of 0.25 s for a 20 s run: no field of a number needs quoting
-        for start in range(0, len(data), _CHUNK):
-            fh.write("".join([",".join(map(str, row)) + "\r\n"
-                              for row in data[start:start + _CHUNK].tolist()]))
+        for start in range(0, len(table), _CHUNK):
+            fh.write(_csv_rows(table[start:start + _CHUNK]))
 
-    return atomic_write(path, rows, what="CSV")
+    return atomic_write(path, rows, what="CSV", binary=True)
+
+
+def _float_table(data: np.ndarray) -> np.ndarray | None:
+    """The columns as one C-contiguous float64 table, or None if one is not float64."""
+    names = data.dtype.names or ()
+    if not names or any(data.dtype[n] != np.float64 for n in names):
+        return None
+    return np.ascontiguousarray(np.column_stack([data[n] for n in names])
+                                if len(data) else np.empty((0, len(names))))
+
+
+def _csv_rows(block: np.ndarray) -> bytes:
+    """CSV rows of a float64 table, each value spelled as repr spells it, about ten times
+    faster than repr: orjson formats the numbers (the same shortest round-trip digits as
+    repr; tested against it), except those it spells otherwise (below 1e-4, not finite),
+    which it writes as ``null`` and repr fills in."""
+    if not len(block):
+        return b""
+    odd = ~np.isfinite(block) | ((np.abs(block) < _REPR_BELOW) & (block != 0.0))
+    text = orjson.dumps(np.where(odd, np.nan, block), option=orjson.OPT_SERIALIZE_NUMPY)
+    text = text[2:-2].replace(b"],[", b"\r\n") + b"\r\n"
+    if not odd.any():
+        return text
+    pieces = text.split(b"null")
+    spelled = [repr(v).encode() for v in block[odd].tolist()]
+    out = [pieces[0]]
+    for word, piece in zip(spelled, pieces[1:], strict=True):
+        out += (word, piece)
+    return b"".join(out)
 
 
 def write_npz(data: np.ndarray, path: str | Path) -> Path:

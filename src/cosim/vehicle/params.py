@@ -102,9 +102,29 @@ class ParameterFile:
     design: DesignSettings
 
 
+#: The parameter files loaded in this process, by path and content: a run reads the same
+#: file in several places (plant, observer, car, FMU build), and parsing is its cost.
+_LOADED: dict[tuple[str, bytes], ParameterFile] = {}
+_MEMO_BYTES = 2**16  # a parameter file is about 4 kB
+
+
 def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
     """Load and validate a parameter TOML file (default: the shipped Table 1 file)."""
     path = Path(path) if path is not None else DEFAULT_PARAMS_FILE
+    try:  # read_toml names what is wrong (missing, too large, not a file)
+        small = path.is_file() and path.stat().st_size <= _MEMO_BYTES
+        key = (str(path), path.read_bytes() if small else b"")
+    except OSError:
+        key = ("", b"")
+    if key[1] and key in _LOADED:
+        return _LOADED[key]
+    loaded = _load_parameter_file(path)
+    if key[1] and len(_LOADED) < 64:
+        _LOADED[key] = loaded
+    return loaded
+
+
+def _load_parameter_file(path: Path) -> ParameterFile:
     raw = read_toml(path, "parameter file", ParameterError)
     src = str(path)
     values: dict[str, Any] = {}
