@@ -155,3 +155,24 @@ def test_a_kept_record_with_its_digest_recomputed_must_still_be_what_was_asked(
     again, err = _probe_one(tmp_path, "discrete")
     assert again["solved"] and "design settings are not the ones asked for" in err
     assert json.loads(again["design"])["settings"] == json.loads(discrete["design"])["settings"]
+
+
+def test_a_kept_schedule_is_checked_at_every_point(tmp_path: Path) -> None:
+    """The cheap check looked at the first schedule point only: a kept record whose gain at
+    another duty was made unstable (its digest recomputed) was used. Each point's gain is now
+    checked on the prediction map at both ends of its slope range."""
+    first, _ = _probe_one(tmp_path, "discrete")
+    assert json.loads(first["design"])["settings"]["schedule_points"] >= 3
+    (path,) = _kept(tmp_path)
+
+    def unstable_middle(rec: dict) -> None:
+        gains = rec["schedule"]["L"]
+        mid = len(gains) // 2
+        gains[mid] = [[60.0 * v for v in row] for row in gains[mid]]
+
+    _tamper(path, unstable_middle)
+    again, err = _probe_one(tmp_path, "discrete")
+    assert again["solved"] and "its gain at duty 0.5 is not stable" in err, err
+    a, b = json.loads(first["design"]), json.loads(again["design"])
+    a.pop("solve_time"), b.pop("solve_time")
+    assert a == b

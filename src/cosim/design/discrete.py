@@ -61,6 +61,9 @@ from typing import TYPE_CHECKING, NamedTuple, cast
 import numpy as np
 from scipy.linalg import expm, matrix_balance, solve_discrete_are, solve_discrete_lyapunov
 
+from cosim.design import prediction
+from cosim.design.prediction import MAX_SUBSTEPS, vertex_matrix
+from cosim.design.prediction import slopes as _slopes
 from cosim.design.record import ObserverDesign
 from cosim.errors import DesignError
 from cosim.lazy import OnUse
@@ -82,8 +85,6 @@ VERIFY_RTOL = 1e-6
 SCALING_MODEL_ERROR = 10.0
 #: Largest sample time a design accepts, s.
 MAX_SAMPLE_TIME = 0.1
-#: Most prediction sub-steps of one sample (the FMU's bound).
-MAX_SUBSTEPS = 10000
 #: Slopes per point (and per midpoint) at which a schedule's decay is verified.
 VERIFY_SLOPES = 11
 
@@ -220,45 +221,11 @@ def _design_scaled(model: ObserverModel, dv: np.ndarray, s: DesignSettings,
             Ti.T @ (0.5 * (Gs + Gs.T)) @ Ti)
 
 
-def substeps(ts: float, substep: float) -> int:
-    """Prediction sub-steps over ts (the FMU's rule): ceil(ts / substep), 1 for substep 0."""
-    if not substep > 0.0:
-        return 1
-    need = ts / substep
-    if not need < MAX_SUBSTEPS:
-        return MAX_SUBSTEPS
-    return math.ceil(need - 1e-9) if need > 1.0 else 1
-
-
-def _slopes(model: ObserverModel, rho: float | tuple[float, ...]) -> np.ndarray:
-    """rho as one slope per damper (a scalar: the same for every damper)."""
-    k = model.B.shape[1]
-    r = np.asarray(rho, dtype=float).reshape(-1)
-    return np.full(k, float(r[0])) if r.size == 1 else r
-
-
-def vertex_matrix(model: ObserverModel, rho: float | tuple[float, ...]) -> np.ndarray:
-    """A + B diag(rho) J: the error dynamics linearised where the dampers' slopes are rho."""
-    return model.A + model.B @ np.diag(_slopes(model, rho)) @ model.J
-
-
 def prediction_map(model: ObserverModel, ts: float, substep: float = 0.0,
                    rho: float | tuple[float, ...] = 0.0) -> np.ndarray:
-    """The prediction's linearised transition over ts where the dampers' slopes are rho:
-    (e^(A d) + Bd diag(rho) J)^M over M sub-steps of d = ts / M (M = 1: the held-input
-    counterpart of e^((A + B rho J) ts); rho = 0: e^(A ts))."""
-    m = substeps(ts, substep)
-    r = _slopes(model, rho)
-    if m == 1 and not np.any(r):
-        return _expm(model.A, ts)
-    n, k = model.n, model.B.shape[1]
-    h = ts / m
-    big = np.zeros((n + k, n + k))
-    big[:n, :n] = model.A * h
-    big[:n, n:] = model.B * h
-    e = _expm_plain(big)
-    step = e[:n, :n] + sum(r[j] * np.outer(e[:n, n + j], model.J[j]) for j in range(k))
-    return np.linalg.matrix_power(step, m)
+    """The prediction's linearised transition over ts where the dampers' slopes are rho
+    (:func:`cosim.design.prediction.prediction_map`, scipy's exponential, balanced)."""
+    return prediction.prediction_map(model, ts, substep, rho, _expm_plain)
 
 
 def closed_loop(model: ObserverModel, K: np.ndarray, ts: float, A: np.ndarray | None = None,

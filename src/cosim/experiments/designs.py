@@ -79,9 +79,11 @@ def _observer_design(record: dict[str, Any], source: str) -> ObserverDesign:
 def _poles_problem(d: ObserverDesign) -> str | None:
     """The cheap part of the verification (numpy only): the recorded poles are those of the
     record's gain (of its first schedule point) on the record's model, and stable:
-    eig(A - L C) for a continuous gain, eig((I - Ts L C) e^(A Ts)) for a discrete one."""
+    eig(A - L C) for a continuous gain, eig((I - Ts L C) e^(A Ts)) for a discrete one; a
+    duty schedule's every point's gain is stable at both ends of that point's slope range."""
     import numpy as np
 
+    from cosim.design.prediction import taylor_expm
     from cosim.vehicle.observer_model import observer_model
 
     poles = np.asarray(d.poles)
@@ -89,14 +91,40 @@ def _poles_problem(d: ObserverDesign) -> str | None:
     L = np.asarray(d.L)
     if d.discrete:
         ts = d.sample_time
-        eig = np.linalg.eigvals((np.eye(model.n) - ts * L @ model.C) @ _expm(model.A * ts))
+        phi = taylor_expm(model.A * ts)
+        eig = np.linalg.eigvals((np.eye(model.n) - ts * L @ model.C) @ phi)
         stable = bool(np.all(np.abs(eig) < 1.0))
     else:
         eig = np.linalg.eigvals(model.A - L @ model.C)
         stable = bool(np.all(eig.real < 0.0))
     if eig.shape != poles.shape or not _same_set(eig, poles):
         return "its poles are not those of its gain"
-    return None if stable else "its gain is not stable"
+    if not stable:
+        return "its gain is not stable"
+    return _schedule_problem(d, model) if d.scheduled else None
+
+
+def _schedule_problem(d: ObserverDesign, model: Any) -> str | None:
+    """Why a duty schedule's gains are not a stable schedule, or None: the points are the
+    settings' duties, the first gain is L, and each point's gain is stable on the prediction
+    map at slope 0 and at its duty's slope (u f_c)."""
+    import numpy as np
+
+    from cosim.design.prediction import prediction_map, taylor_expm
+
+    duties = np.linspace(0.0, 1.0, d.settings.schedule_points)
+    gains = np.asarray(d.schedule_L, dtype=float)
+    if (gains.shape != (len(duties), model.n, 2) or not np.array_equal(d.schedule_duty, duties)
+            or not np.array_equal(gains[0], np.asarray(d.L))):
+        return "its duty schedule is not the one its settings ask for"
+    ts, sub = d.sample_time, d.settings.predict_substep
+    for u, gain in zip(duties.tolist(), gains, strict=True):
+        for rho in (0.0, u * d.params.f_c):
+            phi = prediction_map(model, ts, sub, rho, taylor_expm)
+            z = np.abs(np.linalg.eigvals((np.eye(model.n) - ts * gain @ model.C) @ phi))
+            if not np.all(z < 1.0):
+                return f"its gain at duty {u:g} is not stable (|z| = {z.max():.6g})"
+    return None
 
 
 def _same_set(a: Any, b: Any, rtol: float = 1e-6) -> bool:
@@ -106,23 +134,6 @@ def _same_set(a: Any, b: Any, rtol: float = 1e-6) -> bool:
 
     gap = np.abs(np.asarray(b)[:, None] - np.asarray(a)[None, :]).min(axis=1)
     return bool(np.all(gap <= rtol * np.maximum(1.0, np.abs(b))))
-
-
-def _expm(M: Any) -> Any:
-    """e^M by scaling and squaring a Taylor series (numpy only: scipy's import is what a kept
-    design spares a command). Relative error about 1e-13, for a check at 1e-6."""
-    import numpy as np
-
-    norm = float(np.linalg.norm(M, 1))
-    squarings = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
-    X = M / 2.0**squarings
-    term = out = np.eye(M.shape[0])
-    for k in range(1, 19):  # 0.25^19 / 19! < 1e-27
-        term = term @ X / k
-        out = out + term
-    for _ in range(squarings):
-        out = out @ out
-    return out
 
 
 def cached_record(key: str, make: Callable[[], T],

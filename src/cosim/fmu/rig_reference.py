@@ -177,7 +177,7 @@ def run_structured_observer(p: Parameters, s: ObserverStructure, L: np.ndarray,
     duty between the points of ``schedule`` (duties, gains k x n x 2), and with ``sampling``
     1 a sample only at the steps that reach the next multiple of design_step.
     """
-    from cosim.design.discrete import substeps
+    from cosim.design.prediction import substeps
 
     m = observer_model(p, s)
     n = m.n
