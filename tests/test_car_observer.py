@@ -21,7 +21,6 @@ from cosim.design.car import (
 )
 from cosim.design.car_record import CarObserverDesign, fmu_parameters
 from cosim.errors import DesignError, ParameterError, RecordError
-from cosim.fmu import reference as ref
 from cosim.vehicle.car import CORNERS, default_vehicle
 from cosim.vehicle.car_observer_model import (
     CarSensors,
@@ -33,6 +32,7 @@ from cosim.vehicle.car_observer_model import (
 from cosim.vehicle.carfile import load_car
 from cosim.vehicle.params import load_parameter_file
 from cosim.vehicle.structure import ObserverStructure
+from oracles import reference as ref
 from test_fmu_api import ERROR, OK, host
 
 RIG = ObserverStructure(damper_lag="field", filter_cutoff=200.0, bias_states=True)

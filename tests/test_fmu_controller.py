@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from tests.fmu_host import slave, start
 
-from cosim.fmu import reference as ref
 from cosim.vehicle.params import load_parameters
+from oracles import reference as ref
 
 INPUTS = ("F", "dz_s", "dz_us", "z_def", "dz_def")
 

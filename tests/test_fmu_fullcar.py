@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.fmu import reference as ref
-from cosim.fullcar.reference import run_fullcar
 from cosim.vehicle.car import CORNERS, Vehicle, VehicleError, default_vehicle
 from cosim.vehicle.dampers import plant_defaults
 from fmu_host import rel_error, slave, start
+from oracles import reference as ref
+from oracles.fullcar_reference import run_fullcar
 
 G = 9.80665
 INTS = ("damper_model", "damper_lag", "tyre_liftoff", "road_input", "noise_seed",

@@ -13,10 +13,10 @@ from fmpy.util import read_csv
 from scipy.signal import welch
 
 from cosim.fmu import MODELS, declarations
-from cosim.fmu import reference as ref
 from cosim.fmu.build import LS_REF, run_reference
 from cosim.vehicle.params import load_parameters
 from fmu_host import rel_error, slave, start
+from oracles import reference as ref
 
 
 @pytest.mark.parametrize("model", list(MODELS))

@@ -10,10 +10,10 @@ from scipy.integrate import solve_ivp
 
 from cosim.design import design_observer
 from cosim.fmu import gain_starts
-from cosim.fmu import reference as ref
 from cosim.vehicle.model import f_nl, force_row, state_space
 from cosim.vehicle.params import load_parameters
 from fmu_host import slave
+from oracles import reference as ref
 
 P = load_parameters()
 L = np.asarray(design_observer(P).L)

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from cosim.fmu import reference as ref
 from cosim.vehicle.params import load_parameters
 from fmu_host import slave
+from oracles import reference as ref
 
 STATES = ("z_def", "dz_s", "t_def", "dz_us", "F_ER")
 

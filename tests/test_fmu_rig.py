@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from cosim.fmu import declarations
-from cosim.fmu import reference as ref
-from cosim.fmu import rig_reference as rref
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.observer_model import ObserverStructure, gain_names, observer_model
 from cosim.vehicle.params import load_parameters
 from fmu_host import rel_error, slave, start
+from oracles import reference as ref
+from oracles import rig_reference as rref
 
 
 def test_hysteretic_defaults_are_table1_scaled() -> None:

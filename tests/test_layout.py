@@ -99,3 +99,14 @@ def test_data_flows_one_way() -> None:
             wrong += [f"{module} imports {target}.{n}" for n in names
                       if n.startswith("_") and not n.startswith("__")]
     assert wrong == []
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_each_package_names_every_module_it_holds(package: str) -> None:
+    """A package's docstring is its map: every module in it is named there."""
+    import re
+
+    init = _modules()[package]
+    doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))) or ""
+    held = sorted(p.stem for p in init.parent.glob("*.py") if p.stem != "__init__")
+    assert [m for m in held if not re.search(rf"(?<!\w){re.escape(m)}(?!\w)", doc)] == []

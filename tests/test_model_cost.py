@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from cosim.fmu import FMU_SRC
-from cosim.fmu import reference as ref
 from cosim.vehicle.params import load_parameters
 from fmu_host import rel_error, slave, start
+from oracles import reference as ref
 
 
 def _road(fmu: Path, tmp: Path, times: np.ndarray, name: str, ints: dict[str, int],

@@ -10,7 +10,7 @@ import numpy as np
 from fmpy import simulate_fmu
 from scipy.signal import csd, welch
 
-from cosim.fmu import reference as ref
+from oracles import reference as ref
 
 
 def _road(fmu: Path, stop: float, h: float, **params: float | int) -> np.ndarray:

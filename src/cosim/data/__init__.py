@@ -5,7 +5,7 @@ it. They are package data, read with :mod:`importlib.resources`:
 
 - ``cosim.data.models`` — Table 1 (``inove_1to5.toml``), the scenarios (``scenarios/``), the
   sweep specs (``sweeps/``), the paper's Table 2 and the example recording;
-- ``cosim.data.fmu_src`` — the C sources and variable declarations of the four FMUs.
+- ``cosim.data.fmu_src`` — the C sources and variable declarations of the eight FMUs.
 
 In a checkout these are the top-level ``models/`` and ``fmu_src/`` folders, which
 ``pyproject.toml`` maps into the package, so the wheel and an editable install find them
@@ -13,7 +13,9 @@ the same way. The C build needs real files: :func:`on_disk` gives a folder on di
 when the package is imported from an archive. :mod:`cosim.data.tomlfile` reads parameter
 files, scenarios and sweep specs with one-line errors; :mod:`cosim.data.output` writes result
 files atomically under a folder lock and reads input files of bounded size;
-:mod:`cosim.data.processes` says how the package's worker processes meet signals.
+:mod:`cosim.data.processes` says how the package's worker processes meet signals;
+:mod:`cosim.data.shape` bounds a TOML or JSON text's depth, keys and size before it is
+parsed.
 """
 
 from __future__ import annotations

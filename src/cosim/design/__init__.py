@@ -5,6 +5,11 @@
 - :mod:`cosim.design.discrete` — discrete time at the sample time: H-infinity, H2 or mixed;
 - :mod:`cosim.design.verify` — :func:`design` (either kind from the settings) and
   :func:`verify`;
+- :mod:`cosim.design.prediction` — the observer's prediction over a sample, which the
+  discrete designs are made and checked on (numpy only);
+- :mod:`cosim.design.bank` — designs of several sample times in one HinfObserver FMU;
+- :mod:`cosim.design.car` and :mod:`cosim.design.car_record` — the full-vehicle observer's
+  design, its verification and its record;
 - :mod:`cosim.design.report` — the terminal report.
 
 It takes a parameter set and design settings (:mod:`cosim.vehicle`); the FMU build and the

@@ -1,6 +1,8 @@
-"""The four FMUs: declarations (variables.toml), generated XML/C, the compile-and-pack build
-(:mod:`cosim.fmu.build`), and pure-Python references of their algorithms that the tests
-compare the C code with (:mod:`cosim.fmu.reference`).
+"""The eight FMUs: their declarations (:mod:`cosim.fmu.declaration`, from variables.toml), the
+generated XML, C and HTML (:mod:`cosim.fmu.generate`), the compile-and-pack build
+(:mod:`cosim.fmu.build`), the per-user cache (:mod:`cosim.fmu.cache`) and the reference
+pages (:mod:`cosim.fmu.pages`). The Python references that the tests compare the C with are
+the test suite's (``tests/oracles``), not the package's.
 
 Public API::
 

@@ -5,6 +5,10 @@
   on the field, Bouc-Wen, Spencer) and what each fits;
 - :mod:`cosim.identify.fit` — the recording's checks and split, the output-error least-squares
   fit, standard errors, correlations, identifiability warnings, the ranking;
+- :mod:`cosim.identify.uncertainty` — standard errors that hold when the residuals are
+  coloured (autocorrelation-consistent), profile intervals, confounded combinations;
+- :mod:`cosim.identify.independent` — recordings of an independent quarter car (not the
+  FMU's C), the test data of the identification;
 - :mod:`cosim.identify.report` — the parameter file, the report, the residual figure;
 - :mod:`cosim.identify.example` — recordings made by the package's own plant (the shipped
   ``identify_example.csv``);

@@ -27,19 +27,26 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from cosim.fmu.reference import ISO_N0, iso_gd0
 from cosim.identify.fit import FIELDS
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.params import Parameters, load_parameters
 
 #: The dampers it simulates (the names of cosim.identify.models' candidates).
 DAMPERS = ("tanh", "tanh-field", "bouc-wen", "spencer")
+#: ISO 8608's reference spatial frequency n0, cycles/m (written here apart from the road
+#: FMU's C and its test oracle).
+ISO_N0 = 0.1
 #: Noise std of each channel by default: 0.05 m/s2 on both accelerometers, 0.2 N on the load
 #: cell (0.7 % of the +-30 N range), 10 um on the LVDT, none on the actuator position.
 NOISE = {"acc_s": 0.05, "acc_us": 0.05, "F_D": 0.2, "z_def": 1e-5, "z_r": 0.0}
 #: s, spacing of the road's exact knots (its Hermite error at 50 Hz is 1e-10 of the value).
 ROAD_KNOT = 2e-5
 RTOL = 1e-10
+
+
+def iso_gd0(iso_class: int) -> float:
+    """ISO 8608's class mean Gd(n0), m^3: 16e-6 * 4^(class - 1), class 1..8 = A..H."""
+    return 16e-6 * 4.0 ** (iso_class - 1)
 
 
 def road_table(seed: int, *, iso_class: str = "C", speed: float = 10.0, scale: float = 0.2,

@@ -2,11 +2,13 @@
 
 - :mod:`cosim.master.cosimulation` — :class:`System` (instances, connections, recorded
   variables, time grid) and :class:`CoSimulation`, fixed step, Gauss-Seidel or Jacobi;
+- :mod:`cosim.master.native` — the compiled stepping loop (``steploop.c``), called by ctypes;
+- :mod:`cosim.master.slave` — fmpy's FMU2Slave with the FMI functions' prototypes set once;
 - :mod:`cosim.master.results` — the recorded result and its CSV form;
 - :mod:`cosim.master.ssp` — a system written as an SSP 1.0 package for other masters.
 
 The master knows nothing about what the FMUs model; :mod:`cosim.experiments` wires the
-package's four FMUs into it.
+package's FMUs into it.
 """
 
 from cosim.master.cosimulation import (

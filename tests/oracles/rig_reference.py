@@ -16,9 +16,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, matrix_balance
 
-from cosim.fmu.reference import counter, gauss, key
 from cosim.vehicle.observer_model import ObserverStructure, observer_model
 from cosim.vehicle.params import Parameters
+from oracles.reference import counter, gauss, key
 
 # ---------------------------------------------------------------- QoVPlant with realism
 

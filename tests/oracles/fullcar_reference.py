@@ -2,7 +2,7 @@
 
 The same equations as ``fmu_src/fullcar/model.c`` written independently: the rigid body
 (heave, pitch, roll) on four suspensions, each damper the one of QoVPlant's Python reference
-(:func:`cosim.fmu.rig_reference.damper`), road_input 1 (each road integrated from its
+(:func:`oracles.rig_reference.damper`), road_input 1 (each road integrated from its
 velocity), the car at rest on a level road at t = 0.
 """
 
@@ -13,8 +13,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from cosim.fmu.rig_reference import damper
 from cosim.vehicle.car import CORNERS, Vehicle
+from oracles.rig_reference import damper
 
 #: Recorded outputs per corner (FullVehiclePlant's names without the _<corner> suffix).
 CORNER_OUTPUTS = ("F_D", "F_ER", "z_def", "dz_def", "t_def", "F_tyre", "acc_s_clean",
