@@ -193,33 +193,35 @@ static int substeps(const ModelData *d, const ErDamper *p, const Geometry *g, co
     return er_substeps(need, d->i[I_n_substeps]);
 }
 
+/* What the RK4 step's derivative needs beside the state. */
+typedef struct {
+    const ModelData *d;
+    const ErDamper *p;
+    const Geometry *g;
+} RateArgs;
+
+static void rates(const double *s, double *ds, void *args)
+{
+    const RateArgs *a = (const RateArgs *)args;
+    Forces f;
+    deriv(a->d, a->p, a->g, s, ds, &f);
+}
+
+typedef char rk4_holds_the_state[(NS <= COSIM_RK4_MAX) ? 1 : -1];
+
 ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
 {
     double *s = d->w;
-    double k1[NS], k2[NS], k3[NS], k4[NS], tmp[NS];
-    Forces f;
     ErDamper p = ER_DAMPER_OF(d);
     Geometry g = geometry(d);
-    int n = substeps(d, &p, &g, s, h), j, k;
+    int n = substeps(d, &p, &g, s, h), j;
     double dt = h / n;
-    for (j = 0; j < n; j++) {
-        deriv(d, &p, &g, s, k1, &f);
-        for (k = 0; k < NS; k++) tmp[k] = s[k] + 0.5 * dt * k1[k];
-        deriv(d, &p, &g, tmp, k2, &f);
-        for (k = 0; k < NS; k++) tmp[k] = s[k] + 0.5 * dt * k2[k];
-        deriv(d, &p, &g, tmp, k3, &f);
-        for (k = 0; k < NS; k++) tmp[k] = s[k] + dt * k3[k];
-        deriv(d, &p, &g, tmp, k4, &f);
-        for (k = 0; k < NS; k++) s[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
-    }
-    for (k = 0; k < NS; k++) {
-        if (!isfinite(s[k])) {
-            model_log(ctx, MODEL_ERROR, "state diverged (non-finite) in the step to t=%.17g",
-                      t + h);
-            return MODEL_ERROR;
-        }
-    }
-    return MODEL_OK;
+    RateArgs args;
+    args.d = d;
+    args.p = &p;
+    args.g = &g;
+    for (j = 0; j < n; j++) cosim_rk4_step(s, NS, dt, rates, &args);
+    return model_finite(ctx, s, NS, "state", t + h);
 }
 
 /* Output value references of one corner, in the order model_outputs fills them. */

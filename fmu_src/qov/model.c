@@ -258,34 +258,37 @@ static int etd_step(ModelData *d, const ErDamper *p, double h, double u, void *c
     return 1;
 }
 
+/* What the RK4 step's derivative needs beside the state. */
+typedef struct {
+    const ModelData *d;
+    const ErDamper *p;
+    double u;
+} RateArgs;
+
+static void rates(const double *s, double *ds, void *args)
+{
+    const RateArgs *a = (const RateArgs *)args;
+    double f_er;
+    deriv(a->d, a->p, s, a->u, ds, &f_er);
+}
+
+typedef char rk4_holds_the_state[(NS <= COSIM_RK4_MAX) ? 1 : -1];
+
 ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
 {
     double *s = d->w;
-    double k1[NS], k2[NS], k3[NS], k4[NS], tmp[NS], f_er;
     ErDamper p = ER_DAMPER_OF(d);
-    int n = 0, j, k;
+    int n = 0, j;
     double dt, u = faded_duty(d, t);
+    RateArgs args;
     if (!etd_step(d, &p, h, u, ctx)) n = substeps(d, &p, s, h);
     dt = n > 0 ? h / n : h;
     if (n > 0) d->i[I_rhs_evaluations] = 4 * n;
-    for (j = 0; j < n; j++) {
-        deriv(d, &p, s, u, k1, &f_er);
-        for (k = 0; k < NS; k++) tmp[k] = s[k] + 0.5 * dt * k1[k];
-        deriv(d, &p, tmp, u, k2, &f_er);
-        for (k = 0; k < NS; k++) tmp[k] = s[k] + 0.5 * dt * k2[k];
-        deriv(d, &p, tmp, u, k3, &f_er);
-        for (k = 0; k < NS; k++) tmp[k] = s[k] + dt * k3[k];
-        deriv(d, &p, tmp, u, k4, &f_er);
-        for (k = 0; k < NS; k++) s[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
-    }
-    for (k = 0; k < NS; k++) {
-        if (!isfinite(s[k])) {
-            model_log(ctx, MODEL_ERROR, "state diverged (non-finite) in the step to t=%.17g",
-                      t + h);
-            return MODEL_ERROR;
-        }
-    }
-    return MODEL_OK;
+    args.d = d;
+    args.p = &p;
+    args.u = u;
+    for (j = 0; j < n; j++) cosim_rk4_step(s, NS, dt, rates, &args);
+    return model_finite(ctx, s, NS, "state", t + h);
 }
 
 ModelStatus model_outputs(ModelData *d, void *ctx)

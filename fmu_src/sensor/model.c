@@ -149,11 +149,7 @@ ModelStatus model_step(ModelData *d, double t, double h, void *ctx)
         v = a1;
     }
     d->w[W_A0] = a1;
-    if (!isfinite(v)) {
-        model_log(ctx, MODEL_ERROR, "filter state diverged (non-finite) in the step to t=%.17g",
-                  t + h);
-        return MODEL_ERROR;
-    }
+    if (model_finite(ctx, &v, 1, "filter state", t + h) != MODEL_OK) return MODEL_ERROR;
     ring_push(d, t + h, v);
     if (d->iw[IW_COUNT] == RING && d->w[W_T + (d->iw[IW_HEAD] + 1) % RING] > t + h - d->r[R_delay]) {
         model_log(ctx, MODEL_ERROR, "delay %g s needs more than %d past samples at step %g s: "

@@ -12,6 +12,8 @@
 #ifndef COSIM_MODEL_H
 #define COSIM_MODEL_H
 
+#include <math.h>
+
 #include "variables.h"
 
 #define COSIM_ALLOC(n) ((n) > 0 ? (n) : 1)
@@ -120,5 +122,22 @@ static inline void model_require(void *ctx, ModelStatus *st, int ok, const char 
     model_require((ctx), &(st), (r)[R_##name] > 0.0, #name, (r)[R_##name], "> 0")
 #define MODEL_NONNEG(ctx, st, r, name) \
     model_require((ctx), &(st), (r)[R_##name] >= 0.0, #name, (r)[R_##name], ">= 0")
+
+/* --- a step's result --- */
+/* MODEL_OK when the n values x are finite; else log "<what> diverged (non-finite) in the step
+ * to t=<t_end>" and return MODEL_ERROR. */
+static inline ModelStatus model_finite(void *ctx, const double *x, int n, const char *what,
+                                       double t_end)
+{
+    int k;
+    for (k = 0; k < n; k++) {
+        if (!isfinite(x[k])) {
+            model_log(ctx, MODEL_ERROR, "%s diverged (non-finite) in the step to t=%.17g", what,
+                      t_end);
+            return MODEL_ERROR;
+        }
+    }
+    return MODEL_OK;
+}
 
 #endif

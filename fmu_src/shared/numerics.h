@@ -150,6 +150,30 @@ static inline void cosim_fft(int n, double *x, const double *tw)
     }
 }
 
+/* The most states cosim_rk4_step integrates. */
+#define COSIM_RK4_MAX 64
+
+/* The derivative ds = f(s) of n states, with whatever the model needs in ctx. */
+typedef void (*CosimDerivative)(const double *s, double *ds, void *ctx);
+
+/* One classical RK4 step over dt of the n <= COSIM_RK4_MAX states s (the plants that
+ * integrate their whole state): k1..k4 at s, s + dt/2 k1, s + dt/2 k2, s + dt k3, then
+ * s += dt/6 (k1 + 2 k2 + 2 k3 + k4). */
+static inline void cosim_rk4_step(double *s, int n, double dt, CosimDerivative f, void *ctx)
+{
+    double k1[COSIM_RK4_MAX], k2[COSIM_RK4_MAX], k3[COSIM_RK4_MAX], k4[COSIM_RK4_MAX];
+    double tmp[COSIM_RK4_MAX];
+    int k;
+    f(s, k1, ctx);
+    for (k = 0; k < n; k++) tmp[k] = s[k] + 0.5 * dt * k1[k];
+    f(tmp, k2, ctx);
+    for (k = 0; k < n; k++) tmp[k] = s[k] + 0.5 * dt * k2[k];
+    f(tmp, k3, ctx);
+    for (k = 0; k < n; k++) tmp[k] = s[k] + dt * k3[k];
+    f(tmp, k4, ctx);
+    for (k = 0; k < n; k++) s[k] += dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
+}
+
 #define COSIM_EXPM_MAX 48
 
 /* c = a * b for n x n row-major matrices (c must not alias a or b). */
