@@ -18,8 +18,7 @@ from cosim.cli import main
 from cosim.data import params_file, scenario_dir
 from cosim.errors import EXIT_BAD_INPUT, EXIT_DESIGN, EXIT_FMU, EXIT_USAGE, CosimUserError
 from cosim.experiments.metrics import esr, nrmse
-from cosim.master import Component, CoSimulation, System
-from cosim.master.cosimulation import SystemDefinitionError
+from cosim.master import Component, CoSimulation, System, SystemDefinitionError
 from cosim.sweep.spec import SweepSpecError, load_spec
 
 BASE = (scenario_dir() / "test2.toml").read_text(encoding="utf-8").replace(

@@ -222,7 +222,7 @@ def test_an_interrupt_as_the_temporary_file_is_created_leaves_none(
 def test_an_interrupt_while_an_fmu_is_extracted_leaves_no_folder(
         tmp_path: Path, fmus: dict[str, Path]) -> None:
     """A SIGTERM mid-extraction left the FMU's unzip folder in TMPDIR (fullcar, 1 of 50)."""
-    code = ("import fmpy, cosim.master.cosimulation as c\n"
+    code = ("import fmpy, cosim.master.instance as c\n"
             "from pathlib import Path\n"
             "def interrupted(path, unzipdir=None):\n"
             "    (Path(unzipdir) / 'modelDescription.xml').write_text('partial')\n"

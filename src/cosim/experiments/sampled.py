@@ -42,7 +42,7 @@ class ObserverStepper:
         from fmpy import extract, read_model_description
         from fmpy.fmi1 import FMICallException
 
-        from cosim.master.cosimulation import fmu_callbacks, unzip_folder
+        from cosim.master.instance import fmu_callbacks, unzip_folder
         from cosim.master.slave import FMU2Instance
 
         self.path = Path(fmu)
@@ -98,7 +98,7 @@ class ObserverStepper:
 
     def close(self) -> None:
         """Terminate and free the instance, remove the extracted files (safe twice)."""
-        from cosim.master.cosimulation import free_instance
+        from cosim.master.instance import free_instance
 
         if self._fmu is None:
             return
@@ -112,7 +112,7 @@ class ObserverStepper:
         self.close()
 
     def _set(self, name: str, value: float) -> None:
-        from cosim.master.cosimulation import fmi_integer, fmi_real
+        from cosim.master.system import fmi_integer, fmi_real
 
         v = self.vars[name]
         if v.type in ("Integer", "Enumeration"):

@@ -123,7 +123,7 @@ class PlantSimulator:
     def __init__(self, fmu: str | Path, *, compiled: bool = True) -> None:
         from fmpy import extract, read_model_description
 
-        from cosim.master.cosimulation import fmu_callbacks, unzip_folder
+        from cosim.master.instance import fmu_callbacks, unzip_folder
         from cosim.master.slave import FMU2Instance
 
         self.path = Path(fmu)
@@ -227,13 +227,13 @@ class PlantSimulator:
 
     def _last(self, default: object) -> str:
         """The FMU's last error message (or ``default``)."""
-        from cosim.master.cosimulation import last_error
+        from cosim.master.instance import last_error
 
         return last_error(self.log, str(default))
 
     def close(self) -> None:
         """Free the instance and remove the extracted files (safe twice)."""
-        from cosim.master.cosimulation import free_instance
+        from cosim.master.instance import free_instance
 
         if self._fmu is None:
             return

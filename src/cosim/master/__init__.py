@@ -1,7 +1,11 @@
 """The co-simulation master: any set of FMI 2.0 co-simulation FMUs, coupled by variable name.
 
-- :mod:`cosim.master.cosimulation` — :class:`System` (instances, connections, recorded
-  variables, time grid) and :class:`CoSimulation`, fixed step, Gauss-Seidel or Jacobi;
+- :mod:`cosim.master.system` — :class:`System` (instances, connections, recorded
+  variables, time grid), the errors and the FMI value rules;
+- :mod:`cosim.master.instance` — one loaded FMU instance, its extraction and its log;
+- :mod:`cosim.master.plan` — the stepping order, the columns' layout and the macro step;
+- :mod:`cosim.master.cosimulation` — :class:`CoSimulation` and :func:`simulate`: fixed step,
+  Gauss-Seidel or Jacobi;
 - :mod:`cosim.master.native` — the compiled stepping loop (``steploop.c``), called by ctypes;
 - :mod:`cosim.master.slave` — fmpy's FMU2Slave with the FMI functions' prototypes set once;
 - :mod:`cosim.master.results` — the recorded result and its CSV form;
@@ -11,17 +15,16 @@ The master knows nothing about what the FMUs model; :mod:`cosim.experiments` wir
 package's FMUs into it.
 """
 
-from cosim.master.cosimulation import (
+from cosim.master.cosimulation import CoSimulation, simulate
+from cosim.master.results import SimulationResult, read_csv, write_csv
+from cosim.master.system import (
     ALGORITHMS,
     Component,
     Connection,
     CosimError,
-    CoSimulation,
     System,
     SystemDefinitionError,
-    simulate,
 )
-from cosim.master.results import SimulationResult, read_csv, write_csv
 
 __all__ = [
     "ALGORITHMS",

@@ -3,7 +3,7 @@
 One call of :class:`NativeSteps` runs many macro steps of a plan in C, with no Python in
 between: per instance and step the same fmi2SetReal, fmi2DoStep and fmi2GetReal calls, with
 the same arguments and in the same order, as the Python loop of
-:mod:`cosim.master.cosimulation` (which stays as the fallback and the reference). The plan
+:mod:`cosim.master.plan` (which stays as the fallback and the reference). The plan
 reaches C as an array of :class:`InstanceRecord`: the FMI function pointers, value references
 and where in the result buffer every input is read and every output written.
 

@@ -39,7 +39,7 @@ from fmpy import read_model_description
 from cosim import __version__
 from cosim.data.output import atomic_write
 from cosim.errors import CosimUserError
-from cosim.master.cosimulation import Component, System
+from cosim.master.system import Component, System
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
