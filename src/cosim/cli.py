@@ -267,12 +267,19 @@ def _run_build(args: argparse.Namespace) -> int:
         unavailable,
         unavailable_message,
     )
+    from cosim.fmu.cache import ENV_VAR, fmu_cache_dir, writable_dir
     from cosim.vehicle.params import load_parameter_file
 
     platforms = parse_platforms(args.platform)
     missing = unavailable(platforms)
     if "linux64" in missing:  # every FMU needs it (the build's reference run): nothing to build
         raise PlatformUnavailable(unavailable_message(missing))
+    # where the FMUs go is checked before any design is solved (a cache that cannot be
+    # written was reported only after the default designs' 10-15 s of solving)
+    if args.out:
+        writable_dir(Path(args.out))
+    else:
+        writable_dir(fmu_cache_dir(), f"set {ENV_VAR} to a writable folder")
     designs = ([ObserverDesign.from_json(j) for j in args.design] if args.design
                else default_bank(args.params))
     starts = bank_parameters(designs)

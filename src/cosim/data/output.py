@@ -46,8 +46,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
     """Create ``path`` by ``write(fh)`` on a temporary file renamed over it when complete.
 
     The folder is created if needed. Raises :class:`OutputError` naming the path (``what``
-    says what it is) when it cannot be written; the temporary file is removed on any failure
-    or interrupt, and the previous ``path`` is left as it was.
+    says what it is; "" says nothing) when it cannot be written; the temporary file is
+    removed on any failure or interrupt, and the previous ``path`` is left as it was.
     """
     path = Path(path)
     tmp: str | None = None
@@ -78,7 +78,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
         os.replace(tmp, path)
         tmp = None
     except OSError as exc:
-        raise OutputError(f"{path}: cannot write {what} ({exc.strerror or exc})") from None
+        said = f" {what}" if what else ""
+        raise OutputError(f"{path}: cannot write{said} ({exc.strerror or exc})") from None
     finally:
         if tmp is not None:
             with contextlib.suppress(OSError):

@@ -26,16 +26,14 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import os
 import sys
-import tempfile
 from collections.abc import Callable
 from importlib.resources import files
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from cosim import __version__
-from cosim.data.output import read_text
+from cosim.data.output import OutputError, atomic_write, read_text
 from cosim.data.shape import checked_json
 from cosim.design import ObserverDesign
 from cosim.design.car_record import CarObserverDesign
@@ -202,14 +200,9 @@ def _read(path: Path, parse: Callable[[dict[str, Any], str], T]) -> T | None:
 
 def _write(record: dict[str, Any], path: Path) -> None:
     kept = {"format": CACHE_FORMAT, "sha256": _digest(record), "record": record}
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".design-", suffix=".json")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(kept, indent=1) + "\n")
-        os.replace(tmp, path)
-    except OSError:
-        pass  # a read-only cache costs a solve per process, nothing else
+    text = json.dumps(kept, indent=1) + "\n"
+    with contextlib.suppress(OutputError):  # a read-only cache costs a solve per process
+        atomic_write(path, lambda fh: fh.write(text), what="a kept design")
 
 
 def car_observer_design(vehicle: Vehicle, settings: DesignSettings,

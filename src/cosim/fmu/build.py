@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.data.output import folder_lock, read_text
+from cosim.data.output import OutputError, atomic_write, folder_lock, read_text
 from cosim.data.shape import checked_json
 from cosim.errors import FmuError, UsageError
 from cosim.fmu.cache import ENV_VAR, cache_dir, fmu_cache_dir, writable_dir
@@ -400,15 +400,12 @@ def set_digest(keys: Mapping[str, str]) -> str:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``path`` through a uniquely named temporary file, so that concurrent builds into
-    one folder never see a partial file."""
+    """Write ``path`` through a uniquely named temporary file (:func:`atomic_write`), so that
+    concurrent builds into one folder never see a partial file."""
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise BuildError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        atomic_write(path, lambda fh: fh.write(data), binary=True, what="")
+    except OutputError as exc:
+        raise BuildError(str(exc)) from None
 
 
 def write_sources(decl: ModelDeclaration, guid: str, dest: Path) -> list[Path]:

@@ -27,9 +27,7 @@ import hashlib
 import itertools
 import json
 import math
-import os
 import re
-import tempfile
 import tomllib
 import uuid
 from collections.abc import Mapping
@@ -38,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data import fmu_src_dir
+from cosim.data.output import OutputError, atomic_write
 from cosim.errors import FmuError
 from cosim.vehicle.params import Parameters
 
@@ -204,20 +203,8 @@ def parsed_toml(path: Path) -> dict[str, Any]:
     except (OSError, ValueError):
         pass
     raw = tomllib.loads(data.decode("utf-8"))
-    tmp = None
-    try:
-        kept.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=kept.parent, prefix=".", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(raw, fh)
-        os.replace(tmp, kept)
-        tmp = None
-    except OSError:
-        pass  # a read-only cache costs the parse, nothing else
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
+    with contextlib.suppress(OutputError):  # a read-only cache costs the parse, nothing else
+        atomic_write(kept, lambda fh: json.dump(raw, fh), what="a parsed declaration")
     return raw
 
 
