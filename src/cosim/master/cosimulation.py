@@ -41,18 +41,7 @@ from cosim.master import native
 from cosim.master.instance import Instance
 from cosim.master.plan import Plan, result_buffer
 from cosim.master.results import SimulationResult
-from cosim.master.system import (
-    ALGORITHMS,
-    Component,
-    Connection,
-    CosimError,
-    System,
-    SystemDefinitionError,
-    check_grid,
-)
-
-__all__ = ["ALGORITHMS", "CoSimulation", "Component", "Connection", "CosimError", "System",
-           "SystemDefinitionError", "simulate"]
+from cosim.master.system import ALGORITHMS, CosimError, System, SystemDefinitionError, check_grid
 
 _PROGRESS_EVERY = 500  # macro steps between progress-bar updates
 
