@@ -22,7 +22,6 @@ offset.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import itertools
 import json
@@ -36,7 +35,6 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data import fmu_src_dir
-from cosim.data.output import OutputError, atomic_write
 from cosim.errors import FmuError
 from cosim.vehicle.params import Parameters
 
@@ -188,26 +186,6 @@ def model_guid(decl: ModelDeclaration) -> str:
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=4)) + "}"
 
 
-def parsed_toml(path: Path) -> dict[str, Any]:
-    """The parsed TOML of a declaration, kept as JSON in the per-user cache by the digest of
-    its text: parsing the TOML was most of what a run spends on the FMUs' declarations (JSON
-    reads back five times faster), and a declaration is the same file run after run."""
-    from cosim.fmu.cache import cache_dir
-
-    data = path.read_bytes()
-    kept = cache_dir() / "declarations" / f"{hashlib.sha256(data).hexdigest()[:32]}.json"
-    try:
-        raw = json.loads(kept.read_bytes())
-        if isinstance(raw, dict):
-            return raw
-    except (OSError, ValueError):
-        pass
-    raw = tomllib.loads(data.decode("utf-8"))
-    with contextlib.suppress(OutputError):  # a read-only cache costs the parse, nothing else
-        atomic_write(kept, lambda fh: json.dump(raw, fh), what="a parsed declaration")
-    return raw
-
-
 def load_declaration(
     model: str | Path,
     params: Parameters | None = None,
@@ -223,7 +201,7 @@ def load_declaration(
     path = folder / "variables.toml"
     src = str(path)
     try:
-        raw = parsed_toml(path)
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise DeclarationError(f"{src}: declaration not found") from None
     except tomllib.TOMLDecodeError as exc:
