@@ -88,8 +88,8 @@ def _float_table(data: np.ndarray) -> np.ndarray | None:
 
 
 def _csv_rows(block: np.ndarray) -> bytes:
-    """CSV rows of a float64 table, each value spelled as repr spells it, about ten times
-    faster than repr: orjson formats the numbers (the same shortest round-trip digits as
+    """CSV rows of a float64 table, each value spelled as repr spells it, in bulk rather than
+    one repr per value: orjson formats the numbers (the same shortest round-trip digits as
     repr; tested against it), except those it spells otherwise (below 1e-4, not finite),
     which it writes as ``null`` and repr fills in."""
     if not len(block):
