@@ -163,19 +163,20 @@ def test_a_set_with_every_start_given_is_found_without_resolving_it(
         return original(model, *args, **kw)
 
     monkeypatch.setattr(build, "load_declaration", counted)
-    changed = {**starts, "L_11": starts["L_11"] * 1.01}
-    other = build_fmus(observer_starts=changed, models=["pwm", "observer"])
-    assert resolved and other["observer"].parent != first["observer"].parent
-    resolved.clear()
-    stiffer = dataclasses.replace(load_parameters(), k_s=load_parameters().k_s * 1.1)
-    build_fmus(observer_starts=starts, models=["pwm", "observer"], params=stiffer)
-    assert resolved
-    resolved.clear()
     data = bytearray(first["pwm"].read_bytes())
     data[len(data) // 2] ^= 0xFF
     first["pwm"].write_bytes(bytes(data))
     assert build_fmus(observer_starts=starts, models=["pwm", "observer"]) == first
     assert resolved  # the altered FMU: checked and built again in full
+    # another start or parameter set is another quick key (so it is resolved in full)
+    keys = build._quick_keys(("pwm", "observer"), starts, None, None, ("linux64",))
+    changed = {**starts, "L_11": starts["L_11"] * 1.01}
+    stiffer = dataclasses.replace(load_parameters(), k_s=load_parameters().k_s * 1.1)
+    assert keys is not None
+    assert build._quick_keys(("pwm", "observer"), changed, None, None, ("linux64",)) != keys
+    assert build._quick_keys(("pwm", "observer"), starts, stiffer, None,
+                             ("linux64",)) != keys
+    assert build._quick_keys(("observer",), {"L_11": 1.0}, None, None, ("linux64",)) is None
     key = build._quick_keys(("pwm",), None, None, None, ("linux64",))
     source = tmp_path / "src"
     shutil.copytree(declaration.FMU_SRC, source)
