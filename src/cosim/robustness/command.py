@@ -99,7 +99,7 @@ def _tune(suite: Suite, fmus: dict[str, Path], names: list[str], out: Path,
     from cosim.robustness.tune import best, format_tuning, keeps_table2, tune
 
     tunable = [e.name for e in suite.estimators
-               if e.kind != "design" or e.settings.get("time") == "discrete"
+               if not e.designed or e.settings.get("time") == "discrete"
                or e.name == suite.default]
     names = names or tunable
     for n in names:

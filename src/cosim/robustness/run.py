@@ -12,7 +12,7 @@ import numpy as np
 
 from cosim.design import ObserverDesign, design
 from cosim.errors import CosimUserError, DesignError
-from cosim.estimators import ExtendedKalmanFilter, FmuObserver, KalmanFilter, Samples
+from cosim.estimators import KINDS, Estimator, FmuObserver, Samples
 from cosim.experiments.designs import cached_design
 from cosim.experiments.experiment import FORCE, measured, run_physics, samples
 from cosim.experiments.metrics import esr, nrmse, window
@@ -130,17 +130,17 @@ def run_case(suite: Suite, case: Case, fmus: dict[str, Path],
 
 def make_estimator(spec: EstimatorSpec, sc: Scenario, fmus: dict[str, Path],
                    designs: DesignCache | None = None
-                   ) -> FmuObserver | KalmanFilter | ExtendedKalmanFilter:
+                   ) -> Estimator:
     """The estimator of ``spec`` for scenario ``sc`` (its sample time and initial state)."""
     x0 = tuple(sc.observer[k] for k in ("xhat0_z_def", "xhat0_dz_s", "xhat0_t_def",
                                          "xhat0_dz_us", "xhat0_F_ER"))
-    if spec.kind == "design":
+    build = KINDS[spec.kind].filter
+    if build is None:
         d = (designs or DesignCache()).get(sc, spec)
         return FmuObserver(d, fmus["observer"], name=spec.label, x0=x0,
                            input_hold=spec.input_hold)
-    cls = KalmanFilter if spec.kind == "kalman" else ExtendedKalmanFilter
     assert spec.noise is not None
-    return cls(sc.params, spec.noise, sc.sample_time, x0=np.array(x0))
+    return build(sc.params, spec.noise, sc.sample_time, x0=np.array(x0))
 
 
 def _liftoff(sc: Scenario, data: np.ndarray) -> float:

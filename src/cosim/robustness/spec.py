@@ -21,10 +21,9 @@ from typing import Any
 from cosim.data import robustness_dir
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
-from cosim.estimators import NoiseSettings
+from cosim.estimators import KINDS, NoiseSettings
 from cosim.vehicle.design_settings import FIELDS
 
-KINDS = ("design", "kalman", "ekf")
 #: The duty variants every suite has: "fixed", the scenario's own (fixed) duty; "scenario",
 #: whatever the scenario file says. The suite's [pwm.<name>] tables add the others.
 PWM_VARIANTS = ("fixed", "scenario")
@@ -51,11 +50,16 @@ class EstimatorSpec:
 
     name: str
     label: str
-    kind: str  # "design", "kalman" or "ekf"
+    kind: str  # a key of cosim.estimators.KINDS: "design", "kalman" or "ekf"
     settings: dict[str, Any] = field(default_factory=dict)  # design: over the scenario's
     noise: NoiseSettings | None = None  # kalman, ekf: the frozen noise settings
     baseline: bool = False  # one of the baselines the default design must beat
     input_hold: int = 1  # design: the FMU's input_hold (1: interpolate, 0: hold the sample)
+
+    @property
+    def designed(self) -> bool:
+        """True for the observer FMU with a design (its kind has no filter class)."""
+        return KINDS[self.kind].designed
 
 
 @dataclass(frozen=True)
@@ -232,7 +236,7 @@ class _Reader:
                 if key not in FIELDS:
                     self.fail(f"{where}.settings.{key}", f"a design setting {sorted(FIELDS)}")
             noise = None
-            if kind != "design":
+            if not KINDS[kind].designed:
                 noise = NoiseSettings(road=self.number(sec, where, "road"),
                                       model_error=self.number(sec, where, "model_error"))
             baseline = sec.get("baseline", False)

@@ -41,7 +41,7 @@ class TuningPoint:
 
 def with_noise(spec: EstimatorSpec, road: float, model_error: float) -> EstimatorSpec:
     """``spec`` with the grid point's noise settings (a design: its two weights)."""
-    if spec.kind == "design":
+    if spec.designed:
         return replace(spec, settings={**spec.settings, "road_weight": road,
                                        "model_error_weight": model_error})
     return replace(spec, noise=NoiseSettings(road=road, model_error=model_error))
