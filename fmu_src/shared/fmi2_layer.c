@@ -209,11 +209,26 @@ static fmi2Status from_model(ModelStatus s)
     }
 }
 
+/* The rules both paths ask, each written once: a Real within an input's limits (neither
+ * refused nor saturated), a value the layer hands out or takes as it is (finite), calls that
+ * are being traced (each is logged, so the quick path steps aside), and outputs that can be
+ * read without computing them again. */
+static int within_limits(const VarInfo *v, double x) { return x >= v->min && x <= v->max; }
+static int finite_value(double x) { return isfinite(x); }
+static int tracing_calls(const Instance *inst)
+{
+    return (inst->log_mask & (1u << LOG_CALLS)) != 0;
+}
+static int outputs_current(const Instance *inst)
+{
+    return inst->state == ST_STEP_COMPLETE && !inst->outputs_dirty;
+}
+
 /* Returns 1 if the call may proceed. Logs and enters the Error state otherwise. */
 static int begin(Instance *inst, int mask, const char *fn)
 {
     if (inst == NULL) return 0;
-    if (inst->log_mask & (1u << LOG_CALLS)) /* skip the varargs call on every FMI call */
+    if (tracing_calls(inst)) /* skip the varargs call on every FMI call */
         log_msg(inst, fmi2OK, LOG_CALLS, "%s (state %s, t=%.17g)", fn, state_name(inst->state),
                 inst->d.time);
     if (!(inst->state & mask)) {
@@ -386,14 +401,14 @@ static int quick_get(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
 {
     const Resolved *c = &inst->get_real;
     size_t n;
-    if (inst->state != ST_STEP_COMPLETE || inst->outputs_dirty || nvr != c->n || nvr == 0
-        || vr == NULL || value == NULL || (inst->log_mask & (1u << LOG_CALLS)))
+    if (!outputs_current(inst) || nvr != c->n || nvr == 0 || vr == NULL || value == NULL
+        || tracing_calls(inst))
         return 0;
     for (n = 0; n < nvr; n++) {
         double x;
         if (vr[n] != c->vr[n]) return 0;
         x = inst->d.r[c->var[n]->index];
-        if (!isfinite(x)) return 0;
+        if (!finite_value(x)) return 0;
         value[n] = x;
     }
     return 1;
@@ -405,12 +420,12 @@ static int quick_set(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
     const Resolved *c = &inst->set_real;
     size_t n;
     if (!(inst->state & MASK_Set) || !c->inputs_only || nvr != c->n || nvr == 0 || vr == NULL
-        || value == NULL || (inst->log_mask & (1u << LOG_CALLS)))
+        || value == NULL || tracing_calls(inst))
         return 0;
     for (n = 0; n < nvr; n++) {
         const VarInfo *v = c->var[n];
         double x = value[n];
-        if (vr[n] != c->vr[n] || !isfinite(x) || !(x >= v->min && x <= v->max)) return 0;
+        if (vr[n] != c->vr[n] || !finite_value(x) || !within_limits(v, x)) return 0;
     }
     for (n = 0; n < nvr; n++) inst->d.r[c->var[n]->index] = value[n];
     inst->outputs_dirty = 1;
@@ -442,7 +457,7 @@ static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference 
         if (type == VT_REAL) {
             double x = inst->d.r[v->index];
             ((fmi2Real *)value)[n] = x;
-            if (!isfinite(x)) { /* e.g. in the Error state after a failed step */
+            if (!finite_value(x)) { /* e.g. in the Error state after a failed step */
                 LOG_ERR(inst, "%s: %s is not finite (%g) at t=%.17g", fn, v->name, x,
                         inst->d.time);
                 st = fmi2Error;
@@ -494,12 +509,12 @@ static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference 
         }
         if (type == VT_REAL) {
             double x = ((const fmi2Real *)value)[n];
-            if (!isfinite(x)) {
+            if (!finite_value(x)) {
                 LOG_ERR(inst, "%s: %s set to non-finite value %g at t=%.17g", fn, v->name, x,
                         inst->d.time);
                 return fmi2Error;
             }
-            if (v->causality == CA_INPUT && (x < v->min || x > v->max)) {
+            if (v->causality == CA_INPUT && !within_limits(v, x)) {
                 double y = x < v->min ? v->min : v->max;
                 int k = (int)(v - model_variable(0)); /* its table row (one table) */
                 if (!v->saturate) { /* beyond the plausibility limits: refused */
@@ -519,7 +534,7 @@ static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference 
             inst->d.r[v->index] = x;
         } else if (type == VT_INTEGER) {
             int x = ((const fmi2Integer *)value)[n];
-            if (v->causality == CA_INPUT && ((double)x < v->min || (double)x > v->max)) {
+            if (v->causality == CA_INPUT && !within_limits(v, (double)x)) {
                 LOG_ERR(inst, "%s: %s = %d outside its plausible range [%g, %g] at t=%.17g",
                         fn, v->name, x, v->min, v->max, inst->d.time);
                 return fmi2Error;
