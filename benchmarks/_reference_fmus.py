@@ -21,7 +21,7 @@ import tarfile
 import tempfile
 from pathlib import Path
 
-from cosim.fmu import cache_dir
+from cosim.data.cache import cache_dir
 from cosim.master import Component, System
 
 MODELS = ("BouncingBall", "Dahlquist", "VanDerPol", "Feedthrough")

@@ -15,7 +15,7 @@ import pytest
 def fmu_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """COSIM_CACHE_DIR for the session (and every ``cosim`` it starts): the suite never
     reads or writes the user's cache, and still builds the default FMUs only once."""
-    from cosim.fmu.cache import ENV_VAR
+    from cosim.data.cache import ENV_VAR
 
     folder = tmp_path_factory.mktemp("cache")
     before = os.environ.get(ENV_VAR)

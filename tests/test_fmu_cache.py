@@ -15,9 +15,10 @@ from pathlib import Path
 
 import pytest
 
+from cosim.data.cache import ENV_VAR, cache_dir
 from cosim.errors import EXIT_BAD_INPUT
 from cosim.fmu import build_fmus
-from cosim.fmu.cache import ENV_VAR, cache_dir, fmu_cache_dir
+from cosim.fmu.cache import fmu_cache_dir
 
 
 def test_cache_folder_of_each_platform(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

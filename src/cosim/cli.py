@@ -255,6 +255,7 @@ def _add_build(sub: argparse._SubParsersAction) -> None:
 def _run_build(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from cosim.data.cache import ENV_VAR
     from cosim.design import ObserverDesign
     from cosim.design.bank import bank_parameters
     from cosim.design.car_record import CarObserverDesign
@@ -267,7 +268,7 @@ def _run_build(args: argparse.Namespace) -> int:
         unavailable,
         unavailable_message,
     )
-    from cosim.fmu.cache import ENV_VAR, fmu_cache_dir, writable_dir
+    from cosim.fmu.cache import fmu_cache_dir, writable_dir
     from cosim.vehicle.params import load_parameter_file
 
     platforms = parse_platforms(args.platform)

@@ -15,7 +15,7 @@ files, scenarios and sweep specs with one-line errors; :mod:`cosim.data.output` 
 files atomically under a folder lock and reads input files of bounded size;
 :mod:`cosim.data.processes` says how the package's worker processes meet signals;
 :mod:`cosim.data.shape` bounds a TOML or JSON text's depth, keys and size before it is
-parsed.
+parsed; :mod:`cosim.data.cache` is the per-user cache folder every kept file goes under.
 """
 
 from __future__ import annotations

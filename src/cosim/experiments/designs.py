@@ -5,7 +5,7 @@
 - from this process's memo when it was asked before (``cosim table2`` asks for each of its
   three designs once per test);
 - else from ``<cache>/designs/<key>.json`` (the per-user cache folder of the FMUs,
-  :func:`cosim.fmu.cache_dir`), so that a repeat of ``cosim run`` needs no LMI solver
+  :func:`cosim.data.cache.cache_dir`), so that a repeat of ``cosim run`` needs no LMI solver
   (importing cvxpy alone takes about 0.8 s). The file holds the record and the SHA-256 of
   its canonical JSON; a record is stored only after its verification, by the design code
   the key names, so one read back whose digest matches is that verified record and is not
@@ -33,12 +33,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from cosim import __version__
+from cosim.data.cache import cache_dir
 from cosim.data.output import OutputError, atomic_write, read_text
 from cosim.data.shape import checked_json
 from cosim.design import ObserverDesign
 from cosim.design.car_record import CarObserverDesign
 from cosim.errors import CosimUserError
-from cosim.fmu import cache_dir
 
 if TYPE_CHECKING:
     from cosim.vehicle.car import Vehicle

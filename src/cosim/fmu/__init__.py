@@ -8,11 +8,12 @@ Public API::
 
     build_fmus(out_dir=None, observer_starts=None, models=MODELS, *, force=False, params=None)
         -> dict[str, Path]   # {"pwm": .../PwmSignal.fmu, "road": ..., "qov": ..., "observer": ...}
-    cache_dir() -> Path      # where builds go without out_dir (cosim.fmu.cache)
+    cache_dir() -> Path      # the per-user cache (cosim.data.cache); builds go to its fmus/
     load_declaration(model, params=None, starts=None) -> ModelDeclaration
     gain_starts(L) -> dict[str, float]   # 5x2 gain -> {"L_11": ..., "L_52": ...}
 """
 
+from cosim.data.cache import cache_dir
 from cosim.fmu.build import (
     BuildError,
     build_fmus,
@@ -21,7 +22,7 @@ from cosim.fmu.build import (
     gain_starts,
     placeholder_gain,
 )
-from cosim.fmu.cache import CacheError, cache_dir, fmu_cache_dir
+from cosim.fmu.cache import CacheError, fmu_cache_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
     MODELS,

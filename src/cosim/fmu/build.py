@@ -25,10 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.data.cache import ENV_VAR, cache_dir
 from cosim.data.output import OutputError, atomic_write, folder_lock, read_text
 from cosim.data.shape import checked_json
 from cosim.errors import FmuError, UsageError
-from cosim.fmu.cache import ENV_VAR, cache_dir, fmu_cache_dir, writable_dir
+from cosim.fmu.cache import fmu_cache_dir, writable_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
     MODELS,

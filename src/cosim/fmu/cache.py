@@ -3,12 +3,10 @@
 The folder is, in this order:
 
 1. the one given (``cosim build --out DIR``, ``--fmu-dir DIR``, ``build_fmus(DIR)``);
-2. ``$COSIM_CACHE_DIR``;
-3. the platform's per-user cache: ``$XDG_CACHE_HOME/cosim-er-observer`` (``~/.cache/...``
-   when unset) on Linux, ``~/Library/Caches/cosim-er-observer`` on macOS,
-   ``%LOCALAPPDATA%\\cosim-er-observer\\Cache`` on Windows.
+2. the package's per-user cache (:mod:`cosim.data.cache`: ``$COSIM_CACHE_DIR``, else the
+   platform's).
 
-Under 2 and 3 the FMUs go to ``fmus/<digest>/``, one folder per set of build keys (sources,
+Under 2 the FMUs go to ``fmus/<digest>/``, one folder per set of build keys (sources,
 declarations, observer start values, build flags), so that two versions, two checkouts or two
 designs never overwrite each other's FMUs. A folder that cannot be written is a one-line
 :class:`~cosim.errors.CosimUserError` naming it.
@@ -17,36 +15,15 @@ designs never overwrite each other's FMUs. A folder that cannot be written is a 
 from __future__ import annotations
 
 import os
-import sys
 import tempfile
 from pathlib import Path
 
-from cosim import DISTRIBUTION
+from cosim.data.cache import cache_dir
 from cosim.errors import CosimUserError
-
-#: Environment variable naming the cache folder (overrides the platform's default).
-ENV_VAR = "COSIM_CACHE_DIR"
 
 
 class CacheError(CosimUserError):
     """The FMU folder cannot be created or written."""
-
-
-def cache_dir() -> Path:
-    """The package's per-user cache folder (not created here)."""
-    given = os.environ.get(ENV_VAR)
-    if given:
-        return Path(given).expanduser()
-    home = Path.home()
-    if sys.platform == "win32":
-        local = os.environ.get("LOCALAPPDATA")
-        base = Path(local) if local else home / "AppData" / "Local"
-        return base / DISTRIBUTION / "Cache"
-    if sys.platform == "darwin":
-        return home / "Library" / "Caches" / DISTRIBUTION
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg and Path(xdg).is_absolute() else home / ".cache"
-    return base / DISTRIBUTION
 
 
 def fmu_cache_dir() -> Path:

@@ -8,7 +8,7 @@ reaches C as an array of :class:`InstanceRecord`: the FMI function pointers, val
 and where in the result buffer every input is read and every output written.
 
 The library is compiled with the C compiler the FMU build uses (``$CC``, default gcc) into
-``<cache>/native/steploop-<digest>.so`` (the per-user cache of :mod:`cosim.fmu.cache`; a temp
+``<cache>/native/steploop-<digest>.so`` (the per-user cache of :mod:`cosim.data.cache`; a temp
 folder when that cannot be written), keyed on the source and the flags, and written
 atomically, so parallel workers may race to build it. :func:`library` returns None when it
 cannot be built (no compiler): the master then steps in Python, with the same results.
@@ -208,7 +208,7 @@ def _built() -> Path:
 
 
 def _folders() -> list[Path]:
-    from cosim.fmu.cache import cache_dir
+    from cosim.data.cache import cache_dir
 
     return [cache_dir() / "native", Path(tempfile.gettempdir()) / f"cosim-native-{_user()}"]
 
