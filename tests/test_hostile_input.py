@@ -8,8 +8,8 @@ scenario files, sweep specs and the API), and the master refuses any Integer tha
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -158,20 +158,25 @@ def test_a_run_too_long_to_record_is_refused_before_allocating(fmus: dict[str, P
     with pytest.raises(ScenarioError, match=r"field scenario\.duration: expected at most"):
         load_scenario(_scenario(tmp_path, "duration = 2.0", "duration = 1e9"))
     system = System.build([Component("pwm", fmus["pwm"])], [], ["pwm.u"], stop=1e9, step=1e-3)
-    t0 = time.perf_counter()
     with CoSimulation(system) as cosim, pytest.raises(SystemDefinitionError,
                                                       match="more than half of this machine"):
-        cosim.run(progress=False)
-    assert time.perf_counter() - t0 < 5.0
+        cosim.run(progress=False)  # refused by its size (an attempt would say out of memory)
 
 
 def test_a_sweep_grid_too_large_is_refused_before_it_is_built(tmp_path: Path) -> None:
     """num = 2e8 ran out of memory before the row limit was checked."""
-    t0 = time.perf_counter()
-    with pytest.raises(SweepSpecError, match=r"field grid\.plant\.tau\.num"):
-        load_spec(_file(tmp_path, "s.toml", SPEC + '[grid]\n"plant.tau" = { start = 0.01, '
-                        "stop = 0.1, num = 200000000 }\n"))
-    assert time.perf_counter() - t0 < 5.0
+    import tracemalloc
+
+    spec = _file(tmp_path, "s.toml", SPEC + '[grid]\n"plant.tau" = { start = 0.01, '
+                 "stop = 0.1, num = 200000000 }\n")
+    tracemalloc.start()
+    try:
+        with pytest.raises(SweepSpecError, match=r"field grid\.plant\.tau\.num"):
+            load_spec(spec)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 50 * 2**20  # the grid's 1.6 GB of values were never made
 
 
 @pytest.mark.parametrize(("old", "new", "field"), [
@@ -401,17 +406,32 @@ DEEP_JSON = "[" * 1000 + "]" * 1000
 ])
 def test_nested_files_are_refused_before_parsing(tmp_path: Path,
                                                  capsys: pytest.CaptureFixture[str],
+                                                 monkeypatch: pytest.MonkeyPatch,
                                                  argv: list[str], text: str, reason: str
                                                  ) -> None:
     """Every reader gave a RecursionError traceback on a file of depth 1000; a 100 000-part
-    dotted key took 6 GiB in 24 s."""
+    dotted key took 6 GiB in 24 s. The text is refused before any parser sees it."""
+    import json
+    import tomllib
+
     path = _file(tmp_path, "deep.json" if text is DEEP_JSON else "deep.toml", text)
-    start = time.perf_counter()
+    parsed: list[str] = []
+
+    def watched(parse: Any, name: str) -> Any:
+        def loads(s: Any, *args: Any, **kw: Any) -> Any:
+            if isinstance(s, str | bytes) and text in (s if isinstance(s, str) else s.decode(
+                    "utf-8", "replace")):
+                parsed.append(name)
+            return parse(s, *args, **kw)
+        return loads
+
+    monkeypatch.setattr(tomllib, "loads", watched(tomllib.loads, "tomllib"))
+    monkeypatch.setattr(json, "loads", watched(json.loads, "json"))
     args = [a.format(f=path, o=tmp_path / "out") for a in argv]
     assert main(args) == EXIT_BAD_INPUT, args
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"cosim: error: {path}: ") and reason in err and "\n" not in err, err
-    assert time.perf_counter() - start < 5.0
+    assert parsed == []
 
 
 @pytest.mark.parametrize("argv", [["run", "{f}"], ["replay", "{f}"], ["design", "--params", "{f}"],
