@@ -62,7 +62,7 @@ import numpy as np
 from scipy.linalg import expm, matrix_balance, solve_discrete_are, solve_discrete_lyapunov
 
 from cosim.design import prediction
-from cosim.design.prediction import MAX_SUBSTEPS, vertex_matrix
+from cosim.design.prediction import MAX_SUBSTEPS, schedule_duties, vertex_matrix
 from cosim.design.prediction import slopes as _slopes
 from cosim.design.record import ObserverDesign
 from cosim.errors import DesignError
@@ -121,7 +121,7 @@ def design_discrete(params: Parameters, settings: DesignSettings,
     model = observer_model(params, s.structure)
     dv = noise_std(params)
     start = time.perf_counter()
-    duties = schedule_duties(s)
+    duties = schedule_duties(s.schedule_points)
     gains, values, lyapunov, status = [], [], [], "optimal"
     for u in duties:
         try:
@@ -155,13 +155,6 @@ def design_discrete(params: Parameters, settings: DesignSettings,
     )
     hinf, h2 = verify_discrete(design)
     return replace(design, hinf_norm=hinf, hinf_force=hinf, h2_force=h2)
-
-
-def schedule_duties(s: DesignSettings) -> np.ndarray:
-    """The duties of the schedule's points: [0] for one gain, else N points over [0, 1]."""
-    if s.schedule_points < 2:
-        return np.zeros(1)
-    return np.linspace(0.0, 1.0, s.schedule_points)
 
 
 def point_vertices(s: DesignSettings, params: Parameters, u: float) -> list[Vertex]:
@@ -342,7 +335,7 @@ def _verify_schedule(design: ObserverDesign, model: ObserverModel, r: float
                      ) -> tuple[float, float]:
     s, p = design.settings, design.params
     ts = s.sample_time
-    duties = schedule_duties(s)
+    duties = schedule_duties(s.schedule_points)
     gains = np.asarray(design.schedule_L, dtype=float)
     if (gains.shape != (len(duties), model.n, 2) or not np.all(np.isfinite(gains))
             or not np.array_equal(np.asarray(design.schedule_duty), duties)

@@ -58,6 +58,12 @@ def prediction_map(model: ObserverModel, ts: float, substep: float,
     return np.linalg.matrix_power(step, m)
 
 
+def schedule_duties(points: int) -> np.ndarray:
+    """The duties of a duty schedule's points: [0] for one gain, else ``points`` equally
+    spaced over [0, 1]."""
+    return np.zeros(1) if points < 2 else np.linspace(0.0, 1.0, points)
+
+
 def taylor_expm(M: np.ndarray) -> np.ndarray:
     """e^M by scaling and squaring a Taylor series. Relative error about 1e-13, for checks
     at 1e-6 (scipy's expm, balanced, is the design's)."""

@@ -108,16 +108,16 @@ def _schedule_problem(d: ObserverDesign, model: Any) -> str | None:
     map at slope 0 and at its duty's slope (u f_c)."""
     import numpy as np
 
-    from cosim.design.prediction import prediction_map, taylor_expm
+    from cosim.design.prediction import prediction_map, schedule_duties, taylor_expm
 
-    duties = np.linspace(0.0, 1.0, d.settings.schedule_points)
+    duties = schedule_duties(d.settings.schedule_points)
     gains = np.asarray(d.schedule_L, dtype=float)
     if (gains.shape != (len(duties), model.n, 2) or not np.array_equal(d.schedule_duty, duties)
             or not np.array_equal(gains[0], np.asarray(d.L))):
         return "its duty schedule is not the one its settings ask for"
     ts, sub = d.sample_time, d.settings.predict_substep
     for u, gain in zip(duties.tolist(), gains, strict=True):
-        for rho in (0.0, u * d.params.f_c):
+        for rho in sorted({0.0, u * d.params.f_c}):  # duty 0: one slope
             phi = prediction_map(model, ts, sub, rho, taylor_expm)
             z = np.abs(np.linalg.eigvals((np.eye(model.n) - ts * gain @ model.C) @ phi))
             if not np.all(z < 1.0):

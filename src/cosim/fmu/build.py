@@ -10,6 +10,7 @@ build it for another platform), documentation/index.html and a reference result 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -22,6 +23,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib.resources import files
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -170,10 +172,11 @@ def _generator_sources() -> list[bytes]:
     return [(pkg / name).read_bytes() for name in _GENERATOR_MODULES]
 
 
-def _build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str]) -> str:
+def _environment(platforms: Iterable[str]) -> Any:
+    """A hash of what shapes every build beside its declaration: the toolchains and flags of
+    ``platforms``, the generator's code and the default parameter file (the build key and the
+    quick key both start from it)."""
     h = hashlib.sha256()
-    h.update(guid.encode())
-    h.update(decl.canonical().encode())
     for p in platforms:
         tc = TOOLCHAINS[p]
         h.update(f"{p} {tc.command()} {' '.join(tc.flags)}\n".encode())
@@ -181,6 +184,13 @@ def _build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str]) -> s
         h.update(code)
     if DEFAULT_PARAMS_FILE.exists():
         h.update(DEFAULT_PARAMS_FILE.read_bytes())
+    return h
+
+
+def _build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str]) -> str:
+    h = _environment(platforms)
+    h.update(guid.encode())
+    h.update(decl.canonical().encode())
     return h.hexdigest()
 
 
@@ -284,15 +294,8 @@ def _quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | 
         return None
     if "carobserver" in models and car_starts is None:
         return None
-    common = hashlib.sha256()
-    common.update(repr(params).encode())  # None: the default file, hashed below
-    if DEFAULT_PARAMS_FILE.exists():
-        common.update(DEFAULT_PARAMS_FILE.read_bytes())
-    for p in platforms:
-        tc = TOOLCHAINS[p]
-        common.update(f"{p} {tc.command()} {' '.join(tc.flags)}\n".encode())
-    for code in _generator_sources():
-        common.update(code)
+    common = _environment(platforms)
+    common.update(repr(params).encode())  # None: the default file, in the environment
     out = {}
     for name in models:
         if name not in MODELS:
@@ -319,12 +322,8 @@ def _quick_link(quick: Mapping[str, str]) -> Path:
 def _remember(quick: Mapping[str, str], out: Path) -> None:
     """Write the quick link to ``out`` (none where it cannot be written: the next run then
     resolves the declarations, nothing else)."""
-    link = _quick_link(quick)
-    try:
-        link.parent.mkdir(exist_ok=True)
-        _write_atomic(link, out.name.encode())
-    except (OSError, BuildError):
-        pass
+    with contextlib.suppress(BuildError):  # atomic_write makes the folder
+        _write_atomic(_quick_link(quick), out.name.encode())
 
 
 def _quick_found(out_dir: Path | None, quick: Mapping[str, str]) -> dict[str, Path] | None:
@@ -359,6 +358,7 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
     if not isinstance(cache, dict):
         cache = {}
     result: dict[str, Path] = {}
+    noted = False  # quick keys added to entries kept as they are: written once, at the end
     for name, decl in decls.items():
         fmu = out / f"{decl.identifier}.fmu"
         entry = cache.get(name)
@@ -367,8 +367,7 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
                 result[name] = fmu
                 if name in quick and entry.get("quick") != quick[name]:
                     entry.update(quick=quick[name], fmu=fmu.name)
-                    _write_atomic(cache_path, json.dumps(cache, indent=1,
-                                                         sort_keys=True).encode())
+                    noted = True
                 continue
             if fmu.exists():
                 print(f"cosim: note: {fmu} is not the FMU built there (altered or truncated); "
@@ -379,6 +378,8 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
             cache[name].update(quick=quick[name], fmu=fmu.name)
         _write_atomic(cache_path, json.dumps(cache, indent=1, sort_keys=True).encode())
         result[name] = fmu
+    if noted:
+        _write_atomic(cache_path, json.dumps(cache, indent=1, sort_keys=True).encode())
     return result
 
 
