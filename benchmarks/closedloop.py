@@ -15,7 +15,7 @@ import sys
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 from _common import header
-from cosim.closedloop.command import DEFAULT_SCENARIOS
+from cosim.closedloop import DEFAULT_SCENARIOS
 from cosim.closedloop.report import TOLERANCE, verdicts
 from cosim.closedloop.run import run_scenario
 from cosim.experiments.experiment import ensure_fmus, scenario_design

@@ -86,8 +86,8 @@ def test_a_four_corner_scenario_is_one_fmu_too(fmus: dict[str, Path], tmp_path: 
                                                capsys: pytest.CaptureFixture[str]) -> None:
     """car_* through the same command: 13 instances (4 roads, 4 PWM, the car, 4 observers),
     bit for bit the Jacobi master's run."""
-    from cosim.fullcar.command import export_car_container
     from cosim.fullcar.experiment import car_designs, car_system
+    from cosim.fullcar.export import export_car_container
     from cosim.fullcar.scenario import load_car_scenario
 
     sc = load_car_scenario("car_pitch", SHORT)

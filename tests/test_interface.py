@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import _parser, main
+from cosim.cli.options import FMU_DIR_HELP, NO_FIGURES_HELP
 from cosim.errors import (
     EXIT_BAD_INPUT,
     EXIT_CODES,
@@ -21,7 +22,6 @@ from cosim.errors import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
 )
-from cosim.experiments.options import FMU_DIR_HELP, NO_FIGURES_HELP
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE
 
 ROOT = Path(__file__).resolve().parents[1]

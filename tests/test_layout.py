@@ -30,7 +30,7 @@ LAYERS = (
     ("cosim.console",),
 )
 PACKAGES = [name for layer in LAYERS for name in layer
-            if name not in ("cosim.errors", "cosim.lazy", "cosim.cli", "cosim.console")]
+            if name not in ("cosim.errors", "cosim.lazy", "cosim.console")]
 
 
 def _modules() -> dict[str, Path]:
@@ -110,3 +110,32 @@ def test_each_package_names_every_module_it_holds(package: str) -> None:
     doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))) or ""
     held = sorted(p.stem for p in init.parent.glob("*.py") if p.stem != "__init__")
     assert [m for m in held if not re.search(rf"(?<!\w){re.escape(m)}(?!\w)", doc)] == []
+
+
+def test_only_the_command_line_parses_command_lines() -> None:
+    """argparse lives in cosim.cli: a domain module takes values, not a Namespace."""
+    users = []
+    for module, path in _modules().items():
+        if module == "cosim.cli" or module.startswith("cosim.cli."):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            users += [module for n in names if n.split(".")[0] == "argparse"]
+    assert users == []
+
+
+def test_every_command_is_built_one_way() -> None:
+    """Each command is a module of cosim.cli listed once in COMMANDS, with its help, its
+    description, its arguments and its handler."""
+    import importlib
+
+    from cosim.cli import COMMANDS
+
+    held = {p.stem for p in Path(str(files("cosim") / "cli")).glob("*.py")}
+    assert held - set(COMMANDS.values()) == {"__init__", "__main__", "options"}
+    for module in COMMANDS.values():
+        command = importlib.import_module(f"cosim.cli.{module}")
+        assert isinstance(command.HELP, str) and isinstance(command.DESCRIPTION, str)
+        assert callable(command.arguments) and callable(command.run), module

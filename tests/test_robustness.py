@@ -158,7 +158,7 @@ def test_default_design_holds_over_the_duty(fmus: dict[str, Path]) -> None:
 
 def test_cases_by_number_and_bad_numbers(capsys: pytest.CaptureFixture[str]) -> None:
     """`cosim robustness --cases 1` was refused ("matches no case")."""
-    from cosim.robustness.command import select_cases as _select
+    from cosim.cli.robustness import select_cases as _select
 
     suite = load_suite(None)
     cases = suite.cases + suite.ablations

@@ -1,4 +1,4 @@
-"""``cosim export-container``: a whole experiment as one FMI 2.0 co-simulation FMU.
+"""A whole experiment as one FMI 2.0 co-simulation FMU (``cosim export-container``).
 
 The scenario's road, PWM, plant and observer (and sensor chains, for a rig-like scenario)
 are embedded in one FMU by fmu-manipulation-toolbox's FMU Container (its own C runtime,
@@ -17,7 +17,6 @@ inside the container, not parameters of it.
 
 from __future__ import annotations
 
-import argparse
 import logging
 import re
 import shutil
@@ -26,7 +25,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from cosim.errors import FmuError, UsageError
-from cosim.experiments.options import add_fmu_dir, add_params, fmus_of, scenario_of
 
 if TYPE_CHECKING:
     from cosim.design import ObserverDesign
@@ -124,41 +122,6 @@ def write_container(system: System, out: str | Path) -> Path:
         built = folder / f"{out.stem}.fmu"
         data = built.read_bytes()
     return atomic_write(out, lambda fh: fh.write(data), binary=True, what="container FMU")
-
-
-def register_cli(subparsers: argparse._SubParsersAction) -> None:
-    """Add ``cosim export-container SCENARIO OUT.fmu``."""
-    p = subparsers.add_parser(
-        "export-container",
-        help="write a scenario's whole loop (road, PWM, plant, observer) as one FMU",
-        description="Build whatever is stale, design the observer for the scenario (or take "
-        "--design), and write one FMI 2.0 co-simulation FMU holding the scenario's FMUs, "
-        "wired and stepped as the Jacobi master steps them, with the scenario's and the "
-        "design's parameters as start values (fmu-manipulation-toolbox's FMU Container). "
-        "Its variables are the columns of `cosim run` (plant.F_D, observer.F_D_hat, ...). "
-        "SCENARIO is a shipped name (test1 ... test6) or a TOML file.",
-    )
-    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
-    p.add_argument("out", metavar="OUT.fmu",
-                   help="the FMU to write; its stem is the modelIdentifier")
-    p.add_argument("--design", metavar="JSON", default=None,
-                   help="use this design record instead of designing from the scenario")
-    add_params(p)
-    add_fmu_dir(p)
-    p.set_defaults(handler=_run_export_container)
-
-
-def _run_export_container(args: argparse.Namespace) -> int:
-    from cosim.design import ObserverDesign
-
-    sc = scenario_of(args.scenario, args.params)
-    design = ObserverDesign.from_json(args.design) if args.design else None
-    path = export_container(sc, args.out, design=design, fmus=fmus_of(args))
-    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU)")
-    note = runtime_note()
-    if note:
-        print(f"  note: {note}")
-    return 0
 
 
 def runtime_note() -> str | None:

@@ -33,7 +33,6 @@ one (reply flag bit 1), and the session goes on.
 
 from __future__ import annotations
 
-import argparse
 import csv
 import logging
 import math
@@ -46,11 +45,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
-from cosim.errors import CosimUserError, Interrupted
-from cosim.experiments.options import add_fmu_dir, add_params
+from cosim.errors import CosimUserError
 from cosim.hil.protocol import (
-    DEFAULT_LISTEN,
-    DEFAULT_REPLY,
     FLAG_FORCE,
     FLAG_GAP,
     FLAG_RESTART,
@@ -62,10 +58,7 @@ from cosim.hil.protocol import (
     HilError,
     Sample,
     bind_udp,
-    check_positive,
     encode_reply,
-    parse_address,
-    parse_rig,
 )
 
 if TYPE_CHECKING:
@@ -375,85 +368,7 @@ def _raise_interrupt(_signum: int, _frame: Any) -> None:
     raise KeyboardInterrupt
 
 
-# --------------------------------------------------------------------------- CLI
-
-
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``cosim hil``."""
-    p = sub.add_parser(
-        "hil", help="UDP bridge: run the observer FMU on a live rig's sample stream",
-        description="Receive one sample per UDP datagram (seq, rig time, acc_s, acc_us, u, "
-        "optional measured force), step the observer FMU by each sample's time difference and "
-        "reply seq, time and F_D_hat. Bad datagrams are dropped, counted and logged; a summary "
-        "is printed at exit (Ctrl-C, SIGTERM or a limit). Packet format: see the README.")
-    p.add_argument("--listen", default=DEFAULT_LISTEN, metavar="HOST:PORT",
-                   help=f"address to bind, and only this one (default {DEFAULT_LISTEN})")
-    p.add_argument("--reply", default=DEFAULT_REPLY, metavar="HOST:PORT",
-                   help=f"where replies go (default {DEFAULT_REPLY})")
-    p.add_argument("--rig", default=None, metavar="HOST[:PORT]",
-                   help="accept samples only from this source; HOST alone: any port of it "
-                   "(default: the host and port of the first good sample)")
-    p.add_argument("--max-seq-jump", type=int, default=MAX_SEQ_JUMP, metavar="N",
-                   help=f"drop a sample after more than N lost ones (default {MAX_SEQ_JUMP}); "
-                   f"{RESYNC} consecutive ones resynchronise")
-    p.add_argument("--max-time-jump", type=float, default=MAX_TIME_JUMP, metavar="S",
-                   help=f"drop a sample more than S seconds after the last accepted one "
-                   f"(default {MAX_TIME_JUMP:g}); {RESYNC} consecutive ones resynchronise")
-    p.add_argument("--design", metavar="JSON", default=None,
-                   help="design record of `cosim design --json` (default: the default design)")
-    p.add_argument("--record", metavar="CSV", default=None,
-                   help="write every accepted sample and its estimate to this CSV "
-                   "(`cosim replay` re-runs it offline)")
-    p.add_argument("--max-packets", type=int, default=None, metavar="N",
-                   help="stop after N datagrams")
-    p.add_argument("--idle-timeout", type=float, default=None, metavar="S",
-                   help="stop after S seconds without a datagram, once traffic has started")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="stop after S seconds")
-    add_params(p, "Table 1 parameter file (TOML) whose default design is used when no "
-               "--design is given (default: the shipped inove_1to5.toml)")
-    add_fmu_dir(p)
-    p.set_defaults(handler=_run_hil)
-
-
-def _run_hil(args: argparse.Namespace) -> int:
-    from cosim.experiments.options import design_of
-    from cosim.hil.replay import ObserverStepper, observer_fmu
-
-    listen = parse_address(args.listen, "--listen")
-    reply = parse_address(args.reply, "--reply")
-    rig = parse_rig(args.rig, "--rig")
-    for option in ("max_packets", "idle_timeout", "duration", "max_seq_jump",
-                   "max_time_jump"):
-        check_positive(getattr(args, option), "--" + option.replace("_", "-"))
-    _check_record(args.record)  # before the design and the FMU: a bad path fails at once
-    _setup_logging("cosim hil")
-    design = design_of(args.design, args.params)
-    fmu = observer_fmu(args.fmu_dir)
-    record = _open_record(args.record)
-
-    def ready(addr: tuple[str, int], scheduler: str) -> None:
-        print(f"cosim hil: listening on {addr[0]}:{addr[1]}, replying to {reply[0]}:"
-              f"{reply[1]} ({scheduler})", flush=True)
-
-    bridge = None
-    try:
-        with ObserverStepper(fmu, design) as stepper:
-            bridge = Bridge(stepper, record, rig=rig, max_seq_jump=args.max_seq_jump,
-                            max_time_jump=args.max_time_jump)
-            serve(bridge, listen, reply, max_packets=args.max_packets,
-                  idle_timeout=args.idle_timeout, duration=args.duration, ready=ready)
-    finally:
-        if record is not None:
-            record.close()
-        if bridge is not None:  # whatever ended the session, its counts are reported
-            print(bridge.counts.summary(), flush=True)
-    if bridge.counts.interrupted:
-        raise Interrupted(f"hil bridge stopped after {bridge.counts.datagrams} datagrams")
-    return 0
-
-
-def _check_record(path: str | None) -> None:
+def check_record(path: str | None) -> None:
     """A --record path under a file is refused before any work is done."""
     if path is None:
         return
@@ -462,10 +377,11 @@ def _check_record(path: str | None) -> None:
         raise HilError(f"--record {path}: cannot write ({blocked} is a file, not a folder)")
 
 
-def _open_record(path: str | None) -> IO[str] | None:
+def open_record(path: str | None) -> IO[str] | None:
+    """The --record CSV opened for writing (its folder made), or None without one."""
     if path is None:
         return None
-    _check_record(path)
+    check_record(path)
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         return open(path, "w", newline="", encoding="utf-8")
@@ -473,7 +389,8 @@ def _open_record(path: str | None) -> IO[str] | None:
         raise HilError(f"--record {path}: cannot write ({exc.strerror})") from None
 
 
-def _setup_logging(prefix: str) -> None:
+def setup_logging(prefix: str) -> None:
+    """The bridge's log lines to stderr, each after ``prefix``."""
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter(f"{prefix}: %(message)s"))
     log.handlers[:] = [handler]

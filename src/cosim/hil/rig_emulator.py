@@ -7,34 +7,27 @@ returned estimate is scored (ESR, NRMSE) with the round-trip latency.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import select
 import socket
 import time
 from collections import Counter
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cosim.data.output import write_text
-from cosim.errors import UsageError
-from cosim.experiments.options import add_fmu_dir, add_params
 from cosim.hil.protocol import (
-    DEFAULT_LISTEN,
-    DEFAULT_REPLY,
     MAX_DATAGRAM,
     SAMPLE,
     HilError,
     Sample,
     bind_udp,
-    check_positive,
     decode_reply,
     encode_sample,
-    parse_address,
 )
 
 if TYPE_CHECKING:
@@ -245,71 +238,8 @@ def format_emulator(name: str, run: EmulatorRun, sc: EmulatorScore, metric_start
     ])
 
 
-# --------------------------------------------------------------------------- CLI
-
-
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``cosim rig-emulator``."""
-    p = sub.add_parser(
-        "rig-emulator", help="play a scenario's plant over UDP to `cosim hil` in real time",
-        description="Run the scenario's road, PWM and QoVPlant FMUs, send each sample to the "
-        "bridge in real time, collect the replies and print ESR and NRMSE of the returned "
-        "estimate and the round-trip latency (p50, p99).")
-    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
-    p.add_argument("--to", default=DEFAULT_LISTEN, metavar="HOST:PORT",
-                   help=f"the bridge's --listen address (default {DEFAULT_LISTEN})")
-    p.add_argument("--listen", default=DEFAULT_REPLY, metavar="HOST:PORT",
-                   help=f"address for the replies: the bridge's --reply (default "
-                   f"{DEFAULT_REPLY})")
-    p.add_argument("--duration", type=float, default=None, metavar="S",
-                   help="play only the first S seconds of the scenario")
-    p.add_argument("--realtime", type=float, default=1.0, metavar="FACTOR",
-                   help="1.0 real time (default), 0.5 half speed, 2 twice as fast")
-    p.add_argument("--faults", action="store_true",
-                   help=f"inject one bad datagram every {FAULT_EVERY} samples, in turn: "
-                   + ", ".join(FAULTS))
-    p.add_argument("--wait", type=float, default=1.0, metavar="S",
-                   help="how long to wait for the last replies (default 1 s)")
-    p.add_argument("--json", metavar="OUT", default=None,
-                   help="also write the results to this JSON file (full precision)")
-    add_params(p)
-    add_fmu_dir(p)
-    p.set_defaults(handler=_run_emulator)
-
-
-def _run_emulator(args: argparse.Namespace) -> int:
-    from cosim.experiments.options import scenario_of
-    from cosim.hil.realtime import check_factor
-
-    to = parse_address(args.to, "--to")
-    listen = parse_address(args.listen, "--listen")
-    factor = check_factor(args.realtime)
-    check_positive(args.wait, "--wait", zero=True)
-    sc = scenario_of(args.scenario, args.params)
-    if args.duration is not None:
-        if not 0 < args.duration <= sc.duration:
-            raise UsageError(f"--duration: expected 0 < S <= {sc.duration:g}, got "
-                           f"{args.duration:g}")
-        sc = replace(sc, duration=args.duration)
-    samples = rig_samples(sc, _fmus(args.fmu_dir))
-    print(f"rig emulator: playing {sc.name} ({sc.duration:g} s at {sc.step * 1e3:g} ms) to "
-          f"{to[0]}:{to[1]}", flush=True)
-    run = emulate(samples, sc.step, to, listen, factor=factor, faults=args.faults,
-                  wait=args.wait)
-    result = score_run(run, sc.metric_start)
-    print(format_emulator(sc.name, run, result, sc.metric_start, to))
-    if args.json:
-        _write_json(args.json, run, result)
-    return 0
-
-
-def _fmus(fmu_dir: str | None) -> dict[str, Path]:
-    from cosim.experiments.experiment import fmus_in
-
-    return fmus_in(fmu_dir)
-
-
-def _write_json(path: str, run: EmulatorRun, sc: EmulatorScore) -> None:
+def write_json(path: str, run: EmulatorRun, sc: EmulatorScore) -> None:
+    """The run's results in full precision, as the --json record."""
     import json
 
     record = {**sc.__dict__, "samples": len(run.samples), "sent": run.sent,

@@ -11,8 +11,7 @@
   FMU's C), the test data of the identification;
 - :mod:`cosim.identify.report` — the parameter file, the report, the residual figure;
 - :mod:`cosim.identify.example` — recordings made by the package's own plant (the shipped
-  ``identify_example.csv``);
-- :mod:`cosim.identify.command` — the CLI.
+  ``identify_example.csv``).
 
 It reads recordings as ``cosim replay`` does (:mod:`cosim.hil.replay`), scores with
 :mod:`cosim.experiments.metrics` and writes parameter files that

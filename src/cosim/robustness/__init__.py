@@ -6,8 +6,7 @@ on the same samples, and the report (``cosim robustness``).
 - :mod:`cosim.robustness.run` — each case's physics once, then every estimator on its samples;
 - :mod:`cosim.robustness.report` — Markdown, CSV, the targets' tally and figures;
 - :mod:`cosim.robustness.duty` — the estimation error per duty bin, per estimator;
-- :mod:`cosim.robustness.tune` — the one-time grid search of the noise settings;
-- :mod:`cosim.robustness.command` — the ``cosim robustness`` command.
+- :mod:`cosim.robustness.tune` — the one-time grid search of the noise settings.
 """
 
 from cosim.lazy import lazy_exports

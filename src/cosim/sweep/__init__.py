@@ -4,7 +4,7 @@
 - :mod:`cosim.sweep.executors` — the row runner and the serial, local-pool and Dask executors;
 - :mod:`cosim.sweep.table` — the tidy result table (CSV, parquet) and its summary;
 - :mod:`cosim.sweep.plots` — ESR against each varied parameter, and heat maps;
-- :mod:`cosim.sweep.run` — :func:`run_sweep` and the command.
+- :mod:`cosim.sweep.run` — :func:`run_sweep`: the rows run, written as they finish.
 
 Each row runs an experiment of :mod:`cosim.experiments`.
 """

@@ -12,10 +12,8 @@ too (with pyarrow), with ``sweep.md``, ``sweep.json`` and the figures
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import json
-import math
 import os
 import platform
 import sys
@@ -27,13 +25,11 @@ from typing import Any
 
 from cosim import __version__
 from cosim.data.output import folder_lock, write_text
-from cosim.errors import Interrupted, UsageError
-from cosim.experiments.options import add_fmu_dir, add_no_figures
 from cosim.sweep.executors import CONNECT_TIMEOUT, Outcome, dask_cluster, local_pool, serial
 from cosim.sweep.spec import SweepSpec, Task, expand, load_spec
 from cosim.sweep.table import Record, ResultTable, columns, summary_markdown
 
-__all__ = ["SweepResult", "load_spec", "register_cli", "run_sweep"]
+__all__ = ["SweepResult", "default_workers", "load_spec", "run_sweep"]
 
 
 @dataclass
@@ -219,80 +215,3 @@ class _Progress:
     def __exit__(self, *exc: object) -> None:
         if self._bar is not None:
             self._bar.close()
-
-
-# --------------------------------------------------------------------------- CLI
-
-
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add the ``sweep`` subcommand."""
-    p = sub.add_parser(
-        "sweep",
-        help="parameter sweeps and Monte Carlo runs: one tidy table, plots, resumable",
-        description="Run every row of a sweep spec (base scenarios x grid x seeded random "
-        "draws) and write sweep.csv (and sweep.parquet with pyarrow), one row per run "
-        "with the varied values, ESR, NRMSE, status, error and wall time; sweep.md; "
-        "ESR plots. Rows are written as they finish: after Ctrl-C, --resume runs only "
-        "the missing rows. Results are identical bit for bit whatever the executor.",
-    )
-    p.add_argument("spec", metavar="SPEC",
-                   help="a shipped sweep spec by name (robustness_tau, design_alpha, "
-                   "design_outputs) or a spec TOML file")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help=f"local worker processes (default: the cores, {default_workers()}; "
-                   "1 runs in this process)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
-                   help="run on this existing Dask distributed cluster instead (FMU files "
-                   "are shipped to the workers; they need cosim-er-observer installed)")
-    p.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT, metavar="S",
-                   help=f"give up on a --scheduler that does not answer within S seconds "
-                   f"(default {CONNECT_TIMEOUT:g})")
-    p.add_argument("--out", metavar="DIR", default=None,
-                   help="output folder (default: results/sweeps/SPEC)")
-    add_fmu_dir(p)
-    p.add_argument("--resume", action="store_true",
-                   help="continue an interrupted sweep: skip rows already in DIR/sweep.csv")
-    p.add_argument("--overwrite", action="store_true",
-                   help="discard an existing DIR/sweep.csv and start again")
-    add_no_figures(p, "--no-plots")
-    p.add_argument("--dry-run", action="store_true",
-                   help="validate the spec and print the number of runs, run nothing")
-    p.set_defaults(handler=_run_cli)
-
-
-def _run_cli(args: argparse.Namespace) -> int:
-    if args.workers is not None and args.workers < 1:
-        raise UsageError(f"--workers: expected an integer >= 1, got {args.workers}")
-    if args.workers is not None and args.scheduler:
-        raise UsageError("--workers and --scheduler exclude each other (the cluster's "
-                             "workers run the tasks)")
-    if args.resume and args.overwrite:
-        raise UsageError("--resume and --overwrite exclude each other")
-    if not (math.isfinite(args.connect_timeout) and args.connect_timeout > 0):
-        raise UsageError(f"--connect-timeout: expected a number > 0, got "
-                             f"{args.connect_timeout!r}")
-    spec = load_spec(args.spec)
-    out = Path(args.out) if args.out else Path("results") / "sweeps" / spec.name
-    if args.dry_run:
-        varied = ", ".join(a.name for a in spec.axes) or "nothing"
-        print(f"{spec.path}: {spec.n_rows} runs ({len(spec.scenarios)} scenarios x "
-              f"{spec.n_rows // len(spec.scenarios)} points); varies {varied}")
-        return 0
-    fmus = None
-    if args.fmu_dir:
-        from cosim.experiments.options import fmus_of
-
-        fmus = fmus_of(args)
-    try:
-        res = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
-                        resume=args.resume, overwrite=args.overwrite, fmus=fmus,
-                        plots=args.figures, connect_timeout=args.connect_timeout)
-    except KeyboardInterrupt:
-        raise Interrupted(f"finished rows are in {out / 'sweep.csv'} (continue with "
-                          "--resume)") from None
-    print((out / "sweep.md").read_text(encoding="utf-8"))
-    print(f"{res.computed} runs now ({res.executor}), {res.skipped} resumed, {res.failed} "
-          f"failed, {res.elapsed:.1f} s")
-    for path in res.files:
-        print(f"  wrote {path}")
-    return 0

@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from cosim.experiments.options import add_fmu_dir, add_params
+from cosim.cli.options import add_fmu_dir, add_params
 from cosim.identify.models import CANDIDATES
 
 if TYPE_CHECKING:
@@ -21,20 +21,21 @@ if TYPE_CHECKING:
 #: hysteretic ones (stiff: minutes instead of seconds on the shipped example).
 DEFAULT_MODELS = ("tanh", "tanh-field")
 
+HELP = "identify the damper (and vehicle) parameters from a rig recording"
+DESCRIPTION = (
+    "Fit the damper's parameters to a recording by least squares on the "
+    "simulated model output: the package's quarter car (the QoVPlant FMU) is driven by "
+    "the recorded road displacement and duty, and its damper force, deflection and "
+    "accelerations are compared with the measured ones. Each damper model of --model is "
+    "fitted and ranked by its error on the validation part (the end of the recording, "
+    "which the fit does not see). Writes a parameter file for `cosim design --params` "
+    "with the best tanh fit's values, their standard errors and correlations, a report, "
+    "a residual figure and the validation part as a recording for `cosim replay`. Bad "
+    "recordings and failed fits are errors naming the file (and row and column).")
 
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add ``cosim identify``."""
-    p = sub.add_parser(
-        "identify", help="identify the damper (and vehicle) parameters from a rig recording",
-        description="Fit the damper's parameters to a recording by least squares on the "
-        "simulated model output: the package's quarter car (the QoVPlant FMU) is driven by "
-        "the recorded road displacement and duty, and its damper force, deflection and "
-        "accelerations are compared with the measured ones. Each damper model of --model is "
-        "fitted and ranked by its error on the validation part (the end of the recording, "
-        "which the fit does not see). Writes a parameter file for `cosim design --params` "
-        "with the best tanh fit's values, their standard errors and correlations, a report, "
-        "a residual figure and the validation part as a recording for `cosim replay`. Bad "
-        "recordings and failed fits are errors naming the file (and row and column).")
+
+def arguments(p: argparse.ArgumentParser) -> None:
+    """The recording, the output, the models, the columns and the fit's options."""
     p.add_argument("data", metavar="RECORDING",
                    help="recording CSV with a header row (or a shipped one by name: "
                    "identify_example)")
@@ -78,7 +79,6 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     add_fmu_dir(p)
     p.add_argument("--no-figure", dest="figure", action="store_false",
                    help="write no residual figure")
-    p.set_defaults(handler=_run_identify)
 
 
 def _models(text: str) -> tuple[str, ...]:
@@ -100,7 +100,8 @@ def _delay(text: str) -> float | None:
     return value
 
 
-def _run_identify(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Fit the recording, then write the parameter file, the report and the rest."""
     from cosim.data.output import output_folder
     from cosim.data.tomlfile import read_toml
     from cosim.errors import ParameterError, UsageError

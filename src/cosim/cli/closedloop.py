@@ -1,4 +1,4 @@
-"""The ``cosim closedloop`` command."""
+"""``cosim closedloop``: semi-active control laws fed the true or the estimated force."""
 
 from __future__ import annotations
 
@@ -6,26 +6,22 @@ import argparse
 import sys
 from pathlib import Path
 
-from cosim.experiments.options import add_fmu_dir, add_no_figures, add_params
+from cosim.cli.options import add_fmu_dir, add_no_figures, add_params, fmus_of, scenario_of
+from cosim.closedloop import DEFAULT_SCENARIOS
 
-#: The scenarios run without arguments: rough roads and bumps, the paper's plant and the
-#: rig-like one.
-DEFAULT_SCENARIOS = ("loop_rough", "loop_bumps", "loop_rig_rough", "loop_rig_bumps")
+HELP = "semi-active control laws fed the true or the estimated damper force"
+DESCRIPTION = (
+    "Run each semi-active law (skyhook, groundhook, force tracking) of the "
+    "SemiActiveController FMU on the plant's true damper force and on the observer's "
+    "estimate, beside fixed duties of 0, 0.35 and 1, in one co-simulation each; write "
+    "closedloop.md, closedloop.csv (scenario, controller, force_source, rms_acc_s, "
+    "rms_tyre_load, rms_z_def, esr, ...) and the PSD figures, and check the loop's "
+    "stability with the observer in it. SCENARIO is a quarter-car scenario with a "
+    "[controller] section (shipped: " + ", ".join(DEFAULT_SCENARIOS) + ").")
 
 
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add the ``closedloop`` subcommand."""
-    p = sub.add_parser(
-        "closedloop",
-        help="semi-active control laws fed the true or the estimated damper force",
-        description="Run each semi-active law (skyhook, groundhook, force tracking) of the "
-        "SemiActiveController FMU on the plant's true damper force and on the observer's "
-        "estimate, beside fixed duties of 0, 0.35 and 1, in one co-simulation each; write "
-        "closedloop.md, closedloop.csv (scenario, controller, force_source, rms_acc_s, "
-        "rms_tyre_load, rms_z_def, esr, ...) and the PSD figures, and check the loop's "
-        "stability with the observer in it. SCENARIO is a quarter-car scenario with a "
-        "[controller] section (shipped: " + ", ".join(DEFAULT_SCENARIOS) + ").",
-    )
+def arguments(p: argparse.ArgumentParser) -> None:
+    """The scenarios, the output folder, the figures, the parameter file and the FMUs."""
     p.add_argument("scenarios", metavar="SCENARIO", nargs="*",
                    help="scenarios (default: " + " ".join(DEFAULT_SCENARIOS) + ")")
     p.add_argument("--out", metavar="DIR", default="results/closedloop",
@@ -33,14 +29,13 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
     add_no_figures(p)
     add_params(p)
     add_fmu_dir(p)
-    p.set_defaults(handler=_run)
 
 
-def _run(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Run every law and fixed duty on each scenario, print and write the report."""
     from cosim.closedloop.report import format_report, write_report
     from cosim.closedloop.run import ClosedLoopError, run_scenario
     from cosim.experiments.experiment import scenario_design
-    from cosim.experiments.options import fmus_of, scenario_of
 
     names = args.scenarios or list(DEFAULT_SCENARIOS)
     scenarios = []

@@ -8,6 +8,9 @@ One meaning each, on every command that has them:
 - ``--params FILE``: the Table 1 parameter file (TOML) of the run, in place of the one the
   scenario names (``scenario.params``, by default the shipped ``inove_1to5.toml``): the
   plant's nominal parameters, the observer's model and the default design settings.
+
+And what the commands that take a four-corner scenario as they take a quarter-car one
+(``run``, ``export-ssp``, ``export-container``) share.
 """
 
 from __future__ import annotations
@@ -16,9 +19,12 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from cosim.errors import UsageError
+
 if TYPE_CHECKING:
     from cosim.design import ObserverDesign
     from cosim.experiments.scenario import Scenario
+    from cosim.fullcar.scenario import CarScenario
 
 FMU_DIR_HELP = ("use the FMUs in this folder as they are (written by `cosim build --out DIR`); "
                 "default: build whatever is stale into the per-user FMU cache")
@@ -68,3 +74,27 @@ def design_of(design_json: str | None, params: str | None) -> ObserverDesign:
     if design_json:
         return ObserverDesign.from_json(design_json)
     return default_design(params)
+
+
+#: The sentence the commands that also take four-corner scenarios add to their description.
+CAR_SCENARIOS_NOTE = (" A four-corner scenario (car_*, [scenario] kind = \"four-corners\") runs "
+                      "the FullVehiclePlant with an observer per corner instead (see `cosim "
+                      "fullcar`).")
+
+
+def no_params(args: argparse.Namespace) -> None:
+    """--params replaces a quarter-car scenario's Table 1 file; a four-corner scenario's
+    corners come from its own [vehicle] table, so the option would be ignored: refuse it."""
+    if getattr(args, "params", None):
+        raise UsageError(f"--params applies to quarter-car scenarios; {args.scenario} is a "
+                         "four-corner one, whose corners its [vehicle] table sets")
+
+
+def car_instances(sc: CarScenario) -> int:
+    """The FMU instances of a four-corner scenario's co-simulation."""
+    return 14 + (8 if sc.base.sensors is not None else 0)
+
+
+def car_sensors(sc: CarScenario) -> str:
+    """The sensor chains among those instances, as the export commands list them."""
+    return "8 sensor chains, " if sc.base.sensors is not None else ""

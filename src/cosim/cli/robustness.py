@@ -1,4 +1,4 @@
-"""The ``cosim robustness`` command."""
+"""``cosim robustness``: rig-like plants, every estimator on the same samples."""
 
 from __future__ import annotations
 
@@ -10,28 +10,27 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from cosim.cli.options import add_fmu_dir, add_no_figures, fmus_of
 from cosim.data.output import write_text
 from cosim.errors import UsageError
-from cosim.experiments.options import add_fmu_dir, add_no_figures
 
 if TYPE_CHECKING:
     from cosim.robustness.spec import Case, Suite
 
+HELP = "rig-like plants, every estimator on the same samples: the robustness report"
+DESCRIPTION = (
+    "Run the robustness suite: rig-like plants that are not the observer's "
+    "model (hysteretic damper, parameter errors, tyre lift-off, a fading damper, sensor "
+    "chains and miscalibrated sensors, 1 to 10 ms sampling, the duty fixed, over the "
+    "whole range, switched on and off, or a controller's), each case's physics once and "
+    "every estimator (the package's designs and the Kalman baselines) on the same "
+    "samples; write robustness.md, robustness.csv, robustness_duty.csv (the error by "
+    "duty) and figures. --tune runs the one-time grid search of the estimators' noise "
+    "settings on the suite's tuning cases instead.")
 
-def register_cli(sub: argparse._SubParsersAction) -> None:
-    """Add the ``robustness`` subcommand."""
-    p = sub.add_parser(
-        "robustness",
-        help="rig-like plants, every estimator on the same samples: the robustness report",
-        description="Run the robustness suite: rig-like plants that are not the observer's "
-        "model (hysteretic damper, parameter errors, tyre lift-off, a fading damper, sensor "
-        "chains and miscalibrated sensors, 1 to 10 ms sampling, the duty fixed, over the "
-        "whole range, switched on and off, or a controller's), each case's physics once and "
-        "every estimator (the package's designs and the Kalman baselines) on the same "
-        "samples; write robustness.md, robustness.csv, robustness_duty.csv (the error by "
-        "duty) and figures. --tune runs the one-time grid search of the estimators' noise "
-        "settings on the suite's tuning cases instead.",
-    )
+
+def arguments(p: argparse.ArgumentParser) -> None:
+    """The suite, the output folder, the case selection, the ablations, --tune, the FMUs."""
     p.add_argument("--suite", metavar="TOML", default=None,
                    help="a suite spec (default: the shipped one)")
     p.add_argument("--out", metavar="DIR", default="results/robustness",
@@ -46,7 +45,6 @@ def register_cli(sub: argparse._SubParsersAction) -> None:
                    help="tune the noise settings of these estimators (default: every "
                    "estimator with noise settings) on the tuning cases, print the grid")
     add_fmu_dir(p)
-    p.set_defaults(handler=_run)
 
 
 def select_cases(cases: tuple[Case, ...], wanted: str) -> tuple[Case, ...]:
@@ -65,8 +63,8 @@ def select_cases(cases: tuple[Case, ...], wanted: str) -> tuple[Case, ...]:
     return tuple(c for k, c in enumerate(cases, start=1) if k in chosen)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from cosim.experiments.options import fmus_of
+def run(args: argparse.Namespace) -> int:
+    """Run the suite (or tune its estimators) and write the report."""
     from cosim.robustness.report import format_report, write_report
     from cosim.robustness.run import run_suite
     from cosim.robustness.spec import load_suite
