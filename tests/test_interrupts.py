@@ -236,3 +236,27 @@ def test_an_interrupt_while_an_fmu_is_extracted_leaves_no_folder(
                                            "TMPDIR": str(tmp)})
     assert "KeyboardInterrupt" in proc.stderr
     assert list(tmp.iterdir()) == []
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork: POSIX only")
+def test_a_forked_worker_never_runs_the_commands_code() -> None:
+    """A worker forked by a command inherits its signal handler until the worker's own
+    initializer runs; a SIGTERM in that window raised KeyboardInterrupt in the worker, which
+    then ran the command's code on (a traceback after a failed `cosim run`; under pytest, a
+    second test session printing into the first)."""
+    from cosim.cli import _interrupts
+
+    with _interrupts():
+        pid = os.fork()
+        if pid == 0:  # the worker, with the command's handler still in place
+            try:
+                time.sleep(30)
+            except BaseException:
+                os._exit(99)  # raised into the code the worker inherited
+            os._exit(98)
+        time.sleep(0.2)
+        os.kill(pid, signal.SIGINT)  # ignored, as init_worker ignores it
+        time.sleep(0.2)
+        os.kill(pid, signal.SIGTERM)
+        _, status = os.waitpid(pid, 0)
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 128 + signal.SIGTERM, status

@@ -87,8 +87,12 @@ def _interrupts(ignore_after: bool = False) -> Iterator[None]:
         yield
         return
     count = [0]
+    owner = os.getpid()
 
     def on_signal(signum: int, _frame: Any) -> None:
+        if os.getpid() != owner:  # a worker forked before its initializer took over
+            _forked(signum)
+            return
         count[0] += 1
         if count[0] == 1:
             raise KeyboardInterrupt
@@ -105,6 +109,16 @@ def _interrupts(ignore_after: bool = False) -> Iterator[None]:
             # After a signal the process is on its way out, with 130: a late one must not kill
             # it in the interpreter's exit (which restores the default handlers, not SIG_IGN).
             signal.signal(sig, signal.SIG_IGN if count[0] or ignore_after else handler)
+
+
+def _forked(signum: int) -> None:
+    """A signal in a forked worker that still has the command's handler: it must never
+    raise there, or the worker would unwind into the command's own code and run it on as a
+    second copy (a figure worker stopped at once after a failed ``cosim run`` printed a
+    traceback, and, under pytest, a second test session). Do what the worker's initializer
+    does (:func:`cosim.data.processes.init_worker`): ignore SIGINT, exit on SIGTERM."""
+    if signum != signal.SIGINT:
+        os._exit(128 + signum)
 
 
 #: Every command, in the order ``cosim --help`` lists them: its name and its module here.
