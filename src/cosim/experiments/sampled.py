@@ -11,7 +11,6 @@ and the sampled experiments (an observer sample time longer than the simulation 
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -39,44 +38,28 @@ class ObserverStepper:
 
     def __init__(self, fmu: str | Path, design: ObserverDesign,
                  xhat0: tuple[float, ...] | None = None, input_hold: int = 1) -> None:
-        from fmpy import extract, read_model_description
         from fmpy.fmi1 import FMICallException
 
-        from cosim.master.instance import fmu_callbacks, unzip_folder
-        from cosim.master.slave import FMU2Instance
+        from cosim.master.standalone import StandaloneFmu
 
-        self.path = Path(fmu)
-        try:
-            self.md = read_model_description(str(self.path), validate=False)
-            self._dir = extract(str(self.path), unzipdir=unzip_folder())
-        except Exception as exc:  # fmpy raises bare Exceptions for bad archives
-            raise FmuError(f"{self.path}: cannot read the observer FMU ({exc})") from None
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        missing = [n for n in ("acc_s", "acc_us", "u", "F_D_hat") if n not in self.vars]
-        if missing:
-            raise FmuError(f"{self.path}: not the observer FMU (no variable {missing[0]})")
         self.params = {**_observer_parameters(design, xhat0), "input_hold": input_hold}
+        self.t = math.nan
+        self._fmi_error = FMICallException  # imported once: _call is on the per-sample path
+        self._host = StandaloneFmu(fmu, "observer", role="observer", error=FmuError,
+                                   required=("acc_s", "acc_us", "u", "F_D_hat"),
+                                   status_logging=True, log_lines=5)
+        self.path, self.md, self.vars = self._host.path, self._host.md, self._host.vars
+        self.log = self._host.log  # the FMU's last warnings and errors
         #: {input: (min, max)}: the FMU's declared limits of its inputs
         self.limits = {n: _limits(self.vars[n]) for n in INPUTS}
         self._in = [self.vars[n].valueReference for n in INPUTS]
         self._out = [self.vars["F_D_hat"].valueReference]
-        self._fmu = FMU2Instance(guid=self.md.guid, unzipDirectory=self._dir,
-                              modelIdentifier=self.md.coSimulation.modelIdentifier,
-                              instanceName="observer")
-        self._fmi_error = FMICallException  # imported once: _call is on the per-sample path
-        self.log: deque[str] = deque(maxlen=5)  # the FMU's last warnings and errors
-        self._callbacks, self._log_id = fmu_callbacks(self.log)
-        self._call("fmi2Instantiate", self._fmu.instantiate, False, self._callbacks)
-        status_cats = [c.name for c in self.md.logCategories if c.name.startswith("logStatus")]
-        if status_cats:
-            self._call("fmi2SetDebugLogging", self._fmu.setDebugLogging, True, status_cats)
-        self.t = math.nan
-        self._started = False
+        self._fmu = self._host.fmu
 
     def start(self, t0: float, acc_s: float, acc_us: float, u: float) -> float:
         """(Re)initialise at the first sample's time with its inputs; return F_D_hat(t0)."""
         fmu = self._fmu
-        if self._started:
+        if self._host.started:
             self._call("fmi2Reset", fmu.reset)
         self._call("fmi2SetupExperiment", fmu.setupExperiment, None, t0)
         for name, value in self.params.items():
@@ -84,7 +67,7 @@ class ObserverStepper:
         self._call("fmi2EnterInitializationMode", fmu.enterInitializationMode)
         self._call("fmi2SetReal", fmu.setReal, self._in, [acc_s, acc_us, u])
         self._call("fmi2ExitInitializationMode", fmu.exitInitializationMode)
-        self._started = True
+        self._host.started = True
         self.t = t0
         return self._call("fmi2GetReal", fmu.getReal, self._out)[0]
 
@@ -98,12 +81,8 @@ class ObserverStepper:
 
     def close(self) -> None:
         """Terminate and free the instance, remove the extracted files (safe twice)."""
-        from cosim.master.instance import free_instance
-
-        if self._fmu is None:
-            return
-        fmu, self._fmu = self._fmu, None
-        free_instance(fmu, started=self._started, log_id=self._log_id, extracted=self._dir)
+        self._fmu = None  # a call after this is an error, never one into a freed library
+        self._host.close()
 
     def __enter__(self) -> ObserverStepper:
         return self

@@ -29,7 +29,6 @@ ctypes calls in Python where no C compiler is found.
 from __future__ import annotations
 
 import ctypes
-from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,34 +120,21 @@ class PlantSimulator:
     ``compiled`` False steps it from Python even where the compiled loop can be built."""
 
     def __init__(self, fmu: str | Path, *, compiled: bool = True) -> None:
-        from fmpy import extract, read_model_description
+        from cosim.master.standalone import StandaloneFmu
 
-        from cosim.master.instance import fmu_callbacks, unzip_folder
-        from cosim.master.slave import FMU2Instance
-
-        self.path = Path(fmu)
-        try:
-            md = read_model_description(str(self.path), validate=False)
-            self._dir = extract(str(self.path), unzipdir=unzip_folder())
-        except Exception as exc:  # fmpy raises bare Exceptions for bad archives
-            raise SimulationError(f"{self.path}: cannot read the plant FMU ({exc})") from None
-        self.vars = {v.name: v for v in md.modelVariables}
-        self._fmu: Any = FMU2Instance(guid=md.guid, unzipDirectory=self._dir,
-                                   modelIdentifier=md.coSimulation.modelIdentifier,
-                                   instanceName="identify")
-        # the FMU's messages (a refused parameter set) go to this log, not the terminal: the
+        # the FMU's messages (a refused parameter set) go to its log, not the terminal: the
         # fit tries such sets and steps back; an error quotes the last one
-        self.log: deque[str] = deque(maxlen=20)
-        self._callbacks, self._log_id = fmu_callbacks(self.log)
-        self._fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
-        fns = {k: ctypes.cast(v, ctypes.c_void_p).value for k, v in self._fmu._functions.items()}
+        self._host = StandaloneFmu(fmu, "identify", role="plant", error=SimulationError,
+                                   required=("dz_r", "u", "z_r", *OUTPUTS))
+        self.path, self.vars, self.log = self._host.path, self._host.vars, self._host.log
+        self._fmu: Any = self._host.fmu
+        fns = {k: self._host.function(k) for k in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")}
         self._set = _SETTER(fns["fmi2SetReal"])
         self._get = _SETTER(fns["fmi2GetReal"])
         self._step = _STEPPER(fns["fmi2DoStep"])
         self._in = (ctypes.c_uint * 2)(*(self.vars[n].valueReference for n in ("dz_r", "u")))
         self._out = (ctypes.c_uint * len(OUTPUTS))(*(self.vars[n].valueReference
                                                      for n in OUTPUTS))
-        self._started = False
         self._native = self._native_loop(fns) if compiled else None
 
     @property
@@ -163,8 +149,8 @@ class PlantSimulator:
         lib = native.library()
         if lib is None:
             return None
-        plan = native.InstancePlan(self._fmu.component, fns["fmi2SetReal"] or 0,
-                                   fns["fmi2DoStep"] or 0, fns["fmi2GetReal"] or 0,
+        plan = native.InstancePlan(self._host.component, fns["fmi2SetReal"],
+                                   fns["fmi2DoStep"], fns["fmi2GetReal"],
                                    tuple(self._in), (0, 1), tuple(self._out), 0)
         return native.TimelineSteps(lib, plan)
 
@@ -178,7 +164,7 @@ class PlantSimulator:
         fmu = self._fmu
         line = timeline(time, z_r, u, road=road, u_delay=u_delay)
         try:
-            if self._started:
+            if self._host.started:
                 fmu.reset()
             fmu.setupExperiment(startTime=float(time[0]))
             for name, value in {"road_input": 1, **parameters}.items():
@@ -191,7 +177,7 @@ class PlantSimulator:
             fmu.setReal([self.vars["z_r"].valueReference, self._in[0], self._in[1]],
                         [float(z_r[0]), 0.0, float(u[0])])
             fmu.exitInitializationMode()
-            self._started = True
+            self._host.started = True
         except FMICallException as exc:
             raise SimulationError(f"{self.path.name}: the plant refused the parameters "
                                   f"({self._last(exc)})") from None
@@ -233,12 +219,8 @@ class PlantSimulator:
 
     def close(self) -> None:
         """Free the instance and remove the extracted files (safe twice)."""
-        from cosim.master.instance import free_instance
-
-        if self._fmu is None:
-            return
-        fmu, self._fmu = self._fmu, None
-        free_instance(fmu, started=self._started, log_id=self._log_id, extracted=self._dir)
+        self._fmu = self._native = None  # a run after this is an error, never a call into
+        self._host.close()               # a freed library
 
     def __enter__(self) -> PlantSimulator:
         return self

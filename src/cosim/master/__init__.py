@@ -3,6 +3,8 @@
 - :mod:`cosim.master.system` — :class:`System` (instances, connections, recorded
   variables, time grid), the errors and the FMI value rules;
 - :mod:`cosim.master.instance` — one loaded FMU instance, its extraction and its log;
+- :mod:`cosim.master.standalone` — one FMU on its own, outside a co-simulation (the observer
+  stepped sample by sample, the identification's plant);
 - :mod:`cosim.master.plan` — the stepping order, the columns' layout and the macro step;
 - :mod:`cosim.master.cosimulation` — :class:`CoSimulation` and :func:`simulate`: fixed step,
   Gauss-Seidel or Jacobi;
