@@ -1,6 +1,9 @@
 """The eight FMUs: their declarations (:mod:`cosim.fmu.declaration`, from variables.toml), the
-generated XML, C and HTML (:mod:`cosim.fmu.generate`), the compile-and-pack build
-(:mod:`cosim.fmu.build`), the per-user cache (:mod:`cosim.fmu.cache`) and the reference
+generated XML, C and HTML (:mod:`cosim.fmu.generate`), the build of a set
+(:mod:`cosim.fmu.build`) with its cache keys (:mod:`cosim.fmu.keys`), the platforms and the
+compiling (:mod:`cosim.fmu.toolchains`), one FMU's packing (:mod:`cosim.fmu.pack`) and
+reference run (:mod:`cosim.fmu.reference`), the observer's gain parameters
+(:mod:`cosim.fmu.gains`), the per-user cache (:mod:`cosim.fmu.cache`) and the reference
 pages (:mod:`cosim.fmu.pages`). The Python references that the tests compare the C with are
 the test suite's (``tests/oracles``), not the package's.
 

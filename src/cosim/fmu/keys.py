@@ -1,0 +1,109 @@
+"""The build cache's keys: what decides whether a built FMU is built again.
+
+A model's build key (:func:`build_key`) hashes its resolved declaration and GUID after the
+build's environment (:func:`environment`: the toolchains and flags, the generator's code, the
+default parameter file); a set of builds is named by :func:`set_digest` of its keys. The
+quick key (:func:`quick_keys`) finds a set again from its inputs as given, without resolving
+the declarations. A built FMU's own digest (:func:`file_digest`) is kept beside its key.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable, Mapping
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+from cosim.fmu.declaration import MODELS, ModelDeclaration, source_files
+from cosim.fmu.gains import gain_names
+from cosim.fmu.toolchains import TOOLCHAINS
+from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters
+
+#: The modules whose code shapes a built FMU (hashed into the build key).
+GENERATOR_MODULES = ("build.py", "cache.py", "declaration.py", "generate.py", "gains.py",
+                     "keys.py", "pack.py", "reference.py", "toolchains.py")
+
+
+def generator_sources() -> list[bytes]:
+    """The code of :data:`GENERATOR_MODULES`, in that order."""
+    pkg = files("cosim.fmu")
+    return [(pkg / name).read_bytes() for name in GENERATOR_MODULES]
+
+
+def environment(platforms: Iterable[str]) -> Any:
+    """A hash of what shapes every build beside its declaration: the toolchains and flags of
+    ``platforms``, the generator's code and the default parameter file (the build key and the
+    quick key both start from it)."""
+    h = hashlib.sha256()
+    for p in platforms:
+        tc = TOOLCHAINS[p]
+        h.update(f"{p} {tc.command()} {' '.join(tc.flags)}\n".encode())
+    for code in generator_sources():
+        h.update(code)
+    if DEFAULT_PARAMS_FILE.exists():
+        h.update(DEFAULT_PARAMS_FILE.read_bytes())
+    return h
+
+
+def build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str]) -> str:
+    """The build key of one model: the environment, its GUID and its resolved declaration."""
+    h = environment(platforms)
+    h.update(guid.encode())
+    h.update(decl.canonical().encode())
+    return h.hexdigest()
+
+
+# A set found again from its inputs as given. Resolving the declarations (reading and
+# checking every variables.toml, applying the parameters and starts) is most of the time a
+# run spends on FMUs that are already built; the quick key hashes those inputs instead: the
+# declaration and source files, the parameters, the starts, the build flags and the
+# generator. It stands for the build key when every input is given: a default gain (the
+# placeholder, or the car's) is computed by code outside the generator, so a set built
+# without given starts is always resolved.
+
+
+def quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | None,
+               params: Parameters | None, car_starts: Mapping[str, float | int] | None,
+               platforms: tuple[str, ...], root: Path) -> dict[str, str] | None:
+    """{model: quick key} of the model folders under ``root``, or None when some start would
+    be a computed default."""
+    if "observer" in models and not set(gain_names()) <= set(observer_starts or {}):
+        return None
+    if "carobserver" in models and car_starts is None:
+        return None
+    common = environment(platforms)
+    common.update(repr(params).encode())  # None: the default file, in the environment
+    out = {}
+    for name in models:
+        if name not in MODELS:
+            return None  # the full path names it
+        h = common.copy()
+        folder = root / name
+        starts = {"observer": observer_starts, "carobserver": car_starts}.get(name) or {}
+        h.update(repr(sorted(starts.items())).encode())
+        for f in (folder / "variables.toml", *source_files(folder)):
+            try:
+                h.update(f"{f.name}\n".encode() + f.read_bytes())
+            except OSError:
+                return None
+        out[name] = h.hexdigest()
+    return out
+
+
+def set_digest(keys: Mapping[str, str]) -> str:
+    """The name of a set of builds in the FMU cache: a digest of every model's build key."""
+    h = hashlib.sha256()
+    for name in sorted(keys):
+        h.update(f"{name}={keys[name]}\n".encode())
+    return h.hexdigest()[:16]
+
+
+def file_digest(path: Path) -> str | None:
+    """SHA-256 of a file (None when it cannot be read): a built FMU's, kept beside its build
+    key, is checked before the FMU is used again."""
+    try:
+        with path.open("rb") as fh:
+            return hashlib.file_digest(fh, "sha256").hexdigest()
+    except OSError:
+        return None
