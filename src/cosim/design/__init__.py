@@ -3,6 +3,8 @@
 - :mod:`cosim.design.record` — the immutable, verified :class:`ObserverDesign` and its JSON;
 - :mod:`cosim.design.lmi` — continuous time: LMI (19) with a pole disk;
 - :mod:`cosim.design.discrete` — discrete time at the sample time: H-infinity, H2 or mixed;
+  its error system (:mod:`cosim.design.discrete_system`), LMIs
+  (:mod:`cosim.design.discrete_lmi`) and checks (:mod:`cosim.design.discrete_verify`);
 - :mod:`cosim.design.verify` — :func:`design` (either kind from the settings) and
   :func:`verify`;
 - :mod:`cosim.design.prediction` — the observer's prediction over a sample, which the

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from scipy.linalg import matrix_balance
 
-from cosim.design.record import ObserverDesign
+from cosim.design.record import ObserverDesign, solved_design
 from cosim.errors import DesignError
 from cosim.lazy import OnUse
 from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES, DesignSettings
@@ -121,19 +121,9 @@ def design_continuous(params: Parameters, settings: DesignSettings,
     P_s = 0.5 * (P.value + P.value.T)
     L = T @ (-np.linalg.solve(P_s, Y.value))  # eq (15), back to physical coordinates
     Ti = np.linalg.inv(T)
-    design = ObserverDesign(
-        L=L,
-        P=Ti.T @ P_s @ Ti,
-        gamma=float(gamma.value),
-        poles=np.linalg.eigvals(model.A - L @ model.C),
-        hinf_norm=math.nan,
-        hinf_force=math.nan,
-        solver=solver,
-        solver_status=status,
-        solve_time=solve_time,
-        params=params,
-        settings=s,
-    )
+    design = solved_design(L, Ti.T @ P_s @ Ti, float(gamma.value),
+                           np.linalg.eigvals(model.A - L @ model.C), solver, status, solve_time,
+                           params, s)
     hinf, hinf_f = verify_continuous(design)
     return replace(design, hinf_norm=hinf, hinf_force=hinf_f)
 

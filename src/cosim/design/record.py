@@ -187,6 +187,17 @@ class ObserverDesign:
         return cls.from_dict(read_json(path, "design record", RecordError), str(path))
 
 
+def solved_design(L: np.ndarray, P: np.ndarray, gamma: float, poles: np.ndarray, solver: str,
+                  status: str, solve_time: float, params: Parameters, settings: DesignSettings,
+                  **schedule: np.ndarray) -> ObserverDesign:
+    """A solved design before its verification fills in its norms (NaN until then): the
+    record :mod:`cosim.design.lmi` and :mod:`cosim.design.discrete` both make. ``schedule``:
+    a duty schedule's ``schedule_duty``, ``schedule_L`` and ``schedule_gamma``."""
+    return ObserverDesign(L=L, P=P, gamma=gamma, poles=poles, hinf_norm=math.nan,
+                          hinf_force=math.nan, solver=solver, solver_status=status,
+                          solve_time=solve_time, params=params, settings=settings, **schedule)
+
+
 def _parse(data: dict[str, Any], source: str) -> ObserverDesign:
     try:
         version = data.get("version")
