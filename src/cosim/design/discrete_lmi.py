@@ -128,10 +128,10 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
     classical conditions; each P of its own makes the mixed design far less conservative.
     The norm conditions hold at every performance vertex (the worst is minimised); the
     other vertices ask for the decay only."""
-    n, m, p = plant.n, plant.C.shape[0], plant.cF.shape[0]
+    n, m = plant.n, plant.C.shape[0]
     G = cp.Variable((n, n))
     Y = cp.Variable((n, m))
-    cons = []
+    lmis = _Lmis(n)
     g: cp.Variable | float | None = None
     if method == "hinf":
         g = cp.Variable()
@@ -139,57 +139,19 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
         g = float(gamma_bound)  # a fixed bound: one variable fewer, better conditioned
     S = G + G.T
     traces = []
-
-    def lyap() -> cp.Variable:
-        P = cp.Variable((n, n), symmetric=True)
-        cons.append(P >> MARGIN * np.eye(n))
-        return P
-
     for k, (Ad, Bw, perf) in enumerate(zip(plant.Ad, plant.Bw, plant.perf, strict=True)):
         GA = G @ Ad - Y @ plant.C @ Ad  # G (I - K C) Ad
-        if not perf or (k == 0 and plant.r < 1.0):  # decay: (GA)^T (G+G^T-P)^-1 GA < r^2 P
-            Pd = lyap()
-            cons.append(_sym(cp.bmat([[plant.r**2 * Pd, GA.T], [GA, S - Pd]]))
-                        >> MARGIN * np.eye(2 * n))
+        if not perf or (k == 0 and plant.r < 1.0):
+            _decay(lmis, plant, GA, S)
         if not perf:
             continue
-        nb = Bw.shape[1] + m
         GB = cp.hstack([G @ Bw - Y @ plant.C @ Bw, -Y @ plant.Dv])
-        if isinstance(g, cp.Variable):  # discrete bounded-real lemma, gamma free
-            Pi = lyap()
-            M = cp.bmat([
-                [S - Pi, GA, GB, np.zeros((n, p))],
-                [GA.T, Pi, np.zeros((n, nb)), plant.cF.T],
-                [GB.T, np.zeros((nb, n)), g * np.eye(nb), np.zeros((nb, p))],
-                [np.zeros((p, n)), plant.cF, np.zeros((p, nb)), g * np.eye(p)],
-            ])
-            cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
-        elif g is not None:  # the same for a given gamma, normalised: ||T / gamma|| < 1
-            Pi = lyap()
-            r = 1.0 / math.sqrt(g)
-            M = cp.bmat([
-                [S - Pi, GA, r * GB, np.zeros((n, p))],
-                [GA.T, Pi, np.zeros((n, nb)), r * plant.cF.T],
-                [r * GB.T, np.zeros((nb, n)), np.eye(nb), np.zeros((nb, p))],
-                [np.zeros((p, n)), r * plant.cF, np.zeros((p, nb)), np.eye(p)],
-            ])
-            cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
-        if method in ("h2", "mixed"):  # H2: P >= observability Gramian, Z >= Bcl^T P Bcl
-            Z = cp.Variable((nb, nb), symmetric=True)
-            P2 = lyap()
-            cons.append(_sym(cp.bmat([[P2 - plant.cF.T @ plant.cF, GA.T], [GA, S - P2]]))
-                        >> MARGIN * np.eye(2 * n))
-            cons.append(_sym(cp.bmat([[Z, GB.T], [GB, S - P2]])) >> 0)
-            traces.append(cp.trace(Z))
-    if method == "hinf":
-        objective = g
-    elif len(traces) == 1:
-        objective = traces[0]
-    else:  # the worst H2 norm over the vertices
-        t = cp.Variable()
-        cons += [z <= t for z in traces]
-        objective = t
-    problem = cp.Problem(cp.Minimize(objective), cons)
+        if g is not None:
+            _bounded_real(lmis, plant, GA, GB, S, g)
+        if method in ("h2", "mixed"):
+            traces.append(_h2(lmis, plant, GA, GB, S))
+    problem = cp.Problem(cp.Minimize(_objective(lmis, g if method == "hinf" else None, traces)),
+                         lmis.cons)
     status = _solve_problem(problem, solver, method, plant.retry)
     if status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) or G.value is None:
         raise DesignError(
@@ -199,6 +161,77 @@ def _solve(plant: _DiscretePlant, method: str, gamma_bound: float | None, solver
                                                     else " (lower decay)"))
     value = float(g.value) if isinstance(g, cp.Variable) else float(problem.value)
     return value, (np.asarray(G.value), np.asarray(Y.value)), status
+
+
+class _Lmis:
+    """The constraints of one problem, in the order they are made."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.cons: list[cp.Constraint] = []
+
+    def lyapunov(self) -> cp.Variable:
+        """A Lyapunov matrix of its own for one condition, P > 0."""
+        P = cp.Variable((self.n, self.n), symmetric=True)
+        self.cons.append(P >> MARGIN * np.eye(self.n))
+        return P
+
+
+def _decay(lmis: _Lmis, plant: _DiscretePlant, GA: cp.Expression, S: cp.Expression) -> None:
+    """The decay by r per sample: (GA)^T (G+G^T-P)^-1 GA < r^2 P."""
+    n = plant.n
+    Pd = lmis.lyapunov()
+    lmis.cons.append(_sym(cp.bmat([[plant.r**2 * Pd, GA.T], [GA, S - Pd]]))
+                     >> MARGIN * np.eye(2 * n))
+
+
+def _bounded_real(lmis: _Lmis, plant: _DiscretePlant, GA: cp.Expression, GB: cp.Expression,
+                  S: cp.Expression, g: cp.Variable | float) -> None:
+    """The discrete bounded-real lemma: gamma ``g`` free (a variable), or given and the
+    condition normalised (||T / gamma|| < 1)."""
+    n, nb, p = plant.n, GB.shape[1], plant.cF.shape[0]
+    Pi = lmis.lyapunov()
+    if isinstance(g, cp.Variable):
+        M = cp.bmat([
+            [S - Pi, GA, GB, np.zeros((n, p))],
+            [GA.T, Pi, np.zeros((n, nb)), plant.cF.T],
+            [GB.T, np.zeros((nb, n)), g * np.eye(nb), np.zeros((nb, p))],
+            [np.zeros((p, n)), plant.cF, np.zeros((p, nb)), g * np.eye(p)],
+        ])
+    else:
+        r = 1.0 / math.sqrt(g)
+        M = cp.bmat([
+            [S - Pi, GA, r * GB, np.zeros((n, p))],
+            [GA.T, Pi, np.zeros((n, nb)), r * plant.cF.T],
+            [r * GB.T, np.zeros((nb, n)), np.eye(nb), np.zeros((nb, p))],
+            [np.zeros((p, n)), r * plant.cF, np.zeros((p, nb)), np.eye(p)],
+        ])
+    lmis.cons.append(_sym(M) >> MARGIN * np.eye(M.shape[0]))
+
+
+def _h2(lmis: _Lmis, plant: _DiscretePlant, GA: cp.Expression, GB: cp.Expression,
+        S: cp.Expression) -> cp.Expression:
+    """The H2 conditions, P >= the observability Gramian and Z >= Bcl^T P Bcl; returns
+    trace(Z), the bound of the squared norm."""
+    n, nb = plant.n, GB.shape[1]
+    Z = cp.Variable((nb, nb), symmetric=True)
+    P2 = lmis.lyapunov()
+    lmis.cons.append(_sym(cp.bmat([[P2 - plant.cF.T @ plant.cF, GA.T], [GA, S - P2]]))
+                     >> MARGIN * np.eye(2 * n))
+    lmis.cons.append(_sym(cp.bmat([[Z, GB.T], [GB, S - P2]])) >> 0)
+    return cp.trace(Z)
+
+
+def _objective(lmis: _Lmis, gamma: cp.Variable | None, traces: list[cp.Expression]
+               ) -> cp.Expression:
+    """What is minimised: gamma (hinf), else the worst H2 bound over the vertices."""
+    if gamma is not None:
+        return gamma
+    if len(traces) == 1:
+        return traces[0]
+    t = cp.Variable()
+    lmis.cons += [z <= t for z in traces]
+    return t
 
 
 #: Solver settings tried in turn when the defaults fail: CLARABEL's equilibration iterated
