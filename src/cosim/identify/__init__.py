@@ -3,8 +3,16 @@
 - :mod:`cosim.identify.plant` — the QoVPlant FMU stepped over a recording's road and duty;
 - :mod:`cosim.identify.models` — the damper structures a fit can take (tanh, tanh with the lag
   on the field, Bouc-Wen, Spencer) and what each fits;
-- :mod:`cosim.identify.fit` — the recording's checks and split, the output-error least-squares
-  fit, standard errors, correlations, identifiability warnings, the ranking;
+- :mod:`cosim.identify.recording` — the recording's checks and split into a fit and a
+  validation part;
+- :mod:`cosim.identify.nuisances` — what a fit adjusts beside the parameters: the duty's delay
+  and the plant's initial state;
+- :mod:`cosim.identify.search` — one candidate's least-squares problem: its coordinates
+  (logarithms, bounded) and its weighted residual;
+- :mod:`cosim.identify.fit` — the output-error least-squares fit, standard errors,
+  correlations, the ranking;
+- :mod:`cosim.identify.identifiability` — the fit's warnings: values at a bound, parameters
+  the data do not determine, confounded pairs, residuals far from white;
 - :mod:`cosim.identify.uncertainty` — standard errors that hold when the residuals are
   coloured (autocorrelation-consistent), profile intervals, confounded combinations;
 - :mod:`cosim.identify.independent` — recordings of an independent quarter car (not the

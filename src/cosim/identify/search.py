@@ -1,0 +1,140 @@
+"""One candidate's least-squares problem: the coordinates it is searched in (the logarithms of
+the parameters, each within a factor :data:`BOUND_FACTOR` of its start; the nuisances
+linearly, in their scale) and its weighted residual over the fit part.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cosim.identify.models import VEHICLE_PARAMETERS, Candidate
+from cosim.identify.nuisances import (
+    DUTY_DELAY,
+    INITIAL_STATE,
+    MAX_DUTY_DELAY,
+    NUISANCE,
+    duty_lead,
+)
+from cosim.identify.plant import OUTPUTS, PlantSimulator, SimulationError
+from cosim.identify.recording import CHANNELS, Data, IdentificationError, initial_bounds
+from cosim.vehicle.params import Parameters
+
+#: Each parameter is searched within [start / BOUND_FACTOR, start * BOUND_FACTOR] (chosen: an
+#: order of magnitude either way; unbounded, a wrong structure drives a_vel to 1e40, where the
+#: tanh is a sign function and the plant's sub-steps take minutes a simulation). A value
+#: that ends on a bound is reported.
+BOUND_FACTOR = 10.0
+
+
+class Search:
+    """The fitted quantities of one candidate, their start values and the search's
+    coordinates x: a parameter p = p0 e^x, a nuisance p = p0 x (p0 its scale)."""
+
+    def __init__(self, data: Data, base: Parameters, cand: Candidate, fit_vehicle: bool,
+                 u_delay: float | None, initial: dict[str, float] | None,
+                 begin: dict[str, float] | None) -> None:
+        self.cand = cand
+        self.fixed = {**cand.plant_values(base), **(initial or {})}
+        fixed = self.fixed
+        self.delay = delay = data.u_delay if u_delay is None else u_delay
+        self.names = names = (cand.free + (VEHICLE_PARAMETERS if fit_vehicle else ())
+                              + ((DUTY_DELAY,) if delay is None else ())
+                              + (tuple(INITIAL_STATE) if initial is None and cand.observer
+                                 and data.first == 0 else ()))
+        self.start = start = {n: (begin or {}).get(n, 0.0) if n in NUISANCE
+                              else float(fixed[n]) for n in names}
+        for n, v in start.items():
+            if n not in NUISANCE and not v > 0:
+                raise IdentificationError(f"--params: the start value of {n} is {v!r}; the "
+                                          "fit needs positive start values")
+        # log parameters, except the nuisance ones: linear, in their scale (the delay's:
+        # samples)
+        self.linear = np.array([n in NUISANCE for n in names])
+        dt = data.spacing
+        self.scale = scale = {DUTY_DELAY: dt, **{n: v[0] for n, v in INITIAL_STATE.items()}}
+        reach = {DUTY_DELAY: (-duty_lead(dt), MAX_DUTY_DELAY),
+                 **{n: (-b, b) for n, b in initial_bounds(data).items()}}
+        self.p0 = np.array([scale[n] if n in NUISANCE else start[n] for n in names])
+        self.bound = bound = math.log(BOUND_FACTOR)
+        self.lower = np.array([reach[n][0] / scale[n] if n in NUISANCE else -bound
+                               for n in names])
+        self.upper = np.array([reach[n][1] / scale[n] if n in NUISANCE else bound
+                               for n in names])
+
+    def x0(self) -> np.ndarray:
+        """The start values' coordinates."""
+        return np.array([self.start[n] / self.scale[n] if n in NUISANCE else 0.0
+                         for n in self.names])
+
+    def values_of(self, x: np.ndarray) -> np.ndarray:
+        linear, p0 = self.linear, self.p0
+        return np.where(linear, p0 * x, p0 * np.exp(np.where(linear, 0.0, x)))
+
+    def value_at(self, i: int, xi: float) -> float:
+        return float(self.p0[i] * xi) if self.linear[i] else float(self.p0[i] * math.exp(xi))
+
+    def plant(self, x: np.ndarray) -> dict[str, float | int]:
+        """Every plant parameter at x."""
+        fixed = self.fixed
+        v = dict(zip(self.names, self.values_of(x).tolist(), strict=True))
+        v.pop(DUTY_DELAY, None)  # a timing, not a plant parameter
+        out = {**fixed, **v}
+        for name, src in self.cand.tied:
+            # the ratio first: 1.0 keeps the two equal to the last bit (the plant refuses
+            # |gamma| > beta)
+            out[name] = out[src] * (float(fixed[name]) / float(fixed[src]))
+        return out
+
+    def delay_of(self, x: np.ndarray) -> float:
+        """s, when the duty acts after its sample at x (fitted or given)."""
+        if self.delay is None:
+            return float(self.values_of(x)[self.names.index(DUTY_DELAY)])
+        return self.delay
+
+
+class Residual:
+    """The weighted residual of a search over the fit part (a ranking fit's: at most
+    ``ranking_seconds`` of it), from its first fitted sample."""
+
+    def __init__(self, sim: PlantSimulator, data: Data, search: Search,
+                 ranking_seconds: float) -> None:
+        self.sim, self.data, self.search = sim, data, search
+        first = self.first = data.first
+        nf = data.n_fit
+        if not search.cand.observer:
+            nf = min(nf, int(np.searchsorted(data.time, data.time[first] + ranking_seconds)))
+        self.nf = nf
+        self.cols = {c: OUTPUTS.index(CHANNELS[c]) for c in data.measured}
+        self.meas = {c: v[first:nf] for c, v in data.measured.items()}
+        self.part = slice(0, nf)
+        self.spread = {c: max(float(np.std(v)), 1e-300) for c, v in self.meas.items()}
+
+    def simulate(self, x: np.ndarray, part: slice) -> np.ndarray:
+        """The plant's outputs at x over ``part`` of the recording."""
+        data, search = self.data, self.search
+        return self.sim.run(search.plant(x), data.time[part], data.z_r[part], data.u[part],
+                            road=data.road, u_delay=search.delay_of(x))
+
+    def fitted(self, x: np.ndarray) -> np.ndarray:
+        """The outputs at x that the residual compares (from the first fitted sample)."""
+        return self.simulate(x, self.part)[self.first:]
+
+    def scaled(self, out: np.ndarray, sigma: dict[str, float]) -> np.ndarray:
+        """The weighted residual of simulated outputs (from the first fitted sample)."""
+        meas, cols = self.meas, self.cols
+        r = np.concatenate([(out[:, cols[c]] - meas[c]) / sigma[c] for c in meas])
+        return r if np.all(np.isfinite(r)) else np.full(r.shape, 1e10)
+
+    def __call__(self, x: np.ndarray, sigma: dict[str, float]) -> np.ndarray:
+        try:
+            out = self.fitted(x)
+        except SimulationError:
+            out = np.full((self.nf - self.first, len(OUTPUTS)), np.nan)
+        return self.scaled(out, sigma)
+
+    def rms(self, out: np.ndarray) -> dict[str, float]:
+        """Each channel's RMS residual of ``out``."""
+        return {c: float(np.sqrt(np.mean((out[:, self.cols[c]] - self.meas[c]) ** 2)))
+                for c in self.meas}
