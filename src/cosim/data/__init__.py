@@ -11,7 +11,8 @@ In a checkout these are the top-level ``models/`` and ``fmu_src/`` folders, whic
 ``pyproject.toml`` maps into the package, so the wheel and an editable install find them
 the same way. The C build needs real files: :func:`on_disk` gives a folder on disk even
 when the package is imported from an archive. :mod:`cosim.data.tomlfile` reads parameter
-files, scenarios and sweep specs with one-line errors; :mod:`cosim.data.output` writes result
+files, scenarios and sweep specs with one-line errors, and :mod:`cosim.data.fields` reads
+their typed fields (every format's one reader); :mod:`cosim.data.output` writes result
 files atomically under a folder lock and reads input files of bounded size;
 :mod:`cosim.data.processes` says how the package's worker processes meet signals;
 :mod:`cosim.data.shape` bounds a TOML or JSON text's depth, keys and size before it is

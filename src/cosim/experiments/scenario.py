@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data import scenario_dir
+from cosim.data.fields import FieldReader
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
 from cosim.vehicle.dampers import plant_defaults
@@ -208,92 +209,31 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any] | None,
         node[key] = value
 
 
-class _Reader:
+class _Reader(FieldReader):
     """Reads one scenario table by table, naming file and field in every error."""
 
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
-        self.path = path
-        self.raw = raw
-        known = {"scenario", "road", "pwm", "plant", "observer", "design", "sensors",
-                 "controller"}
-        for key in raw:
-            if key not in known:
-                self.fail(key, f"a known section ({', '.join(sorted(known))})")
-
-    def fail(self, field_: str, expected: str, got: Any = ...) -> None:
-        tail = "" if got is ... else f", got {got!r}"
-        raise ScenarioError(f"{self.path}: field {field_}: expected {expected}{tail}")
-
-    def section(self, name: str, required: bool = True) -> dict[str, Any]:
-        sec = self.raw.get(name)
-        if sec is None and not required:
-            return {}
-        if not isinstance(sec, dict):
-            self.fail(name, "a [" + name + "] table")
-        return sec
-
-    def number(self, sec: dict[str, Any], where: str, key: str, *, minimum: float | None = None,
-               strict: bool = False, default: Any = ..., integer: bool = False,
-               maximum: float | None = None) -> Any:
-        fld = f"{where}.{key}"
-        if key not in sec:
-            if default is ...:
-                self.fail(fld, "a value (field is missing)")
-            return default
-        v = sec[key]
-        kind = "an integer" if integer else "a number"
-        if isinstance(v, bool) or not isinstance(v, int | float) or (
-                integer and not isinstance(v, int)):
-            self.fail(fld, kind, v)
-        if not math.isfinite(v):
-            self.fail(fld, "a finite number", v)
-        if minimum is not None and (v <= minimum if strict else v < minimum):
-            self.fail(fld, f"{kind} {'>' if strict else '>='} {minimum:g}", v)
-        if integer and maximum is None:
-            maximum = INT32[1]  # an FMI Integer
-        if maximum is not None and v > maximum:
-            if integer:
-                self.fail(fld, f"{kind} <= {maximum} (an FMI Integer has 32 bits)", v)
-            self.fail(fld, f"{kind} <= {maximum:g} (plausibility limit)", v)
-        return int(v) if integer else float(v)
-
-    def choice(self, sec: dict[str, Any], where: str, key: str, allowed: Any,
-               default: Any = ...) -> str:
-        fld = f"{where}.{key}"
-        if key not in sec:
-            if default is ...:
-                self.fail(fld, f"one of {list(allowed)} (field is missing)")
-            return default
-        if sec[key] not in allowed:
-            self.fail(fld, f"one of {list(allowed)}", sec[key])
-        return str(sec[key])
+        super().__init__(path, raw, ScenarioError,
+                         integers=(INT32, "an FMI Integer has 32 bits"))
+        self.sections(sorted({"scenario", "road", "pwm", "plant", "observer", "design",
+                              "sensors", "controller"}))
 
     def vector(self, sec: dict[str, Any], where: str, key: str,
                limits: list[tuple[float, float]]) -> list[float]:
         """A state [z_def, dz_s, t_def, dz_us, F_ER], each inside its FMU's limits."""
-        fld = f"{where}.{key}"
-        v = sec.get(key)
-        if not isinstance(v, list) or len(v) != 5:
-            self.fail(fld, "a list of 5 numbers [z_def m, dz_s m/s, t_def m, dz_us m/s, "
-                      "F_ER N]", v)
-        out = [self.number({key: x}, where, key) for x in v]
+        out = self.numbers(sec, where, key, 5, "a list of 5 numbers [z_def m, dz_s m/s, "
+                           "t_def m, dz_us m/s, F_ER N]")
         for k, (x, (lo, hi)) in enumerate(zip(out, limits, strict=True)):
             if not lo <= x <= hi:
-                self.fail(f"{fld}[{k}]", f"a value in [{lo:g}, {hi:g}] (plausibility limit)", x)
+                self.fail(f"{where}.{key}[{k}]",
+                          f"a value in [{lo:g}, {hi:g}] (plausibility limit)", x)
         return out
-
-    def unknown(self, sec: dict[str, Any], where: str, allowed: set[str]) -> None:
-        for key in sec:
-            if key not in allowed:
-                self.fail(f"{where}.{key}", f"one of the known fields {sorted(allowed)}")
 
     def scenario(self) -> Scenario:
         sc = self.section("scenario")
         self.unknown(sc, "scenario", {"description", "test", "duration", "step",
                                       "metric_start", "params", "sample_time"})
-        desc = sc.get("description")
-        if not isinstance(desc, str) or not desc.strip():
-            self.fail("scenario.description", "a non-empty string", desc)
+        desc = self.text(sc, "scenario", "description")
         if any(ord(c) < 32 or ord(c) == 127 for c in desc):  # it titles figures and tables
             self.fail("scenario.description", "one line of text without control characters",
                       desc)
@@ -466,9 +406,8 @@ class _Reader:
             self.fail("plant.damper_lag", "'field' with damper = 'spencer' (Spencer's model "
                       "lags the field)", "force")
         out["tyre_liftoff"] = int(self.boolean(sec, "plant", "tyre_liftoff", False))
-        overrides = sec.get("params", {})
-        if not isinstance(overrides, dict):
-            self.fail("plant.params", "a table of Table 1 parameter values", overrides)
+        overrides = self.table(sec.get("params", {}), "plant.params",
+                               "a table of Table 1 parameter values")
         values = {}
         for key in overrides:
             if key not in MODEL_PARAMETERS:
@@ -483,12 +422,6 @@ class _Reader:
             out.update(plant_defaults(plant_params))
         return out, plant_params
 
-    def boolean(self, sec: dict[str, Any], where: str, key: str, default: bool) -> bool:
-        v = sec.get(key, default)
-        if not isinstance(v, bool):
-            self.fail(f"{where}.{key}", "true or false", v)
-        return v
-
     def sensors(self, step: float) -> dict[str, dict[str, float | int]] | None:
         """SensorChain parameters of the two channels, or None without a [sensors] section."""
         sec = self.section("sensors", required=False)
@@ -497,16 +430,12 @@ class _Reader:
         self.unknown(sec, "sensors", set(_SENSOR_FIELDS))
         chans: list[dict[str, float | int]] = [{}, {}]
         for key, (default, per_channel) in _SENSOR_FIELDS.items():
-            fld = f"sensors.{key}"
-            v = sec.get(key, default)
             if per_channel:
-                if not isinstance(v, list) or len(v) != 2:
-                    self.fail(fld, "a list of 2 numbers [acc_s, acc_us]", v)
-                vals = [self.number({key: x}, "sensors", key,
-                                    minimum=None if key == "bias" else 0.0,
+                vals = self.numbers(sec, "sensors", key, 2, "a list of 2 numbers [acc_s, acc_us]",
+                                    default, minimum=None if key == "bias" else 0.0,
                                     maximum=(_NOISE_STD_MAX if key == "noise_std" else
                                              _SCALE_MAX if key == "scale" else None),
-                                    strict=key == "adc_range") for x in v]
+                                    strict=key == "adc_range")
             elif isinstance(default, bool):
                 vals = [int(self.boolean(sec, "sensors", key, default))] * 2
             elif isinstance(default, int):
@@ -515,7 +444,7 @@ class _Reader:
                 vals = [self.number(sec, "sensors", key, minimum=1 if key == "adc_bits" else 0,
                                     maximum=top, default=default, integer=True)] * 2
                 if key == "adc_bits" and vals[0] > 32:
-                    self.fail(fld, "an ADC resolution of 1 to 32 bits", vals[0])
+                    self.fail("sensors.adc_bits", "an ADC resolution of 1 to 32 bits", vals[0])
             else:
                 vals = [self.number(sec, "sensors", key, minimum=0.0,
                                     strict=key != "delay", default=default)] * 2
