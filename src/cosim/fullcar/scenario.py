@@ -37,6 +37,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from cosim.data.fields import FieldReader, is_finite
 from cosim.data.tomlfile import read_toml
 from cosim.experiments.scenario import (
     SCENARIO_DIR,
@@ -151,40 +152,21 @@ def load_car_scenario(name_or_path: str | Path,
     return _CarReader(path, raw).scenario()
 
 
-class _CarReader:
+class _CarReader(FieldReader):
+    """Reads the car's part of a four-corner file; the rest goes to the quarter car's rules."""
+
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
-        self.path = path
-        self.raw = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
-
-    def fail(self, field_: str, expected: str, got: Any = ...) -> None:
-        tail = "" if got is ... else f", got {got!r}"
-        raise ScenarioError(f"{self.path}: field {field_}: expected {expected}{tail}")
-
-    def number(self, sec: dict[str, Any], where: str, key: str, default: Any = ...) -> Any:
-        if key not in sec:
-            if default is ...:
-                self.fail(f"{where}.{key}", "a value (field is missing)")
-            return default
-        v = sec.pop(key)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
-                or v <= 0:
-            self.fail(f"{where}.{key}", "a finite number > 0", v)
-        return float(v)
+        super().__init__(path, {k: (dict(v) if isinstance(v, dict) else v)
+                                for k, v in raw.items()}, ScenarioError)
 
     def scenario(self) -> CarScenario:
         raw = self.raw
         sc = raw.get("scenario")
         if not isinstance(sc, dict) or sc.pop("kind", None) != KIND:
             self.fail("scenario.kind", f"{KIND!r} (a four-corner scenario)")
-        vehicle_sec = raw.pop("vehicle", {})
-        if not isinstance(vehicle_sec, dict):
-            self.fail("vehicle", "a [vehicle] table")
-        road = raw.get("road")
-        if not isinstance(road, dict):
-            self.fail("road", "a [road] table")
-        sides = road.pop("sides", "both")
-        if sides not in SIDES:
-            self.fail("road.sides", f"one of {list(SIDES)}", sides)
+        vehicle_sec = self.table(raw.pop("vehicle", {}), "vehicle")
+        road = self.section("road")
+        sides = self.choice(road, "road", "sides", SIDES, default="both", pop=True)
         decay = road.pop("coherence_decay", None)
         profile = road.get("profile")
         speed, rear_delay = None, None
@@ -201,28 +183,21 @@ class _CarReader:
                           "/ speed later) or road.rear_delay (s; 0: a four-post rig moving "
                           "every wheel at once)")
             if "speed" in road:
-                speed = self.number(road, "road", "speed")
+                speed = self.positive(road, "road", "speed", pop=True)
             else:
-                delay = road.pop("rear_delay")
-                if isinstance(delay, bool) or not isinstance(delay, int | float) or not (
-                        math.isfinite(delay) and delay >= 0):
-                    self.fail("road.rear_delay", "a delay >= 0 in s", delay)
-                rear_delay = float(delay)
-        plant = raw.setdefault("plant", {})
-        if not isinstance(plant, dict):
-            self.fail("plant", "a [plant] table")
+                rear_delay = float(self.checked(road, "road", "rear_delay",
+                                                lambda v: is_finite(v) and v >= 0,
+                                                "a delay >= 0 in s", pop=True))
+        plant = self.table(raw.setdefault("plant", {}), "plant")
         x0 = plant.setdefault("x0", [0.0] * 5)
         if isinstance(x0, list) and any(x != 0 for x in x0):
             self.fail("plant.x0", "[0, 0, 0, 0, 0]: the car starts at rest on its roads", x0)
-        plant_vehicle = plant.pop("vehicle", {})
-        if not isinstance(plant_vehicle, dict):
-            self.fail("plant.vehicle", "a [plant.vehicle] table")
+        plant_vehicle = self.table(plant.pop("vehicle", {}), "plant.vehicle")
         masses_in_plant = [k for k in ("m_s", "m_us") if k in plant.get("params", {})]
         base = scenario_from_table(self.path, raw)  # every quarter-car rule, this file named
         if speed is None and rear_delay is None:  # an ISO road: its own speed, validated
             speed = float(base.road["speed"])
-        if decay is not None and (isinstance(decay, bool) or not isinstance(decay, int | float)
-                                  or not math.isfinite(decay) or decay < 0):
+        if decay is not None and not (is_finite(decay) and decay >= 0):
             self.fail("road.coherence_decay", "a finite number >= 0", decay)
         nominal, plant_car = self.vehicles(vehicle_sec, base, masses_in_plant)
         if plant_vehicle:  # the plant's car differs from the observers' (a rig-like car)
@@ -261,8 +236,7 @@ class _CarReader:
         known = {*GEOMETRY, "m_s", "m_us"}
         changes: dict[str, Any] = {}
         for key, value in sec.items():
-            if key not in known:
-                self.fail(f"{where}.{key}", f"one of the known fields {sorted(known)}")
+            self.unknown([key], where, known)  # key by key: the first bad field fails
             if key in ("m_s", "m_us"):
                 if key in masses_in_plant:
                     self.fail(f"{where}.{key}", f"no value beside plant.params.{key} (give "
@@ -276,8 +250,7 @@ class _CarReader:
         return changes
 
     def mass(self, fld: str, value: Any) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
-                value):
+        if not is_finite(value):
             self.fail(fld, "a finite number", value)
         if value <= 0:
             what = "an inertia" if ".I_" in fld else "a mass" if ".m_" in fld else "a length"
