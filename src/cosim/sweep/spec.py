@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from cosim.data import sweep_dir
+from cosim.data.fields import FieldReader, is_finite, is_whole
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
 from cosim.experiments.scenario import (
@@ -252,41 +253,21 @@ def draw(seed: int, k: int, axis: Axis) -> Value:
     return float(rng.uniform(a, b))
 
 
-class _SpecReader:
+class _SpecReader(FieldReader):
     """Reads a spec table by table; every error names the file and the field."""
 
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
-        self.path = path
-        self.raw = raw
-        for key in raw:
-            if key not in ("sweep", "set", "grid", "random"):
-                self.fail(key, "a known section (sweep, set, grid, random)")
-
-    def fail(self, fld: str, expected: str, got: Any = ...) -> None:
-        tail = "" if got is ... else f", got {got!r}"
-        raise SweepSpecError(f"{self.path}: field {fld}: expected {expected}{tail}")
-
-    def table(self, name: str, required: bool = False) -> dict[str, Any]:
-        sec = self.raw.get(name, None if required else {})
-        if not isinstance(sec, dict):
-            self.fail(name, f"a [{name}] table")
-        return sec
+        super().__init__(path, raw, SweepSpecError)
+        self.sections(("sweep", "set", "grid", "random"))
 
     def spec(self) -> SweepSpec:
-        sw = self.table("sweep", required=True)
-        allowed = {"description", "scenarios", "duration", "algorithm"}
-        for key in sw:
-            if key not in allowed:
-                self.fail(f"sweep.{key}", f"one of the known fields {sorted(allowed)}")
-        desc = sw.get("description", "")
-        if not isinstance(desc, str):
-            self.fail("sweep.description", "a string", desc)
-        algorithm = sw.get("algorithm", "gauss-seidel")
-        if algorithm not in ALGORITHMS:
-            self.fail("sweep.algorithm", f"one of {list(ALGORITHMS)}", algorithm)
+        sw = self.section("sweep")
+        self.unknown(sw, "sweep", {"description", "scenarios", "duration", "algorithm"})
+        desc = self.text(sw, "sweep", "description", "", empty=True)
+        algorithm = self.choice(sw, "sweep", "algorithm", ALGORITHMS, default="gauss-seidel")
         duration = self.duration(sw)
         scenarios = tuple(self.scenario(ref, duration) for ref in self.scenario_refs(sw))
-        rnd = self.table("random")
+        rnd = self.section("random", required=False)
         samples, seed = self.samples(rnd)
         fixed = {name: self.fixed_value(name, v, scenarios) for name, v in self.flat("set").items()}
         grid = tuple(self.grid_axis(n, v, scenarios) for n, v in self.flat("grid").items())
@@ -329,25 +310,25 @@ class _SpecReader:
         d = sw.get("duration")
         if d is None:
             return None
-        if not _finite(d) or not d > 0:
+        if not is_finite(d) or not d > 0:
             self.fail("sweep.duration", "a duration > 0 in s", d)
         return float(d)
 
     def samples(self, rnd: dict[str, Any]) -> tuple[int, int]:
         has_params = any(k not in ("samples", "seed") for k in rnd)
         samples = rnd.get("samples", 1 if not has_params else None)
-        if not _whole(samples, 1) or samples > _MAX_ROWS:
+        if not is_whole(samples, 1) or samples > _MAX_ROWS:
             self.fail("random.samples", f"an integer in [1, {_MAX_ROWS}] (number of draws per "
                       "grid point)", samples)
         seed = rnd.get("seed", 0 if not has_params else None)
-        if not _whole(seed, 0):
+        if not is_whole(seed, 0):
             self.fail("random.seed", "an integer >= 0 (seed of the draws)", seed)
         return samples, seed
 
     def flat(self, section: str) -> dict[str, Any]:
         """``"plant.tau" = ...`` and ``plant.tau = ...`` (a nested table) alike."""
         out: dict[str, Any] = {}
-        for key, value in self.table(section).items():
+        for key, value in self.section(section, required=False).items():
             if section == "random" and key in ("samples", "seed"):
                 out[key] = value
             elif "." in key:
@@ -399,7 +380,7 @@ class _SpecReader:
             if not isinstance(v, str) or v not in ISO_CLASSES or len(v) != 1:
                 self.fail(fld, f"an ISO 8608 class letter in {ISO_CLASSES}", v)
             return ISO_CLASSES.index(v) + 1
-        if not _finite(v):
+        if not is_finite(v):
             self.fail(fld, "a finite number", v)
         if kind == "int":
             if float(v) != round(v):
@@ -431,14 +412,12 @@ class _SpecReader:
             self.fail(fld, "a table {start, stop, num[, log]}", v)
         start, stop, num = v["start"], v["stop"], v["num"]
         for k, x in (("start", start), ("stop", stop)):
-            if not _finite(x):
+            if not is_finite(x):
                 self.fail(f"{fld}.{k}", "a finite number", x)
-        if not _whole(num, 1) or num > _MAX_ROWS:
+        if not is_whole(num, 1) or num > _MAX_ROWS:
             self.fail(f"{fld}.num", f"an integer in [1, {_MAX_ROWS}] (the rows of a sweep, at "
                       "most)", num)
-        log = v.get("log", False)
-        if not isinstance(log, bool):
-            self.fail(f"{fld}.log", "true or false", log)
+        log = self.boolean(v, fld, "log", False)
         if log and not (start > 0 and stop > 0):
             self.fail(f"{fld}.start", "start > 0 and stop > 0 for a log grid", start)
         space = np.geomspace if log else np.linspace
@@ -450,7 +429,7 @@ class _SpecReader:
         if not isinstance(v, dict) or len(v) != 1 or next(iter(v)) not in DISTRIBUTIONS:
             self.fail(fld, f"one distribution {{{' | '.join(DISTRIBUTIONS)} = [a, b]}}", v)
         dist, ab = next(iter(v.items()))
-        if not isinstance(ab, list) or len(ab) != 2 or not all(_finite(x) for x in ab):
+        if not isinstance(ab, list) or len(ab) != 2 or not all(is_finite(x) for x in ab):
             self.fail(f"{fld}.{dist}", "two finite numbers [a, b]", ab)
         a, b = float(ab[0]), float(ab[1])
         if (dist == "integers") != (kind == "int"):
@@ -488,12 +467,3 @@ def _int_why(name: str) -> str:
 def _is_range(v: dict[str, Any]) -> bool:
     return {"start", "stop", "num"} <= set(v)
 
-
-def _finite(v: Any) -> bool:
-    """A finite TOML number (a boolean is not a number)."""
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _whole(v: Any, minimum: int) -> bool:
-    """A TOML integer >= ``minimum`` (a boolean is not one)."""
-    return isinstance(v, int) and not isinstance(v, bool) and v >= minimum
