@@ -13,12 +13,12 @@ noise settings. Every field is checked; an error names the file and the field.
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from cosim.data import robustness_dir
+from cosim.data.fields import FieldReader
 from cosim.data.tomlfile import read_toml
 from cosim.errors import CosimUserError
 from cosim.estimators import KINDS, NoiseSettings
@@ -27,6 +27,7 @@ from cosim.vehicle.design_settings import FIELDS
 #: The duty variants every suite has: "fixed", the scenario's own (fixed) duty; "scenario",
 #: whatever the scenario file says. The suite's [pwm.<name>] tables add the others.
 PWM_VARIANTS = ("fixed", "scenario")
+_TABLE = "a table"  # the suite's error for a value that is no table (it shows the value)
 
 
 class SuiteError(CosimUserError, ValueError):
@@ -108,54 +109,29 @@ def load_suite(name_or_path: str | Path | None = None) -> Suite:
     return _Reader(path, raw).suite()
 
 
-class _Reader:
+class _Reader(FieldReader):
+    """Reads the suite table by table; every error names the file and the field."""
+
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
-        self.path, self.raw = path, raw
+        super().__init__(path, raw, SuiteError)
         self.known(raw, "", {"suite", "pwm", "case", "ablation", "estimator"})
 
-    def fail(self, where: str, expected: str, got: Any = ...) -> None:
-        tail = "" if got is ... else f", got {got!r}"
-        raise SuiteError(f"{self.path}: field {where}: expected {expected}{tail}")
-
     def known(self, sec: dict[str, Any], where: str, allowed: set[str]) -> None:
-        for key in sec:
-            if key not in allowed:
-                self.fail(f"{where}{key}", f"one of {sorted(allowed)}")
-
-    def table(self, sec: Any, where: str) -> dict[str, Any]:
-        if not isinstance(sec, dict):
-            self.fail(where, "a table", sec)
-        return sec
-
-    def number(self, sec: dict[str, Any], where: str, key: str, default: Any = ...) -> float:
-        v = sec.get(key, default)
-        if v is ...:
-            self.fail(f"{where}.{key}", "a value (field is missing)")
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
-                or v <= 0:
-            self.fail(f"{where}.{key}", "a finite number > 0", v)
-        return float(v)
-
-    def text(self, sec: dict[str, Any], where: str, key: str) -> str:
-        v = sec.get(key)
-        if not isinstance(v, str) or not v.strip():
-            self.fail(f"{where}.{key}", "a non-empty string", v)
-        return v
+        """Every key of ``sec`` one of ``allowed`` (the suite's wording of the error)."""
+        self.unknown(sec, where, allowed, what="one of")
 
     def pwm_overrides(self) -> dict[str, tuple[str, dict[str, Any]]]:
         """{variant: (its name in case names, its scenario overrides)}."""
-        sec = self.table(self.raw.get("pwm", {}), "pwm")
+        sec = self.table(self.raw.get("pwm", {}), "pwm", _TABLE)
         out: dict[str, tuple[str, dict[str, Any]]] = {"fixed": ("fixed PWM", {}),
                                                       "scenario": ("scenario PWM", {})}
         for variant, table in sec.items():
             where = f"pwm.{variant}"
-            table = dict(self.table(table, where))
-            name = table.pop("name", f"{variant} PWM")
-            if not isinstance(name, str) or not name.strip():
-                self.fail(f"{where}.name", "a non-empty string", name)
+            table = dict(self.table(table, where, _TABLE))
+            name = self.text(table, where, "name", f"{variant} PWM", pop=True)
             if "controller" in table:
-                self.known(table, where + ".", {"controller"})
-                ctrl = self.table(table["controller"], f"{where}.controller")
+                self.known(table, where, {"controller"})
+                ctrl = self.table(table["controller"], f"{where}.controller", _TABLE)
                 out[variant] = (name, {"controller": {**ctrl, "force": "true"}})
             else:
                 out[variant] = (name, {"pwm": {"mode": "random", **table}})
@@ -174,28 +150,26 @@ class _Reader:
                     overrides={**pov, **extra, "scenario.sample_time": ts})
 
     def tuning_case(self, sec: Any, where: str) -> Case:
-        sec = self.table(sec, where)
-        self.known(sec, where + ".", {"scenario", "pwm", "sample_time"})
+        sec = self.table(sec, where, _TABLE)
+        self.known(sec, where, {"scenario", "pwm", "sample_time"})
         return self.case(sec, where, sec.get("pwm", "scenario"),
-                         self.number(sec, where, "sample_time"))
+                         self.positive(sec, where, "sample_time"))
 
     def cases(self) -> tuple[Case, ...]:
         out = []
         for i, sec in enumerate(self.raw.get("case", [])):
             where = f"case[{i}]"
-            sec = self.table(sec, where)
-            self.known(sec, where + ".", {"scenario", "pwm", "sample_time", "label",
+            sec = self.table(sec, where, _TABLE)
+            self.known(sec, where, {"scenario", "pwm", "sample_time", "label",
                                           "overrides"})
             pwms = sec.get("pwm", ["fixed"])
             times = sec.get("sample_time", [0.005])
             if not isinstance(pwms, list) or not isinstance(times, list):
                 self.fail(where, "pwm and sample_time as lists")
-            label = sec.get("label", "")
-            if not isinstance(label, str):
-                self.fail(f"{where}.label", "a string", label)
-            overrides = self.table(sec.get("overrides", {}), f"{where}.overrides")
+            label = self.text(sec, where, "label", "", empty=True)
+            overrides = self.table(sec.get("overrides", {}), f"{where}.overrides", _TABLE)
             for pwm, ts in itertools.product(pwms, times):
-                out.append(self.case(sec, where, pwm, self.number({"t": ts}, where, "t"),
+                out.append(self.case(sec, where, pwm, self.positive({"t": ts}, where, "t"),
                                      label, overrides))
         if not out:
             self.fail("case", "at least one [[case]]")
@@ -209,13 +183,13 @@ class _Reader:
         out = []
         for i, sec in enumerate(self.raw.get("ablation", [])):
             where = f"ablation[{i}]"
-            sec = self.table(sec, where)
-            self.known(sec, where + ".", {"scenario", "pwm", "sample_time", "remove"})
+            sec = self.table(sec, where, _TABLE)
+            self.known(sec, where, {"scenario", "pwm", "sample_time", "remove"})
             base = self.case(sec, where, sec.get("pwm", "fixed"),
-                             self.number(sec, where, "sample_time", 0.005))
-            remove = self.table(sec.get("remove"), where + ".remove")
+                             self.positive(sec, where, "sample_time", 0.005))
+            remove = self.table(sec.get("remove"), where + ".remove", _TABLE)
             for effect, overrides in remove.items():
-                overrides = self.table(overrides, f"{where}.remove.{effect}")
+                overrides = self.table(overrides, f"{where}.remove.{effect}", _TABLE)
                 out.append(Case(name=f"{base.name} without {effect}", scenario=base.scenario,
                                 overrides={**base.overrides, **overrides}, base=base.name,
                                 removed=effect))
@@ -225,23 +199,17 @@ class _Reader:
         out = []
         for i, sec in enumerate(self.raw.get("estimator", [])):
             where = f"estimator[{i}]"
-            sec = self.table(sec, where)
-            self.known(sec, where + ".", {"name", "label", "kind", "settings", "road",
+            sec = self.table(sec, where, _TABLE)
+            self.known(sec, where, {"name", "label", "kind", "settings", "road",
                                           "model_error", "baseline", "input_hold"})
-            kind = sec.get("kind")
-            if kind not in KINDS:
-                self.fail(f"{where}.kind", f"one of {list(KINDS)}", kind)
-            settings = self.table(sec.get("settings", {}), f"{where}.settings")
-            for key in settings:
-                if key not in FIELDS:
-                    self.fail(f"{where}.settings.{key}", f"a design setting {sorted(FIELDS)}")
+            kind = self.choice(sec, where, "kind", KINDS, default=None)
+            settings = self.table(sec.get("settings", {}), f"{where}.settings", _TABLE)
+            self.unknown(settings, f"{where}.settings", FIELDS, what="a design setting")
             noise = None
             if not KINDS[kind].designed:
-                noise = NoiseSettings(road=self.number(sec, where, "road"),
-                                      model_error=self.number(sec, where, "model_error"))
-            baseline = sec.get("baseline", False)
-            if not isinstance(baseline, bool):
-                self.fail(f"{where}.baseline", "true or false", baseline)
+                noise = NoiseSettings(road=self.positive(sec, where, "road"),
+                                      model_error=self.positive(sec, where, "model_error"))
+            baseline = self.boolean(sec, where, "baseline", False)
             hold = sec.get("input_hold", 1)
             if hold not in (0, 1) or isinstance(hold, bool):
                 self.fail(f"{where}.input_hold", "0 or 1", hold)
@@ -255,8 +223,8 @@ class _Reader:
         return tuple(out)
 
     def suite(self) -> Suite:
-        sec = self.table(self.raw.get("suite"), "suite")
-        self.known(sec, "suite.", {"description", "target_esr", "stretch_esr", "default",
+        sec = self.table(self.raw.get("suite"), "suite", _TABLE)
+        self.known(sec, "suite", {"description", "target_esr", "stretch_esr", "default",
                                    "tuning_cases", "figure_cases", "duty_bins"})
         bins = sec.get("duty_bins", [0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
         if (not isinstance(bins, list) or len(bins) < 2
@@ -281,8 +249,8 @@ class _Reader:
                       figures)
         return Suite(
             path=self.path, description=self.text(sec, "suite", "description"),
-            target_esr=self.number(sec, "suite", "target_esr"),
-            stretch_esr=self.number(sec, "suite", "stretch_esr"), default=default,
+            target_esr=self.positive(sec, "suite", "target_esr"),
+            stretch_esr=self.positive(sec, "suite", "stretch_esr"), default=default,
             tuning_cases=tuple(self.tuning_case(t, f"suite.tuning_cases[{i}]")
                                for i, t in enumerate(tuning)),
             cases=cases, ablations=self.ablations(), estimators=estimators,
