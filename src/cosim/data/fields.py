@@ -87,7 +87,7 @@ class FieldReader:
 
     def say(self, text: str) -> NoReturn:
         """Raise the format's error: ``<file>: text``."""
-        raise self.error(f"{self.path}: {text}")
+        raise self.error(f"{self.path}: {text}") from None
 
     def fail(self, field_: str, expected: str, got: Any = ...) -> NoReturn:
         """Raise the error naming the field, what was expected and (if given) what came."""
@@ -113,11 +113,11 @@ class FieldReader:
                                                    known=sorted(allowed)))
 
     def table(self, value: Any, field_: str, expected: str | None = None) -> dict[str, Any]:
-        """``value`` as the table ``field_``: else "a [field_] table", or ``expected`` with
-        the value that came."""
+        """``value`` as the table ``field_``: else the format's section error ("a [field_]
+        table", "section [field_] is missing"), or ``expected`` with the value that came."""
         if not isinstance(value, dict):
             if expected is None:
-                self.fail(field_, f"a [{field_}] table")
+                self.say(self.words.section.format(name=field_))
             self.fail(field_, expected, value)
         return value
 
