@@ -22,6 +22,7 @@ from cosim.vehicle.params import (
     field_entry,
     field_number,
     load_parameter_file,
+    reader,
 )
 
 #: The unit of each [car] entry.
@@ -49,10 +50,7 @@ def car_from_table(raw: dict[str, Any], src: str, params: Any) -> Vehicle:
     table = raw.get("car")
     if not isinstance(table, dict):
         raise ParameterError(f"{src}: section [car] must be a table")
-    unknown = sorted(set(table) - set(UNITS))
-    if unknown:
-        raise ParameterError(f"{src}: field car.{unknown[0]} is unknown; known: "
-                             f"{sorted(UNITS)}")
+    reader(src).unknown(sorted(table), "car", UNITS)  # the first unknown in name order
     values: dict[str, Any] = {"params": params}
     for name in GEOMETRY:
         values[name] = field_number(field_entry(raw, src, "car", name, UNITS[name]), src,

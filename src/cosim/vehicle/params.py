@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data import params_file
+from cosim.data.fields import MUST_BE, FieldReader, is_number
 from cosim.data.tomlfile import read_toml
 from cosim.errors import ParameterError
 from cosim.vehicle.design_settings import FIELDS, DesignSettings, settings_from
@@ -82,7 +83,7 @@ class Parameters:
         extra = set(data) - names
         if missing or extra:
             what = f"missing {sorted(missing)}" if missing else f"unknown {sorted(extra)}"
-            raise ParameterError(f"{source}: parameter set has {what} fields")
+            reader(source).say(f"parameter set has {what} fields")
         values = dict(data)
         values["dC"] = _noise_pair(data["dC"], source, "dC")
         for _, name, _, positive in _PHYSICAL:
@@ -145,20 +146,16 @@ _REQUIRED_DESIGN = ("alpha", "radius", "formulation", "performance")
 
 
 def _design(raw: dict[str, Any], src: str) -> DesignSettings:
-    table = raw.get("design")
-    if not isinstance(table, dict):
-        raise ParameterError(f"{src}: section [design] is missing")
+    fields_ = reader(src, raw)
+    table = fields_.section("design")
+    fields_.unknown(table, "design", FIELDS)
     values = {}
-    for name in table:
-        if name not in FIELDS:
-            raise ParameterError(f"{src}: field design.{name} is unknown; known: "
-                                 f"{sorted(FIELDS)}")
     for name, f in FIELDS.items():
         if name in table or name in _REQUIRED_DESIGN:
             values[name] = field_entry(raw, src, "design", name, f.unit)
 
     def fail(name: str, expected: str, got: Any) -> None:
-        raise ParameterError(f"{src}: field design.{name} must be {expected}, got {got!r}")
+        fields_.fail(f"design.{name}", expected, got)
 
     return settings_from(values, fail=fail)
 
@@ -168,21 +165,19 @@ def load_parameters(path: str | Path | None = None) -> Parameters:
     return load_parameter_file(path).params
 
 
+def reader(src: str, raw: dict[str, Any] | None = None) -> FieldReader:
+    """The field reader of parameter file ``src`` (its errors: "field x must be ...")."""
+    return FieldReader(src, raw if raw is not None else {}, ParameterError, MUST_BE)
+
+
 def field_entry(raw: dict[str, Any], src: str, section: str, name: str, unit: str) -> Any:
     """The value of a parameter-file entry ``{ value, unit, description }`` of [section],
     its unit and description checked; :class:`ParameterError` names the file and field."""
     field = f"{section}.{name}"
-    table = raw.get(section)
-    if not isinstance(table, dict):
-        raise ParameterError(f"{src}: section [{section}] is missing")
-    if name not in table:
-        raise ParameterError(f"{src}: field {field} is missing")
-    entry = table[name]
+    fields_ = reader(src, raw)
+    entry = fields_.take(fields_.section(section), section, name)
     if not isinstance(entry, dict) or "value" not in entry:
-        raise ParameterError(
-            f"{src}: field {field} must be a table {{ value = ..., unit = \"{unit}\", "
-            "description = ... }"
-        )
+        fields_.fail(field, f"a table {{ value = ..., unit = \"{unit}\", description = ... }}")
     got = entry.get("unit")
     if got != unit:
         raise ParameterError(f"{src}: field {field} has unit {got!r}, expected {unit!r}")
@@ -194,19 +189,20 @@ def field_entry(raw: dict[str, Any], src: str, section: str, name: str, unit: st
 def field_number(value: Any, src: str, field: str, positive: bool) -> float:
     """``value`` as a finite float, > 0 (``positive``) or >= 0; else :class:`ParameterError`
     naming the file and field."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(f"{src}: field {field} must be a number, got {value!r}")
+    fields_ = reader(src)
+    if not is_number(value):
+        fields_.fail(field, "a number", value)
     try:
         value = float(value)
     except OverflowError:  # an integer beyond the floats (a JSON record may hold one)
-        raise ParameterError(f"{src}: field {field} must be finite, got an integer of "
-                             f"{len(str(value))} digits") from None
+        fields_.say(f"field {field} must be finite, got an integer of {len(str(value))} "
+                    "digits")
     if not math.isfinite(value):
-        raise ParameterError(f"{src}: field {field} must be finite, got {value!r}")
+        fields_.fail(field, "finite", value)
     if positive and value <= 0.0:
-        raise ParameterError(f"{src}: field {field} must be > 0, got {value!r}")
+        fields_.fail(field, "> 0", value)
     if not positive and value < 0.0:
-        raise ParameterError(f"{src}: field {field} must be >= 0, got {value!r}")
+        fields_.fail(field, ">= 0", value)
     return value
 
 
@@ -227,6 +223,6 @@ def _check_duty(value: float, src: str, field: str) -> None:
 
 def _noise_pair(value: Any, src: str, field: str) -> tuple[float, float]:
     if not isinstance(value, list | tuple) or len(value) != 2:
-        raise ParameterError(f"{src}: field {field} must be a list of 2 numbers, got {value!r}")
+        reader(src).fail(field, "a list of 2 numbers", value)
     a, b = (field_number(v, src, field, True) for v in value)
     return (a, b)
