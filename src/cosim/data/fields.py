@@ -169,12 +169,12 @@ class FieldReader:
         if minimum is not None and (value <= minimum if strict else value < minimum):
             self.fail(field_, f"{kind} {'>' if strict else '>='} {minimum:g}", value)
         if integer:
-            self.integer_bounds(field_, value, minimum is None, maximum)
+            self._integer_bounds(field_, value, minimum is None, maximum)
         elif maximum is not None and value > maximum:
             self.fail(field_, f"{kind} <= {maximum:g} (plausibility limit)", value)
         return int(value) if integer else float(value)
 
-    def integer_bounds(self, field_: str, value: int, low: bool,
+    def _integer_bounds(self, field_: str, value: int, low: bool,
                        maximum: float | None = None) -> None:
         """``value`` <= ``maximum`` (default: the format's largest integer), and with
         ``low`` >= the format's smallest; the error says why the bound is there."""

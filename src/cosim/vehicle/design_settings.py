@@ -21,11 +21,11 @@ scenario's ``[design]`` gives plain values that override the parameter file's.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
+from cosim.data.fields import is_finite, is_number
 from cosim.vehicle.structure import (
     BUTTERWORTH,
     DAMPER_LAGS,
@@ -160,11 +160,11 @@ def check_value(name: str, value: Any, fail: Callable[[str, Any], None]) -> Any:
             fail("true or false", value)
         return value
     if f.rule == "count":
-        if (isinstance(value, bool) or not isinstance(value, int | float)
-                or value != int(value) or not 1 <= value <= MAX_SCHEDULE_POINTS):
+        if (not is_number(value) or value != int(value)
+                or not 1 <= value <= MAX_SCHEDULE_POINTS):
             fail(f"an integer in [1, {MAX_SCHEDULE_POINTS}]", value)
         return int(value)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not is_finite(value):
         fail("a finite number", value)
     if f.rule == "pos" and value <= 0.0:
         fail("a number > 0", value)
