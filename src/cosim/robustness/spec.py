@@ -13,6 +13,7 @@ noise settings. Every field is checked; an error names the file and the field.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -120,6 +121,14 @@ class _Reader(FieldReader):
         """Every key of ``sec`` one of ``allowed`` (the suite's wording of the error)."""
         self.unknown(sec, where, allowed, what="one of")
 
+    def entries(self, name: str, allowed: set[str]) -> Iterator[tuple[str, dict[str, Any]]]:
+        """(``name[i]``, its table) of every [[name]] entry, its keys checked as it comes."""
+        for i, sec in enumerate(self.raw.get(name, [])):
+            where = f"{name}[{i}]"
+            sec = self.table(sec, where, _TABLE)
+            self.known(sec, where, allowed)
+            yield where, sec
+
     def pwm_overrides(self) -> dict[str, tuple[str, dict[str, Any]]]:
         """{variant: (its name in case names, its scenario overrides)}."""
         sec = self.table(self.raw.get("pwm", {}), "pwm", _TABLE)
@@ -157,11 +166,8 @@ class _Reader(FieldReader):
 
     def cases(self) -> tuple[Case, ...]:
         out = []
-        for i, sec in enumerate(self.raw.get("case", [])):
-            where = f"case[{i}]"
-            sec = self.table(sec, where, _TABLE)
-            self.known(sec, where, {"scenario", "pwm", "sample_time", "label",
-                                          "overrides"})
+        for where, sec in self.entries("case", {"scenario", "pwm", "sample_time", "label",
+                                                 "overrides"}):
             pwms = sec.get("pwm", ["fixed"])
             times = sec.get("sample_time", [0.005])
             if not isinstance(pwms, list) or not isinstance(times, list):
@@ -181,10 +187,7 @@ class _Reader(FieldReader):
 
     def ablations(self) -> tuple[Case, ...]:
         out = []
-        for i, sec in enumerate(self.raw.get("ablation", [])):
-            where = f"ablation[{i}]"
-            sec = self.table(sec, where, _TABLE)
-            self.known(sec, where, {"scenario", "pwm", "sample_time", "remove"})
+        for where, sec in self.entries("ablation", {"scenario", "pwm", "sample_time", "remove"}):
             base = self.case(sec, where, sec.get("pwm", "fixed"),
                              self.positive(sec, where, "sample_time", 0.005))
             remove = self.table(sec.get("remove"), where + ".remove", _TABLE)
@@ -197,11 +200,8 @@ class _Reader(FieldReader):
 
     def estimators(self) -> tuple[EstimatorSpec, ...]:
         out = []
-        for i, sec in enumerate(self.raw.get("estimator", [])):
-            where = f"estimator[{i}]"
-            sec = self.table(sec, where, _TABLE)
-            self.known(sec, where, {"name", "label", "kind", "settings", "road",
-                                          "model_error", "baseline", "input_hold"})
+        for where, sec in self.entries("estimator", {"name", "label", "kind", "settings", "road",
+                                                      "model_error", "baseline", "input_hold"}):
             kind = self.choice(sec, where, "kind", KINDS, default=None)
             settings = self.table(sec.get("settings", {}), f"{where}.settings", _TABLE)
             self.unknown(settings, f"{where}.settings", FIELDS, what="a design setting")
