@@ -59,14 +59,16 @@ _CONTROLLER_NUMBERS = {"duty": 1.0, "c_sky": 1e7, "c_gnd": 1e7, "k_f": 1e3, "u_m
 # Road fields per profile: name -> (kind, minimum or None, strict, maximum or None).
 # "int" / "float" / "class". The maxima are plausibility limits (SI units): beyond them a
 # road is absurd, and its run would only overflow.
-_ROAD_FIELDS: dict[str, dict[str, tuple[str, float | None, bool, float | None]]] = {
-    "bumps": {
-        "bump_height": ("float", 0.0, True, 1.0),
-        "bump_length": ("float", 0.0, True, 1e4),
-        "bump_count": ("int", 1, False, 1_000_000),
-        "bump_spacing": ("float", 0.0, True, 1e6),
-        "bump_start": ("float", 0.0, False, 1e6),
-    },
+_RoadField = tuple[str, float | None, bool, float | None]
+#: The fields bumps and potholes share, after the height (bumps) or the depth (potholes).
+_BUMP_FIELDS: dict[str, _RoadField] = {
+    "bump_length": ("float", 0.0, True, 1e4),
+    "bump_count": ("int", 1, False, 1_000_000),
+    "bump_spacing": ("float", 0.0, True, 1e6),
+    "bump_start": ("float", 0.0, False, 1e6),
+}
+_ROAD_FIELDS: dict[str, dict[str, _RoadField]] = {
+    "bumps": {"bump_height": ("float", 0.0, True, 1.0), **_BUMP_FIELDS},
     "iso": {
         "iso_class": ("class", None, False, None),
         "speed": ("float", 0.0, True, 1e3),
@@ -76,13 +78,8 @@ _ROAD_FIELDS: dict[str, dict[str, tuple[str, float | None, bool, float | None]]]
         "n_max": ("float", 0.0, True, 1e3),
         "iso_count": ("int", 1, False, 2000),
     },
-    "potholes": {  # one-sided dips: RoadProfile bumps of negative height
-        "pothole_depth": ("float", 0.0, True, 1.0),
-        "bump_length": ("float", 0.0, True, 1e4),
-        "bump_count": ("int", 1, False, 1_000_000),
-        "bump_spacing": ("float", 0.0, True, 1e6),
-        "bump_start": ("float", 0.0, False, 1e6),
-    },
+    # one-sided dips: RoadProfile bumps of negative height
+    "potholes": {"pothole_depth": ("float", 0.0, True, 1.0), **_BUMP_FIELDS},
     "chirp": {
         "chirp_f0": ("float", 0.0, True, 1e4),
         "chirp_f1": ("float", 0.0, True, 1e4),
