@@ -209,6 +209,8 @@ def apply_overrides(raw: dict[str, Any], overrides: Mapping[str, Any] | None,
 class _Reader(FieldReader):
     """Reads one scenario table by table, naming file and field in every error."""
 
+    path: Path
+
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
         super().__init__(path, raw, ScenarioError,
                          integers=(INT32, "an FMI Integer has 32 bits"))

@@ -155,6 +155,8 @@ def load_car_scenario(name_or_path: str | Path,
 class _CarReader(FieldReader):
     """Reads the car's part of a four-corner file; the rest goes to the quarter car's rules."""
 
+    path: Path
+
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
         super().__init__(path, {k: (dict(v) if isinstance(v, dict) else v)
                                 for k, v in raw.items()}, ScenarioError)

@@ -113,6 +113,8 @@ def load_suite(name_or_path: str | Path | None = None) -> Suite:
 class _Reader(FieldReader):
     """Reads the suite table by table; every error names the file and the field."""
 
+    path: Path
+
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
         super().__init__(path, raw, SuiteError)
         self.known(raw, "", {"suite", "pwm", "case", "ablation", "estimator"})

@@ -256,6 +256,8 @@ def draw(seed: int, k: int, axis: Axis) -> Value:
 class _SpecReader(FieldReader):
     """Reads a spec table by table; every error names the file and the field."""
 
+    path: Path
+
     def __init__(self, path: Path, raw: dict[str, Any]) -> None:
         super().__init__(path, raw, SweepSpecError)
         self.sections(("sweep", "set", "grid", "random"))
