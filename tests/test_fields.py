@@ -75,7 +75,6 @@ def test_tables_required_optional_and_taken_out() -> None:
         "f.toml: field b: expected a [b] table")
     assert _message(lambda: r.table(3, "b.c", "a table")) == (
         "f.toml: field b.c: expected a table, got 3")
-    assert r.section("a", pop=True) == {"k": 1} and "a" not in r.raw
     assert _message(lambda: _reader({"d": 1}, words=MUST_BE).section("d")) == (
         "f.toml: section [d] is missing")
 

@@ -121,10 +121,9 @@ class FieldReader:
             self.fail(field_, expected, value)
         return value
 
-    def section(self, name: str, required: bool = True, pop: bool = False) -> dict[str, Any]:
-        """The top-level table [name] (taken out of the file with ``pop``); an absent optional
-        one is empty."""
-        sec = self.raw.pop(name, None) if pop else self.raw.get(name)
+    def section(self, name: str, required: bool = True) -> dict[str, Any]:
+        """The top-level table [name]; an absent optional one is empty."""
+        sec = self.raw.get(name)
         if sec is None and not required:
             return {}
         return self.table(sec, name)
