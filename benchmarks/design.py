@@ -52,7 +52,7 @@ def main() -> int:
     from dataclasses import replace
 
     from cosim.design import design
-    from cosim.vehicle.params import load_parameter_file
+    from cosim.design.parameter_file import load_parameter_file
 
     pf = load_parameter_file()
     print(f"{'discrete design (reported)':<40} {'median s':>8}")

@@ -37,12 +37,13 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 import numpy as np
 
 from _common import header
+from cosim.design.parameter_file import load_parameter_file
 from cosim.experiments.experiment import design_for, ensure_fmus
 from cosim.hil.replay import Recording, load_recording, replay
 from cosim.identify.fit import identify, prepare
 from cosim.identify.independent import independent_recording
 from cosim.vehicle.design_settings import settings_from
-from cosim.vehicle.params import load_parameter_file, load_parameters
+from cosim.vehicle.params import load_parameters
 
 #: The damper of the recordings: the tanh with values off Table 1 (the issue's).
 TRUTH = {"f_c": 35.0, "a_vel": 17.0, "a_disp": 10.0, "tau": 0.04, "k_0": 170.0, "c_0": 26.0}

@@ -27,9 +27,9 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from _common import header, median_time
+from cosim.design.parameter_file import load_parameter_file
 from cosim.experiments.experiment import design_for, ensure_fmus
 from cosim.vehicle.design_settings import settings_from
-from cosim.vehicle.params import load_parameter_file
 
 RIG = {"damper_lag": "field", "filter_cutoff": 200.0}
 #: (label, design settings over the parameter file's [design] and RIG)

@@ -20,6 +20,7 @@ from cosim.design.car import (
     verify_car_design,
 )
 from cosim.design.car_record import CarObserverDesign, fmu_parameters
+from cosim.design.parameter_file import load_parameter_file
 from cosim.errors import DesignError, ParameterError, RecordError
 from cosim.vehicle.car import CORNERS, default_vehicle
 from cosim.vehicle.car_observer_model import (
@@ -30,7 +31,6 @@ from cosim.vehicle.car_observer_model import (
     unobservable_forces,
 )
 from cosim.vehicle.carfile import load_car
-from cosim.vehicle.params import load_parameter_file
 from cosim.vehicle.structure import ObserverStructure
 from oracles import reference as ref
 from test_fmu_api import ERROR, OK, host

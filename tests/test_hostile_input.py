@@ -67,9 +67,9 @@ def test_a_huge_toml_integer_names_its_field(tmp_path: Path,
 
 def test_a_utf8_bom_is_read_like_any_editor_writes_it(tmp_path: Path) -> None:
     """A byte-order mark gave "line 1, column 1" (TOML) and "missing column 'time'" (CSV)."""
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.experiments.scenario import load_scenario
     from cosim.hil.replay import EXAMPLE, load_recording
-    from cosim.vehicle.params import load_parameter_file
 
     sc = tmp_path / "bom.toml"
     sc.write_text("\ufeff" + BASE, encoding="utf-8")

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.design.parameter_file import load_parameter_file
 from cosim.errors import EXIT_BAD_INPUT, EXIT_USAGE
 from cosim.experiments.plots import save_figure
 from cosim.hil.replay import Recording, load_recording, parse_columns
@@ -26,7 +27,7 @@ from cosim.identify.fit import FIELDS, INITIAL_STATE, Data, identify, prepare
 from cosim.identify.independent import independent_recording
 from cosim.identify.report import format_report, residual_figure
 from cosim.vehicle.dampers import plant_defaults
-from cosim.vehicle.params import load_parameter_file, load_parameters
+from cosim.vehicle.params import load_parameters
 
 BASE = load_parameters()
 

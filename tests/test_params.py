@@ -4,8 +4,9 @@ from pathlib import Path
 
 import pytest
 
+from cosim.design.parameter_file import load_parameter_file
 from cosim.errors import ParameterError
-from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters, load_parameter_file
+from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters
 
 BASE = DEFAULT_PARAMS_FILE.read_text(encoding="utf-8")
 

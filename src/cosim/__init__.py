@@ -32,7 +32,7 @@ _EXPORTS = {
     "DesignError": "cosim.errors",
     "ParameterError": "cosim.errors",
     "Parameters": "cosim.vehicle.params",
-    "load_parameter_file": "cosim.vehicle.params",
+    "load_parameter_file": "cosim.design.parameter_file",
     "load_parameters": "cosim.vehicle.params",
     "ObserverDesign": "cosim.design",
     "design_observer": "cosim.design",

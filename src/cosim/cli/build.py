@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from cosim.design import ObserverDesign
     from cosim.design.bank import bank_parameters
     from cosim.design.car_record import CarObserverDesign
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.experiments.designs import default_car_design
     from cosim.experiments.experiment import default_bank
     from cosim.fmu import build_fmus
@@ -59,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
         unavailable_message,
     )
     from cosim.fmu.cache import fmu_cache_dir, writable_dir
-    from cosim.vehicle.params import load_parameter_file
 
     platforms = parse_platforms(args.platform)
     missing = unavailable(platforms)

@@ -50,10 +50,10 @@ def arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Solve, verify and print the design; write its record with ``--json``."""
     from cosim.design import design
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.design.report import format_design
     from cosim.experiments.experiment import DEFAULT_SAMPLE_TIME
     from cosim.vehicle.design_settings import settings_from
-    from cosim.vehicle.params import load_parameter_file
 
     pfile = load_parameter_file(args.params)
     given = {k: getattr(args, k) for k in FIELDS if getattr(args, k) is not None}

@@ -104,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
     """Fit the recording, then write the parameter file, the report and the rest."""
     from cosim.data.output import output_folder
     from cosim.data.tomlfile import read_toml
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.errors import ParameterError, UsageError
     from cosim.experiments.experiment import fmus_in
     from cosim.hil.replay import load_recording, parse_columns, recording_path
@@ -113,7 +114,6 @@ def run(args: argparse.Namespace) -> int:
         identify,
         prepare,
     )
-    from cosim.vehicle.params import load_parameter_file
 
     out = Path(args.out)
     if out.suffix != ".toml":
@@ -174,10 +174,10 @@ def _write(ident: Identification, rec: Recording, out: Path, base_raw: dict[str,
 def _move_into_place(ident: Identification, rec: Recording, out: Path,
                      targets: dict[str, Path], report: str, base_raw: dict[str, Any],
                      base_path: Path, path: Path) -> None:
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.errors import CosimUserError, ParameterError
     from cosim.identify.report import parameter_file_text, residual_figure, validation_rows
     from cosim.master.results import write_csv
-    from cosim.vehicle.params import load_parameter_file
 
     try:
         tmp = Path(tempfile.mkdtemp(prefix=".identify-", dir=out.parent))

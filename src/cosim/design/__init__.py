@@ -12,6 +12,8 @@
 - :mod:`cosim.design.bank` — designs of several sample times in one HinfObserver FMU;
 - :mod:`cosim.design.car` and :mod:`cosim.design.car_record` — the full-vehicle observer's
   design, its verification and its record;
+- :mod:`cosim.design.parameter_file` — a parameter file's ``[design]`` table read as the
+  design settings (beside the vehicle's parameters of :mod:`cosim.vehicle.params`);
 - :mod:`cosim.design.report` — the terminal report.
 
 It takes a parameter set and design settings (:mod:`cosim.vehicle`); the FMU build and the

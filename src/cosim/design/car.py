@@ -72,8 +72,8 @@ def placeholder_parameters() -> dict[str, float | int]:
     """The FMU's parameters without a design: the Kalman gain of the shipped car's model at
     1 ms with the production sensors (Table 1's model, the shipped parameter file's
     disturbance intensities)."""
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.vehicle.car import default_vehicle
-    from cosim.vehicle.params import load_parameter_file
 
     pf = load_parameter_file()
     s = replace(pf.design, time="discrete", sample_time=0.001, bias_states=False,

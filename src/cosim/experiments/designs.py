@@ -234,8 +234,8 @@ def default_car_design(params_file: str | Path | None = None) -> CarObserverDesi
     """The full-vehicle observer of a parameter file's car (default: the shipped one) at
     1 ms with the production sensors and the file's design settings (the FMU's start
     values)."""
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.vehicle.carfile import load_car
-    from cosim.vehicle.params import load_parameter_file
 
     pf = load_parameter_file(params_file)
     return car_observer_design(load_car(pf.path), pf.design.for_step(DEFAULT_CAR_STEP))

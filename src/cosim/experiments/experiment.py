@@ -21,6 +21,7 @@ import numpy as np
 
 from cosim.design import ObserverDesign, design
 from cosim.design.bank import DEFAULT_BANK_STEPS, bank_parameters
+from cosim.design.parameter_file import load_parameter_file
 from cosim.errors import CosimUserError
 from cosim.experiments.designs import cached_design, default_car_design
 from cosim.experiments.metrics import esr, nrmse, window
@@ -30,7 +31,7 @@ from cosim.fmu import IDENTIFIERS, build_fmus
 from cosim.master import Component, CoSimulation, System
 from cosim.master.results import SimulationResult
 from cosim.vehicle.design_settings import DesignSettings
-from cosim.vehicle.params import Parameters, load_parameter_file
+from cosim.vehicle.params import Parameters
 
 #: How the physics is wired. The plant integrates its road from the road velocity (QoVPlant
 #: road_input = 1): a held displacement would be a staircase.

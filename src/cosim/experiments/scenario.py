@@ -21,6 +21,7 @@ from typing import Any
 from cosim.data import scenario_dir
 from cosim.data.fields import FieldReader
 from cosim.data.tomlfile import read_toml
+from cosim.design.parameter_file import load_parameter_file
 from cosim.errors import CosimUserError
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.design_settings import DesignSettings, settings_from
@@ -29,7 +30,6 @@ from cosim.vehicle.params import (
     MODEL_PARAMETERS,
     Parameters,
     check_plausible,
-    load_parameter_file,
 )
 from cosim.vehicle.structure import BUTTERWORTH
 

@@ -23,6 +23,6 @@
 
 It reads recordings as ``cosim replay`` does (:mod:`cosim.hil.replay`), scores with
 :mod:`cosim.experiments.metrics` and writes parameter files that
-:func:`~cosim.vehicle.params.load_parameter_file` reads, so the result drives ``cosim design
---params``, ``cosim build --design`` and ``cosim replay --design`` unchanged.
+:func:`~cosim.design.parameter_file.load_parameter_file` reads, so the result drives
+``cosim design --params``, ``cosim build --design`` and ``cosim replay --design`` unchanged.
 """

@@ -6,7 +6,7 @@ validation part as a recording.
   tanh fit's values with ``std_error`` beside each fitted one, ``[design] damper_lag`` set to
   where the fit found the lag, and an ``[identification]`` table: the recording, the parts,
   the scores, the correlations, the warnings and every candidate's fit, ranked. It loads with
-  :func:`~cosim.vehicle.params.load_parameter_file` and drives ``cosim design --params``.
+  :func:`~cosim.design.parameter_file.load_parameter_file` and drives ``cosim design --params``.
 - :func:`format_report`: the terminal report (also written as ``<stem>_report.md``).
 - :func:`residual_figure`: measured against simulated, and the residuals, per channel.
 - :func:`validation_rows`: the validation part in ``cosim replay``'s columns.

@@ -1,7 +1,7 @@
 """The quarter-of-vehicle with its ER damper: the parameter set and the model's equations.
 
-- :mod:`cosim.vehicle.params` — the Table 1 parameter file (``inove_1to5.toml``) and the
-  default design settings, validated on load;
+- :mod:`cosim.vehicle.params` — the Table 1 parameter file (``inove_1to5.toml``), validated
+  on load, its ``[design]`` table kept as written for :mod:`cosim.design` to read;
 - :mod:`cosim.vehicle.design_settings` — the design settings of a parameter file's or a
   scenario's ``[design]``;
 - :mod:`cosim.vehicle.model` — the matrices of eq (7) and the damper equations (2)-(6);

@@ -21,7 +21,7 @@ from cosim.vehicle.params import (
     DEFAULT_PARAMS_FILE,
     field_entry,
     field_number,
-    load_parameter_file,
+    read_parameter_file,
     reader,
 )
 
@@ -35,7 +35,7 @@ def load_car(path: str | Path | None = None) -> Vehicle:
     """The car of parameter file ``path`` (default: the shipped one): its Table 1 and its
     [car] section (the shipped file's when it has none); :class:`ParameterError` naming the
     file, the field and the corner."""
-    pf = load_parameter_file(path)
+    pf = read_parameter_file(path)
     raw = read_toml(pf.path, "parameter file", ParameterError)
     if "car" not in raw:
         src_path = DEFAULT_PARAMS_FILE

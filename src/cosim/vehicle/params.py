@@ -1,8 +1,12 @@
-"""Vehicle and damper parameters (Table 1) and default design settings, loaded from TOML.
+"""Vehicle and damper parameters (Table 1), loaded from TOML.
 
 Every field of the parameter file is a table ``{value, unit, description}``. Loading checks
-that each field is present, has the expected unit, is finite and, where physical, positive.
-Any problem raises :class:`ParameterError` naming the file and the field.
+that each physical field is present, has the expected unit, is finite and, where physical,
+positive. Any problem raises :class:`ParameterError` naming the file and the field.
+
+The file's ``[design]`` table is kept as written (:attr:`ParameterData.design_table`): what
+it means is the design's, and :func:`cosim.design.parameter_file.load_parameter_file` reads
+it into the design settings (data flows from the vehicle to the design, never back).
 """
 
 from __future__ import annotations
@@ -16,7 +20,6 @@ from cosim.data import params_file
 from cosim.data.fields import MUST_BE, FieldReader, is_number
 from cosim.data.tomlfile import read_toml
 from cosim.errors import ParameterError
-from cosim.vehicle.design_settings import FIELDS, DesignSettings, settings_from
 
 #: The parameter set shipped with the package (Table 1 of the paper).
 DEFAULT_PARAMS_FILE = params_file()
@@ -95,22 +98,25 @@ class Parameters:
 
 
 @dataclass(frozen=True)
-class ParameterFile:
-    """A loaded parameter file: the physical parameters and the design defaults."""
+class ParameterData:
+    """A parameter file as the vehicle reads it: the physical parameters, checked, and the
+    ``[design]`` table as written (None: absent), which :mod:`cosim.design.parameter_file`
+    reads."""
 
     path: Path
     params: Parameters
-    design: DesignSettings
+    design_table: Any
 
 
-#: The parameter files loaded in this process, by path and content: a run reads the same
+#: The parameter files read in this process, by path and content: a run reads the same
 #: file in several places (plant, observer, car, FMU build), and parsing is its cost.
-_LOADED: dict[tuple[str, bytes], ParameterFile] = {}
+_LOADED: dict[tuple[str, bytes], ParameterData] = {}
 _MEMO_BYTES = 2**16  # a parameter file is about 4 kB
 
 
-def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
-    """Load and validate a parameter TOML file (default: the shipped Table 1 file)."""
+def read_parameter_file(path: str | Path | None = None) -> ParameterData:
+    """Read a parameter TOML file (default: the shipped Table 1 file), its physical
+    parameters validated and its ``[design]`` table kept as written."""
     path = Path(path) if path is not None else DEFAULT_PARAMS_FILE
     try:  # read_toml names what is wrong (missing, too large, not a file)
         small = path.is_file() and path.stat().st_size <= _MEMO_BYTES
@@ -119,13 +125,13 @@ def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
         key = ("", b"")
     if key[1] and key in _LOADED:
         return _LOADED[key]
-    loaded = _load_parameter_file(path)
+    loaded = _read_parameter_file(path)
     if key[1] and len(_LOADED) < 64:
         _LOADED[key] = loaded
     return loaded
 
 
-def _load_parameter_file(path: Path) -> ParameterFile:
+def _read_parameter_file(path: Path) -> ParameterData:
     raw = read_toml(path, "parameter file", ParameterError)
     src = str(path)
     values: dict[str, Any] = {}
@@ -136,33 +142,13 @@ def _load_parameter_file(path: Path) -> ParameterFile:
     values["dC"] = _noise_pair(field_entry(raw, src, "sensors", "dC", "m/s2"), src, "sensors.dC")
     for section, name, _, _ in (*_PHYSICAL, ("sensors", "dC", "", True)):
         check_plausible(values[name], src, f"{section}.{name}", name)
-    params = Parameters(**values)
-    design = _design(raw, src)
-    return ParameterFile(path=path, params=params, design=design)
-
-
-#: [design] settings every parameter file must give; the others default (DesignSettings).
-_REQUIRED_DESIGN = ("alpha", "radius", "formulation", "performance")
-
-
-def _design(raw: dict[str, Any], src: str) -> DesignSettings:
-    fields_ = reader(src, raw)
-    table = fields_.section("design")
-    fields_.unknown(table, "design", FIELDS)
-    values = {}
-    for name, f in FIELDS.items():
-        if name in table or name in _REQUIRED_DESIGN:
-            values[name] = field_entry(raw, src, "design", name, f.unit)
-
-    def fail(name: str, expected: str, got: Any) -> None:
-        fields_.fail(f"design.{name}", expected, got)
-
-    return settings_from(values, fail=fail)
+    return ParameterData(path=path, params=Parameters(**values),
+                         design_table=raw.get("design"))
 
 
 def load_parameters(path: str | Path | None = None) -> Parameters:
     """Load only the physical parameters of a parameter file."""
-    return load_parameter_file(path).params
+    return read_parameter_file(path).params
 
 
 def reader(src: str, raw: dict[str, Any] | None = None) -> FieldReader:
