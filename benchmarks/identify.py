@@ -38,11 +38,11 @@ import numpy as np
 
 from _common import header
 from cosim.design.parameter_file import load_parameter_file
+from cosim.design.settings import settings_from
 from cosim.experiments.experiment import design_for, ensure_fmus
 from cosim.hil.replay import Recording, load_recording, replay
 from cosim.identify.fit import identify, prepare
 from cosim.identify.independent import independent_recording
-from cosim.vehicle.design_settings import settings_from
 from cosim.vehicle.params import load_parameters
 
 #: The damper of the recordings: the tanh with values off Table 1 (the issue's).

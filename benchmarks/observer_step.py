@@ -28,8 +28,8 @@ from fmpy.fmi2 import FMU2Slave
 
 from _common import header, median_time
 from cosim.design.parameter_file import load_parameter_file
+from cosim.design.settings import settings_from
 from cosim.experiments.experiment import design_for, ensure_fmus
-from cosim.vehicle.design_settings import settings_from
 
 RIG = {"damper_lag": "field", "filter_cutoff": 200.0}
 #: (label, design settings over the parameter file's [design] and RIG)

@@ -19,19 +19,19 @@ from cosim.design.car import (
     kalman_gain,
     verify_car_design,
 )
-from cosim.design.car_record import CarObserverDesign, fmu_parameters
-from cosim.design.parameter_file import load_parameter_file
-from cosim.errors import DesignError, ParameterError, RecordError
-from cosim.vehicle.car import CORNERS, default_vehicle
-from cosim.vehicle.car_observer_model import (
+from cosim.design.car_model import (
     CarSensors,
     all_measurement_names,
     all_state_names,
     car_observer_model,
     unobservable_forces,
 )
+from cosim.design.car_record import CarObserverDesign, fmu_parameters
+from cosim.design.parameter_file import load_parameter_file
+from cosim.design.structure import ObserverStructure
+from cosim.errors import DesignError, ParameterError, RecordError
+from cosim.vehicle.car import CORNERS, default_vehicle
 from cosim.vehicle.carfile import load_car
-from cosim.vehicle.structure import ObserverStructure
 from oracles import reference as ref
 from test_fmu_api import ERROR, OK, host
 

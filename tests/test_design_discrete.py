@@ -12,9 +12,9 @@ from scipy.linalg import solve_discrete_are
 
 from cosim.design import ObserverDesign, design, verify
 from cosim.design.discrete import closed_loop, process_input, verify_discrete
+from cosim.design.observer_model import observer_model
+from cosim.design.settings import DesignSettings
 from cosim.errors import DesignError
-from cosim.vehicle.design_settings import DesignSettings
-from cosim.vehicle.observer_model import observer_model
 from cosim.vehicle.params import load_parameters
 
 P = load_parameters()

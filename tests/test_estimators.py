@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.design import design
+from cosim.design.settings import DesignSettings
 from cosim.estimators import (
     ExtendedKalmanFilter,
     FmuObserver,
@@ -18,7 +19,6 @@ from cosim.estimators import (
 from cosim.experiments.experiment import FORCE, run_physics, samples
 from cosim.experiments.metrics import esr, window
 from cosim.experiments.scenario import load_scenario
-from cosim.vehicle.design_settings import DesignSettings
 from cosim.vehicle.params import load_parameters
 
 P = load_parameters()

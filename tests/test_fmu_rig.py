@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cosim.design.observer_model import ObserverStructure, gain_names, observer_model
 from cosim.fmu import declarations
 from cosim.vehicle.dampers import plant_defaults
-from cosim.vehicle.observer_model import ObserverStructure, gain_names, observer_model
 from cosim.vehicle.params import load_parameters
 from fmu_host import rel_error, slave, start
 from oracles import reference as ref
@@ -242,8 +242,8 @@ def test_observer_rejects_an_unstable_discrete_gain(fmus: dict[str, Path],
 def test_build_bakes_a_discrete_structured_design(tmp_path: Path) -> None:
     """cosim build --design: the FMU's start values are the design's, structure included."""
     from cosim.design import design
+    from cosim.design.settings import DesignSettings
     from cosim.fmu import build_fmus
-    from cosim.vehicle.design_settings import DesignSettings
 
     p = load_parameters()
     s = DesignSettings(time="discrete", sample_time=5e-3, method="h2", model_error_weight=300.0,
@@ -276,8 +276,8 @@ def scheduled() -> tuple[object, Path]:
     import tempfile
 
     from cosim.design import design
+    from cosim.design.settings import DesignSettings
     from cosim.fmu import build_fmus
-    from cosim.vehicle.design_settings import DesignSettings
 
     s = DesignSettings(time="discrete", sample_time=5e-3, method="h2", model_error_weight=300.0,
                        damper_lag="field", filter_cutoff=200.0, bias_states=True,
@@ -366,8 +366,8 @@ def test_the_bank_takes_the_design_of_the_step(tmp_path: Path) -> None:
     takes the nearest and warns once."""
     from cosim.design import design
     from cosim.design.bank import bank_parameters
+    from cosim.design.settings import DesignSettings
     from cosim.fmu import build_fmus
-    from cosim.vehicle.design_settings import DesignSettings
 
     p = load_parameters()
     s = DesignSettings(time="discrete", method="h2", model_error_weight=300.0,

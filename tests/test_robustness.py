@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from cosim.design import design
+from cosim.design.settings import settings_from
 from cosim.experiments.experiment import run_experiment
 from cosim.experiments.scenario import ScenarioError, load_scenario
 from cosim.robustness import evaluate, format_report, load_suite, prepare, targets, write_report
 from cosim.robustness.run import CaseResult
 from cosim.robustness.spec import SuiteError
-from cosim.vehicle.design_settings import settings_from
 
 SHORT = {"scenario.duration": 3.0}  # s: a short run of a shipped case, for the suite's tests
 

@@ -407,7 +407,7 @@ def controller_duty(law: int, F: float, dz_s: float, dz_us: float, z_def: float,
 
 
 class ObserverModelLike(Protocol):
-    """The matrices of an observer model (:class:`cosim.vehicle.observer_model.ObserverModel`)."""
+    """The matrices of an observer model (:class:`cosim.design.observer_model.ObserverModel`)."""
 
     A: np.ndarray
     B: np.ndarray

@@ -3,7 +3,7 @@
 * QoVPlant with its realism options (damper model, lag on the field, tyre lift-off),
   integrated with scipy ``solve_ivp``;
 * SensorChain: noise, the exactly discretised anti-alias filter, delay, bias and ADC;
-* HinfObserver with a structure (:class:`~cosim.vehicle.observer_model.ObserverStructure`):
+* HinfObserver with a structure (:class:`~cosim.design.observer_model.ObserverStructure`):
   the continuous-gain and the discrete-gain steps.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm, matrix_balance
 
-from cosim.vehicle.observer_model import ObserverStructure, observer_model
+from cosim.design.observer_model import ObserverStructure, observer_model
 from cosim.vehicle.params import Parameters
 from oracles.reference import counter, gauss, key
 

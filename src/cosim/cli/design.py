@@ -6,8 +6,8 @@ import argparse
 from typing import Any
 
 from cosim.cli.options import add_params
+from cosim.design.settings import FIELDS, ONLY_FOR
 from cosim.errors import UsageError
-from cosim.vehicle.design_settings import FIELDS, ONLY_FOR
 
 HELP = ("design and verify the observer gain (continuous LMI 19, or discrete at a sample "
         "time)")
@@ -52,8 +52,8 @@ def run(args: argparse.Namespace) -> int:
     from cosim.design import design
     from cosim.design.parameter_file import load_parameter_file
     from cosim.design.report import format_design
+    from cosim.design.settings import settings_from
     from cosim.experiments.experiment import DEFAULT_SAMPLE_TIME
-    from cosim.vehicle.design_settings import settings_from
 
     pfile = load_parameter_file(args.params)
     given = {k: getattr(args, k) for k in FIELDS if getattr(args, k) is not None}
@@ -91,7 +91,7 @@ def _check_applies(given: dict[str, Any], settings: Any) -> None:
 
 def _run_car_design(args: argparse.Namespace, params_file: Any, settings: Any) -> int:
     from cosim.design.car import design_car_observer
-    from cosim.vehicle.car_observer_model import CarSensors
+    from cosim.design.car_model import CarSensors
     from cosim.vehicle.carfile import load_car
 
     car = load_car(params_file)

@@ -1,5 +1,14 @@
-"""The observer design: LMIs solved by cvxpy, verified independently of the solver.
+"""The observer: its model and settings, and its design by LMIs solved by cvxpy, verified
+independently of the solver.
 
+- :mod:`cosim.design.settings` — every design setting, declared once (a parameter file's or
+  a scenario's ``[design]``), and :mod:`cosim.design.parameter_file` — a parameter file's
+  ``[design]`` table read as those settings (beside the vehicle's parameters of
+  :mod:`cosim.vehicle.params`);
+- :mod:`cosim.design.structure` and :mod:`cosim.design.observer_model` — what the observer's
+  model holds beyond eq (7) (field lag, anti-alias filters, offsets) and that model's
+  matrices; :mod:`cosim.design.car_model` — the full-vehicle observer's model, its sensors
+  and its observability;
 - :mod:`cosim.design.record` — the immutable, verified :class:`ObserverDesign` and its JSON;
 - :mod:`cosim.design.lmi` — continuous time: LMI (19) with a pole disk;
 - :mod:`cosim.design.discrete` — discrete time at the sample time: H-infinity, H2 or mixed;
@@ -12,12 +21,10 @@
 - :mod:`cosim.design.bank` — designs of several sample times in one HinfObserver FMU;
 - :mod:`cosim.design.car` and :mod:`cosim.design.car_record` — the full-vehicle observer's
   design, its verification and its record;
-- :mod:`cosim.design.parameter_file` — a parameter file's ``[design]`` table read as the
-  design settings (beside the vehicle's parameters of :mod:`cosim.vehicle.params`);
 - :mod:`cosim.design.report` — the terminal report.
 
-It takes a parameter set and design settings (:mod:`cosim.vehicle`); the FMU build and the
-experiments take the gain from the record.
+It takes a parameter set (:mod:`cosim.vehicle`); the FMU build and the experiments take the
+gain from the record.
 """
 
 from cosim.design.record import ObserverDesign

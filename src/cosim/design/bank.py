@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from cosim.design.observer_model import all_gain_names
 from cosim.design.record import ObserverDesign
+from cosim.design.settings import MAX_SCHEDULE_POINTS
 from cosim.errors import DesignError
-from cosim.vehicle.design_settings import MAX_SCHEDULE_POINTS
-from cosim.vehicle.observer_model import all_gain_names
 
 #: Most designs one FMU carries (its declaration's b2 ... b4).
 MAX_BANK = 4
@@ -54,7 +54,7 @@ def bank_parameters(designs: Sequence[ObserverDesign]) -> dict[str, float | int]
 
 def _entry(d: ObserverDesign, b: int) -> dict[str, float | int]:
     """The b<b>_ parameters of design ``d`` (absent rows and points 0)."""
-    from cosim.vehicle.observer_model import gain_names
+    from cosim.design.observer_model import gain_names
 
     names = gain_names(d.settings.structure)
     out: dict[str, float | int] = {f"b{b}_L{k}_{n[2:]}": 0.0

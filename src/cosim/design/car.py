@@ -2,7 +2,7 @@
 
 The LMIs are the quarter car's (:func:`cosim.design.discrete.design_gain`: hinf, h2 or mixed
 at the sample time, the prediction in sub-steps with each damper's force evaluated anew) on
-the car's model (:mod:`cosim.vehicle.car_observer_model`), whose four dampers each have a slope
+the car's model (:mod:`cosim.design.car_model`), whose four dampers each have a slope
 rho_c of F_NL u' in [0, f_c u_max]. The car has no duty schedule: its one gain holds over
 the whole box of slopes the quarter car's settings cover, up to u_max = 1 when they schedule
 the quarter car over the duty (``schedule_points`` >= 2) or up to ``robust_duty`` (0: the
@@ -26,6 +26,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from cosim.design.car_model import (
+    CarObserverModel,
+    CarSensors,
+    car_observer_model,
+    unobservable_forces,
+)
 from cosim.design.car_record import CarObserverDesign, fmu_parameters
 from cosim.design.discrete import (
     MAX_SAMPLE_TIME,
@@ -39,15 +45,9 @@ from cosim.design.discrete import (
     prediction_map,
     process_input,
 )
+from cosim.design.settings import DesignSettings
 from cosim.errors import DesignError
 from cosim.vehicle.car import Vehicle
-from cosim.vehicle.car_observer_model import (
-    CarObserverModel,
-    CarSensors,
-    car_observer_model,
-    unobservable_forces,
-)
-from cosim.vehicle.design_settings import DesignSettings
 
 #: Most solves of the decay's constraint generation (one per corner of the slope box).
 MAX_ROUNDS = 16

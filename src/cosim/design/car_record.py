@@ -18,9 +18,7 @@ import numpy as np
 
 from cosim.data.output import write_text
 from cosim.data.shape import read_json
-from cosim.errors import RecordError
-from cosim.vehicle.car import CORNERS, GEOMETRY, Vehicle
-from cosim.vehicle.car_observer_model import (
+from cosim.design.car_model import (
     CarObserverModel,
     CarSensors,
     all_measurement_names,
@@ -28,7 +26,9 @@ from cosim.vehicle.car_observer_model import (
     car_observer_model,
     gain_name,
 )
-from cosim.vehicle.design_settings import DesignSettings, settings_from
+from cosim.design.settings import DesignSettings, settings_from
+from cosim.errors import RecordError
+from cosim.vehicle.car import CORNERS, GEOMETRY, Vehicle
 from cosim.vehicle.params import Parameters
 
 #: The record's format name and version.

@@ -6,7 +6,7 @@ it has just read. The filter of :mod:`cosim.design.record`'s discrete designs is
     x^-_k = Ad x^_(k-1) + Bd F_NL(x^_(k-1)) u',   x^_k = x^-_k + K (y_k - C x^-_k),
 
 with Ad = e^(A Ts), Bd = int_0^Ts e^(A s) ds B, on the observer's model (eq 7 or a structure
-of :mod:`cosim.vehicle.observer_model`). Its error e_k = x_k - x^_k obeys
+of :mod:`cosim.design.observer_model`). Its error e_k = x_k - x^_k obeys
 
     e_(k+1) = (I - K C) Ad e_k + (I - K C) Bw w_k - K Dv v_(k+1),   z_k = c_F e_k,
 
@@ -75,11 +75,11 @@ from cosim.design.discrete_system import (
     process_input,
 )
 from cosim.design.discrete_verify import VERIFY_RTOL, VERIFY_SLOPES, norms, verify_discrete
+from cosim.design.observer_model import ObserverModel, observer_model
 from cosim.design.prediction import MAX_SUBSTEPS, schedule_duties, vertex_matrix
 from cosim.design.record import ObserverDesign, solved_design
+from cosim.design.settings import DesignSettings
 from cosim.errors import DesignError
-from cosim.vehicle.design_settings import DesignSettings
-from cosim.vehicle.observer_model import ObserverModel, observer_model
 from cosim.vehicle.params import Parameters
 
 __all__ = [

@@ -15,10 +15,10 @@ from scipy.linalg import solve_discrete_are
 
 from cosim.design.discrete_system import Vertex, prediction_map, process_input
 from cosim.design.discrete_verify import VERIFY_RTOL, worst_hinf
+from cosim.design.observer_model import ObserverModel
+from cosim.design.settings import DesignSettings
 from cosim.errors import DesignError
 from cosim.lazy import OnUse
-from cosim.vehicle.design_settings import DesignSettings
-from cosim.vehicle.observer_model import ObserverModel
 
 if TYPE_CHECKING:
     import cvxpy as cp

@@ -14,11 +14,11 @@ import numpy as np
 from scipy.linalg import expm, matrix_balance
 
 from cosim.design import prediction
+from cosim.design.observer_model import ObserverModel, observer_model
 from cosim.design.prediction import slopes as _slopes
 from cosim.design.prediction import vertex_matrix
 from cosim.design.record import ObserverDesign
-from cosim.vehicle.design_settings import DesignSettings
-from cosim.vehicle.observer_model import ObserverModel, observer_model
+from cosim.design.settings import DesignSettings
 from cosim.vehicle.params import Parameters
 
 if TYPE_CHECKING:

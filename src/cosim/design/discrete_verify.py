@@ -19,11 +19,11 @@ from cosim.design.discrete_system import (
     noise_std,
     point_vertices,
 )
+from cosim.design.observer_model import ObserverModel, observer_model
 from cosim.design.prediction import schedule_duties
 from cosim.design.record import ObserverDesign
+from cosim.design.settings import DesignSettings
 from cosim.errors import DesignError
-from cosim.vehicle.design_settings import DesignSettings
-from cosim.vehicle.observer_model import ObserverModel, observer_model
 
 #: Relative tolerance of the verification.
 VERIFY_RTOL = 1e-6

@@ -14,7 +14,7 @@ noise of each sensor). Performance output: ``force`` weights the damper-force
 error, z = [k_0, c_0, 0, -c_0, 1] e; ``states`` weights the whole error (the I_n of eq 13).
 
 The observer's model may carry a structure beyond eq (7) (field lag, anti-alias filters, sensor
-offsets: :mod:`cosim.vehicle.observer_model`); ``separate`` then also has a channel for the
+offsets: :mod:`cosim.design.observer_model`); ``separate`` then also has a channel for the
 F_ER model error (weight sqrt(model_error_weight / road_weight) against the road velocity's 1)
 and, with offsets, for their random walks.
 
@@ -36,11 +36,11 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 from scipy.linalg import matrix_balance
 
+from cosim.design.observer_model import ObserverModel, observer_model
 from cosim.design.record import ObserverDesign, solved_design
+from cosim.design.settings import FORMULATIONS, PERFORMANCES, DesignSettings
 from cosim.errors import DesignError
 from cosim.lazy import OnUse
-from cosim.vehicle.design_settings import FORMULATIONS, PERFORMANCES, DesignSettings
-from cosim.vehicle.observer_model import ObserverModel, observer_model
 from cosim.vehicle.params import Parameters
 
 if TYPE_CHECKING:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cosim.vehicle.design_settings import FIELDS, DesignSettings, settings_from
+from cosim.design.settings import FIELDS, DesignSettings, settings_from
 from cosim.vehicle.params import ParameterData, Parameters, field_entry, read_parameter_file, reader
 
 #: [design] settings every parameter file must give; the others default (DesignSettings).

@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cosim.vehicle.observer_model import ObserverModel
+from cosim.design.observer_model import ObserverModel
 
 #: The most prediction sub-steps of one sample (the observer FMU's limit).
 MAX_SUBSTEPS = 10000

@@ -21,14 +21,14 @@ import numpy as np
 
 from cosim.data.output import write_text
 from cosim.data.shape import read_json
-from cosim.errors import RecordError
-from cosim.vehicle.design_settings import MAX_SCHEDULE_POINTS, DesignSettings, settings_from
-from cosim.vehicle.observer_model import (
+from cosim.design.observer_model import (
     all_gain_names,
     gain_names,
     point_gain_names,
     schedule_gain_names,
 )
+from cosim.design.settings import MAX_SCHEDULE_POINTS, DesignSettings, settings_from
+from cosim.errors import RecordError
 from cosim.vehicle.params import Parameters
 
 RECORD_VERSION = 3

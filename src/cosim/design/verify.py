@@ -4,7 +4,7 @@ continuous (:mod:`cosim.design.lmi`) or discrete (:mod:`cosim.design.discrete`).
 from __future__ import annotations
 
 from cosim.design.record import ObserverDesign
-from cosim.vehicle.design_settings import DesignSettings
+from cosim.design.settings import DesignSettings
 from cosim.vehicle.params import Parameters
 
 

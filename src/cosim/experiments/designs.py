@@ -41,9 +41,9 @@ from cosim.design.car_record import CarObserverDesign
 from cosim.errors import CosimUserError
 
 if TYPE_CHECKING:
+    from cosim.design.car_model import CarSensors
+    from cosim.design.settings import DesignSettings
     from cosim.vehicle.car import Vehicle
-    from cosim.vehicle.car_observer_model import CarSensors
-    from cosim.vehicle.design_settings import DesignSettings
     from cosim.vehicle.params import Parameters
 
 _MEMO: dict[str, Any] = {}
@@ -81,8 +81,8 @@ def _poles_problem(d: ObserverDesign) -> str | None:
     duty schedule's every point's gain is stable at both ends of that point's slope range."""
     import numpy as np
 
+    from cosim.design.observer_model import observer_model
     from cosim.design.prediction import taylor_expm
-    from cosim.vehicle.observer_model import observer_model
 
     poles = np.asarray(d.poles)
     model = observer_model(d.params, d.settings.structure)
@@ -209,11 +209,11 @@ def car_observer_design(vehicle: Vehicle, settings: DesignSettings,
                         sensors: CarSensors | None = None) -> CarObserverDesign:
     """The verified full-vehicle observer design of a car, settings (discrete, sample time
     resolved) and sensors, solved once per user and kept (:mod:`cosim.experiments.designs`)."""
-    from cosim.vehicle.car_observer_model import CarSensors
+    from cosim.design.car_model import CarSensors
 
     se = sensors or CarSensors()
     key = source_key(f"{vehicle!r}\0{settings!r}\0{se!r}", ("cosim.design",),
-                     ("cosim.vehicle.car_observer_model", "cosim.vehicle.car"))
+                     ("cosim.design.car_model", "cosim.vehicle.car"))
 
     def make() -> CarObserverDesign:
         from cosim.design.car import design_car_observer  # cvxpy on first use only

@@ -22,6 +22,7 @@ import numpy as np
 from cosim.design import ObserverDesign, design
 from cosim.design.bank import DEFAULT_BANK_STEPS, bank_parameters
 from cosim.design.parameter_file import load_parameter_file
+from cosim.design.settings import DesignSettings
 from cosim.errors import CosimUserError
 from cosim.experiments.designs import cached_design, default_car_design
 from cosim.experiments.metrics import esr, nrmse, window
@@ -30,7 +31,6 @@ from cosim.experiments.scenario import Scenario
 from cosim.fmu import IDENTIFIERS, build_fmus
 from cosim.master import Component, CoSimulation, System
 from cosim.master.results import SimulationResult
-from cosim.vehicle.design_settings import DesignSettings
 from cosim.vehicle.params import Parameters
 
 #: How the physics is wired. The plant integrates its road from the road velocity (QoVPlant

@@ -22,16 +22,16 @@ from cosim.data import scenario_dir
 from cosim.data.fields import FieldReader
 from cosim.data.tomlfile import read_toml
 from cosim.design.parameter_file import load_parameter_file
+from cosim.design.settings import DesignSettings, settings_from
+from cosim.design.structure import BUTTERWORTH
 from cosim.errors import CosimUserError
 from cosim.vehicle.dampers import plant_defaults
-from cosim.vehicle.design_settings import DesignSettings, settings_from
 from cosim.vehicle.params import (
     DEFAULT_PARAMS_FILE,
     MODEL_PARAMETERS,
     Parameters,
     check_plausible,
 )
-from cosim.vehicle.structure import BUTTERWORTH
 
 #: Folder of the shipped scenarios.
 SCENARIO_DIR = scenario_dir()

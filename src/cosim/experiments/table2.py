@@ -20,10 +20,10 @@ from typing import TYPE_CHECKING, Any
 from cosim.data import paper_table2_file
 from cosim.data.output import atomic_write, output_folder, write_text
 from cosim.design import ObserverDesign
+from cosim.design.settings import DesignSettings
 from cosim.errors import CosimUserError, DesignError
 from cosim.experiments.experiment import ExperimentResult, design_for, ensure_fmus, run_experiment
 from cosim.experiments.scenario import Scenario, load_scenario, shipped_scenarios
-from cosim.vehicle.design_settings import DesignSettings
 
 if TYPE_CHECKING:
     from cosim.experiments.plots import FigureWriter
@@ -58,7 +58,7 @@ def default_within_paper(fmus: dict[str, Path], settings: dict[str, Any] | None 
                          ) -> bool:
     """True when the default design (with ``settings`` over each scenario's) keeps ESR and
     NRMSE of all six tests at or below Table 2's simulation columns."""
-    from cosim.vehicle.design_settings import settings_from
+    from cosim.design.settings import settings_from
 
     paper = paper_table2()
     for k, path in enumerate(shipped_scenarios(), start=1):

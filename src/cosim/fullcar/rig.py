@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import IO
 
 from cosim.data.output import atomic_write, write_text
+from cosim.design.car_model import CarSensors, car_observer_model
 from cosim.design.car_record import fmu_parameters
 from cosim.experiments.designs import car_observer_design
 from cosim.experiments.experiment import ensure_fmus
@@ -37,7 +38,6 @@ from cosim.experiments.scenario import SCENARIO_DIR
 from cosim.fullcar.experiment import level, run_car, scenario_car_design
 from cosim.fullcar.scenario import CarScenario, load_car_scenario
 from cosim.vehicle.car import CORNERS
-from cosim.vehicle.car_observer_model import CarSensors, car_observer_model
 
 #: The shipped rig-like cars, in the report's order.
 RIG_CARS = ("car_rig_rough", "car_rig_bumps", "car_rig_potholes")

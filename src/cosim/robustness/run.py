@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.design import ObserverDesign, design
+from cosim.design.settings import DesignSettings, settings_from
 from cosim.errors import CosimUserError, DesignError
 from cosim.estimators import KINDS, Estimator, FmuObserver, Samples
 from cosim.experiments.designs import cached_design
@@ -18,7 +19,6 @@ from cosim.experiments.experiment import FORCE, measured, run_physics, samples
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.scenario import Scenario, load_scenario
 from cosim.robustness.spec import Case, EstimatorSpec, Suite
-from cosim.vehicle.design_settings import DesignSettings, settings_from
 
 
 @dataclass

@@ -21,9 +21,9 @@ from typing import Any
 from cosim.data import robustness_dir
 from cosim.data.fields import FieldReader
 from cosim.data.tomlfile import read_toml
+from cosim.design.settings import FIELDS
 from cosim.errors import CosimUserError
 from cosim.estimators import KINDS, NoiseSettings
-from cosim.vehicle.design_settings import FIELDS
 
 #: The duty variants every suite has: "fixed", the scenario's own (fixed) duty; "scenario",
 #: whatever the scenario file says. The suite's [pwm.<name>] tables add the others.

@@ -54,7 +54,7 @@ def axis_label(name: str) -> str:
     group, _, pname = name.partition(".")
     what, unit = "", ""
     if group == "design":
-        from cosim.vehicle.design_settings import FIELDS
+        from cosim.design.settings import FIELDS
 
         what = _DESIGN_NAMES.get(pname, pname.replace("_", " "))
         unit = FIELDS[pname].unit if pname in FIELDS else ""

@@ -58,6 +58,7 @@ import numpy as np
 from cosim.data import sweep_dir
 from cosim.data.fields import FieldReader, is_finite, is_whole
 from cosim.data.tomlfile import read_toml
+from cosim.design.settings import FIELDS, check_value
 from cosim.errors import CosimUserError
 from cosim.experiments.scenario import (
     INT32,
@@ -67,7 +68,6 @@ from cosim.experiments.scenario import (
     fmu_limits,
     load_scenario,
 )
-from cosim.vehicle.design_settings import FIELDS, check_value
 from cosim.vehicle.params import MODEL_PARAMETERS, PLAUSIBLE
 
 Value = float | int | str

@@ -9,7 +9,7 @@ The paper's observer carries eq (7). A rig differs in ways the observer can mode
   (two states per channel);
 - ``bias_states``: a constant offset per accelerometer, one random-walk state each.
 
-The matrices are built by :mod:`cosim.vehicle.observer_model`.
+The matrices are built by :mod:`cosim.design.observer_model`.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The full-vehicle observer's model: the 7-DOF car with four ER dampers, as one linear system
-with four nonlinear inputs F_NL,c(x) u'_c (the :class:`~cosim.vehicle.observer_model.
+with four nonlinear inputs F_NL,c(x) u'_c (the :class:`~cosim.design.observer_model.
 ObserverModel` of a car).
 
 State vector (n = 19, then the options):
@@ -37,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
+from cosim.design.observer_model import ObserverModel
+from cosim.design.structure import ObserverStructure
 from cosim.errors import ParameterError
 from cosim.vehicle.car import CORNERS, Vehicle
-from cosim.vehicle.observer_model import ObserverModel
-from cosim.vehicle.structure import ObserverStructure
 
 #: Default std of the IMU's rate channels, rad/s (chosen: a MEMS gyro's noise density of
 #: 0.01 deg/s/sqrt(Hz) at 1 kHz, about 5e-3 rad/s, rounded up).

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.design.structure import ObserverStructure
 from cosim.vehicle.model import force_row, state_space
 from cosim.vehicle.params import Parameters
-from cosim.vehicle.structure import ObserverStructure
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,7 @@ def point_gain_names(names: list[str], k: int) -> list[str]:
 
 def schedule_gain_names() -> list[str]:
     """Every gain parameter of the schedule's points 2 ... 9 the FMU declares."""
-    from cosim.vehicle.design_settings import MAX_SCHEDULE_POINTS
+    from cosim.design.settings import MAX_SCHEDULE_POINTS
 
     return [n for k in range(2, MAX_SCHEDULE_POINTS + 1)
             for n in point_gain_names(all_gain_names(), k)]

@@ -16,7 +16,7 @@ scenario's ``[design]`` gives plain values that override the parameter file's.
   ``schedule_points`` (1: one gain; N >= 2: a gain at each of N duties over [0, 1], each made
   for the whole range of the damper's slope at its duty, interpolated on the duty);
 - the observer's model, for both: ``damper_lag``, ``force_lag``, ``filter_cutoff``,
-  ``filter_damping``, ``bias_states`` (:class:`~cosim.vehicle.structure.ObserverStructure`).
+  ``filter_damping``, ``bias_states`` (:class:`~cosim.design.structure.ObserverStructure`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from cosim.data.fields import is_finite, is_number
-from cosim.vehicle.structure import (
+from cosim.design.structure import (
     BUTTERWORTH,
     DAMPER_LAGS,
     DEFAULT_FORCE_LAG,
