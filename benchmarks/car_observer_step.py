@@ -30,8 +30,8 @@ from pathlib import Path
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 from _common import header, median_time
+from cosim.design.cache import car_observer_design
 from cosim.design.parameter_file import load_parameter_file
-from cosim.experiments.designs import car_observer_design
 from cosim.experiments.experiment import design_for, ensure_fmus
 from cosim.vehicle.car import CORNERS
 from cosim.vehicle.carfile import load_car

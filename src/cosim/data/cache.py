@@ -4,7 +4,7 @@ It is ``$COSIM_CACHE_DIR`` when set, else the platform's per-user cache:
 ``$XDG_CACHE_HOME/cosim-er-observer`` (``~/.cache/...`` when unset) on Linux,
 ``~/Library/Caches/cosim-er-observer`` on macOS, ``%LOCALAPPDATA%\\cosim-er-observer\\Cache``
 on Windows. Under it: the built FMUs (``fmus/``, ``fmu-sets/``: :mod:`cosim.fmu.cache`), the
-kept designs (``designs/``: :mod:`cosim.experiments.designs`) and the master's compiled loop
+kept designs (``designs/``: :mod:`cosim.design.cache`) and the master's compiled loop
 (``native/``: :mod:`cosim.master.native`).
 """
 

@@ -21,6 +21,8 @@ independently of the solver.
 - :mod:`cosim.design.bank` — designs of several sample times in one HinfObserver FMU;
 - :mod:`cosim.design.car` and :mod:`cosim.design.car_record` — the full-vehicle observer's
   design, its verification and its record;
+- :mod:`cosim.design.cache` — the one cache of verified designs, kept per process and per
+  user (every command, the robustness suite and the sweep's workers take theirs there);
 - :mod:`cosim.design.report` — the terminal report.
 
 It takes a parameter set (:mod:`cosim.vehicle`); the FMU build and the experiments take the

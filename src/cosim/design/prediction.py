@@ -1,6 +1,6 @@
 """The observer's prediction over one sample, linearised where the dampers' slopes are rho:
 the map that the discrete designs are made for and verified on, and that a kept design's
-cheap check (:mod:`cosim.experiments.designs`) recomputes. numpy only: the matrix exponential
+cheap check (:mod:`cosim.design.cache`) recomputes. numpy only: the matrix exponential
 is given, scipy's for the design and :func:`taylor_expm` for the check (whose import a kept
 design spares a command)."""
 

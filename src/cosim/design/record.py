@@ -170,7 +170,7 @@ class ObserverDesign:
         """Rebuild a design record (versions 1 to 3) and re-verify it.
 
         ``reverify=False`` is for a record this package verified itself and kept with a
-        digest of its content (the design cache, :mod:`cosim.experiments.designs`)."""
+        digest of its content (the design cache, :mod:`cosim.design.cache`)."""
         if not isinstance(data, dict):
             raise RecordError(f"{source}: not a design record: expected a JSON object, got "
                               f"a {type(data).__name__}")

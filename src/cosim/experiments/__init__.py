@@ -5,7 +5,6 @@
   ESR and NRMSE (``cosim run``);
 - :mod:`cosim.experiments.sampled` — the observer FMU alone on a scenario's samples (a rig
   that samples more slowly than the simulation steps);
-- :mod:`cosim.experiments.designs` — verified designs kept per process and per user;
 - :mod:`cosim.experiments.metrics` — ESR (eq 20) and NRMSE (eq 21);
 - :mod:`cosim.experiments.plots` — the force and acceleration figures;
 - :mod:`cosim.experiments.table2` — Table 2 reproduced (``cosim table2``);

@@ -21,10 +21,10 @@ import numpy as np
 
 from cosim.design import ObserverDesign, design
 from cosim.design.bank import DEFAULT_BANK_STEPS, bank_parameters
+from cosim.design.cache import Refusals, cached_design, default_car_design
 from cosim.design.parameter_file import load_parameter_file
 from cosim.design.settings import DesignSettings
 from cosim.errors import CosimUserError
-from cosim.experiments.designs import cached_design, default_car_design
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.sampled import XHAT0, ObserverStepper, estimate, observer_parameters
 from cosim.experiments.scenario import Scenario
@@ -120,12 +120,14 @@ DEFAULT_SAMPLE_TIME = 0.001
 
 
 def design_for(params: Parameters, settings: DesignSettings,
-               step: float = DEFAULT_SAMPLE_TIME) -> ObserverDesign:
+               step: float = DEFAULT_SAMPLE_TIME,
+               refusals: Refusals | None = None) -> ObserverDesign:
     """Design the observer for a parameter set and design settings (verified; solved once
-    per user and kept, see :mod:`cosim.experiments.designs`); a discrete design with
-    sample_time 0 is made for ``step``."""
+    per user and kept, see :mod:`cosim.design.cache`); a discrete design with
+    sample_time 0 is made for ``step``. A design refused before to the same ``refusals``
+    is refused again without a solve."""
     s = settings.for_step(step)
-    return cached_design(params, s, lambda: design(params, s))
+    return cached_design(params, s, lambda: design(params, s), refusals)
 
 
 def default_bank(params_file: str | Path | None = None) -> list[ObserverDesign]:

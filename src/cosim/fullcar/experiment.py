@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.design import ObserverDesign
+from cosim.design.cache import car_observer_design
 from cosim.design.car_record import CarObserverDesign
-from cosim.experiments.designs import car_observer_design
 from cosim.experiments.experiment import (
     ExperimentResult,
     ensure_fmus,

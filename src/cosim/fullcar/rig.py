@@ -30,9 +30,9 @@ from pathlib import Path
 from typing import IO
 
 from cosim.data.output import atomic_write, write_text
+from cosim.design.cache import car_observer_design
 from cosim.design.car_model import CarSensors, car_observer_model
 from cosim.design.car_record import fmu_parameters
-from cosim.experiments.designs import car_observer_design
 from cosim.experiments.experiment import ensure_fmus
 from cosim.experiments.scenario import SCENARIO_DIR
 from cosim.fullcar.experiment import level, run_car, scenario_car_design

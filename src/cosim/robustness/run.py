@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from cosim.design import ObserverDesign, design
-from cosim.design.settings import DesignSettings, settings_from
-from cosim.errors import CosimUserError, DesignError
+from cosim.design.cache import Refusals, cached_design
+from cosim.design.settings import settings_from
+from cosim.errors import CosimUserError
 from cosim.estimators import KINDS, Estimator, FmuObserver, Samples
-from cosim.experiments.designs import cached_design
 from cosim.experiments.experiment import FORCE, measured, run_physics, samples
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.scenario import Scenario, load_scenario
@@ -40,25 +40,17 @@ class CaseResult:
 
 
 class DesignCache:
-    """Designs made once per (parameter set, settings) over a suite run, each solved once per
-    user and kept (:func:`cosim.experiments.designs.cached_design`, as `cosim run` keeps its
-    own): a second run of the suite solves none. A refused design is remembered for the run."""
+    """A suite run's designs, from the one cache (:func:`cosim.design.cache.cached_design`:
+    per process and per user, as `cosim run` takes its own): a second run of the suite solves
+    none. A refused design is remembered for the run (its :class:`Refusals`)."""
 
     def __init__(self) -> None:
-        # the kept designs are cached_design's (its memo and the per-user folder); only the
-        # refusals, which it does not keep, are remembered here
-        self._refused: dict[tuple[object, DesignSettings], DesignError] = {}
+        self._refused = Refusals()
 
     def get(self, sc: Scenario, spec: EstimatorSpec) -> ObserverDesign:
         settings = settings_from(spec.settings, base=sc.design).for_step(sc.sample_time)
-        key = (sc.params, settings)
-        if key in self._refused:
-            raise self._refused[key]
-        try:
-            return cached_design(sc.params, settings, lambda: design(sc.params, settings))
-        except DesignError as exc:
-            self._refused[key] = exc
-            raise
+        return cached_design(sc.params, settings, lambda: design(sc.params, settings),
+                             self._refused)
 
 
 def run_suite(suite: Suite, fmus: dict[str, Path], cases: Iterable[Case] | None = None,

@@ -2,9 +2,11 @@
 
 - :class:`RowRunner` runs rows in one process (or thread). FMUs are extracted once per
   process (the master's cache); one :class:`~cosim.master.CoSimulation` per base scenario is
-  loaded once and re-run with fmi2Reset and per-row parameter overrides; designs are cached per
-  distinct (model, design settings). Any failure becomes a failed :class:`Outcome` with its
-  reason; after a failed run the scenario's instances are freed and re-instantiated.
+  loaded once and re-run with fmi2Reset and per-row parameter overrides; designs come from the
+  one cache (:mod:`cosim.design.cache`: per process, bounded, and per user), a refused one
+  remembered by the runner (at most ``_MAX_REFUSALS``). Any failure becomes a failed
+  :class:`Outcome` with its reason; after a failed run the scenario's instances are freed and
+  re-instantiated.
 - :func:`serial` runs in this process; :func:`local_pool` in a pool of worker processes
   (fork on Linux, after this process has extracted the FMUs, so workers start in
   milliseconds); :func:`dask_cluster` on an existing Dask distributed cluster.
@@ -36,10 +38,11 @@ from pathlib import Path
 from typing import Any
 
 from cosim.data.processes import init_worker, stop_workers
+from cosim.design.cache import Refusals
 from cosim.errors import CosimUserError, FmuError, UsageError
 from cosim.sweep.spec import GROUPS, Task, Value, implausible
 
-_MAX_DESIGNS = 512  # cached designs per runner
+_MAX_REFUSALS = 512  # refused designs remembered per runner (the designs: the one cache's)
 _MAX_SYSTEMS = 8  # loaded co-simulations (one per base scenario) per runner
 _ERROR_CHARS = 400  # error text kept per failed row
 #: Start method of the local pool: fork on Linux (workers inherit the imports and the extracted
@@ -73,7 +76,7 @@ class RowRunner:
     def __init__(self, fmus: Mapping[str, Path]) -> None:
         self.fmus = dict(fmus)
         self.worker = f"{socket.gethostname()}:{os.getpid()}"
-        self._designs: OrderedDict[Any, Any] = OrderedDict()
+        self._refused = Refusals(_MAX_REFUSALS)
         self._systems: OrderedDict[Any, Any] = OrderedDict()
 
     def run(self, task: Task) -> Outcome:
@@ -122,22 +125,9 @@ class RowRunner:
         return scored.esr, scored.nrmse
 
     def _design(self, model: Any, settings: Any, sample_time: float) -> Any:
-        from cosim.errors import DesignError
         from cosim.experiments.experiment import design_for
 
-        key = (model, settings, sample_time)
-        if key not in self._designs:
-            try:
-                self._designs[key] = design_for(model, settings, sample_time)
-            except DesignError as exc:
-                self._designs[key] = exc
-            if len(self._designs) > _MAX_DESIGNS:
-                self._designs.popitem(last=False)
-        self._designs.move_to_end(key)
-        found = self._designs[key]
-        if isinstance(found, DesignError):
-            raise DesignError(str(found))
-        return found
+        return design_for(model, settings, sample_time, self._refused)
 
     def _system(self, task: Task, system: Any) -> tuple[Any, Any]:
         from cosim.master import CoSimulation

@@ -1,9 +1,13 @@
 """Verified observer designs, kept per process and per user so a command solves each LMI once.
 
-:func:`cached_design` returns the design of a (parameter set, design settings) pair:
+The one cache of designs: ``cosim run``, ``cosim table2``, the FMU build, the robustness
+suite and the sweep's workers all take their designs here. :func:`cached_design` returns the
+design of a (parameter set, design settings) pair (:func:`car_observer_design` a car's):
 
 - from this process's memo when it was asked before (``cosim table2`` asks for each of its
-  three designs once per test);
+  three designs once per test; a sweep's worker for each row); the memo keeps the
+  :data:`MAX_MEMO` designs asked for last, so a long sweep's worker does not grow without
+  bound;
 - else from ``<cache>/designs/<key>.json`` (the per-user cache folder of the FMUs,
   :func:`cosim.data.cache.cache_dir`), so that a repeat of ``cosim run`` needs no LMI solver
   (importing cvxpy alone takes about 0.8 s). The file holds the record and the SHA-256 of
@@ -15,10 +19,13 @@
   atomically.
 
 The key hashes the parameter values and settings (exact reprs), the package version and the
-source of :mod:`cosim.design`, so any change of the design code or its inputs solves again.
-The record's JSON round trip is exact: a cached design is the design, to the bit. A design
-that is refused (:class:`~cosim.errors.DesignError`) is never cached. A cache folder that
-cannot be written only costs the solve.
+source of :mod:`cosim.design` (the observer's model and settings, its design and its record;
+this module's own code, which makes no design, aside), so any change of the design code or
+its inputs solves again. The record's JSON round trip is exact: a cached design is the design,
+to the bit. A design that is refused (:class:`~cosim.errors.DesignError`) is never kept; a
+caller that asks again for the same designs (a suite run, a sweep's worker) passes its
+:class:`Refusals`, which remember each refusal for it, so it is solved and refused once. A
+cache folder that cannot be written only costs the solve.
 """
 
 from __future__ import annotations
@@ -27,7 +34,9 @@ import contextlib
 import hashlib
 import json
 import sys
-from collections.abc import Callable
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from importlib.resources import files
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -36,9 +45,9 @@ from cosim import __version__
 from cosim.data.cache import cache_dir
 from cosim.data.output import OutputError, atomic_write, read_text
 from cosim.data.shape import checked_json
-from cosim.design import ObserverDesign
 from cosim.design.car_record import CarObserverDesign
-from cosim.errors import CosimUserError
+from cosim.design.record import ObserverDesign
+from cosim.errors import CosimUserError, DesignError
 
 if TYPE_CHECKING:
     from cosim.design.car_model import CarSensors
@@ -46,28 +55,66 @@ if TYPE_CHECKING:
     from cosim.vehicle.car import Vehicle
     from cosim.vehicle.params import Parameters
 
-_MEMO: dict[str, Any] = {}
+#: The designs kept in this process, by their inputs and the modules they hash, the one asked
+#: for last at the end (its worker's threads share it).
+_MEMO: OrderedDict[tuple[str, tuple[str, ...]], Any] = OrderedDict()
+_MEMO_LOCK = threading.Lock()
+#: The most designs the memo keeps: those asked for last (a sweep's worker asks for one per
+#: row). A design it forgot is read back from the cache folder, not solved.
+MAX_MEMO = 512
+#: The most refusals a :class:`Refusals` remembers by default.
+MAX_REFUSALS = 512
+#: What every key hashes the source of: the observer's package.
+DESIGN_PACKAGES = ("cosim.design",)
 #: Layout of a kept design file (its record, the record's digest).
 CACHE_FORMAT = "cosim-kept-design-1"
 #: The largest kept design read back (a car design's record is about 20 kB); a larger file
 #: is not one the cache wrote, and is solved again.
 MAX_KEPT_BYTES = 8 * 2**20
-_MAX_MEMO = 256
 T = TypeVar("T")
 #: The sample time of the FullVehicleObserver FMU's default design (its start values), s.
 DEFAULT_CAR_STEP = 0.001
 
 
-def cached_design(params: Parameters, settings: Any,
-                  make: Callable[[], ObserverDesign]) -> ObserverDesign:
+class Refusals:
+    """The designs refused (:class:`~cosim.errors.DesignError`) to one user of the cache (a
+    suite run, a sweep's worker), remembered so that each is solved and refused once: the
+    ``limit`` asked for last. A refusal asked for again is raised again, its message word for
+    word."""
+
+    def __init__(self, limit: int = MAX_REFUSALS) -> None:
+        self.limit = limit
+        self._refused: OrderedDict[Hashable, DesignError] = OrderedDict()
+
+    def __len__(self) -> int:
+        return len(self._refused)
+
+    def check(self, key: Hashable) -> None:
+        """Raise the refusal of ``key`` again, if it was refused."""
+        refused = self._refused.get(key)
+        if refused is not None:
+            self._refused.move_to_end(key)
+            raise refused.with_traceback(None)
+
+    def remember(self, key: Hashable, refused: DesignError) -> None:
+        self._refused[key] = refused
+        self._refused.move_to_end(key)
+        while len(self._refused) > self.limit:
+            self._refused.popitem(last=False)
+
+
+def cached_design(params: Parameters, settings: Any, make: Callable[[], ObserverDesign],
+                  refusals: Refusals | None = None) -> ObserverDesign:
     """The verified design for ``params`` and ``settings`` (a frozen dataclass of design
-    settings: its repr is part of the key); ``make()`` solves it when new."""
+    settings: its repr is part of the key); ``make()`` solves it when new. With
+    ``refusals``, a design refused before is refused again without a solve."""
     def mismatch(d: ObserverDesign) -> str | None:
         if d.params != params or d.settings != settings:
             return "its parameters or design settings are not the ones asked for"
         return _poles_problem(d)
 
-    return cached_record(design_key(params, settings), make, _observer_design, mismatch)
+    return cached_record(design_inputs(params, settings), make, _observer_design, mismatch,
+                         refusals=refusals)
 
 
 def _observer_design(record: dict[str, Any], source: str) -> ObserverDesign:
@@ -134,47 +181,88 @@ def _same_set(a: Any, b: Any, rtol: float = 1e-6) -> bool:
     return bool(np.all(gap <= rtol * np.maximum(1.0, np.abs(b))))
 
 
-def cached_record(key: str, make: Callable[[], T],
+def cached_record(inputs: str, make: Callable[[], T],
                   parse: Callable[[dict[str, Any], str], T],
-                  mismatch: Callable[[T], str | None] | None = None) -> T:
-    """The verified design record of ``key`` (:func:`source_key`): from this process's memo,
-    else from the cache folder (``parse(record, path)`` rebuilds it without verifying again;
-    ``mismatch(record)`` says why a kept record is not the one asked for, and it is then
-    removed and solved again, with a note), else ``make()`` solves and verifies it and it is
-    kept. ``make()``'s result has ``to_dict()``."""
-    found = _MEMO.get(key)
-    if found is None:
-        path = cache_dir() / "designs" / f"{key}.json"
-        found = _read(path, parse)
-        reason = mismatch(found) if found is not None and mismatch is not None else None
-        if reason is not None:
-            print(f"cosim: note: the kept design {path} was refused ({reason}); solving it "
-                  "again", file=sys.stderr)
-            with contextlib.suppress(OSError):
-                path.unlink()
-            found = None
-        if found is None:
-            found = make()
-            _write(found.to_dict(), path)  # type: ignore[attr-defined]
-        if len(_MEMO) >= _MAX_MEMO:
-            _MEMO.clear()
-        _MEMO[key] = found
+                  mismatch: Callable[[T], str | None] | None = None,
+                  modules: tuple[str, ...] = (), refusals: Refusals | None = None) -> T:
+    """The verified design record of ``inputs`` (the exact reprs of what it is made of) and
+    of the design code (:data:`DESIGN_PACKAGES` and the ``modules``): from this process's
+    memo, else from the cache folder under :func:`source_key` (``parse(record, path)``
+    rebuilds it without verifying again; ``mismatch(record)`` says why a kept record is not
+    the one asked for, and it is then removed and solved again, with a note), else ``make()``
+    solves and verifies it and it is kept. ``make()``'s result has ``to_dict()``. A refusal
+    of ``make()`` is remembered in ``refusals``, if given, and raised again from there."""
+    memo_key = (inputs, modules)
+    found = _recall(memo_key)
+    if found is not None:
+        return found
+    if refusals is not None:
+        refusals.check(memo_key)
+    key = source_key(inputs, DESIGN_PACKAGES, modules)
+    try:
+        found = _kept_or_made(cache_dir() / "designs" / f"{key}.json", make, parse, mismatch)
+    except DesignError as exc:
+        if refusals is not None:
+            refusals.remember(memo_key, exc)
+        raise
+    _memorise(memo_key, found)
     return found
+
+
+def _recall(memo_key: tuple[str, tuple[str, ...]]) -> Any:
+    with _MEMO_LOCK:
+        found = _MEMO.get(memo_key)
+        if found is not None:
+            _MEMO.move_to_end(memo_key)
+        return found
+
+
+def _memorise(memo_key: tuple[str, tuple[str, ...]], found: Any) -> None:
+    with _MEMO_LOCK:
+        _MEMO[memo_key] = found
+        _MEMO.move_to_end(memo_key)
+        while len(_MEMO) > MAX_MEMO:
+            _MEMO.popitem(last=False)
+
+
+def _kept_or_made(path: Path, make: Callable[[], T],
+                  parse: Callable[[dict[str, Any], str], T],
+                  mismatch: Callable[[T], str | None] | None) -> T:
+    """The record kept at ``path`` when it is the one asked for, else ``make()``'s, kept."""
+    found = _read(path, parse)
+    reason = mismatch(found) if found is not None and mismatch is not None else None
+    if reason is not None:
+        print(f"cosim: note: the kept design {path} was refused ({reason}); solving it "
+              "again", file=sys.stderr)
+        with contextlib.suppress(OSError):
+            path.unlink()
+        found = None
+    if found is None:
+        found = make()
+        _write(found.to_dict(), path)  # type: ignore[attr-defined]
+    return found
+
+
+def design_inputs(params: Parameters, settings: Any) -> str:
+    """What a quarter car's design is made of: its parameters and settings (exact reprs)."""
+    return f"{params!r}\0{settings!r}"
 
 
 def design_key(params: Parameters, settings: Any) -> str:
     """Hash of what a design depends on: inputs, package version, design source code."""
-    return source_key(f"{params!r}\0{settings!r}", ("cosim.design",))
+    return source_key(design_inputs(params, settings), DESIGN_PACKAGES)
 
 
 def source_key(inputs: str, packages: tuple[str, ...], modules: tuple[str, ...] = ()) -> str:
     """Hash of a design's inputs (their exact reprs), the package version, the source of
-    every module of ``packages`` and of the ``modules`` (dotted names)."""
+    every module of ``packages`` (but this one, which makes no design) and of the ``modules``
+    (dotted names)."""
     h = hashlib.sha256(f"{__version__}\0{inputs}".encode())
     for package in packages:
         pkg = files(package)
         for name in sorted(p.name for p in pkg.iterdir() if p.name.endswith(".py")):
-            h.update(name.encode() + b"\0" + (pkg / name).read_bytes())
+            if f"{package}.{name[:-3]}" != __name__:
+                h.update(name.encode() + b"\0" + (pkg / name).read_bytes())
     for module in modules:
         package, _, name = module.rpartition(".")
         h.update(module.encode() + b"\0" + (files(package) / f"{name}.py").read_bytes())
@@ -208,12 +296,10 @@ def _write(record: dict[str, Any], path: Path) -> None:
 def car_observer_design(vehicle: Vehicle, settings: DesignSettings,
                         sensors: CarSensors | None = None) -> CarObserverDesign:
     """The verified full-vehicle observer design of a car, settings (discrete, sample time
-    resolved) and sensors, solved once per user and kept (:mod:`cosim.experiments.designs`)."""
+    resolved) and sensors, solved once per user and kept (:mod:`cosim.design.cache`)."""
     from cosim.design.car_model import CarSensors
 
     se = sensors or CarSensors()
-    key = source_key(f"{vehicle!r}\0{settings!r}\0{se!r}", ("cosim.design",),
-                     ("cosim.design.car_model", "cosim.vehicle.car"))
 
     def make() -> CarObserverDesign:
         from cosim.design.car import design_car_observer  # cvxpy on first use only
@@ -225,9 +311,9 @@ def car_observer_design(vehicle: Vehicle, settings: DesignSettings,
             return "its car, design settings or sensors are not the ones asked for"
         return None if 0.0 < d.radius < 1.0 else "its error dynamics do not decay"
 
-    return cached_record(key, make,
+    return cached_record(f"{vehicle!r}\0{settings!r}\0{se!r}", make,
                          lambda rec, src: CarObserverDesign.from_dict(rec, src, reverify=False),
-                         mismatch)
+                         mismatch, modules=("cosim.vehicle.car",))
 
 
 def default_car_design(params_file: str | Path | None = None) -> CarObserverDesign:
