@@ -4,4 +4,5 @@ import sys
 
 from cosim.cli import main
 
-sys.exit(main(console=True))
+if __name__ == "__main__":  # importing this module (e.g. walking the package) runs nothing
+    sys.exit(main(console=True))
