@@ -193,13 +193,15 @@ class FieldReader:
             self.fail(dotted(where, key), expected, value)
         return [self.number({key: x}, where, key, **bounds) for x in value]
 
-    def choice(self, sec: dict[str, Any], where: str, key: str, allowed: Collection[Any],
+    def choice(self, sec: dict[str, Any], where: str, key: str, allowed: Collection[str],
                default: Any = REQUIRED, pop: bool = False) -> str:
-        """``where.key`` (or ``default``, checked as well) as one of ``allowed``."""
-        value = self.take(sec, where, key, default, pop, f"one of {list(allowed)}")
-        if value not in allowed:
-            self.fail(dotted(where, key), f"one of {list(allowed)}", value)
-        return str(value)
+        """``where.key`` (or ``default``, checked as well) as one of the strings
+        ``allowed``; any other value, of any type, fails naming the field."""
+        choices = list(allowed)  # a string's: its letters, never its substrings
+        value = self.take(sec, where, key, default, pop, f"one of {choices}")
+        if not isinstance(value, str) or value not in choices:  # a list is unhashable
+            self.fail(dotted(where, key), f"one of {choices}", value)
+        return value
 
     def boolean(self, sec: Mapping[str, Any], where: str, key: str, default: Any) -> bool:
         """``where.key`` (or ``default``, checked as well) as true or false."""

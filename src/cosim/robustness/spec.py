@@ -152,9 +152,7 @@ class _Reader(FieldReader):
              label: str = "", overrides: dict[str, Any] | None = None) -> Case:
         scenario = self.text(sec, where, "scenario")
         variants = self.pwm_overrides()
-        if pwm not in variants:
-            self.fail(f"{where}.pwm", f"one of {list(variants)}", pwm)
-        pname, pov = variants[pwm]
+        pname, pov = variants[self.choice({"pwm": pwm}, where, "pwm", variants)]
         extra = dict(overrides or {})
         name = f"{scenario.removeprefix('rig_')}, {pname}, {1e3 * ts:g} ms"
         return Case(name=name + (f", {label}" if label else ""), scenario=scenario,
@@ -245,8 +243,8 @@ class _Reader(FieldReader):
                       tuning)
         cases = self.cases()
         figures = sec.get("figure_cases", [])
-        if not isinstance(figures, list) or any(f not in {c.name for c in cases}
-                                                for f in figures):
+        names = [c.name for c in cases]  # a list: a figure case may be unhashable
+        if not isinstance(figures, list) or any(f not in names for f in figures):
             self.fail("suite.figure_cases", f"names of cases {[c.name for c in cases]}",
                       figures)
         return Suite(
