@@ -121,6 +121,14 @@ class FieldReader:
             self.fail(field_, expected, value)
         return value
 
+    def listed(self, value: Any, field_: str, expected: str) -> list[Any]:
+        """``value`` as the list ``field_``, checked before it is iterated (a number is not
+        iterable, a string's letters and a table's keys are no entries); else the error
+        says ``expected``."""
+        if not isinstance(value, list):
+            self.fail(field_, expected, value)
+        return value
+
     def section(self, name: str, required: bool = True) -> dict[str, Any]:
         """The top-level table [name]; an absent optional one is empty."""
         sec = self.raw.get(name)

@@ -125,7 +125,8 @@ class _Reader(FieldReader):
 
     def entries(self, name: str, allowed: set[str]) -> Iterator[tuple[str, dict[str, Any]]]:
         """(``name[i]``, its table) of every [[name]] entry, its keys checked as it comes."""
-        for i, sec in enumerate(self.raw.get(name, [])):
+        entries = self.listed(self.raw.get(name, []), name, f"a list of [[{name}]] tables")
+        for i, sec in enumerate(entries):
             where = f"{name}[{i}]"
             sec = self.table(sec, where, _TABLE)
             self.known(sec, where, allowed)
