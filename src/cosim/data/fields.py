@@ -15,6 +15,7 @@ its own, so a message never changes with the reader behind it.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Collection, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,14 +54,27 @@ def is_number(value: Any) -> bool:
 
 
 def is_finite(value: Any) -> bool:
-    """True for a finite TOML number."""
-    return is_number(value) and math.isfinite(value)
+    """True for a finite TOML number (an integer beyond the floats' range is none: nothing
+    can compute with it; only the API, never a TOML file, gives one)."""
+    try:
+        return is_number(value) and math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def is_whole(value: Any, minimum: int | None = None) -> bool:
     """True for a TOML integer (a boolean is not one), at least ``minimum`` when given."""
     return (isinstance(value, int) and not isinstance(value, bool)
             and (minimum is None or value >= minimum))
+
+
+def shown(value: Any) -> str:
+    """``value`` as an error shows it: its repr, or for an integer too long to print
+    (``sys.get_int_max_str_digits``, only the API can give one) its length."""
+    try:
+        return repr(value)
+    except ValueError:
+        return f"an integer of more than {sys.get_int_max_str_digits()} digits"
 
 
 def dotted(where: str, key: str) -> str:
@@ -91,7 +105,7 @@ class FieldReader:
 
     def fail(self, field_: str, expected: str, got: Any = ...) -> NoReturn:
         """Raise the error naming the field, what was expected and (if given) what came."""
-        tail = "" if got is ... else f", got {got!r}"
+        tail = "" if got is ... else f", got {shown(got)}"
         self.say(self.words.fail.format(field=field_, expected=expected) + tail)
 
     def missing(self, field_: str, expected: str = "a value") -> NoReturn:
@@ -171,7 +185,7 @@ class FieldReader:
         kind = "an integer" if integer else "a number"
         if not is_number(value) or (integer and not isinstance(value, int)):
             self.fail(field_, kind, value)
-        if not math.isfinite(value):
+        if not (integer or is_finite(value)):  # an integer's bounds say why it is too big
             self.fail(field_, "a finite number", value)
         if minimum is not None and (value <= minimum if strict else value < minimum):
             self.fail(field_, f"{kind} {'>' if strict else '>='} {minimum:g}", value)
