@@ -25,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
-from cosim.data.fields import is_finite, is_number
+from cosim.data.fields import is_finite
 from cosim.vehicle.structure import (
     BUTTERWORTH,
     DAMPER_LAGS,
@@ -160,7 +160,7 @@ def check_value(name: str, value: Any, fail: Callable[[str, Any], None]) -> Any:
             fail("true or false", value)
         return value
     if f.rule == "count":
-        if (not is_number(value) or value != int(value)
+        if (not is_finite(value) or value != int(value)
                 or not 1 <= value <= MAX_SCHEDULE_POINTS):
             fail(f"an integer in [1, {MAX_SCHEDULE_POINTS}]", value)
         return int(value)
