@@ -195,7 +195,8 @@ class _CarReader(FieldReader):
         if isinstance(x0, list) and any(x != 0 for x in x0):
             self.fail("plant.x0", "[0, 0, 0, 0, 0]: the car starts at rest on its roads", x0)
         plant_vehicle = self.table(plant.pop("vehicle", {}), "plant.vehicle")
-        masses_in_plant = [k for k in ("m_s", "m_us") if k in plant.get("params", {})]
+        params = plant.get("params")  # not a table: the quarter-car rules name it
+        masses_in_plant = [k for k in ("m_s", "m_us") if isinstance(params, dict) and k in params]
         base = scenario_from_table(self.path, raw)  # every quarter-car rule, this file named
         if speed is None and rear_delay is None:  # an ISO road: its own speed, validated
             speed = float(base.road["speed"])
