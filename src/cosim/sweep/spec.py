@@ -286,7 +286,8 @@ class _SpecReader(FieldReader):
         refs = sw.get("scenarios")
         if isinstance(refs, str):
             refs = [refs]
-        if not isinstance(refs, list) or not refs or not all(isinstance(r, str) for r in refs):
+        if not isinstance(refs, list) or not refs or not all(
+                isinstance(r, str) and r.strip() for r in refs):  # "": the folder "."
             self.fail("sweep.scenarios", "a non-empty list of scenario names or files", refs)
         if len(set(refs)) != len(refs):
             self.fail("sweep.scenarios", "distinct scenarios", refs)
