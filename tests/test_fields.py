@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any
 
 import pytest
@@ -145,3 +146,34 @@ def test_lists_choices_booleans_strings_and_positive_numbers() -> None:
         "f.toml: field t.gone: expected a value (field is missing)")
     assert _message(lambda: r.positive(sec, "t", "gone", default=None)) == (
         "f.toml: field t.gone: expected a finite number > 0, got None")
+
+
+@pytest.mark.parametrize("value", [[], {}, ["a"], 1, True, None, "", "ab"])
+def test_a_choice_of_any_other_type_or_a_substring_is_named(value: Any) -> None:
+    """A list or table raised TypeError (unhashable); a substring of a string's choices
+    ("" of "ABCDEFGH") was taken for one."""
+    r = _reader()
+    for allowed in ("ab", ("a", "b"), {"a": 1, "b": 2}):
+        assert _message(lambda a=allowed: r.choice({"c": value}, "t", "c", a)) == (
+            f"f.toml: field t.c: expected one of ['a', 'b'], got {value!r}")
+
+
+def test_a_list_is_checked_before_it_is_iterated() -> None:
+    r = _reader()
+    assert r.listed([1], "case", "a list") == [1]
+    for value in (5, "ab", {"a": 1}):
+        assert _message(lambda v=value: r.listed(v, "case", "a list of [[case]] tables")) == (
+            f"f.toml: field case: expected a list of [[case]] tables, got {value!r}")
+
+
+def test_integers_beyond_the_floats_are_named_never_overflow() -> None:
+    """10**400 (only the API gives one) crashed math.isfinite; 10**5000 the message's repr."""
+    assert is_finite(2**1023) and not is_finite(10**400) and not is_finite(-(10**400))
+    r = _reader({"x": 10**400})
+    assert _message(lambda: r.number(r.raw, "t", "x")) == (
+        f"f.toml: field t.x: expected a finite number, got {10**400!r}")
+    assert _message(lambda: r.number(r.raw, "t", "x", integer=True)).startswith(
+        "f.toml: field t.x: expected an integer <= 9223372036854775807")
+    assert _message(lambda: r.fail("t.x", "a number", 10**5000)) == (
+        "f.toml: field t.x: expected a number, got an integer of more than "
+        f"{sys.get_int_max_str_digits()} digits")

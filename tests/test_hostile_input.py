@@ -82,6 +82,87 @@ def test_a_utf8_bom_is_read_like_any_editor_writes_it(tmp_path: Path) -> None:
     assert len(load_recording(rec).time) == len(load_recording(EXAMPLE).time)
 
 
+#: (loader, shipped file, text, its wrong-typed replacement, the field the error names): a
+#: value of the wrong type that raised TypeError, OverflowError or ValueError.
+_WRONG_TYPES = [
+    ("scenario", "scenarios/test2.toml", 'profile = "iso"', "profile = []", "road.profile"),
+    ("scenario", "scenarios/test2.toml", 'profile = "iso"', "profile = {}", "road.profile"),
+    # a substring of "ABCDEFGH" was a class: '' was A
+    ("scenario", "scenarios/test2.toml", 'iso_class = "C"', 'iso_class = ""', "road.iso_class"),
+    ("car", "scenarios/car_pitch.toml", "[plant]", "[plant]\nparams = 1.0", "plant.params"),
+    ("params", "inove_1to5.toml", "value = 5,", "value = inf,", "design.schedule_points"),
+    ("params", "inove_1to5.toml", "value = 5,", "value = nan,", "design.schedule_points"),
+    ("sweep", "sweeps/design_alpha.toml", '["test2", "test4"]', '[""]', "sweep.scenarios"),
+    ("suite", "robustness/suite.toml", 'kind = "design"', "kind = []", "estimator[0].kind"),
+    ("suite", "robustness/suite.toml", 'pwm = "tune"', "pwm = {}",
+     "suite.tuning_cases[0].pwm"),
+    ("suite", "robustness/suite.toml", 'pwm = ["fixed", "random"]', 'pwm = [[], "random"]',
+     "case[0].pwm"),
+    ("suite", "robustness/suite.toml", 'pwm = "random"\nsample_time = 0.005\n[ablation',
+     'pwm = {}\nsample_time = 0.005\n[ablation', "ablation[0].pwm"),
+]
+
+
+def _loaders() -> dict[str, Any]:
+    from cosim.experiments.scenario import load_scenario
+    from cosim.fullcar.scenario import load_car_scenario
+    from cosim.robustness.spec import load_suite
+    from cosim.vehicle.params import load_parameter_file
+
+    return {"scenario": load_scenario, "car": load_car_scenario, "params": load_parameter_file,
+            "sweep": load_spec, "suite": load_suite}
+
+
+@pytest.mark.parametrize(("kind", "shipped", "old", "new", "field"), _WRONG_TYPES)
+def test_a_value_of_the_wrong_type_names_the_file_and_the_field(
+        tmp_path: Path, kind: str, shipped: str, old: str, new: str, field: str) -> None:
+    """A list or table for a choice, inf or nan for a count, a number for the corner masses'
+    table: each crashed (unhashable, not iterable, no integer) instead of naming the field."""
+    from cosim.data import models_dir
+
+    text = (models_dir() / shipped).read_text(encoding="utf-8")
+    assert old in text
+    path = tmp_path / Path(shipped).name
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    with pytest.raises(CosimUserError) as exc:
+        _loaders()[kind](path)
+    assert str(exc.value).startswith(f"{path}: field {field}"), str(exc.value)
+
+
+def test_a_suite_entry_that_is_no_list_names_its_field(tmp_path: Path) -> None:
+    """[[case]] given as a number gave "'int' object is not iterable"."""
+    import re
+
+    from cosim.data import robustness_dir
+    from cosim.robustness.spec import load_suite
+
+    text = (robustness_dir() / "suite.toml").read_text(encoding="utf-8")
+    text = re.sub(r"^\[\[case\]\]\n(?:(?!\[).*\n)*", "", text, flags=re.M)
+    path = tmp_path / "suite.toml"
+    path.write_text("case = 5\n" + text, encoding="utf-8")
+    with pytest.raises(CosimUserError, match=re.escape(
+            f"{path}: field case: expected a list of [[case]] tables, got 5")):
+        load_suite(path)
+
+
+@pytest.mark.parametrize(("overrides", "field"), [
+    ({"scenario.duration": 10**400}, "scenario.duration: expected a finite number"),
+    ({"plant.noise_seed": 10**400}, "plant.noise_seed: expected an integer <= 2147483647"),
+    ({"design.alpha": 10**400}, "design.alpha: expected a finite number"),
+    ({"road.profile": 10**5000}, "road.profile: expected one of ['bumps', 'iso', 'chirp', "
+     "'potholes'], got an integer of more than"),
+])
+def test_an_api_integer_beyond_the_floats_names_its_field(overrides: dict[str, Any],
+                                                          field: str) -> None:
+    """load_scenario's overrides skip the TOML reader's 64-bit check: 10**400 crashed in
+    math.isfinite, and 10**5000 in the message's repr (int_max_str_digits)."""
+    from cosim.experiments.scenario import load_scenario, scenario_path
+
+    with pytest.raises(CosimUserError) as exc:
+        load_scenario("test2", overrides)
+    assert str(exc.value).startswith(f"{scenario_path('test2')}: field {field}"), str(exc.value)
+
+
 # ------------------------------------------------------------------ seeds and integers
 
 
