@@ -71,3 +71,15 @@ def test_parameters_dict_round_trip_and_validation() -> None:
     bad = p.to_dict() | {"m_us": 0.0}
     with pytest.raises(ParameterError, match="m_us"):
         Parameters.from_dict(bad, "x.json")
+
+
+def test_an_integer_too_long_to_print_is_named_by_its_length() -> None:
+    """from_dict (the API) with an integer of over 4300 digits: str() raised ValueError while
+    the error was worded."""
+    import sys
+
+    p = load_parameter_file().params
+    for big, digits in ((10**400, "401"), (10**5000, f"more than {sys.get_int_max_str_digits()}")):
+        with pytest.raises(ParameterError, match=f"x.json: field m_s must be finite, got an "
+                           f"integer of {digits} digits"):
+            Parameters.from_dict(p.to_dict() | {"m_s": big}, "x.json")

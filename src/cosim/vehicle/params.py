@@ -8,6 +8,7 @@ Any problem raises :class:`ParameterError` naming the file and the field.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -195,7 +196,7 @@ def field_number(value: Any, src: str, field: str, positive: bool) -> float:
     try:
         value = float(value)
     except OverflowError:  # an integer beyond the floats (a JSON record may hold one)
-        fields_.say(f"field {field} must be finite, got an integer of {len(str(value))} "
+        fields_.say(f"field {field} must be finite, got an integer of {_digits(value)} "
                     "digits")
     if not math.isfinite(value):
         fields_.fail(field, "finite", value)
@@ -204,6 +205,15 @@ def field_number(value: Any, src: str, field: str, positive: bool) -> float:
     if not positive and value < 0.0:
         fields_.fail(field, ">= 0", value)
     return value
+
+
+def _digits(value: int) -> str:
+    """How many digits ``value`` has; beyond what Python prints (int_max_str_digits, which
+    str() refuses with ValueError), more than that."""
+    try:
+        return str(len(str(value)))
+    except ValueError:
+        return f"more than {sys.get_int_max_str_digits()}"
 
 
 def check_plausible(value: float | tuple[float, ...], src: str, field: str, name: str) -> None:
