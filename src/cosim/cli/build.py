@@ -7,15 +7,15 @@ import argparse
 from cosim.cli.options import add_params
 
 HELP = "build the eight FMI 2.0 co-simulation FMUs"
-DESCRIPTION = (
-    "Compile and package HinfObserver, QoVPlant, RoadProfile, PwmSignal, "
-    "SensorChain, FullVehiclePlant, SemiActiveController and FullVehicleObserver "
-    "(.fmu with linux64 binary, sources/, documentation and a reference result). The "
-    "observer's gain start values come from --design, else from the default design "
-    "(the one `cosim design` prints) at each of 1, 2, 5 and 10 ms: the FMU takes the "
-    "design of the step it is stepped at. The full-vehicle observer's come from "
-    "--car-design, else from the default car design at 1 ms. Cached: only stale FMUs "
-    "are rebuilt.")
+DESCRIPTION = """\
+Compile and package HinfObserver, QoVPlant, RoadProfile, PwmSignal, SensorChain,
+FullVehiclePlant, SemiActiveController and FullVehicleObserver (.fmu with linux64 binary,
+sources/, documentation and a reference result). The observer's gain start values come from
+--design, else from the default design (the one `cosim design` prints) at each of 1, 2, 5
+and 10 ms: the FMU takes the design of the step it is stepped at. The full-vehicle
+observer's come from --car-design, else from the default car design at 1 ms. Cached: only
+stale FMUs are rebuilt.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

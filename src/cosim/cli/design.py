@@ -11,13 +11,14 @@ from cosim.vehicle.design_settings import FIELDS, ONLY_FOR
 
 HELP = ("design and verify the observer gain (continuous LMI 19, or discrete at a sample "
         "time)")
-DESCRIPTION = (
-    "Design the observer gain by LMIs and verify it independently of the "
-    "solver; print the gain, the norms, the poles and the verdict. A continuous design "
-    "solves LMI (19) with the decay rate alpha and the disk |s| < radius; a discrete "
-    "design (--time discrete) is an a posteriori filter at --sample-time minimising the "
-    "H2 norm, the H-infinity norm or H2 under an H-infinity bound (--method). Options "
-    "not given take the [design] defaults of the parameter file.")
+DESCRIPTION = """\
+Design the observer gain by LMIs and verify it independently of the solver; print the gain,
+the norms, the poles and the verdict. A continuous design solves LMI (19) with the decay
+rate alpha and the disk |s| < radius; a discrete design (--time discrete) is an a posteriori
+filter at --sample-time minimising the H2 norm, the H-infinity norm or H2 under an
+H-infinity bound (--method). Options not given take the [design] defaults of the parameter
+file.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

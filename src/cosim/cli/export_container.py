@@ -9,21 +9,22 @@ from cosim.cli.options import (
     add_fmu_dir,
     add_params,
     car_instances,
-    car_sensors,
+    car_parts,
+    car_scenario_of,
     fmus_of,
-    no_params,
     scenario_of,
 )
 from cosim.errors import UsageError
 
 HELP = "write a scenario's whole loop (road, PWM, plant, observer) as one FMU"
-DESCRIPTION = (
-    "Build whatever is stale, design the observer for the scenario (or take "
-    "--design), and write one FMI 2.0 co-simulation FMU holding the scenario's FMUs, "
-    "wired and stepped as the Jacobi master steps them, with the scenario's and the "
-    "design's parameters as start values (fmu-manipulation-toolbox's FMU Container). "
-    "Its variables are the columns of `cosim run` (plant.F_D, observer.F_D_hat, ...). "
-    "SCENARIO is a shipped name (test1 ... test6) or a TOML file." + CAR_SCENARIOS_NOTE)
+DESCRIPTION = """\
+Build whatever is stale, design the observer for the scenario (or take --design), and write
+one FMI 2.0 co-simulation FMU holding the scenario's FMUs, wired and stepped as the Jacobi
+master steps them, with the scenario's and the design's parameters as start values
+(fmu-manipulation-toolbox's FMU Container). Its variables are the columns of `cosim run`
+(plant.F_D, observer.F_D_hat, ...). SCENARIO is a shipped name (test1 ... test6) or a TOML
+file.
+""" + CAR_SCENARIOS_NOTE
 
 
 def arguments(p: argparse.ArgumentParser) -> None:
@@ -58,15 +59,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _container_car(args: argparse.Namespace) -> int:
     from cosim.fullcar.export import export_car_container
-    from cosim.fullcar.scenario import load_car_scenario
 
-    no_params(args)
-    sc = load_car_scenario(args.scenario)
+    sc = car_scenario_of(args)
     if args.design:
         raise UsageError(f"--design applies to quarter-car scenarios in export-container; "
                          f"{args.scenario}'s corners each take their own design")
     path = export_car_container(sc, args.out, fmus_of(args))
     print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU of "
-          f"{car_instances(sc)} instances: 4 roads, 4 PWM, the car, {car_sensors(sc)}4 QoV "
-          "observers, the full-vehicle observer)")
+          f"{car_instances(sc)} instances: {car_parts(sc)})")
     return 0

@@ -9,19 +9,20 @@ from cosim.cli.options import (
     add_fmu_dir,
     add_params,
     car_instances,
-    car_sensors,
+    car_parts,
+    car_scenario_of,
     fmus_of,
-    no_params,
     scenario_of,
 )
 
 HELP = "write a scenario as an SSP 1.0 package (.ssp) for other co-simulation masters"
-DESCRIPTION = (
-    "Build whatever is stale, design the observer for the scenario, and write "
-    "an SSP 1.0 package: SystemStructure.ssd (the four FMU instances, their connectors "
-    "and connections, every parameter value as an inline parameter binding, the default "
-    "experiment with the communication step in an annotation) and resources/*.fmu. "
-    "SCENARIO is a shipped name (test1 ... test6) or a TOML file." + CAR_SCENARIOS_NOTE)
+DESCRIPTION = """\
+Build whatever is stale, design the observer for the scenario, and write an SSP 1.0 package:
+SystemStructure.ssd (the four FMU instances, their connectors and connections, every
+parameter value as an inline parameter binding, the default experiment with the
+communication step in an annotation) and resources/*.fmu. SCENARIO is a shipped name (test1
+... test6) or a TOML file.
+""" + CAR_SCENARIOS_NOTE
 
 
 def arguments(p: argparse.ArgumentParser) -> None:
@@ -48,12 +49,9 @@ def run(args: argparse.Namespace) -> int:
 
 def _export_car(args: argparse.Namespace) -> int:
     from cosim.fullcar.export import export_car_ssp
-    from cosim.fullcar.scenario import load_car_scenario
 
-    no_params(args)
-    sc = load_car_scenario(args.scenario)
+    sc = car_scenario_of(args)
     path = export_car_ssp(sc, args.out, fmus_of(args))
     print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, {car_instances(sc)} FMU "
-          f"instances: 4 roads, 4 PWM, the car, {car_sensors(sc)}4 QoV observers, the "
-          "full-vehicle observer)")
+          f"instances: {car_parts(sc)})")
     return 0

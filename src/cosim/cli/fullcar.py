@@ -12,15 +12,15 @@ from cosim.errors import UsageError
 
 HELP = ("four QoV observers and the full-vehicle observer on the car beside the quarter "
         "cars: the per-corner table")
-DESCRIPTION = (
-    "Run each four-corner scenario (default: every shipped car_* scenario "
-    "but the rig-like ones): the FullVehiclePlant with a road and a PWM per corner, four "
-    "HinfObserver instances, each the QoV design of its corner, and the "
-    "FullVehicleObserver, one design for the coupled car; then each corner's matching "
-    "quarter car (QoVPlant with the corner's road, duty and noise, the same QoV "
-    "observer). Print ESR (eq 20) and NRMSE (eq 21) per corner and scenario, and the "
-    "body's RMS heave, pitch and roll; write fullcar.md, fullcar.csv and a force figure "
-    "per scenario. --rig: the rig-like cars' robustness table instead.")
+DESCRIPTION = """\
+Run each four-corner scenario (default: every shipped car_* scenario but the rig-like ones):
+the FullVehiclePlant with a road and a PWM per corner, four HinfObserver instances, each the
+QoV design of its corner, and the FullVehicleObserver, one design for the coupled car; then
+each corner's matching quarter car (QoVPlant with the corner's road, duty and noise, the
+same QoV observer). Print ESR (eq 20) and NRMSE (eq 21) per corner and scenario, and the
+body's RMS heave, pitch and roll; write fullcar.md, fullcar.csv and a force figure per
+scenario. --rig: the rig-like cars' robustness table instead.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

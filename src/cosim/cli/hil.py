@@ -16,11 +16,12 @@ from cosim.hil.protocol import (
 )
 
 HELP = "UDP bridge: run the observer FMU on a live rig's sample stream"
-DESCRIPTION = (
-    "Receive one sample per UDP datagram (seq, rig time, acc_s, acc_us, u, "
-    "optional measured force), step the observer FMU by each sample's time difference and "
-    "reply seq, time and F_D_hat. Bad datagrams are dropped, counted and logged; a summary "
-    "is printed at exit (Ctrl-C, SIGTERM or a limit). Packet format: see the README.")
+DESCRIPTION = """\
+Receive one sample per UDP datagram (seq, rig time, acc_s, acc_us, u, optional measured
+force), step the observer FMU by each sample's time difference and reply seq, time and
+F_D_hat. Bad datagrams are dropped, counted and logged; a summary is printed at exit
+(Ctrl-C, SIGTERM or a limit). Packet format: see the README.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

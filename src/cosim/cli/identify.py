@@ -22,16 +22,16 @@ if TYPE_CHECKING:
 DEFAULT_MODELS = ("tanh", "tanh-field")
 
 HELP = "identify the damper (and vehicle) parameters from a rig recording"
-DESCRIPTION = (
-    "Fit the damper's parameters to a recording by least squares on the "
-    "simulated model output: the package's quarter car (the QoVPlant FMU) is driven by "
-    "the recorded road displacement and duty, and its damper force, deflection and "
-    "accelerations are compared with the measured ones. Each damper model of --model is "
-    "fitted and ranked by its error on the validation part (the end of the recording, "
-    "which the fit does not see). Writes a parameter file for `cosim design --params` "
-    "with the best tanh fit's values, their standard errors and correlations, a report, "
-    "a residual figure and the validation part as a recording for `cosim replay`. Bad "
-    "recordings and failed fits are errors naming the file (and row and column).")
+DESCRIPTION = """\
+Fit the damper's parameters to a recording by least squares on the simulated model output:
+the package's quarter car (the QoVPlant FMU) is driven by the recorded road displacement and
+duty, and its damper force, deflection and accelerations are compared with the measured
+ones. Each damper model of --model is fitted and ranked by its error on the validation part
+(the end of the recording, which the fit does not see). Writes a parameter file for `cosim
+design --params` with the best tanh fit's values, their standard errors and correlations, a
+report, a residual figure and the validation part as a recording for `cosim replay`. Bad
+recordings and failed fits are errors naming the file (and row and column).
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

@@ -90,11 +90,20 @@ def no_params(args: argparse.Namespace) -> None:
                          "four-corner one, whose corners its [vehicle] table sets")
 
 
+def car_scenario_of(args: argparse.Namespace) -> CarScenario:
+    """The four-corner scenario ``args.scenario`` (``--params`` refused: :func:`no_params`)."""
+    from cosim.fullcar.scenario import load_car_scenario
+
+    no_params(args)
+    return load_car_scenario(args.scenario)
+
+
 def car_instances(sc: CarScenario) -> int:
     """The FMU instances of a four-corner scenario's co-simulation."""
     return 14 + (8 if sc.base.sensors is not None else 0)
 
 
-def car_sensors(sc: CarScenario) -> str:
-    """The sensor chains among those instances, as the export commands list them."""
-    return "8 sensor chains, " if sc.base.sensors is not None else ""
+def car_parts(sc: CarScenario) -> str:
+    """Those instances, as the export commands list them."""
+    sensors = "8 sensor chains, " if sc.base.sensors is not None else ""
+    return f"4 roads, 4 PWM, the car, {sensors}4 QoV observers, the full-vehicle observer"

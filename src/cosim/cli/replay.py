@@ -14,12 +14,13 @@ if TYPE_CHECKING:
     from cosim.hil.replay import ReplayResult
 
 HELP = "run the observer FMU on recorded accelerations and PWM (CSV)"
-DESCRIPTION = (
-    "Step the observer FMU through a recording, sample by sample with each "
-    "sample's own time difference (non-uniform sampling is fine), write the estimate as "
-    "CSV and, when a measured force column exists, print ESR (eq 20) and NRMSE (eq 21) "
-    "and write the force figure. Bad cells, missing columns and non-increasing time are "
-    "errors naming the row (the file's line number) and the column.")
+DESCRIPTION = """\
+Step the observer FMU through a recording, sample by sample with each sample's own time
+difference (non-uniform sampling is fine), write the estimate as CSV and, when a measured
+force column exists, print ESR (eq 20) and NRMSE (eq 21) and write the force figure. Bad
+cells, missing columns and non-increasing time are errors naming the row (the file's line
+number) and the column.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

@@ -11,10 +11,11 @@ from cosim.hil.protocol import DEFAULT_LISTEN, DEFAULT_REPLY, check_positive, pa
 from cosim.hil.rig_emulator import FAULT_EVERY, FAULTS
 
 HELP = "play a scenario's plant over UDP to `cosim hil` in real time"
-DESCRIPTION = (
-    "Run the scenario's road, PWM and QoVPlant FMUs, send each sample to the "
-    "bridge in real time, collect the replies and print ESR and NRMSE of the returned "
-    "estimate and the round-trip latency (p50, p99).")
+DESCRIPTION = """\
+Run the scenario's road, PWM and QoVPlant FMUs, send each sample to the bridge in real time,
+collect the replies and print ESR and NRMSE of the returned estimate and the round-trip
+latency (p50, p99).
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

@@ -18,15 +18,15 @@ if TYPE_CHECKING:
     from cosim.robustness.spec import Case, Suite
 
 HELP = "rig-like plants, every estimator on the same samples: the robustness report"
-DESCRIPTION = (
-    "Run the robustness suite: rig-like plants that are not the observer's "
-    "model (hysteretic damper, parameter errors, tyre lift-off, a fading damper, sensor "
-    "chains and miscalibrated sensors, 1 to 10 ms sampling, the duty fixed, over the "
-    "whole range, switched on and off, or a controller's), each case's physics once and "
-    "every estimator (the package's designs and the Kalman baselines) on the same "
-    "samples; write robustness.md, robustness.csv, robustness_duty.csv (the error by "
-    "duty) and figures. --tune runs the one-time grid search of the estimators' noise "
-    "settings on the suite's tuning cases instead.")
+DESCRIPTION = """\
+Run the robustness suite: rig-like plants that are not the observer's model (hysteretic
+damper, parameter errors, tyre lift-off, a fading damper, sensor chains and miscalibrated
+sensors, 1 to 10 ms sampling, the duty fixed, over the whole range, switched on and off, or
+a controller's), each case's physics once and every estimator (the package's designs and the
+Kalman baselines) on the same samples; write robustness.md, robustness.csv,
+robustness_duty.csv (the error by duty) and figures. --tune runs the one-time grid search of
+the estimators' noise settings on the suite's tuning cases instead.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

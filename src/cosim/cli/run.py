@@ -17,8 +17,8 @@ from cosim.cli.options import (
     add_no_figures,
     add_params,
     car_instances,
+    car_scenario_of,
     fmus_of,
-    no_params,
 )
 from cosim.errors import CosimUserError, UsageError
 
@@ -26,12 +26,12 @@ if TYPE_CHECKING:
     from cosim.design import ObserverDesign
 
 HELP = "run one scenario (e.g. test2) and print ESR and NRMSE"
-DESCRIPTION = (
-    "Build whatever is stale, run the scenario's road, PWM, plant and observer "
-    "FMUs with the co-simulation master, print ESR (eq 20) and NRMSE (eq 21) over the "
-    "metric window, and write a CSV of the run (or an .npz, --format) and PNG figures of "
-    "the force and the accelerations. SCENARIO is a shipped name (test1 ... test6) or a "
-    "TOML file." + CAR_SCENARIOS_NOTE)
+DESCRIPTION = """\
+Build whatever is stale, run the scenario's road, PWM, plant and observer FMUs with the
+co-simulation master, print ESR (eq 20) and NRMSE (eq 21) over the metric window, and write
+a CSV of the run (or an .npz, --format) and PNG figures of the force and the accelerations.
+SCENARIO is a shipped name (test1 ... test6) or a TOML file.
+""" + CAR_SCENARIOS_NOTE
 
 
 def arguments(p: argparse.ArgumentParser) -> None:
@@ -169,15 +169,13 @@ def _designs(args: argparse.Namespace) -> dict[str, ObserverDesign] | None:
 
 
 def _run_car(args: argparse.Namespace) -> int:
-    from cosim.fullcar.scenario import load_car_scenario
     from cosim.fullcar.table import force_figure, run_scenario
     from cosim.master import CosimError
 
     if args.realtime is not None:
         raise UsageError(f"{args.scenario}: --realtime paces quarter-car scenarios only; "
                          "a four-corner run is offline")
-    no_params(args)
-    sc = load_car_scenario(args.scenario)
+    sc = car_scenario_of(args)
     out = Path(args.out) if args.out else Path("results") / sc.name
     fmus = fmus_of(args)
     designs = _designs(args)

@@ -12,12 +12,13 @@ from cosim.sweep.executors import CONNECT_TIMEOUT
 from cosim.sweep.run import default_workers
 
 HELP = "parameter sweeps and Monte Carlo runs: one tidy table, plots, resumable"
-DESCRIPTION = (
-    "Run every row of a sweep spec (base scenarios x grid x seeded random "
-    "draws) and write sweep.csv (and sweep.parquet with pyarrow), one row per run "
-    "with the varied values, ESR, NRMSE, status, error and wall time; sweep.md; "
-    "ESR plots. Rows are written as they finish: after Ctrl-C, --resume runs only "
-    "the missing rows. Results are identical bit for bit whatever the executor.")
+DESCRIPTION = """\
+Run every row of a sweep spec (base scenarios x grid x seeded random draws) and write
+sweep.csv (and sweep.parquet with pyarrow), one row per run with the varied values, ESR,
+NRMSE, status, error and wall time; sweep.md; ESR plots. Rows are written as they finish:
+after Ctrl-C, --resume runs only the missing rows. Results are identical bit for bit
+whatever the executor.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:

@@ -9,12 +9,12 @@ from pathlib import Path
 from cosim.cli.options import add_fmu_dir, add_no_figures, add_params, fmus_of
 
 HELP = "reproduce the paper's Table 2: six experiments, three designs"
-DESCRIPTION = (
-    "Run test1 ... test6 with three designs: the default, the continuous "
-    "LMI (19) with separate channels, and the literal paper design (lumped w, I_n output, "
-    "alpha = 10, default pole disk); print ESR and NRMSE "
-    "beside the paper's simulation column, and write table2.md, table2.csv and one "
-    "force and one acceleration figure per test.")
+DESCRIPTION = """\
+Run test1 ... test6 with three designs: the default, the continuous LMI (19) with separate
+channels, and the literal paper design (lumped w, I_n output, alpha = 10, default pole
+disk); print ESR and NRMSE beside the paper's simulation column, and write table2.md,
+table2.csv and one force and one acceleration figure per test.
+"""
 
 
 def arguments(p: argparse.ArgumentParser) -> None:
