@@ -104,10 +104,10 @@ _WRONG_TYPES = [
 
 
 def _loaders() -> dict[str, Any]:
+    from cosim.design.parameter_file import load_parameter_file
     from cosim.experiments.scenario import load_scenario
     from cosim.fullcar.scenario import load_car_scenario
     from cosim.robustness.spec import load_suite
-    from cosim.vehicle.params import load_parameter_file
 
     return {"scenario": load_scenario, "car": load_car_scenario, "params": load_parameter_file,
             "sweep": load_spec, "suite": load_suite}
