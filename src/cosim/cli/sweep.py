@@ -7,9 +7,9 @@ import math
 from pathlib import Path
 
 from cosim.cli.options import add_fmu_dir, add_no_figures, fmus_of
+from cosim.data.processes import default_workers
 from cosim.errors import Interrupted, UsageError
-from cosim.sweep.executors import CONNECT_TIMEOUT
-from cosim.sweep.run import default_workers
+from cosim.sweep import CONNECT_TIMEOUT
 
 HELP = "parameter sweeps and Monte Carlo runs: one tidy table, plots, resumable"
 DESCRIPTION = """\

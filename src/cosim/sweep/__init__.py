@@ -11,10 +11,14 @@ Each row runs an experiment of :mod:`cosim.experiments`.
 
 from cosim.lazy import lazy_exports
 
+#: Seconds to reach a Dask scheduler (a LocalCluster answers in milliseconds).
+CONNECT_TIMEOUT = 5.0
+
 _EXPORTS = {
     **dict.fromkeys(("SweepResult", "run_sweep"), "cosim.sweep.run"),
     **dict.fromkeys(("SweepSpec", "SweepSpecError", "expand", "load_spec"), "cosim.sweep.spec"),
 }
 
-__all__ = ["SweepResult", "SweepSpec", "SweepSpecError", "expand", "load_spec", "run_sweep"]
+__all__ = ["CONNECT_TIMEOUT", "SweepResult", "SweepSpec", "SweepSpecError", "expand", "load_spec",
+           "run_sweep"]
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -37,6 +37,7 @@ from typing import Any
 
 from cosim.data.processes import init_worker, stop_workers
 from cosim.errors import CosimUserError, FmuError, UsageError
+from cosim.sweep import CONNECT_TIMEOUT
 from cosim.sweep.spec import GROUPS, Task, Value, implausible
 
 _MAX_DESIGNS = 512  # cached designs per runner
@@ -361,10 +362,6 @@ def dask_run(task: Task, fmus: FmuBundle) -> Outcome:
     if fmus.digest not in runners:
         runners[fmus.digest] = RowRunner(materialise(fmus))
     return runners[fmus.digest].run(task)
-
-
-#: Seconds to reach a Dask scheduler (a LocalCluster answers in milliseconds).
-CONNECT_TIMEOUT = 5.0
 
 
 def _probe(scheduler: str, timeout: float) -> None:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import platform
 import sys
 import time
@@ -25,7 +24,9 @@ from typing import Any
 
 from cosim import __version__
 from cosim.data.output import folder_lock, write_text
-from cosim.sweep.executors import CONNECT_TIMEOUT, Outcome, dask_cluster, local_pool, serial
+from cosim.data.processes import default_workers
+from cosim.sweep import CONNECT_TIMEOUT
+from cosim.sweep.executors import Outcome, dask_cluster, local_pool, serial
 from cosim.sweep.spec import SweepSpec, Task, expand, load_spec
 from cosim.sweep.table import Record, ResultTable, columns, summary_markdown
 
@@ -48,14 +49,6 @@ class SweepResult:
     @property
     def failed(self) -> int:
         return sum(r["status"] != "ok" for r in self.rows)
-
-
-def default_workers() -> int:
-    """Cores available to this process."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
 
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None,
