@@ -20,8 +20,9 @@
  *   earlyReturnAllowed is accepted and no step returns early;
  * - fmi3EnterInitializationMode takes the experiment (fmi2SetupExperiment's checks);
  * - value references are unique across types in FMI 3.0: a Real keeps its FMI 2.0 value
- *   reference, an Integer (Int32) or a Boolean gets VR3_INTEGER or VR3_BOOLEAN added to it
- *   (cosim/fmu/generate.py FMI3_VR_OFFSET lists the same numbers);
+ *   reference, an Integer (Int32) or a Boolean gets VR3_INTEGER or VR3_BOOLEAN added to it,
+ *   and the independent variable time, which FMI 3.0 requires, is VR3_TIME (read only)
+ *   (cosim/fmu/generate.py FMI3_VR_OFFSET and FMI3_TIME_VR are the same numbers);
  * - scalars only: nValues must equal nValueReferences;
  * - every other function (model exchange, scheduled execution, clocks, configuration and
  *   event modes, derivatives, dependencies) is fmi3Error with a log message.
@@ -36,6 +37,7 @@
 
 #include "fmi3Functions.h"
 
+#define VR3_TIME 0u /* the independent variable "time" (no declared variable has vr 0) */
 #define VR3_INTEGER 1000000000u
 #define VR3_BOOLEAN 2000000000u
 
@@ -377,6 +379,24 @@ static fmi3Status absent(fmi3Instance c, int mask, const fmi3ValueReference vr[]
     return st3(finish(inst, fmi2Error));
 }
 
+/* Real values, the independent variable time (VR3_TIME) among them: a request without it
+ * is fmi2GetReal's (quick path included), one with it is answered a value at a time. */
+static fmi2Status get_reals(Instance *inst, const fmi3ValueReference vr[], size_t nvr,
+                            fmi3Float64 values[], const char *fn)
+{
+    const fmi2ValueReference *v2 = (const fmi2ValueReference *)vr;
+    fmi2Status st = fmi2OK;
+    size_t n, k = nvr;
+    for (n = 0; vr != NULL && n < nvr; n++)
+        if (vr[n] == VR3_TIME) k = n;
+    if (k == nvr || values == NULL) return get_values(inst, VT_REAL, v2, nvr, values, fn);
+    for (n = 0; n < nvr && st <= fmi2Warning; n++) {
+        if (vr[n] == VR3_TIME) values[n] = inst->d.time;
+        else st = worst(st, get_values(inst, VT_REAL, &v2[n], 1, &values[n], fn));
+    }
+    return st;
+}
+
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nValues)
 {
@@ -385,7 +405,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     if (inst != NULL && nValues == nvr && quick_get(inst, v2, nvr, values)) return fmi3OK;
     if (!begin(inst, MASK_Get, "fmi3GetFloat64")) return fmi3Error;
     if (!scalars(inst, nvr, nValues, "fmi3GetFloat64")) return st3(finish(inst, fmi2Error));
-    return st3(finish(inst, get_values(inst, VT_REAL, v2, nvr, values, "fmi3GetFloat64")));
+    return st3(finish(inst, get_reals(inst, vr, nvr, values, "fmi3GetFloat64")));
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,

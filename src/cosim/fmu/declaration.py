@@ -170,9 +170,19 @@ class ModelDeclaration:
 _VARIABLE_FIELDS = tuple(f.name for f in fields(Variable))  # canonical(): asdict, 10x faster
 
 
-def source_files(folder: Path) -> list[Path]:
-    """Hand-written sources of one model: FMI headers, shared layer, model.c (sorted)."""
-    files = sorted((FMU_SRC / "fmi2").glob("*.h")) + sorted((FMU_SRC / "shared").glob("*.[ch]"))
+#: The shared sources of the FMI 3.0 variant only: never in an FMI 2.0 FMU, nor in its GUID.
+FMI3_ONLY = ("fmi3_layer.c",)
+
+
+def source_files(folder: Path, fmi: int = 2) -> list[Path]:
+    """Hand-written sources of one model: FMI headers, shared layer, model.c (sorted).
+
+    ``fmi=3`` adds the FMI 3.0 headers and layer (which compiles the FMI 2.0 layer in)."""
+    files = sorted((FMU_SRC / "fmi2").glob("*.h"))
+    if fmi == 3:
+        files += sorted((FMU_SRC / "fmi3").glob("*.h"))
+    files += [f for f in sorted((FMU_SRC / "shared").glob("*.[ch]"))
+              if fmi == 3 or f.name not in FMI3_ONLY]
     files += sorted(folder.glob("*.[ch]"))
     return files
 
