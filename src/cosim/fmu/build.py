@@ -7,6 +7,10 @@ installed, see :data:`TOOLCHAINS`), sources/ (every C file and header, listed in
 build it for another platform), documentation/index.html and a reference result in
 ``extra/org.fmi-standard.fmi-ls-ref/`` produced by running the freshly built FMU with fmpy.
 
+The FMI 3.0 variant of each FMU (``fmi=3``) is built from the same declaration, with the
+same file name, into the ``fmi3/`` sub-folder of a given output folder (:data:`FMI3_FOLDER`),
+or into its own set folder of the FMU cache.
+
 This module builds a set: the declarations, the cache record ``build-hash.json`` of a folder
 and the quick link that finds a set again. The platforms and the compiling are
 :mod:`cosim.fmu.toolchains`'s, the gains :mod:`cosim.fmu.gains`', the keys
@@ -35,8 +39,9 @@ from cosim.fmu.declaration import (
     model_guid,
 )
 from cosim.fmu.gains import gain_names, gain_starts, placeholder_gain
+from cosim.fmu.generate import FMI_VERSIONS
 from cosim.fmu.keys import build_key, file_digest, quick_keys, set_digest
-from cosim.fmu.pack import build_one, write_atomic, write_sources
+from cosim.fmu.pack import build_one, build_one3, write_atomic, write_sources
 from cosim.fmu.reference import LS_REF, run_reference, stimuli_array, write_reference
 from cosim.fmu.toolchains import (
     CFLAGS,
@@ -56,6 +61,8 @@ from cosim.vehicle.params import Parameters, load_parameters
 __all__ = [
     "CFLAGS",
     "DEFAULT_PLATFORMS",
+    "FMI3_FOLDER",
+    "FMI_VERSIONS",
     "LS_REF",
     "MAX_CACHE_BYTES",
     "MODELS",
@@ -86,6 +93,10 @@ _CACHE_FILE = "build-hash.json"
 MAX_CACHE_BYTES = 2**20
 #: One FMU's build (:func:`cosim.fmu.pack.build_one`), looked up here at each build.
 _build_one = build_one
+#: One FMI 3.0 FMU's build (:func:`cosim.fmu.pack.build_one3`), likewise.
+_build_one3 = build_one3
+#: The sub-folder of an output folder that holds the FMI 3.0 FMUs (same file names).
+FMI3_FOLDER = "fmi3"
 
 
 def declarations(
@@ -130,8 +141,9 @@ def build_fmus(
     params: Parameters | None = None,
     platforms: Iterable[str] = DEFAULT_PLATFORMS,
     car_starts: Mapping[str, float | int] | None = None,
+    fmi: int = 2,
 ) -> dict[str, Path]:
-    """Build the FMUs of ``models``; return {model folder name: .fmu path}.
+    """Build the FMI ``fmi``.0 FMUs of ``models``; return {model folder name: .fmu path}.
 
     ``platforms`` names the binaries each FMU holds (:data:`PLATFORMS`; linux64 is always
     among them). A platform whose compiler is not installed raises
@@ -145,38 +157,51 @@ def build_fmus(
     model is rebuilt only when the hash of its sources, resolved declaration, build flags and
     generator differs from the one stored in the folder's ``build-hash.json`` (or the .fmu is
     missing, or ``force``).
+
+    ``fmi`` is 2 (FMI 2.0, the default) or 3 (FMI 3.0 co-simulation, from the same
+    declarations, GUIDs and value references; Integer and Boolean references are offset,
+    :data:`cosim.fmu.generate.FMI3_VR_OFFSET`): its FMUs go to ``out_dir/fmi3/``
+    (:data:`FMI3_FOLDER`), same file names, else to their own set folder of the cache.
     """
+    if fmi not in FMI_VERSIONS:
+        raise BuildError(f"unknown FMI version {fmi!r}; known: {', '.join(map(str, FMI_VERSIONS))}")
     targets = parse_platforms(platforms)
     missing = unavailable(targets)
     if missing:
         raise PlatformUnavailable(unavailable_message(missing))
     models = tuple(models)
-    quick = _quick_keys(models, observer_starts, params, car_starts, targets)
+    quick = _quick_keys(models, observer_starts, params, car_starts, targets, fmi)
+    folder = _version_folder(Path(out_dir), fmi) if out_dir is not None else None
     if quick and not force:
-        found = _quick_found(Path(out_dir) if out_dir is not None else None, quick)
+        found = _quick_found(folder, quick)
         if found is not None:
             return found
     decls = declarations(observer_starts, models, params, car_starts)
     guids = {name: model_guid(decl) for name, decl in decls.items()}
-    keys = {name: build_key(decl, guids[name], targets) for name, decl in decls.items()}
-    if out_dir is not None:
-        out = writable_dir(Path(out_dir))
+    keys = {name: build_key(decl, guids[name], targets, fmi) for name, decl in decls.items()}
+    if folder is not None:
+        out = writable_dir(folder)
     else:
         out = writable_dir(fmu_cache_dir() / set_digest(keys),
                            f"set {ENV_VAR} to a writable folder")
     with folder_lock(out, what="building FMUs"):  # one build at a time in a folder
-        result = _build_all(out, decls, guids, keys, force, targets, quick or {})
+        result = _build_all(out, decls, guids, keys, force, targets, quick or {}, fmi)
     if quick and out_dir is None:
         _remember(quick, out)
     return result
 
 
+def _version_folder(out_dir: Path, fmi: int) -> Path:
+    """Where a given output folder's FMI ``fmi``.0 FMUs go: itself, or its fmi3/."""
+    return out_dir if fmi == 2 else out_dir / FMI3_FOLDER
+
+
 def _quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | None,
                 params: Parameters | None, car_starts: Mapping[str, float | int] | None,
-                platforms: tuple[str, ...]) -> dict[str, str] | None:
+                platforms: tuple[str, ...], fmi: int = 2) -> dict[str, str] | None:
     """{model: quick key} (:func:`cosim.fmu.keys.quick_keys`) of the sources under
     ``FMU_SRC``, or None when some start would be a computed default."""
-    return quick_keys(models, observer_starts, params, car_starts, platforms, FMU_SRC)
+    return quick_keys(models, observer_starts, params, car_starts, platforms, FMU_SRC, fmi)
 
 
 def _quick_link(quick: Mapping[str, str]) -> Path:
@@ -215,7 +240,8 @@ def _quick_found(out_dir: Path | None, quick: Mapping[str, str]) -> dict[str, Pa
 
 def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[str, str],
                keys: Mapping[str, str], force: bool, platforms: tuple[str, ...],
-               quick: Mapping[str, str]) -> dict[str, Path]:
+               quick: Mapping[str, str], fmi: int = 2) -> dict[str, Path]:
+    build = _build_one if fmi == 2 else _build_one3
     cache_path = out / _CACHE_FILE
     try:
         cache = _read_record(cache_path)
@@ -238,7 +264,7 @@ def _build_all(out: Path, decls: Mapping[str, ModelDeclaration], guids: Mapping[
             if fmu.exists():
                 print(f"cosim: note: {fmu} is not the FMU built there (altered or truncated); "
                       "building it again", file=sys.stderr)
-        _build_one(decl, guids[name], fmu, platforms)
+        build(decl, guids[name], fmu, platforms)
         cache[name] = {"key": keys[name], "sha256": file_digest(fmu)}
         if name in quick:
             cache[name].update(quick=quick[name], fmu=fmu.name)

@@ -46,12 +46,26 @@ def environment(platforms: Iterable[str]) -> Any:
     return h
 
 
-def build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str]) -> str:
-    """The build key of one model: the environment, its GUID and its resolved declaration."""
+def build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str],
+              fmi: int = 2) -> str:
+    """The build key of one model: the environment, its GUID and its resolved declaration;
+    for FMI 3.0 also the version and the FMI 3.0 sources, which the GUID (the FMI 2.0
+    one, the same for both) does not cover."""
     h = environment(platforms)
     h.update(guid.encode())
     h.update(decl.canonical().encode())
+    if fmi != 2:
+        _add_fmi3(h, decl.folder)
     return h.hexdigest()
+
+
+def _add_fmi3(h: Any, folder: Path) -> None:
+    """Hash the FMI 3.0 marker and the sources an FMI 3.0 FMU holds beyond the FMI 2.0 ones."""
+    h.update(b"fmi3\n")
+    fmi2 = set(source_files(folder))
+    for f in source_files(folder, 3):
+        if f not in fmi2:
+            h.update(f"{f.name}\n".encode() + f.read_bytes())
 
 
 # A set found again from its inputs as given. Resolving the declarations (reading and
@@ -65,9 +79,9 @@ def build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str]) -> st
 
 def quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | None,
                params: Parameters | None, car_starts: Mapping[str, float | int] | None,
-               platforms: tuple[str, ...], root: Path) -> dict[str, str] | None:
-    """{model: quick key} of the model folders under ``root``, or None when some start would
-    be a computed default."""
+               platforms: tuple[str, ...], root: Path, fmi: int = 2) -> dict[str, str] | None:
+    """{model: quick key} of the model folders under ``root`` for FMI ``fmi``.0, or None
+    when some start would be a computed default."""
     if "observer" in models and not set(gain_names()) <= set(observer_starts or {}):
         return None
     if "carobserver" in models and car_starts is None:
@@ -82,11 +96,13 @@ def quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | N
         folder = root / name
         starts = {"observer": observer_starts, "carobserver": car_starts}.get(name) or {}
         h.update(repr(sorted(starts.items())).encode())
-        for f in (folder / "variables.toml", *source_files(folder)):
-            try:
+        try:
+            for f in (folder / "variables.toml", *source_files(folder)):
                 h.update(f"{f.name}\n".encode() + f.read_bytes())
-            except OSError:
-                return None
+            if fmi != 2:
+                _add_fmi3(h, folder)
+        except OSError:
+            return None
         out[name] = h.hexdigest()
     return out
 

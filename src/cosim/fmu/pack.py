@@ -1,5 +1,10 @@
 """One FMU put together: its sources/ folder, modelDescription.xml, documentation, a binary
-per platform and the reference result, zipped and written in place atomically."""
+per platform and the reference result, zipped and written in place atomically.
+
+An FMI 3.0 FMU (``fmi=3``) is made from the same declaration: its modelDescription.xml
+(:func:`~cosim.fmu.generate.model_description3`), the FMI 3.0 layer and headers besides the
+FMI 2.0 ones in sources/, with sources/buildDescription.xml, and its binaries in the FMI 3.0
+platform folders (:func:`~cosim.fmu.toolchains.binary_folder`)."""
 
 from __future__ import annotations
 
@@ -12,15 +17,17 @@ from pathlib import Path
 from cosim.data.output import OutputError, atomic_write
 from cosim.fmu.declaration import ModelDeclaration, source_files
 from cosim.fmu.generate import (
+    build_description,
     c_sources,
     cmake_lists,
     documentation_html,
     model_description,
+    model_description3,
     variables_c,
     variables_h,
 )
 from cosim.fmu.reference import LS_REF, write_reference
-from cosim.fmu.toolchains import TOOLCHAINS, BuildError, compile_binary
+from cosim.fmu.toolchains import TOOLCHAINS, BuildError, binary_folder, compile_binary
 
 
 def write_atomic(path: Path, data: bytes) -> None:
@@ -32,31 +39,39 @@ def write_atomic(path: Path, data: bytes) -> None:
         raise BuildError(str(exc)) from None
 
 
-def write_sources(decl: ModelDeclaration, guid: str, dest: Path) -> list[Path]:
-    """Write the complete, flat sources/ folder of one FMU into ``dest``."""
+def write_sources(decl: ModelDeclaration, guid: str, dest: Path, fmi: int = 2) -> list[Path]:
+    """Write the complete, flat sources/ folder of one FMU (FMI ``fmi``.0) into ``dest``."""
     dest.mkdir(parents=True, exist_ok=True)
-    # The same hand-written files the GUID is computed from (declaration.source_files).
-    files = [Path(shutil.copy2(src, dest / src.name)) for src in source_files(decl.folder)]
-    (dest / "variables.h").write_text(variables_h(decl, guid))
-    (dest / "variables.c").write_text(variables_c(decl))
-    (dest / "CMakeLists.txt").write_text(cmake_lists(decl))
-    files += [dest / "variables.h", dest / "variables.c", dest / "CMakeLists.txt"]
+    # The hand-written files the GUID is computed from (declaration.source_files), and for
+    # FMI 3.0 its layer and headers.
+    files = [Path(shutil.copy2(src, dest / src.name))
+             for src in source_files(decl.folder, fmi)]
+    generated = {"variables.h": variables_h(decl, guid), "variables.c": variables_c(decl),
+                 "CMakeLists.txt": cmake_lists(decl, fmi)}
+    if fmi == 3:
+        generated["buildDescription.xml"] = build_description(decl)
+    for name, text in generated.items():
+        (dest / name).write_text(text)
+        files.append(dest / name)
     return files
 
 
-def build_one(decl: ModelDeclaration, guid: str, fmu: Path, platforms: Iterable[str]) -> None:
-    """Build ``decl``'s FMU for ``platforms`` into ``fmu``: staged in a temporary folder,
-    zipped once to run its reference, again with the reference inside."""
+def build_one(decl: ModelDeclaration, guid: str, fmu: Path, platforms: Iterable[str],
+              fmi: int = 2) -> None:
+    """Build ``decl``'s FMI ``fmi``.0 FMU for ``platforms`` into ``fmu``: staged in a
+    temporary folder, zipped once to run its reference, again with the reference inside."""
+    describe = model_description if fmi == 2 else model_description3
     with tempfile.TemporaryDirectory(prefix=f"cosim-{decl.name}-") as tmp:
         root = Path(tmp) / "fmu"
         srcdir = root / "sources"
-        write_sources(decl, guid, srcdir)
-        (root / "modelDescription.xml").write_text(model_description(decl, guid))
+        write_sources(decl, guid, srcdir, fmi)
+        (root / "modelDescription.xml").write_text(describe(decl, guid))
         (root / "documentation").mkdir()
         (root / "documentation" / "index.html").write_text(documentation_html(decl))
         for p in platforms:
-            compile_binary(srcdir, c_sources(decl), root / "binaries" / p
-                           / f"{decl.identifier}{TOOLCHAINS[p].suffix}", p)
+            compile_binary(srcdir, c_sources(decl, fmi), root / "binaries"
+                           / binary_folder(p, fmi) / f"{decl.identifier}{TOOLCHAINS[p].suffix}",
+                           p)
         staged = Path(tmp) / fmu.name
         zip_tree(root, staged)
         ref = root / LS_REF
@@ -64,6 +79,11 @@ def build_one(decl: ModelDeclaration, guid: str, fmu: Path, platforms: Iterable[
         write_reference(decl, staged, ref)
         zip_tree(root, staged)
         write_atomic(fmu, staged.read_bytes())
+
+
+def build_one3(decl: ModelDeclaration, guid: str, fmu: Path, platforms: Iterable[str]) -> None:
+    """:func:`build_one` of the FMI 3.0 FMU."""
+    build_one(decl, guid, fmu, platforms, fmi=3)
 
 
 def zip_tree(root: Path, target: Path) -> None:

@@ -61,8 +61,15 @@ TOOLCHAINS = {
         ".dll", "mingw-w64 (Debian/Ubuntu: apt-get install gcc-mingw-w64-x86-64)"),
 }
 PLATFORMS = tuple(TOOLCHAINS)
+#: The FMI 3.0 binaries folder of each platform (FMI 3.0 section 2.5.1: <arch>-<sys>).
+FMI3_FOLDERS = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
 #: What a build produces unless told otherwise.
 DEFAULT_PLATFORMS = ("linux64",)
+
+
+def binary_folder(platform: str, fmi: int = 2) -> str:
+    """The folder under binaries/ of ``platform``'s library in an FMI ``fmi``.0 FMU."""
+    return TOOLCHAINS[platform].platform if fmi == 2 else FMI3_FOLDERS[platform]
 
 
 class BuildError(FmuError):
