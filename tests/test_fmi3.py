@@ -336,3 +336,29 @@ def test_fmi3_sources_build_with_cmake(fmus3: dict[str, Path], tmp_path: Path) -
     exported = {s for s in syms if s.startswith("fmi")}
     assert exported and all(s.startswith("fmi3") for s in exported)
     assert np.all([s in exported for s in ("fmi3DoStep", "fmi3GetFloat64")])
+
+
+def test_fmi_versions_parse_and_unknown_ones_are_usage_errors(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from cosim.cli import main
+    from cosim.errors import EXIT_USAGE
+    from cosim.fmu.build import BuildError, parse_fmi_versions
+
+    assert parse_fmi_versions("3, 2") == (2, 3)
+    assert parse_fmi_versions("2") == (2,)
+    assert parse_fmi_versions([3]) == (3,)
+    assert main(["build", "--fmi", "2,4"]) == EXIT_USAGE
+    assert capsys.readouterr().err.strip() == \
+        "cosim: error: --fmi: unknown FMI version '4'; known: 2, 3"
+    with pytest.raises(BuildError, match="unknown FMI version 1"):
+        build_fmus(None, models=["pwm"], fmi=1)
+
+
+def test_fmi3_is_cached_apart_from_fmi2(fmus: dict[str, Path], fmus3: dict[str, Path]) -> None:
+    """A second FMI 3.0 build of the same folder rebuilds nothing and leaves the FMI 2.0
+    FMUs beside it as they were."""
+    before = {m: (p.stat().st_mtime_ns, fmus3[m].stat().st_mtime_ns) for m, p in fmus.items()}
+    again = build_fmus(fmus["pwm"].parent, fmi=3)
+    assert again == fmus3
+    assert {m: (p.stat().st_mtime_ns, fmus3[m].stat().st_mtime_ns)
+            for m, p in fmus.items()} == before

@@ -6,7 +6,7 @@ import argparse
 
 from cosim.cli.options import add_params
 
-HELP = "build the eight FMI 2.0 co-simulation FMUs"
+HELP = "build the eight FMI 2.0 (and/or 3.0) co-simulation FMUs"
 DESCRIPTION = (
     "Compile and package HinfObserver, QoVPlant, RoadProfile, PwmSignal, "
     "SensorChain, FullVehiclePlant, SemiActiveController and FullVehicleObserver "
@@ -15,7 +15,9 @@ DESCRIPTION = (
     "(the one `cosim design` prints) at each of 1, 2, 5 and 10 ms: the FMU takes the "
     "design of the step it is stepped at. The full-vehicle observer's come from "
     "--car-design, else from the default car design at 1 ms. Cached: only stale FMUs "
-    "are rebuilt.")
+    "are rebuilt. With --fmi 3 (or 2,3) the FMI 3.0 co-simulation variants are built from "
+    "the same declarations: they go to the fmi3/ sub-folder of --out, with the same file "
+    "names (in the cache, to a set folder of their own).")
 
 
 def arguments(p: argparse.ArgumentParser) -> None:
@@ -39,6 +41,9 @@ def arguments(p: argparse.ArgumentParser) -> None:
                    "the host's gcc), win64 (cross-compiled with mingw-w64); default linux64. "
                    "A platform whose compiler is missing is reported after the others are "
                    "built")
+    p.add_argument("--fmi", metavar="LIST", default="2",
+                   help="FMI versions to build, comma-separated: 2 (FMI 2.0, into --out), 3 "
+                   "(FMI 3.0 co-simulation, into --out/fmi3/, same file names); default 2")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from cosim.fmu import build_fmus
     from cosim.fmu.build import (
         PlatformUnavailable,
+        parse_fmi_versions,
         parse_platforms,
         unavailable,
         unavailable_message,
@@ -62,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from cosim.vehicle.params import load_parameter_file
 
     platforms = parse_platforms(args.platform)
+    versions = parse_fmi_versions(args.fmi)
     missing = unavailable(platforms)
     if "linux64" in missing:  # every FMU needs it (the build's reference run): nothing to build
         raise PlatformUnavailable(unavailable_message(missing))
@@ -77,12 +84,13 @@ def run(args: argparse.Namespace) -> int:
     params = load_parameter_file(args.params).params if args.params else None
     car = (CarObserverDesign.from_json(args.car_design) if args.car_design
            else default_car_design(args.params))
-    fmus = build_fmus(Path(args.out) if args.out else None, params=params,
-                      observer_starts=starts, force=args.force,
-                      platforms=[p for p in platforms if p not in missing],
-                      car_starts=car.fmu_parameters())
-    for name, path in fmus.items():
-        print(f"{name:<10} {path}")
+    for fmi in versions:
+        fmus = build_fmus(Path(args.out) if args.out else None, params=params,
+                          observer_starts=starts, force=args.force,
+                          platforms=[p for p in platforms if p not in missing],
+                          car_starts=car.fmu_parameters(), fmi=fmi)
+        for name, path in fmus.items():
+            print(f"{name:<10} {path}")
     if missing:  # the others are built: say what is missing, and fail
         built = ", ".join(p for p in platforms if p not in missing)
         raise PlatformUnavailable(f"{unavailable_message(missing)} (the FMUs above hold "

@@ -30,6 +30,7 @@ from typing import Any
 from cosim.data.cache import ENV_VAR, cache_dir
 from cosim.data.output import folder_lock, read_text
 from cosim.data.shape import checked_json
+from cosim.errors import UsageError
 from cosim.fmu.cache import fmu_cache_dir, writable_dir
 from cosim.fmu.declaration import (
     FMU_SRC,
@@ -76,6 +77,7 @@ __all__ = [
     "declarations",
     "gain_names",
     "gain_starts",
+    "parse_fmi_versions",
     "parse_platforms",
     "placeholder_gain",
     "run_reference",
@@ -97,6 +99,19 @@ _build_one = build_one
 _build_one3 = build_one3
 #: The sub-folder of an output folder that holds the FMI 3.0 FMUs (same file names).
 FMI3_FOLDER = "fmi3"
+
+
+def parse_fmi_versions(text: str | Iterable[int | str]) -> tuple[int, ...]:
+    """``"2,3"`` (or a list) -> the FMI versions to build, in :data:`FMI_VERSIONS` order;
+    an unknown one is a :class:`~cosim.errors.UsageError` naming it."""
+    names = [str(n).strip() for n in (text.split(",") if isinstance(text, str) else text)]
+    names = [n for n in names if n]
+    known = {str(v): v for v in FMI_VERSIONS}
+    bad = [n for n in names if n not in known]
+    if bad or not names:
+        raise UsageError(f"--fmi: unknown FMI version {', '.join(map(repr, bad)) or '(none)'}"
+                         f"; known: {', '.join(known)}")
+    return tuple(v for v in FMI_VERSIONS if str(v) in names)
 
 
 def declarations(
