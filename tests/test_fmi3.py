@@ -258,6 +258,34 @@ def test_hostile_calls_are_refused_as_fmi2_refuses_them(host: Any, fmus: dict[st
         h2.s.freeInstance()
 
 
+def test_bad_integer_parameter_and_corrupt_state_are_refused_as_in_fmi2(
+        host: Any, fmus: dict[str, Path], tmp_path: Path) -> None:
+    h3 = host("fullcar", init=False)
+    h2 = Host2(fmus["fullcar"], tmp_path / "car2")
+    try:
+        h2.s.setInteger([h2.vr["damper_lag"]], [5])
+        h3.s.setInt32([h3.vr["damper_lag"]], [5])
+        h2.s.setupExperiment(startTime=0.0)
+        h2.s.enterInitializationMode()
+        h3.s.enterInitializationMode(startTime=0.0)
+        h2.log.clear()
+        h3.log.clear()
+        with pytest.raises(FMICallException, match="status 3"):
+            h2.s.exitInitializationMode()
+        with pytest.raises(FMICallException, match="status 3"):
+            h3.s.exitInitializationMode()
+        assert any("damper_lag = 5" in m for _, m in h2.log)
+        assert [_fmi3_text(m) for _, m in h2.log] == [m for _, m in h3.log]
+    finally:
+        h2.s.freeInstance()
+    h = host("qov")
+    h.steps(5)
+    blob = bytearray(h.s.serializeFMUState(h.s.getFMUState()))
+    blob[len(blob) // 2] ^= 0x10
+    assert h.refused(h.s.deserializeFMUState, bytes(blob)) == \
+        "fmi3DeserializeFMUState: rejected: checksum mismatch (corrupt bytes)"
+
+
 def test_wrong_state_and_wrong_instance_calls_are_refused(host: Any, fmus3: dict[str, Path],
                                                           tmp_path: Path) -> None:
     h = host("pwm", init=False)

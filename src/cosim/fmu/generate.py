@@ -490,6 +490,15 @@ def variables_c(decl: ModelDeclaration) -> str:
     return "\n".join(out)
 
 
+#: What the FMI 3.0 variant's documentation adds to the interface above.
+FMI3_HTML = """<p>This is the FMI 3.0 co-simulation variant, built from the same declaration as
+the FMI 2.0 FMU and bit-identical to it: the FMI 2.0 functions named above are its fmi3
+counterparts (fmi3GetFloat64, fmi3SetFloat64, fmi3ExitInitializationMode, ...), with the same
+checks and messages. Value references are unique across types: a Float64 keeps the FMI 2.0
+reference, an Int32 has 1000000000 added, a Boolean 2000000000; <code>time</code> (vr 0) is
+the independent variable. No event mode, no early return, no clocks; scalars only.</p>
+"""
+
 #: The project's readings of the paper (errata and gaps), in every FMU's documentation.
 DECISIONS_HTML = """<h2>Readings of the paper</h2>
 <ol>
@@ -570,8 +579,9 @@ linux64,win64</code> adds <code>binaries/win64</code> DLLs cross-compiled with m
 <code>binaries/</code> and zip the FMU again.</p>"""
 
 
-def documentation_html(decl: ModelDeclaration) -> str:
-    """documentation/index.html: the model, its variables (from the declaration), the paper."""
+def documentation_html(decl: ModelDeclaration, fmi: int = 2) -> str:
+    """documentation/index.html: the model, its variables (from the declaration), the paper;
+    for FMI 3.0 (``fmi=3``) with its value references and a note on what differs."""
     rows = []
     for v in decl.variables:
         start = "" if v.start is None else number_text(v.start)
@@ -584,8 +594,9 @@ def documentation_html(decl: ModelDeclaration) -> str:
             "<tr>"
             + "".join(
                 f"<td>{html.escape(str(c))}</td>"
-                for c in (v.name, v.vr, v.type, v.causality, v.variability, v.unit or "",
-                          start, rng, v.description)
+                for c in (v.name, v.vr if fmi == 2 else fmi3_vr(v),
+                          v.type if fmi == 2 else _FMI3_TYPE[v.type], v.causality,
+                          v.variability, v.unit or "", start, rng, v.description)
             )
             + "</tr>"
         )
@@ -610,7 +621,7 @@ parameters, a parameter outside its range included, are reported by fmi2ExitInit
 (or the first fmi2GetReal of Initialization Mode). Every value fmi2GetReal returns is finite.
 Log categories:
 {", ".join(n for n, _ in LOG_CATEGORIES)}.</p>
-<h2>Variables</h2>
+{FMI3_HTML if fmi == 3 else ""}<h2>Variables</h2>
 <table>
 <tr><th>name</th><th>vr</th><th>type</th><th>causality</th><th>variability</th><th>unit</th>
 <th>start</th><th>range</th><th>description</th></tr>

@@ -67,7 +67,7 @@ def build_one(decl: ModelDeclaration, guid: str, fmu: Path, platforms: Iterable[
         write_sources(decl, guid, srcdir, fmi)
         (root / "modelDescription.xml").write_text(describe(decl, guid))
         (root / "documentation").mkdir()
-        (root / "documentation" / "index.html").write_text(documentation_html(decl))
+        (root / "documentation" / "index.html").write_text(documentation_html(decl, fmi))
         for p in platforms:
             compile_binary(srcdir, c_sources(decl, fmi), root / "binaries"
                            / binary_folder(p, fmi) / f"{decl.identifier}{TOOLCHAINS[p].suffix}",
