@@ -314,6 +314,31 @@ def test_wrong_state_and_wrong_instance_calls_are_refused(host: Any, fmus3: dict
                     "(hasEventMode=false)"]
 
 
+def test_logging_categories_as_in_fmi2(fmus3: dict[str, Path], tmp_path: Path) -> None:
+    md = read_model_description(str(fmus3["pwm"]))
+    assert [c.name for c in md.logCategories] == [
+        "logEvents", "logStatusWarning", "logStatusDiscard", "logStatusError",
+        "logStatusFatal", "logCalls"]
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(fmus3["pwm"]), str(tmp_path)),
+                  modelIdentifier="PwmSignal", instanceName="logged")
+    log: list[tuple[int, str, str]] = []
+    s.instantiate(loggingOn=True, logMessage=lambda env, st, cat, msg:
+                  log.append((st, cat.decode(), msg.decode())))
+    try:
+        assert log == [(0, "logEvents", "fmi3InstantiateCoSimulation: PwmSignal instance "
+                                        "logged")]
+        s.setDebugLogging(True, ["logCalls"])
+        s.enterInitializationMode(startTime=0.0)
+        assert log[-1] == (0, "logCalls",
+                           "fmi3EnterInitializationMode (state Instantiated, t=0)")
+        with pytest.raises(FMICallException):
+            s.setDebugLogging(True, ["logNothing"])
+        assert log[-1] == (3, "logStatusError",
+                           "fmi3SetDebugLogging: unknown log category logNothing")
+    finally:
+        s.freeInstance()
+
+
 def test_integers_and_time_use_the_fmi3_value_references(host: Any) -> None:
     h = host("pwm", init=False)
     mode = next(v for v in h.md.modelVariables if v.name == "mode")
