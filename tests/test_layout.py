@@ -139,3 +139,18 @@ def test_every_command_is_built_one_way() -> None:
         command = importlib.import_module(f"cosim.cli.{module}")
         assert isinstance(command.HELP, str) and isinstance(command.DESCRIPTION, str)
         assert callable(command.arguments) and callable(command.run), module
+
+
+def test_the_layout_page_names_every_module() -> None:
+    """docs/layout.md is the map a newcomer reads: every module of every package is on it."""
+    import re
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "layout.md").read_text()
+    missing = []
+    for package in PACKAGES:
+        folder = _modules()[package].parent
+        for path in folder.glob("*.py"):
+            if path.stem not in ("__init__", "__main__") and not re.search(
+                    rf"`{re.escape(path.stem)}`", page):
+                missing.append(f"{package}.{path.stem}")
+    assert missing == []
