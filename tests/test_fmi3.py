@@ -23,7 +23,8 @@ from fmpy.validation import validate_fmu
 from cosim.fmu import MODELS, build_fmus, declarations
 from cosim.fmu.build import FMI3_FOLDER
 from cosim.fmu.declaration import ModelDeclaration
-from cosim.fmu.generate import FMI3_VR_OFFSET, c_sources, fmi3_vr
+from cosim.fmu.fmi3 import FMI3_VR_OFFSET, fmi3_vr
+from cosim.fmu.generate import c_sources
 from cosim.fmu.reference import run_reference
 
 ALL = list(MODELS)

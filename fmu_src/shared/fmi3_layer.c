@@ -22,7 +22,7 @@
  * - value references are unique across types in FMI 3.0: a Real keeps its FMI 2.0 value
  *   reference, an Integer (Int32) or a Boolean gets VR3_INTEGER or VR3_BOOLEAN added to it,
  *   and the independent variable time, which FMI 3.0 requires, is VR3_TIME (read only)
- *   (cosim/fmu/generate.py FMI3_VR_OFFSET and FMI3_TIME_VR are the same numbers);
+ *   (cosim/fmu/fmi3.py FMI3_VR_OFFSET and FMI3_TIME_VR are the same numbers);
  * - scalars only: nValues must equal nValueReferences;
  * - every other function (model exchange, scheduled execution, clocks, configuration and
  *   event modes, derivatives, dependencies) is fmi3Error with a log message.

@@ -1,5 +1,6 @@
 """The eight FMUs: their declarations (:mod:`cosim.fmu.declaration`, from variables.toml), the
-generated XML, C and HTML (:mod:`cosim.fmu.generate`), the build of a set
+generated FMI 2.0 XML, C and CMake (:mod:`cosim.fmu.generate`), the FMI 3.0 descriptions
+(:mod:`cosim.fmu.fmi3`), the HTML page (:mod:`cosim.fmu.documentation`), the build of a set
 (:mod:`cosim.fmu.build`) with its cache keys (:mod:`cosim.fmu.keys`), the platforms and the
 compiling (:mod:`cosim.fmu.toolchains`), one FMU's packing (:mod:`cosim.fmu.pack`) and
 reference run (:mod:`cosim.fmu.reference`), the observer's gain parameters

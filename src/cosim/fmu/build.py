@@ -175,7 +175,7 @@ def build_fmus(
 
     ``fmi`` is 2 (FMI 2.0, the default) or 3 (FMI 3.0 co-simulation, from the same
     declarations, GUIDs and value references; Integer and Boolean references are offset,
-    :data:`cosim.fmu.generate.FMI3_VR_OFFSET`): its FMUs go to ``out_dir/fmi3/``
+    :data:`cosim.fmu.fmi3.FMI3_VR_OFFSET`): its FMUs go to ``out_dir/fmi3/``
     (:data:`FMI3_FOLDER`), same file names, else to their own set folder of the cache.
     """
     if fmi not in FMI_VERSIONS:

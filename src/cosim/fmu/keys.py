@@ -21,8 +21,9 @@ from cosim.fmu.toolchains import TOOLCHAINS
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters
 
 #: The modules whose code shapes a built FMU (hashed into the build key).
-GENERATOR_MODULES = ("build.py", "cache.py", "declaration.py", "generate.py", "gains.py",
-                     "keys.py", "pack.py", "reference.py", "toolchains.py")
+GENERATOR_MODULES = ("build.py", "cache.py", "declaration.py", "documentation.py", "fmi3.py",
+                     "generate.py", "gains.py", "keys.py", "pack.py", "reference.py",
+                     "toolchains.py")
 
 
 def generator_sources() -> list[bytes]:

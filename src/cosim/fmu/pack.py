@@ -16,16 +16,9 @@ from pathlib import Path
 
 from cosim.data.output import OutputError, atomic_write
 from cosim.fmu.declaration import ModelDeclaration, source_files
-from cosim.fmu.generate import (
-    build_description,
-    c_sources,
-    cmake_lists,
-    documentation_html,
-    model_description,
-    model_description3,
-    variables_c,
-    variables_h,
-)
+from cosim.fmu.documentation import documentation_html
+from cosim.fmu.fmi3 import build_description, model_description3
+from cosim.fmu.generate import c_sources, cmake_lists, model_description, variables_c, variables_h
 from cosim.fmu.reference import LS_REF, write_reference
 from cosim.fmu.toolchains import TOOLCHAINS, BuildError, binary_folder, compile_binary
 
