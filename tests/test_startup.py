@@ -23,7 +23,8 @@ from cosim.experiments.scenario import load_scenario
 sc = load_scenario("test2")
 d = design_for(sc.params, sc.design)
 again = design_for(sc.params, sc.design)
-ensure_fmus(design=d)
+if sys.argv[1:] == ["build"]:  # the FMU build's own designs too (a fresh cache builds the set)
+    ensure_fmus(design=d)
 print(json.dumps({"design": d.to_json(), "same": again is d,
                   "loaded": sorted(m for m in ("cvxpy", "control", "scipy.signal",
                                                          "scipy.linalg", "slycot")
@@ -31,9 +32,10 @@ print(json.dumps({"design": d.to_json(), "same": again is d,
 """
 
 
-def _probe(cache: Path) -> dict:
+def _probe(cache: Path, *extra: str) -> dict:
+    """The test2 design from the kept designs in ``cache`` (``"build"``: and the FMU set)."""
     env = {**os.environ, "COSIM_CACHE_DIR": str(cache)}
-    out = subprocess.run([sys.executable, "-c", _PROBE], env=env, check=True,
+    out = subprocess.run([sys.executable, "-c", _PROBE, *extra], env=env, check=True,
                          capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -45,8 +47,8 @@ def _kept(cache: Path) -> list[Path]:
 
 
 def test_a_kept_design_is_read_back_to_the_bit_without_a_solver(tmp_path: Path) -> None:
-    first = _probe(tmp_path)
-    second = _probe(tmp_path)
+    first = _probe(tmp_path, "build")
+    second = _probe(tmp_path, "build")
     # solved and verified: cvxpy, scipy.linalg and slycot, never python-control
     assert first["loaded"] == ["cvxpy", "scipy.linalg", "slycot"]
     assert second["loaded"] == []  # read back, its digest checked: no solver, no verification
