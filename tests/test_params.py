@@ -84,3 +84,18 @@ def test_an_integer_too_long_to_print_is_named_by_its_length() -> None:
         with pytest.raises(ParameterError, match=f"x.json: field m_s must be finite, got an "
                            f"integer of {digits} digits"):
             Parameters.from_dict(p.to_dict() | {"m_s": big}, "x.json")
+
+
+def test_the_public_loader_checks_the_whole_file(tmp_path: Path) -> None:
+    """cosim.load_parameters reads a file a user gives: a bad [design] setting is refused
+    there, naming it, even though only the physical parameters are returned."""
+    import cosim
+
+    text = DEFAULT_PARAMS_FILE.read_text(encoding="utf-8")
+    assert "[design]" in text
+    bad = tmp_path / "bad_design.toml"
+    bad.write_text(text.replace("[design]", "[design]\nno_such_setting = { value = 1, unit = "
+                                "\"1\", description = \"x\" }", 1), encoding="utf-8")
+    with pytest.raises(ParameterError, match=r"design\.no_such_setting"):
+        cosim.load_parameters(bad)
+    assert cosim.load_parameters(DEFAULT_PARAMS_FILE) == cosim.load_parameters()

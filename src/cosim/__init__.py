@@ -33,7 +33,7 @@ _EXPORTS = {
     "ParameterError": "cosim.errors",
     "Parameters": "cosim.vehicle.params",
     "load_parameter_file": "cosim.design.parameter_file",
-    "load_parameters": "cosim.vehicle.params",
+    "load_parameters": "cosim.design.parameter_file",
     "ObserverDesign": "cosim.design",
     "design_observer": "cosim.design",
     "build_fmus": "cosim.fmu",

@@ -35,6 +35,12 @@ def load_parameter_file(path: str | Path | None = None) -> ParameterFile:
     return ParameterFile(path=data.path, params=data.params, design=file_settings(data))
 
 
+def load_parameters(path: str | Path | None = None) -> Parameters:
+    """The physical parameters of a parameter file, the whole file checked (its ``[design]``
+    table too: a bad setting is an error here, not a default used silently later)."""
+    return load_parameter_file(path).params
+
+
 def file_settings(data: ParameterData) -> DesignSettings:
     """The design settings of a read parameter file's ``[design]`` table, checked."""
     src = str(data.path)
