@@ -29,6 +29,7 @@ from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.params import (
     DEFAULT_PARAMS_FILE,
     MODEL_PARAMETERS,
+    POSITIVE,
     Parameters,
     check_plausible,
 )
@@ -411,9 +412,8 @@ class _Reader(FieldReader):
         for key in overrides:
             if key not in MODEL_PARAMETERS:
                 self.fail(f"plant.params.{key}", f"one of {list(MODEL_PARAMETERS)}")
-            positive = key in ("m_s", "m_us", "k_s", "k_t", "tau")
             values[key] = self.number(overrides, "plant.params", key, minimum=0.0,
-                                      strict=positive)
+                                      strict=key in POSITIVE)
             check_plausible(values[key], str(self.path), f"plant.params.{key}", key)
         plant_params = replace(nominal, **values)
         out.update(plant_params.model_values())

@@ -43,6 +43,8 @@ _PHYSICAL: tuple[tuple[str, str, str, bool], ...] = (
 
 #: The Table 1 values that the FMUs take as parameters (all but the nominal duty u).
 MODEL_PARAMETERS = tuple(name for _, name, _, _ in _PHYSICAL if name != "u")
+#: The Table 1 values that must be > 0 (the others >= 0): masses, stiffnesses, the lag tau.
+POSITIVE = frozenset(name for _, name, _, positive in _PHYSICAL if positive)
 
 #: Plausibility limits (SI units) of the physical fields, from a 1:10 model to a heavy
 #: truck's quarter: a value outside is refused as absurd, naming the field, before any design
