@@ -179,11 +179,32 @@ def test_a_signal_while_the_package_imports_exits_130_without_a_traceback(
                              str(fmus["observer"].parent)],
                             env={**os.environ, "PYTHONPATH": str(SRC)},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
+    # the delays count from the console's first line, not from the process's start: Python's
+    # own start (cosim.console's docstring: it cannot be covered) took more than 60 ms on a
+    # loaded machine, and the signal then came before any handler of the package existed
+    time.sleep(max(0.0, delay - 0.05) if _console_started(proc.pid) else delay)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode in (EXIT_INTERRUPTED, 0), (proc.returncode, err)
     assert "Traceback" not in err, err
+
+
+def _console_started(pid: int, within: float = 30.0) -> bool:
+    """Wait until process ``pid`` catches SIGTERM (cosim.console installs its handler as its
+    first act; Python alone leaves SIGTERM at the default). False where /proc cannot say."""
+    status = Path(f"/proc/{pid}/status")
+    bit = 1 << (signal.SIGTERM - 1)
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        try:
+            caught = next(line for line in status.read_text().splitlines()
+                          if line.startswith("SigCgt:"))
+        except (OSError, StopIteration):
+            return False
+        if int(caught.split()[1], 16) & bit:
+            return True
+        time.sleep(0.001)
+    return False
 
 
 def test_signals_after_the_command_are_ignored_while_python_exits() -> None:
