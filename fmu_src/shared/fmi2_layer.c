@@ -832,17 +832,18 @@ const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
 
 const char *fmi2GetVersion(void) { return fmi2Version; }
 
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
-                               const fmi2String categories[])
+/* The body of fmi2SetDebugLogging (and of fmi3SetDebugLogging, fmi3_layer.c): fn names the
+ * caller in the messages. */
+static fmi2Status set_debug_logging(Instance *inst, int loggingOn, size_t nCategories,
+                                    const char *const categories[], const char *fn)
 {
-    Instance *inst = (Instance *)c;
     fmi2Status st = fmi2OK;
     size_t n;
     int k;
     unsigned int mask = 0;
-    if (!begin(inst, MASK_SetDebugLogging, "fmi2SetDebugLogging")) return fmi2Error;
+    if (!begin(inst, MASK_SetDebugLogging, fn)) return fmi2Error;
     if (nCategories > 0 && categories == NULL) {
-        LOG_ERR(inst, "fmi2SetDebugLogging: NULL categories with nCategories=%lu",
+        LOG_ERR(inst, "%s: NULL categories with nCategories=%lu", fn,
                 (unsigned long)nCategories);
         st = fmi2Error;
         goto end;
@@ -856,7 +857,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
             }
         }
         if (!found) {
-            LOG_ERR(inst, "fmi2SetDebugLogging: unknown log category %s",
+            LOG_ERR(inst, "%s: unknown log category %s", fn,
                     categories[n] ? categories[n] : "(NULL)");
             st = fmi2Error;
             goto end;
@@ -868,6 +869,13 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     inst->log_mask |= (1u << LOG_ERROR) | (1u << LOG_FATAL); /* errors are always reported */
 end:
     return finish(inst, st);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    return set_debug_logging((Instance *)c, loggingOn, nCategories, categories,
+                             "fmi2SetDebugLogging");
 }
 
 /* fmi2Instantiate fails before an instance exists: log msg (no '%' in it) straight to the

@@ -82,39 +82,8 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[])
 {
-    Instance *inst = (Instance *)c;
-    fmi2Status st = fmi2OK;
-    size_t n;
-    int k;
-    unsigned int mask = 0;
-    if (!begin(inst, MASK_SetDebugLogging, "fmi3SetDebugLogging")) return fmi3Error;
-    if (nCategories > 0 && categories == NULL) {
-        LOG_ERR(inst, "fmi3SetDebugLogging: NULL categories with nCategories=%lu",
-                (unsigned long)nCategories);
-        st = fmi2Error;
-        goto end;
-    }
-    for (n = 0; n < nCategories; n++) {
-        int found = 0;
-        for (k = 0; k < LOG_N; k++) {
-            if (categories[n] != NULL && strcmp(categories[n], LOG_NAMES[k]) == 0) {
-                mask |= 1u << k;
-                found = 1;
-            }
-        }
-        if (!found) {
-            LOG_ERR(inst, "fmi3SetDebugLogging: unknown log category %s",
-                    categories[n] ? categories[n] : "(NULL)");
-            st = fmi2Error;
-            goto end;
-        }
-    }
-    if (nCategories == 0) mask = LOG_DEFAULT_ON;
-    if (loggingOn) inst->log_mask |= mask;
-    else inst->log_mask &= ~mask;
-    inst->log_mask |= (1u << LOG_ERROR) | (1u << LOG_FATAL); /* errors are always reported */
-end:
-    return st3(finish(inst, st));
+    return st3(set_debug_logging((Instance *)c, loggingOn, nCategories, categories,
+                                 "fmi3SetDebugLogging"));
 }
 
 /* Instantiation fails before an instance exists: msg straight to the host's logger. */
