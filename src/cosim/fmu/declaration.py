@@ -178,9 +178,9 @@ def source_files(folder: Path, fmi: int = 2) -> list[Path]:
     """Hand-written sources of one model: FMI headers, shared layer, model.c (sorted).
 
     ``fmi=3`` adds the FMI 3.0 headers and layer (which compiles the FMI 2.0 layer in)."""
-    files = sorted((FMU_SRC / "fmi2").glob("*.h"))
+    files = sorted((FMU_SRC / "third_party" / "fmi2").glob("*.h"))
     if fmi == 3:
-        files += sorted((FMU_SRC / "fmi3").glob("*.h"))
+        files += sorted((FMU_SRC / "third_party" / "fmi3").glob("*.h"))
     files += [f for f in sorted((FMU_SRC / "shared").glob("*.[ch]"))
               if fmi == 3 or f.name not in FMI3_ONLY]
     files += sorted(folder.glob("*.[ch]"))
