@@ -173,3 +173,22 @@ def test_importing_cosim_keeps_matplotlib_and_its_backend_alone() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60, env={"MPLBACKEND": "svg", "PATH": "/usr/bin"})
     assert proc.stdout.strip() == "ok", proc.stderr
+
+
+def test_a_command_line_loads_only_its_own_command() -> None:
+    """`cosim run ...` builds the parser of run alone: the other commands' modules (the HIL
+    bridge's sockets, the identification) are not imported into its process; `cosim --help`
+    and a misspelt command still see them all."""
+    code = ("import sys, argparse; from cosim.cli import _parser; "
+            "p = _parser('run'); "
+            "sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction)); "
+            "print(sorted(sub.choices), "
+            "[m for m in ('cosim.cli.hil', 'cosim.hil.bridge', 'cosim.cli.identify') "
+            "if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "['run'] []"
+    assert len(_commands()) == 14
+    bad = subprocess.run([sys.executable, "-m", "cosim.cli", "rnu"], capture_output=True,
+                         text=True)
+    assert bad.returncode == EXIT_USAGE and "'fullcar'" in bad.stderr

@@ -59,7 +59,8 @@ def main(argv: Sequence[str] | None = None, *, console: bool = False) -> int:
     """Run a command line (default: ``sys.argv``); returns the exit code. ``console``: the
     process is the command's (:mod:`cosim.console`), so signals are ignored once it is done,
     not handed back to whoever handled them before."""
-    parser = _parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = _parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if not hasattr(args, "handler"):
         parser.print_help()
@@ -140,7 +141,9 @@ COMMANDS = {
 }
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser: every command, or only the command ``only`` (what a
+    command line naming it needs; the others' modules and their imports are not loaded)."""
     parser = argparse.ArgumentParser(
         prog="cosim",
         description="H-infinity observer of the force of a semi-active ER damper: LMI design, "
@@ -150,6 +153,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = parser.add_subparsers(title="commands", metavar="COMMAND")
     for name, module in COMMANDS.items():
+        if only is not None and name != only:
+            continue
         command = importlib.import_module(f"{__name__}.{module}")
         p = sub.add_parser(name, help=command.HELP, description=command.DESCRIPTION)
         command.arguments(p)
