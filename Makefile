@@ -1,6 +1,7 @@
 # Two set-up-and-go targets for a fresh machine (Python 3.11, gcc, make):
 #   make demo   the main job: the paper's observer design, then its Table 2 and figures
-#   make test   the test suite (creates .venv, installs cosim-er-observer[test], ruff + pytest)
+#   make test   the test suite (creates .venv, installs cosim-er-observer[test], ruff + pytest
+#               on two workers)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -32,9 +33,11 @@ docs: $(STAMP)
 	cp results/docs/test4_force.png docs/test4_force.png
 	$(BIN)/python -c "from cosim.fmu.pages import write_pages; write_pages('docs/fmus')"
 
+# Two workers, each test file in one of them (its module fixtures built once): the session's
+# FMUs and default designs are made once per worker; CI has two cores.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
 	for b in benchmarks/[a-z]*.py; do $(BIN)/python $$b || exit 1; done
