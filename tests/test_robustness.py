@@ -47,6 +47,14 @@ def test_shipped_suite_loads() -> None:
     ('target_esr = 0.10', 'target_esr = -1', "suite.target_esr"),
     ("[[case]]", "[[case]]\nbogus = 1", "case[0].bogus"),
     ('"the ADC" = { "sensors.adc" = false }', '"the ADC" = 3', "remove.the ADC"),
+    # values only a case's scenario or a design checks: refused on loading, not at the
+    # case's turn in a long run
+    ("seed = 7\nhold = 0.5", "seed = 7\nhold = -0.5", "case 'rough, random PWM, 1 ms'"),
+    ('overrides = { "plant.fade" = 0.25 }', 'overrides = { "plant.fade" = 7 }',
+     "plant.fade"),
+    ('settings = { method = "hinf" }', 'settings = { method = "lqr" }',
+     "estimator[1].settings.method"),
+    ('mixed_bound = 1.5 }', 'mixed_bound = -1.5 }', "settings.mixed_bound"),
 ])
 def test_bad_suite_fields_are_named(tmp_path: Path, old: str, new: str, field: str) -> None:
     text = (Path(load_suite().path)).read_text(encoding="utf-8")

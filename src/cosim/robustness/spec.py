@@ -21,9 +21,10 @@ from typing import Any
 from cosim.data import robustness_dir
 from cosim.data.fields import FieldReader
 from cosim.data.tomlfile import read_toml
-from cosim.design.settings import FIELDS
+from cosim.design.settings import FIELDS, settings_from
 from cosim.errors import CosimUserError
 from cosim.estimators import KINDS, NoiseSettings
+from cosim.experiments.scenario import ScenarioError, load_scenario
 
 #: The duty variants every suite has: "fixed", the scenario's own (fixed) duty; "scenario",
 #: whatever the scenario file says. The suite's [pwm.<name>] tables add the others.
@@ -104,10 +105,21 @@ def suite_path(name_or_path: str | Path | None) -> Path:
 
 
 def load_suite(name_or_path: str | Path | None = None) -> Suite:
-    """Load and validate a suite spec (default: the shipped one)."""
+    """Load and validate a suite spec (default: the shipped one).
+
+    Every case, ablation and tuning case is loaded as the scenario it runs (its overrides
+    and [pwm.<name>] fields applied), so a bad value fails here, naming the case, not when
+    that case's turn comes in a long run (about 0.1 s for the shipped suite's 83)."""
     path = suite_path(name_or_path)
     raw = read_toml(path, "robustness suite", SuiteError)
-    return _Reader(path, raw).suite()
+    suite = _Reader(path, raw).suite()
+    for case in suite.tuning_cases + suite.cases + suite.ablations:
+        try:
+            load_scenario(case.scenario, case.overrides)
+        except ScenarioError as exc:
+            raise SuiteError(f"{path}: case {case.name!r} (its scenario with this suite's "
+                             f"duty and overrides): {exc}") from None
+    return suite
 
 
 class _Reader(FieldReader):
@@ -206,6 +218,8 @@ class _Reader(FieldReader):
             kind = self.choice(sec, where, "kind", KINDS, default=None)
             settings = self.table(sec.get("settings", {}), f"{where}.settings", _TABLE)
             self.unknown(settings, f"{where}.settings", FIELDS, what="a design setting")
+            settings_from(dict(settings), fail=lambda name, expected, got, w=where:
+                          self.fail(f"{w}.settings.{name}", expected, got))
             noise = None
             if not KINDS[kind].designed:
                 noise = NoiseSettings(road=self.positive(sec, where, "road"),
