@@ -88,9 +88,20 @@ def confounded(names: Sequence[str], values: dict[str, float], cov: np.ndarray, 
         return head + " of the two, not each (see their profile intervals)"
     beta = -cov[i, j] / cov[j, j]
     rel = math.sqrt(max(cov[i, i] - cov[i, j] ** 2 / cov[j, j], 0.0))
-    value = values[a] * values[b] ** beta
-    return (head + f", {a} * {b}^{beta:.3g} = {value:.6g} +- {100 * rel:.2g} %, not each "
-            "(each alone: its profile interval)")
+    return (head + f", {a} * {b}^{beta:.3g} = {_power_product(values[a], values[b], beta)}"
+            f" +- {100 * rel:.2g} %, not each (each alone: its profile interval)")
+
+
+def _power_product(x: float, y: float, beta: float) -> str:
+    """x * y^beta as text, in logs where it would overflow a double (a nearly exact pair of
+    a noise-free recording can have |beta| in the hundreds): exp(...) then."""
+    if x > 0.0 and y > 0.0:
+        log_value = math.log(x) + beta * math.log(y)
+        if abs(log_value) > 700.0:  # e^709 is the largest double
+            return f"exp({log_value:.6g})"
+        return f"{math.exp(log_value):.6g}"
+    with np.errstate(over="ignore", invalid="ignore"):
+        return f"{float(x * np.float64(y) ** beta):.6g}"
 
 
 #: Profile intervals: the relative match of the likelihood ratio at an end, and the
