@@ -1,10 +1,10 @@
 """``cosim identify``: recovery of known dampers, coverage of the standard errors, the chain to
-a verified design and a replay, the ranking of damper structures, and bad recordings."""
+a verified design and a replay, the ranking of damper structures, and bad recordings (the
+uncertainty helpers on small fits: tests/test_identify_uncertainty.py)."""
 
 from __future__ import annotations
 
 import csv
-import math
 import tomllib
 from dataclasses import replace
 from pathlib import Path
@@ -450,73 +450,3 @@ def test_a_road_beyond_the_plants_limits_is_named(
     assert main(["identify", str(bad), "--out", str(tmp_path / "id.toml")]) != 0
     err = capsys.readouterr().err.strip()
     assert "no message" not in err and "dz_r" in err and "z_r column" in err, err
-
-
-def test_profile_intervals_match_a_brute_force_profile() -> None:
-    """On a curve fit whose cost is not quadratic (y = a e^(-b t), few noisy points), the
-    intervals are those of re-fitting the other parameter at every value: the cost's rise
-    is the likelihood-ratio bound at both ends, and they are not symmetric."""
-    from scipy.optimize import least_squares
-
-    from cosim.identify.uncertainty import covariance, profile_intervals
-
-    t = np.linspace(0.0, 3.0, 12)
-    rng = np.random.default_rng(3)
-    y = 2.0 * np.exp(-1.3 * t) + 0.15 * rng.standard_normal(len(t))
-
-    def f(x: np.ndarray) -> np.ndarray:  # x: log a, log b; unit noise weights
-        return (np.exp(x[0]) * np.exp(-np.exp(x[1]) * t) - y) / 0.15
-
-    bounds = (np.full(2, -5.0), np.full(2, 5.0))
-    fit = least_squares(f, np.zeros(2), method="trf", xtol=1e-14, ftol=1e-14, gtol=1e-14)
-    x, fun = fit.x, fit.fun
-    jac = least_squares(f, x, max_nfev=1).jac  # the Jacobian at the optimum
-    _, white, _, _ = covariance(jac, fun, 2, 1)
-    ends = profile_intervals(f, x, fun, jac, white, white, [1], bounds)
-    s2 = float(fun @ fun) / (len(t) - 2)
-    base = 0.5 * float(fun @ fun)
-    for end in ends[1]:
-        # brute force: the best a for this b; its cost rose by the 2-sigma bound, 2 s^2
-        best = least_squares(lambda z, e=end: f(np.array([z[0], e])), [x[0]])
-        assert 0.5 * float(best.fun @ best.fun) - base == pytest.approx(2.0 * s2, rel=0.1)
-    lo, hi = ends[1]
-    assert abs((hi - x[1]) / (x[1] - lo) - 1) > 0.02  # a cost that is not quadratic
-
-
-def test_a_confounded_pair_names_the_combination_the_data_fix() -> None:
-    from cosim.identify.uncertainty import confounded
-
-    cov = np.array([[1.0, 0.99], [0.99, 1.0]]) * 1e-4  # log a_disp, log k_0
-    text = confounded(("a_disp", "k_0"), {"a_disp": 10.0, "k_0": 170.0}, cov, 0, 1, 0.99)
-    # the regression of log a_disp on log k_0: b = -0.99, and what is left of the variance
-    value = 10.0 * 170.0 ** -0.99
-    assert f"a_disp * k_0^-0.99 = {value:.6g} +- 0.14 %" in text
-
-
-def test_coloured_residuals_widen_the_standard_errors_to_the_scatter() -> None:
-    """A straight-line fit to AR(1) noise (rho 0.8) over 400 draws: the classical standard
-    error of the slope is far below its scatter, the autocorrelation-consistent one holds it
-    (within 20 %); on white noise the two agree."""
-    from cosim.identify.uncertainty import covariance
-
-    t = np.linspace(0.0, 1.0, 2000)
-    jac = np.column_stack([np.ones_like(t), t])
-    rng = np.random.default_rng(11)
-    for rho in (0.8, 0.0):
-        slopes, hac, white = [], [], []
-        for _ in range(400):
-            e = rng.standard_normal(len(t))
-            for k in range(1, len(t)):
-                e[k] += rho * e[k - 1] if rho else 0.0
-            coef, *_ = np.linalg.lstsq(jac, e, rcond=None)
-            fun = jac @ coef - e
-            cov, cov_white, _, _ = covariance(jac, fun, 2, 1)
-            slopes.append(coef[1])
-            hac.append(math.sqrt(cov[1, 1]))
-            white.append(math.sqrt(cov_white[1, 1]))
-        scatter = float(np.std(slopes))
-        assert np.median(hac) == pytest.approx(scatter, rel=0.2), rho
-        if rho:
-            assert np.median(white) < 0.5 * scatter
-        else:
-            assert np.median(white) == pytest.approx(np.median(hac), rel=0.1)
