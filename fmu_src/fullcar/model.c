@@ -54,12 +54,8 @@ static Geometry geometry(const ModelData *d)
 ModelStatus model_validate(const ModelData *d, void *ctx)
 {
     const double *r = d->r;
-    const int *i = d->i;
     ModelStatus st = MODEL_OK;
-    ErDamper p = ER_DAMPER_OF(d);
     int c;
-#define POS(name) MODEL_POS(ctx, st, r, name)
-#define NONNEG(name) MODEL_NONNEG(ctx, st, r, name)
     for (c = 0; c < NCORNER; c++) {
         if (!(r[R_M_S[c]] > 0.0)) {
             model_log(ctx, MODEL_ERROR, "invalid parameter m_s_%s = %g: must be > 0 (the "
@@ -72,14 +68,11 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
             st = MODEL_ERROR;
         }
     }
-    POS(wheelbase); POS(track); POS(I_xx); POS(I_yy);
-    POS(k_s); POS(k_t); POS(noise_dt);
-    NONNEG(noise_std_s); NONNEG(noise_std_us);
-    POS(max_substep); POS(g);
-#undef POS
-#undef NONNEG
-    er_validate(ctx, &st, &p, i[I_tyre_liftoff]);
-    er_validate_integration(ctx, &st, i[I_n_substeps], i[I_road_input]);
+    MODEL_POS(ctx, st, r, wheelbase);
+    MODEL_POS(ctx, st, r, track);
+    MODEL_POS(ctx, st, r, I_xx);
+    MODEL_POS(ctx, st, r, I_yy);
+    ER_VALIDATE_PLANT(ctx, st, d);
     return st;
 }
 

@@ -444,41 +444,14 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
     POS(force_lag); POS(filter_cutoff); POS(filter_damping); NONNEG(design_step);
 #undef POS
 #undef NONNEG
-    if (i[I_input_hold] != 0 && i[I_input_hold] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter input_hold = %d: must be 0 (zero-order "
-                  "hold) or 1 (first-order hold)", i[I_input_hold]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_damper_lag] != 0 && i[I_damper_lag] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter damper_lag = %d: must be 0 (lag on the "
-                  "force, eq 4) or 1 (lag on the field)", i[I_damper_lag]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_sensor_filter] != 0 && i[I_sensor_filter] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter sensor_filter = %d: must be 0 or 1",
-                  i[I_sensor_filter]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_bias_states] != 0 && i[I_bias_states] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter bias_states = %d: must be 0 or 1",
-                  i[I_bias_states]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_schedule_points] < 1 || i[I_schedule_points] > MAX_POINTS) { /* min/max, restored states */
-        model_log(ctx, MODEL_ERROR, "invalid parameter schedule_points = %d: must be in [1, %d]",
-                  i[I_schedule_points], MAX_POINTS);
-        st = MODEL_ERROR;
-    }
-    if (i[I_sampling] != 0 && i[I_sampling] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter sampling = %d: must be 0 or 1",
-                  i[I_sampling]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_bank_size] < 1 || i[I_bank_size] > MAX_BANK) { /* min/max, restored states */
-        model_log(ctx, MODEL_ERROR, "invalid parameter bank_size = %d: must be in [1, %d]",
-                  i[I_bank_size], MAX_BANK);
-        st = MODEL_ERROR;
-    }
+    MODEL_SWITCH(ctx, st, i, input_hold, "0 (zero-order hold) or 1 (first-order hold)");
+    MODEL_SWITCH(ctx, st, i, damper_lag, "0 (lag on the force, eq 4) or 1 (lag on the field)");
+    MODEL_SWITCH(ctx, st, i, sensor_filter, "0 or 1");
+    MODEL_SWITCH(ctx, st, i, bias_states, "0 or 1");
+    /* schedule_points and bank_size: min/max, and restored states */
+    model_require_in(ctx, &st, "schedule_points", i[I_schedule_points], 1, MAX_POINTS);
+    MODEL_SWITCH(ctx, st, i, sampling, "0 or 1");
+    model_require_in(ctx, &st, "bank_size", i[I_bank_size], 1, MAX_BANK);
     for (k = 2; k <= MAX_BANK; k++) {
         if (i[I_b2_schedule_points + k - 2] < 1 || i[I_b2_schedule_points + k - 2] > MAX_POINTS) {
             model_log(ctx, MODEL_ERROR, "invalid parameter b%d_schedule_points = %d: must be "

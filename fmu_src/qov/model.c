@@ -27,19 +27,10 @@ enum { S_ZS = 0, S_DZS = 1, S_ZUS = 2, S_DZUS = 3, S_ROAD = 4, S_DAMPER = 5, NS 
 
 ModelStatus model_validate(const ModelData *d, void *ctx)
 {
-    const double *r = d->r;
-    const int *i = d->i;
     ModelStatus st = MODEL_OK;
-    ErDamper p = ER_DAMPER_OF(d);
-#define POS(name) MODEL_POS(ctx, st, r, name)
-#define NONNEG(name) MODEL_NONNEG(ctx, st, r, name)
-    POS(m_s); POS(m_us); POS(k_s); POS(k_t); POS(noise_dt);
-    NONNEG(noise_std_s); NONNEG(noise_std_us);
-    POS(max_substep); POS(g);
-#undef POS
-#undef NONNEG
-    er_validate(ctx, &st, &p, i[I_tyre_liftoff]);
-    er_validate_integration(ctx, &st, i[I_n_substeps], i[I_road_input]);
+    MODEL_POS(ctx, st, d->r, m_s);
+    MODEL_POS(ctx, st, d->r, m_us);
+    ER_VALIDATE_PLANT(ctx, st, d);
     return st;
 }
 

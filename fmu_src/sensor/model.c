@@ -45,26 +45,11 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
         st = MODEL_ERROR;
     }
     model_require(ctx, &st, r[R_cutoff] <= 1e6, "cutoff", r[R_cutoff], "<= 1e6 Hz");
-    if (i[I_adc_bits] < 1 || i[I_adc_bits] > 32) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter adc_bits = %d: must be in [1, 32]",
-                  i[I_adc_bits]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_filter] != 0 && i[I_filter] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter filter = %d: must be 0 (no anti-alias "
-                  "filter) or 1 (2nd-order low-pass at cutoff)", i[I_filter]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_adc] != 0 && i[I_adc] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter adc = %d: must be 0 (ideal) or 1 "
-                  "(clip and quantise)", i[I_adc]);
-        st = MODEL_ERROR;
-    }
-    if (i[I_input_hold] != 0 && i[I_input_hold] != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter input_hold = %d: must be 0 (held) or 1 "
-                  "(linear between samples)", i[I_input_hold]);
-        st = MODEL_ERROR;
-    }
+    model_require_in(ctx, &st, "adc_bits", i[I_adc_bits], 1, 32);
+    MODEL_SWITCH(ctx, st, i, filter,
+                 "0 (no anti-alias filter) or 1 (2nd-order low-pass at cutoff)");
+    MODEL_SWITCH(ctx, st, i, adc, "0 (ideal) or 1 (clip and quantise)");
+    MODEL_SWITCH(ctx, st, i, input_hold, "0 (held) or 1 (linear between samples)");
     return st;
 }
 

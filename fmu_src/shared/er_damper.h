@@ -15,6 +15,7 @@
 #define COSIM_ER_DAMPER_H
 
 #include <math.h>
+#include <stddef.h>
 
 #include "model.h"
 #include "numerics.h"
@@ -55,23 +56,35 @@ typedef struct {
  * wrong one by name and set *st to MODEL_ERROR. */
 static inline void er_validate(void *ctx, ModelStatus *st, const ErDamper *p, int liftoff)
 {
-    model_require(ctx, st, p->tau > 0.0, "tau", p->tau, "> 0");
-    model_require(ctx, st, p->k_0 >= 0.0, "k_0", p->k_0, ">= 0");
-    model_require(ctx, st, p->c_0 >= 0.0, "c_0", p->c_0, ">= 0");
-    model_require(ctx, st, p->f_c >= 0.0, "f_c", p->f_c, ">= 0");
-    model_require(ctx, st, p->bw_alpha >= 0.0, "bw_alpha", p->bw_alpha, ">= 0");
-    model_require(ctx, st, p->bw_A > 0.0, "bw_A", p->bw_A, "> 0");
-    model_require(ctx, st, p->bw_beta >= 0.0, "bw_beta", p->bw_beta, ">= 0");
-    model_require(ctx, st, p->sp_c0a >= 0.0, "sp_c0a", p->sp_c0a, ">= 0");
-    model_require(ctx, st, p->sp_c0b >= 0.0, "sp_c0b", p->sp_c0b, ">= 0");
-    model_require(ctx, st, p->sp_k0 >= 0.0, "sp_k0", p->sp_k0, ">= 0");
-    model_require(ctx, st, p->sp_c1a > 0.0, "sp_c1a", p->sp_c1a, "> 0");
-    model_require(ctx, st, p->sp_c1b >= 0.0, "sp_c1b", p->sp_c1b, ">= 0");
-    model_require(ctx, st, p->sp_k1 >= 0.0, "sp_k1", p->sp_k1, ">= 0");
-    model_require(ctx, st, p->sp_alpha_a >= 0.0, "sp_alpha_a", p->sp_alpha_a, ">= 0");
-    model_require(ctx, st, p->sp_alpha_b >= 0.0, "sp_alpha_b", p->sp_alpha_b, ">= 0");
-    model_require(ctx, st, p->sp_A > 0.0, "sp_A", p->sp_A, "> 0");
-    model_require(ctx, st, p->sp_beta >= 0.0, "sp_beta", p->sp_beta, ">= 0");
+    /* The sign rules of the Real parameters, in the order they are reported. */
+#define ER_LIMIT(name, rule) { #name, offsetof(ErDamper, name), rule }
+    enum { ER_NONNEG = 0, ER_POS = 1 };
+    static const struct { const char *name; size_t at; int rule; } limits[] = {
+        ER_LIMIT(tau, ER_POS),
+        ER_LIMIT(k_0, ER_NONNEG),
+        ER_LIMIT(c_0, ER_NONNEG),
+        ER_LIMIT(f_c, ER_NONNEG),
+        ER_LIMIT(bw_alpha, ER_NONNEG),
+        ER_LIMIT(bw_A, ER_POS),
+        ER_LIMIT(bw_beta, ER_NONNEG),
+        ER_LIMIT(sp_c0a, ER_NONNEG),
+        ER_LIMIT(sp_c0b, ER_NONNEG),
+        ER_LIMIT(sp_k0, ER_NONNEG),
+        ER_LIMIT(sp_c1a, ER_POS),
+        ER_LIMIT(sp_c1b, ER_NONNEG),
+        ER_LIMIT(sp_k1, ER_NONNEG),
+        ER_LIMIT(sp_alpha_a, ER_NONNEG),
+        ER_LIMIT(sp_alpha_b, ER_NONNEG),
+        ER_LIMIT(sp_A, ER_POS),
+        ER_LIMIT(sp_beta, ER_NONNEG),
+    };
+#undef ER_LIMIT
+    size_t k;
+    for (k = 0; k < sizeof limits / sizeof limits[0]; k++) {
+        double v = *(const double *)(const void *)((const char *)p + limits[k].at);
+        model_require(ctx, st, limits[k].rule == ER_POS ? v > 0.0 : v >= 0.0, limits[k].name, v,
+                      limits[k].rule == ER_POS ? "> 0" : ">= 0");
+    }
     /* Bouc-Wen with n = 2 stays bounded for beta + gamma > 0 and |gamma| <= beta. */
     model_require(ctx, st, p->bw_beta + p->bw_gamma > 0.0 && fabs(p->bw_gamma) <= p->bw_beta,
                   "bw_gamma", p->bw_gamma,
@@ -94,11 +107,8 @@ static inline void er_validate(void *ctx, ModelStatus *st, const ErDamper *p, in
                   p->lag);
         *st = MODEL_ERROR;
     }
-    if (liftoff != 0 && liftoff != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter tyre_liftoff = %d: must be 0 (linear "
-                  "tyre) or 1 (no tensile tyre force)", liftoff);
-        *st = MODEL_ERROR;
-    }
+    model_require_int(ctx, st, liftoff == 0 || liftoff == 1, "tyre_liftoff", liftoff,
+                      "0 (linear tyre) or 1 (no tensile tyre force)");
 }
 
 /* The integration settings both plants share: the RK4 sub-step count within its bound and
@@ -106,17 +116,28 @@ static inline void er_validate(void *ctx, ModelStatus *st, const ErDamper *p, in
 static inline void er_validate_integration(void *ctx, ModelStatus *st, int n_substeps,
                                            int road_input)
 {
-    if (n_substeps < 1 || n_substeps > ER_MAX_SUBSTEPS) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter n_substeps = %d: must be in [1, %d]",
-                  n_substeps, ER_MAX_SUBSTEPS);
-        *st = MODEL_ERROR;
-    }
-    if (road_input != 0 && road_input != 1) {
-        model_log(ctx, MODEL_ERROR, "invalid parameter road_input = %d: must be 0 (z_r held) "
-                  "or 1 (integrate dz_r)", road_input);
-        *st = MODEL_ERROR;
-    }
+    model_require_in(ctx, st, "n_substeps", n_substeps, 1, ER_MAX_SUBSTEPS);
+    model_require_int(ctx, st, road_input == 0 || road_input == 1, "road_input", road_input,
+                      "0 (z_r held) or 1 (integrate dz_r)");
 }
+
+/* The checks of what both plants (QoVPlant, FullVehiclePlant) declare by the same names, in this
+ * order: the suspension and tyre stiffness, the sensor noise, the sub-step and gravity, then the
+ * damper, the tyre switch and the integration settings. d is the model's ModelData, st its
+ * ModelStatus variable. */
+#define ER_VALIDATE_PLANT(ctx, st, d)                                                          \
+    do {                                                                                       \
+        const ErDamper er_damper_ = ER_DAMPER_OF(d);                                           \
+        MODEL_POS(ctx, st, (d)->r, k_s);                                                       \
+        MODEL_POS(ctx, st, (d)->r, k_t);                                                       \
+        MODEL_POS(ctx, st, (d)->r, noise_dt);                                                  \
+        MODEL_NONNEG(ctx, st, (d)->r, noise_std_s);                                            \
+        MODEL_NONNEG(ctx, st, (d)->r, noise_std_us);                                           \
+        MODEL_POS(ctx, st, (d)->r, max_substep);                                               \
+        MODEL_POS(ctx, st, (d)->r, g);                                                         \
+        er_validate((ctx), &(st), &er_damper_, (d)->i[I_tyre_liftoff]);                        \
+        er_validate_integration((ctx), &(st), (d)->i[I_n_substeps], (d)->i[I_road_input]);     \
+    } while (0)
 
 /* Bouc-Wen rate with n = 2 (Spencer et al. 1997, eq 2): dz = -gamma |v| z |z| - beta v z^2
  * + A v, for the velocity v across the hysteretic element. */

@@ -122,6 +122,30 @@ static inline void model_require(void *ctx, ModelStatus *st, int ok, const char 
     model_require((ctx), &(st), (r)[R_##name] > 0.0, #name, (r)[R_##name], "> 0")
 #define MODEL_NONNEG(ctx, st, r, name) \
     model_require((ctx), &(st), (r)[R_##name] >= 0.0, #name, (r)[R_##name], ">= 0")
+/* The same for an Integer parameter: unless ok, log "invalid parameter <name> = <value>: must
+ * be <rule>" and set *st to MODEL_ERROR. */
+static inline void model_require_int(void *ctx, ModelStatus *st, int ok, const char *name,
+                                     int value, const char *rule)
+{
+    if (ok) return;
+    model_log(ctx, MODEL_ERROR, "invalid parameter %s = %d: must be %s", name, value, rule);
+    *st = MODEL_ERROR;
+}
+/* Unless lo <= value <= hi: log "invalid parameter <name> = <value>: must be in [lo, hi]" and
+ * set *st to MODEL_ERROR. */
+static inline void model_require_in(void *ctx, ModelStatus *st, const char *name, int value,
+                                    int lo, int hi)
+{
+    if (value >= lo && value <= hi) return;
+    model_log(ctx, MODEL_ERROR, "invalid parameter %s = %d: must be in [%d, %d]", name, value,
+              lo, hi);
+    *st = MODEL_ERROR;
+}
+/* The Integer parameter I_<name> of the array i is a switch, 0 or 1; the rule says so, and
+ * what each means where it helps ("0 (held) or 1 (linear between samples)"). */
+#define MODEL_SWITCH(ctx, st, i, name, rule) \
+    model_require_int((ctx), &(st), (i)[I_##name] == 0 || (i)[I_##name] == 1, #name, \
+                      (i)[I_##name], rule)
 
 /* --- a step's result --- */
 /* MODEL_OK when the n values x are finite; else log "<what> diverged (non-finite) in the step
