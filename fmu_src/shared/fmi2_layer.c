@@ -432,6 +432,36 @@ static int quick_set(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
     return 1;
 }
 
+/* What every get or set request is answered before its rows: 1 with *st fmi2OK when there is
+ * nothing to do (nvr 0), 1 with *st fmi2Error (logged) when an array is NULL; else 0. */
+static int answered_at_once(Instance *inst, const fmi2ValueReference vr[], size_t nvr,
+                            const void *value, const char *fn, fmi2Status *st)
+{
+    if (nvr == 0) {
+        *st = fmi2OK;
+        return 1;
+    }
+    if (vr != NULL && value != NULL) return 0;
+    LOG_ERR(inst, "%s: NULL array with nvr=%lu", fn, (unsigned long)nvr);
+    *st = fmi2Error;
+    return 1;
+}
+
+/* The variable of row n of a get or set request: the kept request's row (hit), else looked
+ * up and kept (refill_row); NULL, and the error logged, for an unknown reference. */
+static const VarInfo *row_variable(Instance *inst, Resolved *c, int hit, int type,
+                                   const fmi2ValueReference vr[], size_t nvr, size_t n,
+                                   const char *fn)
+{
+    const VarInfo *v = hit ? c->var[n] : model_variable(model_lookup(type, vr[n]));
+    if (v == NULL) {
+        LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr[n]);
+        return NULL;
+    }
+    if (!hit) refill_row(c, vr, nvr, n, v);
+    return v;
+}
+
 static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference vr[], size_t nvr,
                              void *value, const char *fn)
 {
@@ -439,21 +469,13 @@ static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference 
     int hit;
     size_t n;
     fmi2Status st = fmi2OK;
-    if (nvr == 0) return fmi2OK;
-    if (vr == NULL || value == NULL) {
-        LOG_ERR(inst, "%s: NULL array with nvr=%lu", fn, (unsigned long)nvr);
-        return fmi2Error;
-    }
+    if (answered_at_once(inst, vr, nvr, value, fn, &st)) return st;
     st = refresh(inst, fn);
     if (st > fmi2Warning) return st;
     hit = resolved(c, vr, nvr);
     for (n = 0; n < nvr; n++) {
-        const VarInfo *v = hit ? c->var[n] : model_variable(model_lookup(type, vr[n]));
-        if (v == NULL) {
-            LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr[n]);
-            return fmi2Error;
-        }
-        if (!hit) refill_row(c, vr, nvr, n, v);
+        const VarInfo *v = row_variable(inst, c, hit, type, vr, nvr, n, fn);
+        if (v == NULL) return fmi2Error;
         if (type == VT_REAL) {
             double x = inst->d.r[v->index];
             ((fmi2Real *)value)[n] = x;
@@ -478,20 +500,12 @@ static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference 
     size_t n;
     int hit;
     fmi2Status st = fmi2OK;
-    if (nvr == 0) return fmi2OK;
-    if (vr == NULL || value == NULL) {
-        LOG_ERR(inst, "%s: NULL array with nvr=%lu", fn, (unsigned long)nvr);
-        return fmi2Error;
-    }
+    if (answered_at_once(inst, vr, nvr, value, fn, &st)) return st;
     hit = resolved(c, vr, nvr);
     for (n = 0; n < nvr; n++) {
-        const VarInfo *v = hit ? c->var[n] : model_variable(model_lookup(type, vr[n]));
+        const VarInfo *v = row_variable(inst, c, hit, type, vr, nvr, n, fn);
         int ok_state;
-        if (v == NULL) {
-            LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr[n]);
-            return fmi2Error;
-        }
-        if (!hit) refill_row(c, vr, nvr, n, v);
+        if (v == NULL) return fmi2Error;
         if (v->causality == CA_INPUT) {
             ok_state = 1;
         } else if (v->causality == CA_PARAMETER) {
@@ -972,13 +986,21 @@ end:
     return finish(inst, st);
 }
 
+/* The mode changes that only move the state machine: fmi2Error on an illegal call in the
+ * instance's state (begin), else the instance enters the state `to` and fmi2OK. */
+static fmi2Status enter_state(Instance *inst, int mask, const char *fn, int to)
+{
+    if (!begin(inst, mask, fn)) return fmi2Error;
+    inst->state = to;
+    return finish(inst, fmi2OK);
+}
+
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
-    if (!begin(inst, MASK_EnterInit, "fmi2EnterInitializationMode")) return fmi2Error;
-    inst->state = ST_INIT;
-    inst->outputs_dirty = 1;
-    return finish(inst, fmi2OK);
+    fmi2Status st = enter_state(inst, MASK_EnterInit, "fmi2EnterInitializationMode", ST_INIT);
+    if (st == fmi2OK) inst->outputs_dirty = 1;
+    return st;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
@@ -1002,19 +1024,15 @@ end:
 
 fmi2Status fmi2Terminate(fmi2Component c)
 {
-    Instance *inst = (Instance *)c;
-    if (!begin(inst, MASK_Terminate, "fmi2Terminate")) return fmi2Error;
-    inst->state = ST_TERMINATED;
-    return finish(inst, fmi2OK);
+    return enter_state((Instance *)c, MASK_Terminate, "fmi2Terminate", ST_TERMINATED);
 }
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
     Instance *inst = (Instance *)c;
-    if (!begin(inst, MASK_Reset, "fmi2Reset")) return fmi2Error;
-    set_start_values(inst);
-    inst->state = ST_INSTANTIATED;
-    return finish(inst, fmi2OK);
+    fmi2Status st = enter_state(inst, MASK_Reset, "fmi2Reset", ST_INSTANTIATED);
+    if (st == fmi2OK) set_start_values(inst); /* values only: the state is left as entered */
+    return st;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -1275,18 +1293,27 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                              FMUstate, &STATE_API2);
 }
 
+/* A call of a feature the FMUs do not have: fmi2Error for an illegal call in the instance's
+ * state (begin); fmi2OK when the request is empty (a call of nothing); else fmi2Error,
+ * logged as "<fn>: not supported (<why>)". */
+static fmi2Status unsupported_call(Instance *inst, int mask, const char *fn, int empty,
+                              const char *why)
+{
+    if (!begin(inst, mask, fn)) return fmi2Error;
+    if (empty) return finish(inst, fmi2OK);
+    LOG_ERR(inst, "%s: not supported (%s)", fn, why);
+    return finish(inst, fmi2Error);
+}
+
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    Instance *inst = (Instance *)c;
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
     (void)dvUnknown;
-    if (!begin(inst, MASK_DirDer, "fmi2GetDirectionalDerivative")) return fmi2Error;
-    LOG_ERR(inst, "fmi2GetDirectionalDerivative: not supported "
-                  "(providesDirectionalDerivative=false)");
-    return finish(inst, fmi2Error);
+    return unsupported_call((Instance *)c, MASK_DirDer, "fmi2GetDirectionalDerivative", 0,
+                       "providesDirectionalDerivative=false");
 }
 
 /* ---------------------------------------------------------------- co-simulation */
@@ -1295,23 +1322,17 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
                                        size_t nvr, const fmi2Integer order[],
                                        const fmi2Real value[])
 {
-    Instance *inst = (Instance *)c;
     (void)vr; (void)order; (void)value;
-    if (!begin(inst, MASK_SetInputDer, "fmi2SetRealInputDerivatives")) return fmi2Error;
-    if (nvr == 0) return finish(inst, fmi2OK);
-    LOG_ERR(inst, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs=false)");
-    return finish(inst, fmi2Error);
+    return unsupported_call((Instance *)c, MASK_SetInputDer, "fmi2SetRealInputDerivatives",
+                       nvr == 0, "canInterpolateInputs=false");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
                                         size_t nvr, const fmi2Integer order[], fmi2Real value[])
 {
-    Instance *inst = (Instance *)c;
     (void)vr; (void)order; (void)value;
-    if (!begin(inst, MASK_GetOutputDer, "fmi2GetRealOutputDerivatives")) return fmi2Error;
-    if (nvr == 0) return finish(inst, fmi2OK);
-    LOG_ERR(inst, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder=0)");
-    return finish(inst, fmi2Error);
+    return unsupported_call((Instance *)c, MASK_GetOutputDer, "fmi2GetRealOutputDerivatives",
+                       nvr == 0, "maxOutputDerivativeOrder=0");
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
@@ -1386,12 +1407,18 @@ static fmi2Status status_query(Instance *inst, const char *fn)
     return begin(inst, MASK_GetStatus, fn) ? fmi2Discard : fmi2Error;
 }
 
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    (void)s;
-    (void)value;
-    return status_query((Instance *)c, "fmi2GetStatus");
-}
+/* The queries that answer no status kind: status_query's answer alone. */
+#define STATUS_QUERY_ONLY(name, type)                                          \
+    fmi2Status name(fmi2Component c, const fmi2StatusKind s, type *value)     \
+    {                                                                          \
+        (void)s;                                                               \
+        (void)value;                                                           \
+        return status_query((Instance *)c, #name);                             \
+    }
+
+STATUS_QUERY_ONLY(fmi2GetStatus, fmi2Status)
+STATUS_QUERY_ONLY(fmi2GetIntegerStatus, fmi2Integer)
+STATUS_QUERY_ONLY(fmi2GetStringStatus, fmi2String)
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
@@ -1402,24 +1429,10 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
     return fmi2OK;
 }
 
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    (void)s;
-    (void)value;
-    return status_query((Instance *)c, "fmi2GetIntegerStatus");
-}
-
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     fmi2Status st = status_query((Instance *)c, "fmi2GetBooleanStatus");
     if (st != fmi2Discard || s != fmi2Terminated || value == NULL) return st;
     *value = fmi2False;
     return fmi2OK;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
-{
-    (void)s;
-    (void)value;
-    return status_query((Instance *)c, "fmi2GetStringStatus");
 }
