@@ -16,7 +16,7 @@ import pytest
 
 #: Layers in data-flow order; a package may import only from earlier layers (and itself).
 LAYERS = (
-    ("cosim.errors", "cosim.lazy"),
+    ("cosim.errors", "cosim.lazy", "cosim.forwarding"),
     ("cosim.data",),
     ("cosim.vehicle",),
     ("cosim.design",),
@@ -30,7 +30,7 @@ LAYERS = (
     ("cosim.console",),
 )
 PACKAGES = [name for layer in LAYERS for name in layer
-            if name not in ("cosim.errors", "cosim.lazy", "cosim.console")]
+            if name not in ("cosim.errors", "cosim.lazy", "cosim.forwarding", "cosim.console")]
 
 
 def _modules() -> dict[str, Path]:

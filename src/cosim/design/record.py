@@ -29,6 +29,7 @@ from cosim.design.observer_model import (
 )
 from cosim.design.settings import MAX_SCHEDULE_POINTS, DesignSettings, settings_from
 from cosim.errors import RecordError
+from cosim.forwarding import forwarded
 from cosim.vehicle.params import Parameters
 
 RECORD_VERSION = 3
@@ -64,21 +65,10 @@ class ObserverDesign:
             object.__setattr__(self, name, arr)
 
     # the settings most reports name
-    @property
-    def alpha(self) -> float:
-        return self.settings.alpha
-
-    @property
-    def radius(self) -> float:
-        return self.settings.radius
-
-    @property
-    def formulation(self) -> str:
-        return self.settings.formulation
-
-    @property
-    def performance(self) -> str:
-        return self.settings.performance
+    alpha = forwarded("settings.alpha")
+    radius = forwarded("settings.radius")
+    formulation = forwarded("settings.formulation")
+    performance = forwarded("settings.performance")
 
     @property
     def discrete(self) -> bool:

@@ -47,6 +47,7 @@ from cosim.experiments.scenario import (
     scenario_from_table,
     scenario_path,
 )
+from cosim.forwarding import forwarded
 from cosim.vehicle.car import CORNERS, GEOMETRY, Vehicle, VehicleError
 from cosim.vehicle.carfile import load_car
 
@@ -80,27 +81,12 @@ class CarScenario:
         """Corner fl: duration, step, metric window, design settings of every corner."""
         return self.corners[0]
 
-    @property
-    def duration(self) -> float:
-        return self.base.duration
-
-    @property
-    def step(self) -> float:
-        return self.base.step
-
-    @property
-    def metric_start(self) -> float:
-        return self.base.metric_start
-
-    @property
-    def sample_time(self) -> float:
-        """s, the observers' sample time (the step, or a multiple of it: a rig's)."""
-        return self.base.sample_time
-
-    @property
-    def sampled(self) -> bool:
-        """True when the observers sample more slowly than the step."""
-        return self.base.sampled
+    duration = forwarded("base.duration")
+    step = forwarded("base.step")
+    metric_start = forwarded("base.metric_start")
+    sample_time = forwarded("base.sample_time", "s, the observers' sample time (the step, or a "
+                            "multiple of it: a rig's)")
+    sampled = forwarded("base.sampled", "True when the observers sample more slowly than the step.")
 
     @property
     def observer_vehicle(self) -> Vehicle:
