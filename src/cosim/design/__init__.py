@@ -9,7 +9,8 @@ independently of the solver.
   model holds beyond eq (7) (field lag, anti-alias filters, offsets) and that model's
   matrices; :mod:`cosim.design.car_model` — the full-vehicle observer's model, its sensors
   and its observability;
-- :mod:`cosim.design.record` — the immutable, verified :class:`ObserverDesign` and its JSON;
+- :mod:`cosim.design.record` — the immutable, verified :class:`ObserverDesign` and its JSON
+  (the round trip both design records share);
 - :mod:`cosim.design.lmi` — continuous time: LMI (19) with a pole disk;
 - :mod:`cosim.design.discrete` — discrete time at the sample time: H-infinity, H2 or mixed;
   its error system (:mod:`cosim.design.discrete_system`), LMIs

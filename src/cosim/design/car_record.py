@@ -8,16 +8,12 @@ FMU's parameters; one read back is verified again, and refused if it fails.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cosim.data.output import write_text
-from cosim.data.shape import read_json
 from cosim.design.car_model import (
     CarObserverModel,
     CarSensors,
@@ -26,6 +22,7 @@ from cosim.design.car_model import (
     car_observer_model,
     gain_name,
 )
+from cosim.design.record import JsonRecord
 from cosim.design.settings import DesignSettings, settings_from
 from cosim.errors import RecordError
 from cosim.vehicle.car import CORNERS, GEOMETRY, Vehicle
@@ -37,8 +34,10 @@ RECORD_VERSION = 1
 
 
 @dataclass(frozen=True)
-class CarObserverDesign:
+class CarObserverDesign(JsonRecord):
     """A verified full-vehicle observer design."""
+
+    WHAT = "car observer design record"
 
     vehicle: Vehicle  # the car the gain is made for (its nominal Table 1 and geometry)
     settings: DesignSettings  # discrete, sample_time resolved
@@ -89,29 +88,14 @@ class CarObserverDesign:
             "solve_time": self.solve_time, "verified": self.verified,
         }
 
-    def to_json(self, path: str | Path | None = None) -> str:
-        """Serialise to JSON (full precision: the round trip is exact)."""
-        text = json.dumps(self.to_dict(), indent=2)
-        if path is not None:
-            write_text(path, text + "\n", what="car observer design record")
-        return text
-
     @classmethod
-    def from_dict(cls, data: Any, source: str = "<dict>", *, reverify: bool = True
-                  ) -> CarObserverDesign:
-        """Rebuild a record and verify it again (a record that fails is refused);
-        ``reverify=False`` is for a record this package verified and kept with its digest."""
-        design = _parse(data, source)
-        if reverify:
-            from cosim.design.car import verify_car_design
+    def _read(cls, data: Any, source: str) -> CarObserverDesign:
+        return _parse(data, source)
 
-            verify_car_design(design)
-        return design
+    def _check(self) -> None:
+        from cosim.design.car import verify_car_design
 
-    @classmethod
-    def from_json(cls, path: str | Path) -> CarObserverDesign:
-        return cls.from_dict(read_json(path, "car observer design record", RecordError),
-                             str(path))
+        verify_car_design(self)
 
 
 def gain_parameters(cm: CarObserverModel, K: np.ndarray) -> dict[str, float]:

@@ -6,7 +6,8 @@ A design is made by :mod:`cosim.design.lmi` (continuous time) or :mod:`cosim.des
 discrete gain K divided by the sample time (K = Ts L), so that L keeps the units of a
 continuous gain. A discrete design with a duty schedule also holds the gain of every point
 (``schedule_L``, ``L`` being the first) and their duties. A record read back is verified
-again; one that fails is refused.
+again; one that fails is refused. :class:`JsonRecord` is that round trip, which the
+full-vehicle record (:mod:`cosim.design.car_record`) shares.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -35,8 +36,51 @@ from cosim.vehicle.params import Parameters
 RECORD_VERSION = 3
 
 
+class JsonRecord:
+    """The JSON round trip of a verified design record (:class:`ObserverDesign`,
+    :class:`cosim.design.car_record.CarObserverDesign`): written with full precision (the
+    round trip is exact), read back and verified again. A record class names what it is
+    (``WHAT``, for messages) and gives ``to_dict``, ``_read`` (the record of a JSON value,
+    not verified) and ``_check`` (verify it, or raise)."""
+
+    WHAT = "design record"
+
+    def to_dict(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def to_json(self, path: str | Path | None = None) -> str:
+        """Serialise to JSON (floats written with full precision: the round trip is exact)."""
+        text = json.dumps(self.to_dict(), indent=2)
+        if path is not None:
+            write_text(path, text + "\n", what=self.WHAT)
+        return text
+
+    @classmethod
+    def _read(cls, data: Any, source: str) -> Self:
+        raise NotImplementedError
+
+    def _check(self) -> None:
+        raise NotImplementedError
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "<dict>", *, reverify: bool = True) -> Self:
+        """Rebuild a record and verify it again (a record that fails is refused).
+
+        ``reverify=False`` is for a record this package verified itself and kept with a
+        digest of its content (the design caches, :mod:`cosim.design.cache`)."""
+        design = cls._read(data, source)
+        if reverify:
+            design._check()
+        return design
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> Self:
+        """Read a record written by :meth:`to_json` (re-verified)."""
+        return cls.from_dict(read_json(path, cls.WHAT, RecordError), str(path))
+
+
 @dataclass(frozen=True)
-class ObserverDesign:
+class ObserverDesign(JsonRecord):
     """A verified observer design. Arrays are read-only; build new designs, never edit one."""
 
     L: np.ndarray  # n x 2 gain (FMU convention: continuous L, or K / sample_time)
@@ -147,34 +191,18 @@ class ObserverDesign:
                              "gamma": self.schedule_gamma.tolist()}} if self.scheduled else {}),
         }
 
-    def to_json(self, path: str | Path | None = None) -> str:
-        """Serialise to JSON (floats written with full precision: the round trip is exact)."""
-        text = json.dumps(self.to_dict(), indent=2)
-        if path is not None:
-            write_text(path, text + "\n", what="design record")
-        return text
-
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<dict>", *,
-                  reverify: bool = True) -> ObserverDesign:
-        """Rebuild a design record (versions 1 to 3) and re-verify it.
-
-        ``reverify=False`` is for a record this package verified itself and kept with a
-        digest of its content (the design cache, :mod:`cosim.design.cache`)."""
+    def _read(cls, data: Any, source: str) -> ObserverDesign:
+        """The record of ``data`` (versions 1 to 3), not verified yet."""
         if not isinstance(data, dict):
             raise RecordError(f"{source}: not a design record: expected a JSON object, got "
                               f"a {type(data).__name__}")
-        design = _parse(data, source)
-        if reverify:
-            from cosim.design.verify import verify
+        return _parse(data, source)
 
-            verify(design)
-        return design
+    def _check(self) -> None:
+        from cosim.design.verify import verify
 
-    @classmethod
-    def from_json(cls, path: str | Path) -> ObserverDesign:
-        """Read a design record written by :meth:`to_json` (re-verified)."""
-        return cls.from_dict(read_json(path, "design record", RecordError), str(path))
+        verify(self)
 
 
 def solved_design(L: np.ndarray, P: np.ndarray, gamma: float, poles: np.ndarray, solver: str,
