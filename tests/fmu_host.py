@@ -25,15 +25,21 @@ def slave(fmu: Path, tmp: Path, name: str = "inst") -> Iterator[tuple[FMU2Slave,
         s.freeInstance()
 
 
-def start(s: FMU2Slave, vr: dict[str, int], reals: dict[str, float] | None = None,
+def enter(s: FMU2Slave, vr: dict[str, int], reals: dict[str, float] | None = None,
           ints: dict[str, int] | None = None) -> None:
-    """Set up at t = 0 and initialise, with ``reals`` and ``ints`` set in Initialization Mode."""
+    """Set up at t = 0 and enter Initialization Mode, with ``reals`` and ``ints`` set in it."""
     s.setupExperiment(startTime=0.0)
     s.enterInitializationMode()
     if reals:
         s.setReal([vr[k] for k in reals], list(reals.values()))
     if ints:
         s.setInteger([vr[k] for k in ints], list(ints.values()))
+
+
+def start(s: FMU2Slave, vr: dict[str, int], reals: dict[str, float] | None = None,
+          ints: dict[str, int] | None = None) -> None:
+    """Set up at t = 0 and initialise, with ``reals`` and ``ints`` set in Initialization Mode."""
+    enter(s, vr, reals, ints)
     s.exitInitializationMode()
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ctypes
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -117,32 +118,31 @@ def test_a_request_is_reused_by_content_not_by_address(fmus: dict[str, Path],
         assert get(s.component, refs, 2, vals) == 3  # fmi2Error
 
 
+def _kept_request(s: FMU2Slave, vr: dict[str, int]) -> tuple[Any, Any, Any]:
+    """Initialise the plant and set [u, dz_r] = [0.5, 0.1] once through the raw fmi2SetReal
+    (accepted): its function, references and values, the request the layer now keeps."""
+    _start(s, vr, {})
+    set_real = _raw(s, "fmi2SetReal")
+    refs = (ctypes.c_uint * 2)(vr["u"], vr["dz_r"])
+    vals = (ctypes.c_double * 2)(0.5, 0.1)
+    assert set_real(s.component, refs, 2, vals) == 0
+    return set_real, refs, vals
+
+
 def test_a_kept_set_request_still_checks_every_value(fmus: dict[str, Path],
                                                      tmp_path: Path) -> None:
     """Once a request is kept, its values are still validated on every call, and a request
     that differs in one reference (an output, an unknown one) is refused."""
     with slave(fmus["qov"], tmp_path) as (s, vr):
-        _start(s, vr, {})
-        set_real = _raw(s, "fmi2SetReal")
-        refs = (ctypes.c_uint * 2)(vr["u"], vr["dz_r"])
-        vals = (ctypes.c_double * 2)(0.5, 0.1)
-        assert set_real(s.component, refs, 2, vals) == 0
+        set_real, refs, vals = _kept_request(s, vr)
         assert set_real(s.component, refs, 2, vals) == 0  # kept, accepted
         vals[1] = float("nan")
         assert set_real(s.component, refs, 2, vals) == 3  # NaN refused, kept or not
     with slave(fmus["qov"], tmp_path, "b") as (s, vr):
-        _start(s, vr, {})
-        set_real = _raw(s, "fmi2SetReal")
-        refs = (ctypes.c_uint * 2)(vr["u"], vr["dz_r"])
-        vals = (ctypes.c_double * 2)(0.5, 0.1)
-        assert set_real(s.component, refs, 2, vals) == 0
+        set_real, refs, vals = _kept_request(s, vr)
         vals[1] = 200.0  # road velocity outside its plausibility limits [-100, 100]
         assert set_real(s.component, refs, 2, vals) == 3
     with slave(fmus["qov"], tmp_path, "c") as (s, vr):
-        _start(s, vr, {})
-        set_real = _raw(s, "fmi2SetReal")
-        refs = (ctypes.c_uint * 2)(vr["u"], vr["dz_r"])
-        vals = (ctypes.c_double * 2)(0.5, 0.1)
-        assert set_real(s.component, refs, 2, vals) == 0
+        set_real, refs, vals = _kept_request(s, vr)
         refs[1] = vr["F_D"]  # an output, in place of the kept input
         assert set_real(s.component, refs, 2, vals) == 3

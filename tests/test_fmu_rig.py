@@ -13,7 +13,7 @@ from cosim.design.observer_model import ObserverStructure, gain_names, observer_
 from cosim.fmu import declarations
 from cosim.vehicle.dampers import plant_defaults
 from cosim.vehicle.params import load_parameters
-from fmu_host import rel_error, slave, start
+from fmu_host import enter, rel_error, slave, start
 from oracles import reference as ref
 from oracles import rig_reference as rref
 
@@ -81,12 +81,7 @@ def test_plant_rejects_bad_realism_parameters(fmus: dict[str, Path], tmp_path: P
            ({}, {"g": 0.0})]
     for ints, reals in bad:
         with slave(fmus["qov"], tmp_path, "bad") as (s, vr):
-            s.setupExperiment(startTime=0.0)
-            s.enterInitializationMode()
-            if ints:
-                s.setInteger([vr[k] for k in ints], list(ints.values()))
-            if reals:
-                s.setReal([vr[k] for k in reals], list(reals.values()))
+            enter(s, vr, reals, ints)
             with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
                 s.exitInitializationMode()
 
@@ -144,12 +139,7 @@ def test_sensor_chain_rejects_bad_parameters(fmus: dict[str, Path], tmp_path: Pa
            ({"damping": 0.0}, {}), ({}, {"filter": 2})]
     for reals, ints in bad:
         with slave(fmus["sensor"], tmp_path, "bad") as (s, vr):
-            s.setupExperiment(startTime=0.0)
-            s.enterInitializationMode()
-            if reals:
-                s.setReal([vr[k] for k in reals], list(reals.values()))
-            if ints:
-                s.setInteger([vr[k] for k in ints], list(ints.values()))
+            enter(s, vr, reals, ints)
             with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
                 s.exitInitializationMode()
 
