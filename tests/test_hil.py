@@ -8,8 +8,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import re
-import select
 import signal
 import socket
 import subprocess
@@ -37,7 +35,7 @@ from cosim.hil.protocol import (
 from cosim.hil.replay import ObserverStepper, estimate
 from cosim.hil.rig_emulator import send_plan
 from cosim.master import CoSimulation
-from rig_packets import packets
+from rig_packets import packets, start_bridge
 
 DURATION = 1.5  # s of scenario played over UDP in the two-process test
 STREAM = 7
@@ -144,18 +142,7 @@ def _cli(*args: str) -> list[str]:
 
 def _start_bridge(tmp_path: Path, reply: int, fmu_dir: Path, djson: Path
                   ) -> tuple[subprocess.Popen[str], int]:
-    proc = subprocess.Popen(
-        _cli("hil", "--listen", "127.0.0.1:0", "--reply", f"127.0.0.1:{reply}", "--design",
-             str(djson), "--fmu-dir", str(fmu_dir), "--record", str(tmp_path / "rec.csv"),
-             "--duration", "90"),
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    ready, _, _ = select.select([proc.stdout], [], [], 60)
-    line = proc.stdout.readline() if ready else ""
-    match = re.search(r"listening on 127\.0\.0\.1:(\d+)", line)
-    if not match:
-        proc.kill()
-        pytest.fail(f"bridge did not start: {line!r} {proc.stderr.read()}")
-    return proc, int(match.group(1))
+    return start_bridge(tmp_path, reply, fmu_dir, djson)
 
 
 def _emulate(port: int, reply: int, fmu_dir: Path, out: Path, *extra: str) -> dict:

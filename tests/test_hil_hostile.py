@@ -5,12 +5,9 @@ from __future__ import annotations
 
 import math
 import os
-import re
-import select
 import signal
 import socket
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -28,7 +25,7 @@ from cosim.hil.protocol import (
     encode_sample,
 )
 from cosim.hil.replay import ObserverStepper
-from rig_packets import packets
+from rig_packets import packets, start_bridge
 
 RIG = ("127.0.0.1", 40000)
 STREAM = 11
@@ -152,19 +149,8 @@ def test_the_record_is_flushed_row_by_row(fmus: dict[str, Path], design: Observe
 
 def _start_bridge(tmp_path: Path, fmu_dir: Path, djson: Path, reply_port: int
                   ) -> tuple[subprocess.Popen[str], int]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "cosim.cli", "hil", "--listen", "127.0.0.1:0", "--reply",
-         f"127.0.0.1:{reply_port}", "--design", str(djson), "--fmu-dir", str(fmu_dir),
-         "--record", str(tmp_path / "rec.csv"), "--duration", "90"],
-        env={**os.environ, "PYTHONPATH": str(SRC)}, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True)
-    ready, _, _ = select.select([proc.stdout], [], [], 60)
-    line = proc.stdout.readline() if ready else ""
-    match = re.search(r"listening on 127\.0\.0\.1:(\d+)", line)
-    if not match:
-        proc.kill()
-        pytest.fail(f"bridge did not start: {line!r} {proc.stderr.read()}")
-    return proc, int(match.group(1))
+    return start_bridge(tmp_path, reply_port, fmu_dir, djson,
+                        env={**os.environ, "PYTHONPATH": str(SRC)})
 
 
 def test_a_killed_bridge_keeps_every_answered_sample(tmp_path: Path, fmus: dict[str, Path],
