@@ -14,18 +14,10 @@ import pytest
 
 from cosim.cli import EXIT_INTERRUPTED
 from cosim.data import scenario_dir
+from sweep_specs import forty_rows, start_sweep
 
 SRC = Path(__file__).resolve().parents[1] / "src"
-SPEC = """
-[sweep]
-scenarios = ["test2"]
-duration = 6.0
-
-[random]
-samples = 40
-seed = 3
-"plant.noise_seed" = { integers = [0, 1000000] }
-"""
+SPEC = forty_rows(6.0)
 
 
 def _children(pid: int) -> list[int]:
@@ -62,17 +54,7 @@ def _sweep(tmp_path: Path, fmus: dict[str, Path]) -> tuple[subprocess.Popen[str]
     spec = tmp_path / "spec.toml"
     spec.write_text(SPEC)
     fmu_dir = shutil.copytree(fmus["qov"].parent, tmp_path / "fmus")
-    out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(spec),
-                             "--workers", "2", "--out", str(out), "--fmu-dir", str(fmu_dir),
-                             "--no-plots"], env={**os.environ, "PYTHONPATH": str(SRC)},
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    csv_path = out / "sweep.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None:
-        if csv_path.exists() and csv_path.read_text().count("\n") >= 3:
-            break
-        time.sleep(0.01)
+    proc = start_sweep(spec, tmp_path / "out", fmu_dir, "--no-plots")
     workers = _children(proc.pid)
     assert proc.poll() is None and len(workers) == 2, workers
     return proc, workers

@@ -7,9 +7,6 @@ import json
 import os
 import shutil
 import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +20,7 @@ from cosim.sweep import executors as sweep_exec
 from cosim.sweep import run_sweep
 from cosim.sweep.plots import esr_figure, heatmap
 from cosim.sweep.spec import SweepSpecError, expand, load_spec
-
-SRC = Path(__file__).resolve().parents[1] / "src"
+from sweep_specs import forty_rows, start_sweep
 
 # test2 (ISO road) and test4 (bumps, random PWM) shortened to 3 s. One injected failure,
 # alpha > radius (infeasible); an implausible value (tau < 0) would refuse the whole spec.
@@ -49,18 +45,8 @@ seed = 7
 "plant.noise_seed" = { integers = [0, 1000000] }
 """
 
-# 40 quick rows of test2 for the interruption tests.
-LONG = """
-[sweep]
-scenarios = ["test2"]
-duration = 3.0
-
-[random]
-samples = 40
-seed = 3
-"plant.noise_seed" = { integers = [0, 1000000] }
-"road.iso_seed" = { integers = [0, 1000] }
-"""
+# 40 quick rows of test2 for the interruption tests, the road seeds drawn too.
+LONG = forty_rows(3.0, '"road.iso_seed" = { integers = [0, 1000] }')
 
 
 def _spec(tmp: Path, text: str, name: str = "spec.toml") -> Path:
@@ -245,19 +231,10 @@ def test_interrupt_then_resume(tmp_path: Path, fmus: dict[str, Path],
 def test_ctrl_c_in_the_cli_keeps_finished_rows(tmp_path: Path, fmus: dict[str, Path]) -> None:
     spec_path = _spec(tmp_path, LONG.replace("duration = 3.0", "duration = 6.0"))
     out = tmp_path / "out"
-    env = {**os.environ, "PYTHONPATH": str(SRC)}
     # sweep --fmu-dir uses the FMUs there as they are (a copy of the session's)
     fmu_dir = shutil.copytree(fmus["qov"].parent, tmp_path / "fmus")
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(spec_path),
-                             "--workers", "2", "--out", str(out),
-                             "--fmu-dir", str(fmu_dir)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_sweep(spec_path, out, fmu_dir)
     csv_path = out / "sweep.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None:
-        if csv_path.exists() and csv_path.read_text().count("\n") >= 3:
-            break
-        time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
