@@ -1,8 +1,9 @@
-"""Shared helpers of the benchmarks: machine header, medians, a raw FMU instance and the
-per-sample rows."""
+"""Shared helpers of the benchmarks: machine header, medians, a raw FMU instance, the sample
+loops' command line and the per-sample rows."""
 
 from __future__ import annotations
 
+import argparse
 import ctypes
 import os
 import platform
@@ -18,6 +19,15 @@ DOSTEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes
                           ctypes.c_int)
 GETREAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
                            ctypes.c_void_p)
+
+
+def sample_loop_args(description: str) -> argparse.Namespace:
+    """The command line of a benchmark that times loops of observer samples: --samples per
+    timed loop and --repeats, the timed loops per case (their median is reported)."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--samples", type=int, default=4000, help="samples per timed loop")
+    ap.add_argument("--repeats", type=int, default=7, help="timed loops per case (median)")
+    return ap.parse_args()
 
 
 def raw(proto: Any, fn: Any) -> Any:

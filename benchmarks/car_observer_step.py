@@ -20,7 +20,6 @@ same run and the fraction of the sample period (real time at 1 kHz needs < 100 %
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import tempfile
@@ -29,7 +28,7 @@ from pathlib import Path
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
-from _common import RawInstance, header, median_time, print_per_sample
+from _common import RawInstance, header, median_time, print_per_sample, sample_loop_args
 from cosim.design.cache import car_observer_design, design_for
 from cosim.design.parameter_file import load_parameter_file
 from cosim.experiments.experiment import ensure_fmus
@@ -43,10 +42,7 @@ CAR_INPUTS = {**{f"acc_s_{c}": 0.3 for c in CORNERS}, **{f"acc_us_{c}": -2.0 for
 
 
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=4000, help="samples per timed loop")
-    ap.add_argument("--repeats", type=int, default=7, help="timed loops per case (median)")
-    args = ap.parse_args()
+    args = sample_loop_args(__doc__.splitlines()[0])
     pf = load_parameter_file()
     car = load_car()
     fmus = ensure_fmus()

@@ -14,7 +14,6 @@ sample leaves (its period).
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 import tempfile
@@ -23,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 
-from _common import RawInstance, header, print_per_sample
+from _common import RawInstance, header, print_per_sample, sample_loop_args
 from cosim.design.cache import design_for
 from cosim.design.parameter_file import load_parameter_file
 from cosim.design.settings import settings_from
@@ -41,10 +40,7 @@ CONTENDERS = [
 #: The quarter car's inputs, fixed over the loop.
 QOV_INPUTS = {"acc_s": 0.3, "acc_us": -2.0, "u": 0.6}
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=4000, help="samples per timed loop")
-    ap.add_argument("--repeats", type=int, default=7, help="timed loops per case (median)")
-    args = ap.parse_args()
+    args = sample_loop_args(__doc__.splitlines()[0])
     pf = load_parameter_file()
     fmus = ensure_fmus()
     print(header("cosim observer benchmark: one sample of the HinfObserver FMU"))
