@@ -6,14 +6,13 @@ import argparse
 
 from cosim.cli.options import (
     CAR_SCENARIOS_NOTE,
-    add_fmi,
-    add_fmu_dir,
-    add_params,
-    car_instances,
-    car_parts,
-    car_scenario_of,
+    SCENARIO_DESIGN_HELP,
+    add_design,
+    add_scenario,
+    add_system,
+    car_contents,
     fmus_of,
-    scenario_of,
+    scenario_or_car_of,
 )
 from cosim.errors import UsageError
 
@@ -30,43 +29,35 @@ file.
 
 def arguments(p: argparse.ArgumentParser) -> None:
     """The scenario, the FMU to write, the design, the parameter file and the FMUs."""
-    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
+    add_scenario(p)
     p.add_argument("out", metavar="OUT.fmu",
                    help="the FMU to write; its stem is the modelIdentifier")
-    p.add_argument("--design", metavar="JSON", default=None,
-                   help="use this design record instead of designing from the scenario")
-    add_params(p)
-    add_fmu_dir(p)
-    add_fmi(p)
+    add_design(p, SCENARIO_DESIGN_HELP)
+    add_system(p)
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the container (a quarter car's loop, or a four-corner scenario's)."""
     from cosim.experiments.container import export_container, runtime_note
-    from cosim.fullcar.scenario import is_car_scenario
+    from cosim.fullcar.scenario import CarScenario
 
-    if is_car_scenario(args.scenario):
-        return _container_car(args)
+    sc = scenario_or_car_of(args)
+    if isinstance(sc, CarScenario):
+        from cosim.fullcar.export import export_car_container
+
+        if args.design:
+            raise UsageError(f"--design applies to quarter-car scenarios in export-container; "
+                             f"{args.scenario}'s corners each take their own design")
+        path = export_car_container(sc, args.out, fmus_of(args))
+        print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, "
+              f"{car_contents(sc, 'one FMU of {n} instances')})")
+        return 0
     from cosim.design import ObserverDesign
 
-    sc = scenario_of(args.scenario, args.params)
     design = ObserverDesign.from_json(args.design) if args.design else None
     path = export_container(sc, args.out, design=design, fmus=fmus_of(args))
     print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU)")
     note = runtime_note()
     if note:
         print(f"  note: {note}")
-    return 0
-
-
-def _container_car(args: argparse.Namespace) -> int:
-    from cosim.fullcar.export import export_car_container
-
-    sc = car_scenario_of(args)
-    if args.design:
-        raise UsageError(f"--design applies to quarter-car scenarios in export-container; "
-                         f"{args.scenario}'s corners each take their own design")
-    path = export_car_container(sc, args.out, fmus_of(args))
-    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, one FMU of "
-          f"{car_instances(sc)} instances: {car_parts(sc)})")
     return 0

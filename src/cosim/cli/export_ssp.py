@@ -6,14 +6,11 @@ import argparse
 
 from cosim.cli.options import (
     CAR_SCENARIOS_NOTE,
-    add_fmi,
-    add_fmu_dir,
-    add_params,
-    car_instances,
-    car_parts,
-    car_scenario_of,
+    add_scenario,
+    add_system,
+    car_contents,
     fmus_of,
-    scenario_of,
+    scenario_or_car_of,
 )
 
 HELP = "write a scenario as an SSP 1.0 package (.ssp) for other co-simulation masters"
@@ -28,32 +25,25 @@ communication step in an annotation) and resources/*.fmu. SCENARIO is a shipped 
 
 def arguments(p: argparse.ArgumentParser) -> None:
     """The scenario, the package to write, the parameter file and the FMUs."""
-    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
+    add_scenario(p)
     p.add_argument("out", metavar="OUT.ssp", help="the SSP package to write")
-    add_params(p)
-    add_fmu_dir(p)
-    add_fmi(p)
+    add_system(p)
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the package (a quarter car's four FMUs, or a four-corner scenario's)."""
-    from cosim.fullcar.scenario import is_car_scenario
+    from cosim.fullcar.scenario import CarScenario
 
-    if is_car_scenario(args.scenario):
-        return _export_car(args)
-    from cosim.experiments.export import export_scenario
+    sc = scenario_or_car_of(args)
+    if isinstance(sc, CarScenario):
+        from cosim.fullcar.export import export_car_ssp
 
-    sc = scenario_of(args.scenario, args.params)
-    path = export_scenario(sc, args.out, fmus_of(args))
-    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, 4 FMUs)")
-    return 0
+        path = export_car_ssp(sc, args.out, fmus_of(args))
+        contents = car_contents(sc, "{n} FMU instances")
+    else:
+        from cosim.experiments.export import export_scenario
 
-
-def _export_car(args: argparse.Namespace) -> int:
-    from cosim.fullcar.export import export_car_ssp
-
-    sc = car_scenario_of(args)
-    path = export_car_ssp(sc, args.out, fmus_of(args))
-    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, {car_instances(sc)} FMU "
-          f"instances: {car_parts(sc)})")
+        path = export_scenario(sc, args.out, fmus_of(args))
+        contents = "4 FMUs"
+    print(f"{sc.name}: wrote {path} ({sc.duration:g} s at {sc.step:g} s, {contents})")
     return 0

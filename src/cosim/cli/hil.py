@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from cosim.cli.options import add_fmu_dir, add_params, design_of
+from cosim.cli.options import (
+    DEFAULT_DESIGN_PARAMS_HELP,
+    RECORD_DESIGN_HELP,
+    add_design,
+    add_fmu_dir,
+    add_params,
+    design_of,
+)
 from cosim.errors import Interrupted
 from cosim.hil.bridge import MAX_SEQ_JUMP, MAX_TIME_JUMP, RESYNC
 from cosim.hil.protocol import (
@@ -39,8 +46,7 @@ def arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-time-jump", type=float, default=MAX_TIME_JUMP, metavar="S",
                    help=f"drop a sample more than S seconds after the last accepted one "
                    f"(default {MAX_TIME_JUMP:g}); {RESYNC} consecutive ones resynchronise")
-    p.add_argument("--design", metavar="JSON", default=None,
-                   help="design record of `cosim design --json` (default: the default design)")
+    add_design(p, RECORD_DESIGN_HELP)
     p.add_argument("--record", metavar="CSV", default=None,
                    help="write every accepted sample and its estimate to this CSV "
                    "(`cosim replay` re-runs it offline)")
@@ -50,8 +56,7 @@ def arguments(p: argparse.ArgumentParser) -> None:
                    help="stop after S seconds without a datagram, once traffic has started")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="stop after S seconds")
-    add_params(p, "Table 1 parameter file (TOML) whose default design is used when no "
-               "--design is given (default: the shipped inove_1to5.toml)")
+    add_params(p, DEFAULT_DESIGN_PARAMS_HELP)
     add_fmu_dir(p)
 
 

@@ -1,6 +1,6 @@
 """The command-line options every command that uses FMUs or a parameter set shares.
 
-One meaning each, on every command that has them:
+One meaning each, on every command that has them (``SCENARIO`` and ``--design JSON`` too):
 
 - ``--fmu-dir DIR``: use the FMUs in DIR as they are (the folder ``cosim build --out DIR``
   wrote, e.g. with win64 binaries or another design's gains); a missing one is an error
@@ -34,6 +34,14 @@ FMI_HELP = ("2 (the default): the FMI 2.0 FMUs; 3: their FMI 3.0 variants, built
 NO_FIGURES_HELP = "write no PNG figures (they take longer than the runs)"
 PARAMS_HELP = ("Table 1 parameter file (TOML) to use instead of the scenario's "
                "(default: the shipped inove_1to5.toml)")
+#: --params of the commands whose observer takes the default design unless --design names one
+DEFAULT_DESIGN_PARAMS_HELP = ("Table 1 parameter file (TOML) whose default design is used when "
+                              "no --design is given (default: the shipped inove_1to5.toml)")
+SCENARIO_HELP = "test1 ... test6, or a scenario file"
+#: --design of the commands that run a scenario (its own design otherwise)
+SCENARIO_DESIGN_HELP = "use this design record instead of designing from the scenario"
+#: --design of the commands that step an observer on samples (the default design otherwise)
+RECORD_DESIGN_HELP = "design record of `cosim design --json` (default: the default design)"
 
 
 def add_fmu_dir(p: argparse.ArgumentParser) -> None:
@@ -50,6 +58,25 @@ def add_no_figures(p: argparse.ArgumentParser, *aliases: str) -> None:
 def add_params(p: argparse.ArgumentParser, help: str = PARAMS_HELP) -> None:
     """Add ``--params FILE`` (:data:`PARAMS_HELP`)."""
     p.add_argument("--params", metavar="FILE", default=None, help=help)
+
+
+def add_scenario(p: argparse.ArgumentParser) -> None:
+    """Add the positional ``SCENARIO`` (:data:`SCENARIO_HELP`)."""
+    p.add_argument("scenario", metavar="SCENARIO", help=SCENARIO_HELP)
+
+
+def add_design(p: argparse.ArgumentParser, help: str) -> None:
+    """Add ``--design JSON``, a design record (:data:`SCENARIO_DESIGN_HELP` or
+    :data:`RECORD_DESIGN_HELP`)."""
+    p.add_argument("--design", metavar="JSON", default=None, help=help)
+
+
+def add_system(p: argparse.ArgumentParser) -> None:
+    """Add ``--params``, ``--fmu-dir`` and ``--fmi``: the parameter file and the FMUs of the
+    system a scenario runs."""
+    add_params(p)
+    add_fmu_dir(p)
+    add_fmi(p)
 
 
 def add_fmi(p: argparse.ArgumentParser) -> None:
@@ -119,6 +146,16 @@ def car_scenario_of(args: argparse.Namespace) -> CarScenario:
     return load_car_scenario(args.scenario)
 
 
+def scenario_or_car_of(args: argparse.Namespace) -> Scenario | CarScenario:
+    """The scenario ``args.scenario``: a four-corner one (:func:`car_scenario_of`), else a
+    quarter car's, with ``--params`` (:func:`scenario_of`)."""
+    from cosim.fullcar.scenario import is_car_scenario
+
+    if is_car_scenario(args.scenario):
+        return car_scenario_of(args)
+    return scenario_of(args.scenario, args.params)
+
+
 def car_instances(sc: CarScenario) -> int:
     """The FMU instances of a four-corner scenario's co-simulation."""
     return 14 + (8 if sc.base.sensors is not None else 0)
@@ -128,3 +165,9 @@ def car_parts(sc: CarScenario) -> str:
     """Those instances, as the export commands list them."""
     sensors = "8 sensor chains, " if sc.base.sensors is not None else ""
     return f"4 roads, 4 PWM, the car, {sensors}4 QoV observers, the full-vehicle observer"
+
+
+def car_contents(sc: CarScenario, packaged_as: str) -> str:
+    """What an export of a four-corner scenario holds: ``packaged_as`` with its number of
+    instances for ``{n}`` ("{n} FMU instances"), then the instances (:func:`car_parts`)."""
+    return f"{packaged_as.format(n=car_instances(sc))}: {car_parts(sc)}"

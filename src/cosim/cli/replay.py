@@ -8,7 +8,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cosim.cli.options import add_fmu_dir, add_no_figures, add_params, design_of
+from cosim.cli.options import (
+    DEFAULT_DESIGN_PARAMS_HELP,
+    RECORD_DESIGN_HELP,
+    add_design,
+    add_fmu_dir,
+    add_no_figures,
+    add_params,
+    design_of,
+)
 
 if TYPE_CHECKING:
     from cosim.hil.replay import ReplayResult
@@ -32,16 +40,14 @@ def arguments(p: argparse.ArgumentParser) -> None:
                    help="FIELD=COLUMN pairs, comma separated, for fields whose column has "
                    "another name: time, acc_s, acc_us, u (required) and F_D (measured force, "
                    "optional), e.g. time=t,acc_s=az_body,F_D=load_cell")
-    p.add_argument("--design", metavar="JSON", default=None,
-                   help="design record of `cosim design --json` (default: the default design)")
+    add_design(p, RECORD_DESIGN_HELP)
     p.add_argument("--skip-bad-rows", action="store_true",
                    help="skip and count rows with bad cells or non-increasing time")
     p.add_argument("--transient", type=float, default=1.0, metavar="S",
                    help="seconds after the first sample left out of ESR/NRMSE (default 1)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/replay/<DATA name>)")
-    add_params(p, "Table 1 parameter file (TOML) whose default design is used when no "
-               "--design is given (default: the shipped inove_1to5.toml)")
+    add_params(p, DEFAULT_DESIGN_PARAMS_HELP)
     add_fmu_dir(p)
     add_no_figures(p)
 

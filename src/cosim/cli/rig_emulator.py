@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 
-from cosim.cli.options import add_fmu_dir, add_params, fmus_of, scenario_of
+from cosim.cli.options import add_fmu_dir, add_params, add_scenario, fmus_of, scenario_of
 from cosim.errors import UsageError
 from cosim.hil.protocol import DEFAULT_LISTEN, DEFAULT_REPLY, check_positive, parse_address
 from cosim.hil.rig_emulator import FAULT_EVERY, FAULTS
@@ -20,7 +20,7 @@ latency (p50, p99).
 
 def arguments(p: argparse.ArgumentParser) -> None:
     """The scenario, the addresses, the duration, the pace, the faults and the outputs."""
-    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
+    add_scenario(p)
     p.add_argument("--to", default=DEFAULT_LISTEN, metavar="HOST:PORT",
                    help=f"the bridge's --listen address (default {DEFAULT_LISTEN})")
     p.add_argument("--listen", default=DEFAULT_REPLY, metavar="HOST:PORT",

@@ -13,10 +13,11 @@ from typing import TYPE_CHECKING, Any
 
 from cosim.cli.options import (
     CAR_SCENARIOS_NOTE,
-    add_fmi,
-    add_fmu_dir,
+    SCENARIO_DESIGN_HELP,
+    add_design,
     add_no_figures,
-    add_params,
+    add_scenario,
+    add_system,
     car_instances,
     car_scenario_of,
     fmus_of,
@@ -38,16 +39,13 @@ variants of the FMUs instead, with the same results.
 
 def arguments(p: argparse.ArgumentParser) -> None:
     """The scenario, the output, the scheme, the design, pacing and the table's format."""
-    p.add_argument("scenario", metavar="SCENARIO", help="test1 ... test6, or a scenario file")
+    add_scenario(p)
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: results/SCENARIO)")
     p.add_argument("--algorithm", choices=("gauss-seidel", "jacobi"), default="gauss-seidel",
                    help="co-simulation scheme (default gauss-seidel; jacobi is libcosim's)")
-    p.add_argument("--design", metavar="JSON", default=None,
-                   help="use this design record instead of designing from the scenario")
-    add_params(p)
-    add_fmu_dir(p)
-    add_fmi(p)
+    add_design(p, SCENARIO_DESIGN_HELP)
+    add_system(p)
     p.add_argument("--realtime", type=float, nargs="?", const=1.0, default=None,
                    metavar="FACTOR",
                    help="pace the run to the wall clock: 1.0 (the default of a bare "
