@@ -18,6 +18,7 @@ sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 from _common import header, median_time
 from cosim.design import design_observer, solve_gamma
+from cosim.design.settings import DesignSettings
 from cosim.vehicle.params import load_parameters
 
 CASES = [
@@ -40,7 +41,7 @@ def main() -> int:
         med, _ = median_time(lambda kw=kw: design_observer(p, **kw), args.repeats)
         g_cl = design_observer(p, **kw).gamma
         t0 = time.perf_counter()
-        g_scs, status = solve_gamma(p, solver="SCS", **kw)
+        g_scs, status = solve_gamma(p, DesignSettings(**kw), solver="SCS")
         t_scs = time.perf_counter() - t0
         rel = abs(g_scs - g_cl) / abs(g_cl)
         ok_t, ok_g = med < 1.0, rel <= 1e-4

@@ -128,22 +128,16 @@ def design_continuous(params: Parameters, settings: DesignSettings,
     return replace(design, hinf_norm=hinf, hinf_force=hinf_f)
 
 
-def solve_gamma(
-    params: Parameters,
-    *,
-    alpha: float = DEFAULT_ALPHA,
-    radius: float = DEFAULT_RADIUS,
-    formulation: str = "separate",
-    performance: str = "force",
-    solver: str = "CLARABEL",
-) -> tuple[float, str]:
-    """Raw gamma and status of LMI (19) + disk from ``solver``: for solver comparisons only.
+def solve_gamma(params: Parameters, settings: DesignSettings | None = None,
+                solver: str = "CLARABEL") -> tuple[float, str]:
+    """Raw gamma and status of LMI (19) + disk from ``solver`` for the paper's structure and
+    the continuous ``settings`` (alpha, radius, formulation, performance; default: the
+    defaults of :func:`design_observer`): for solver comparisons only.
 
-    Nothing is verified here: use :func:`design_observer` for a design.
+    Nothing is verified here: use :func:`design_continuous` for a design.
     """
-    _check_request(alpha, radius, formulation, performance)
-    s = DesignSettings(alpha=alpha, radius=radius, formulation=formulation,
-                       performance=performance)
+    s = DesignSettings() if settings is None else settings
+    _check_request(s.alpha, s.radius, s.formulation, s.performance)
     problem, _, _, gamma, _ = _build_problem(params, observer_model(params), s)
     status = _solve(problem, solver)
     value = gamma.value if gamma.value is not None else math.nan
