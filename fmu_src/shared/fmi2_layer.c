@@ -462,6 +462,16 @@ static const VarInfo *row_variable(Instance *inst, Resolved *c, int hit, int typ
     return v;
 }
 
+/* The full get and set paths stay out of line where the compiler allows it (gcc, clang,
+ * mingw): inlined into fmi2GetReal and fmi2SetReal, they cost the quick paths there register
+ * saves on every call (10 instructions per fmi2SetReal on test1, counted by callgrind). */
+#if defined(__GNUC__)
+#define LAYER_OUT_OF_LINE __attribute__((noinline))
+#else
+#define LAYER_OUT_OF_LINE
+#endif
+
+LAYER_OUT_OF_LINE
 static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference vr[], size_t nvr,
                              void *value, const char *fn)
 {
@@ -493,6 +503,7 @@ static fmi2Status get_values(Instance *inst, int type, const fmi2ValueReference 
     return st;
 }
 
+LAYER_OUT_OF_LINE
 static fmi2Status set_values(Instance *inst, int type, const fmi2ValueReference vr[], size_t nvr,
                              const void *value, const char *fn)
 {
@@ -1297,7 +1308,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
  * state (begin); fmi2OK when the request is empty (a call of nothing); else fmi2Error,
  * logged as "<fn>: not supported (<why>)". */
 static fmi2Status unsupported_call(Instance *inst, int mask, const char *fn, int empty,
-                              const char *why)
+                                   const char *why)
 {
     if (!begin(inst, mask, fn)) return fmi2Error;
     if (empty) return finish(inst, fmi2OK);
@@ -1313,7 +1324,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
     (void)dvUnknown;
     return unsupported_call((Instance *)c, MASK_DirDer, "fmi2GetDirectionalDerivative", 0,
-                       "providesDirectionalDerivative=false");
+                            "providesDirectionalDerivative=false");
 }
 
 /* ---------------------------------------------------------------- co-simulation */
@@ -1324,7 +1335,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 {
     (void)vr; (void)order; (void)value;
     return unsupported_call((Instance *)c, MASK_SetInputDer, "fmi2SetRealInputDerivatives",
-                       nvr == 0, "canInterpolateInputs=false");
+                            nvr == 0, "canInterpolateInputs=false");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
@@ -1332,7 +1343,7 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 {
     (void)vr; (void)order; (void)value;
     return unsupported_call((Instance *)c, MASK_GetOutputDer, "fmi2GetRealOutputDerivatives",
-                       nvr == 0, "maxOutputDerivativeOrder=0");
+                            nvr == 0, "maxOutputDerivativeOrder=0");
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
