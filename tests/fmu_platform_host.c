@@ -89,6 +89,9 @@ typedef struct {
         in_freq[MAX_PORTS];
     int int_value[MAX_PORTS];
     size_t n_real, n_int, n_in, n_out;
+    Vr array_vr;                 /* FMI 3.0: one Float64 array parameter (n_array values) */
+    double array_value[MAX_PORTS];
+    size_t n_array;
 } Case;
 
 static int fail(const char *what, const char *where)
@@ -207,6 +210,11 @@ static int run(Fmu *fmu, const Case *cs, long steps, double h)
     CHECK(setup(fmu), FMI "SetupExperiment");
     CHECK(set_reals(fmu, cs->real_vr, cs->n_real, cs->real_value), FMI "SetReal");
     CHECK(set_ints(fmu, cs->int_vr, cs->n_int, cs->int_value), FMI "SetInteger");
+#ifdef HOST_FMI3
+    if (cs->n_array) /* one reference, all the array's elements */
+        CHECK(fmu->SetReal(fmu->c, &cs->array_vr, 1, cs->array_value, cs->n_array),
+              FMI "SetFloat64 (array)");
+#endif
     CHECK(enter_init(fmu), FMI "EnterInitializationMode");
     inputs(cs, 0.0, vin);
     CHECK(set_reals(fmu, cs->in_vr, cs->n_in, vin), FMI "SetReal");
@@ -254,6 +262,15 @@ int main(int argc, char **argv)
             cs.in_vr[cs.n_in] = (Vr)x;
             cs.in_offset[cs.n_in] = y;
             cs.in_amp[cs.n_in++] = z;
+        } else if (strncmp(line, "array ", 6) == 0 && cs.n_array == 0) {
+            /* array VR V1 V2 ...: the values of an FMI 3.0 array, row-major */
+            char *p = line + 6, *end;
+            cs.array_vr = (Vr)strtod(p, &end);
+            for (p = end; cs.n_array < MAX_PORTS; p = end) {
+                x = strtod(p, &end);
+                if (end == p) break;
+                cs.array_value[cs.n_array++] = x;
+            }
         } else if (cs.n_out < MAX_PORTS && sscanf(line, "out %lf", &x) == 1) {
             cs.out_vr[cs.n_out++] = (Vr)x;
         } else if (sscanf(line, "run %ld %lf", &steps, &x) == 2) {

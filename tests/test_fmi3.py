@@ -3,6 +3,7 @@ FMI 2.0 twins, the same FMU state round trips, the same refusals, buildable sour
 
 from __future__ import annotations
 
+import math
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
@@ -23,9 +24,10 @@ from fmpy.validation import validate_fmu
 from cosim.fmu import MODELS, build_fmus, declarations
 from cosim.fmu.build import FMI3_FOLDER
 from cosim.fmu.declaration import ModelDeclaration
-from cosim.fmu.fmi3 import FMI3_VR_OFFSET, fmi3_vr
+from cosim.fmu.fmi3 import FMI3_VR_OFFSET, fmi3_variables
 from cosim.fmu.generate import c_sources
 from cosim.fmu.reference import run_reference
+from cosim.master.fmi_versions import array_elements, array_start
 from oracles.placeholder import session_starts
 
 ALL = list(MODELS)
@@ -56,17 +58,28 @@ def test_fmi3_fmu_is_valid(fmus3: dict[str, Path], model: str) -> None:
 @pytest.mark.parametrize("model", ALL)
 def test_same_variables_guid_and_value_references(fmus: dict[str, Path],
                                                   fmus3: dict[str, Path], model: str) -> None:
+    """Every FMI 2.0 variable is an FMI 3.0 scalar of the same name, or an element of an
+    FMI 3.0 array (named by its annotation) with its start; an array's value reference is its
+    first element's."""
     md2 = read_model_description(str(fmus[model]))
     md3 = read_model_description(str(fmus3[model]))
     assert md3.guid == md2.guid
     v3 = {v.name: v for v in md3.modelVariables}
     assert v3.pop("time").causality == "independent"
-    assert list(v3) == [v.name for v in md2.modelVariables]
+    elements = array_elements(md3, extract(str(fmus3[model])))
+    assert {a.name for a, _ in elements.values()} == {n for n, v in v3.items() if v.shape}
+    scalars = [v.name for v in md2.modelVariables if v.name not in elements]
+    assert [n for n, v in v3.items() if not v.shape] == scalars
     for v in md2.modelVariables:
-        w = v3[v.name]
-        assert w.valueReference == v.valueReference + FMI3_VR_OFFSET[v.type]
-        assert (w.causality, w.variability, w.start, w.min, w.max) == \
-            (v.causality, v.variability, v.start, v.min, v.max), v.name
+        w, k = elements.get(v.name, (v3.get(v.name), None))
+        assert (w.causality, w.variability) == (v.causality, v.variability), v.name
+        if k is None:
+            assert w.valueReference == v.valueReference + FMI3_VR_OFFSET[v.type]
+            assert (w.start, w.min, w.max) == (v.start, v.min, v.max), v.name
+            continue
+        assert array_start(w)[k] == v._python_type(v.start), v.name
+        if k == 0:
+            assert w.valueReference == v.valueReference + FMI3_VR_OFFSET[v.type]
 
 
 @pytest.mark.parametrize("model", ALL)
@@ -95,16 +108,30 @@ def test_shipped_reference_results_are_the_fmi2_ones(fmus: dict[str, Path],
 # ---------------------------------------------------------------- a host for raw calls
 
 
-class Host3:
-    """An instantiated, initialized FMU3Slave that keeps every logged message."""
+class _Host:
+    """An fmpy slave of an FMU (``cls``: FMU2Slave or FMU3Slave) whose logger keeps every
+    message, with its variables' value references by name."""
 
-    def __init__(self, fmu: Path, tmp: Path, init: bool = True) -> None:
+    def __init__(self, cls: type, fmu: Path, tmp: Path, name: str) -> None:
         self.md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.log: list[tuple[int, str]] = []
-        self.s = FMU3Slave(guid=self.md.guid, unzipDirectory=extract(str(fmu), str(tmp)),
-                           modelIdentifier=self.md.coSimulation.modelIdentifier,
-                           instanceName="fmi3")
+        self.s = cls(guid=self.md.guid, unzipDirectory=extract(str(fmu), str(tmp)),
+                     modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+
+    def refused(self, call: Any, *args: Any) -> str:
+        """The message of a call refused with fmi2Error / fmi3Error."""
+        self.log.clear()
+        with pytest.raises(FMICallException, match="status 3"):
+            call(*args)
+        return self.log[-1][1]
+
+
+class Host3(_Host):
+    """An instantiated, initialized FMU3Slave that keeps every logged message."""
+
+    def __init__(self, fmu: Path, tmp: Path, init: bool = True) -> None:
+        super().__init__(FMU3Slave, fmu, tmp, "fmi3")
 
         def log(env: Any, status: int, category: bytes, message: bytes) -> None:
             self.log.append((status, message.decode()))
@@ -140,13 +167,6 @@ class Host3:
             self.s.doStep(t, h)
             out.append([self.s.getFloat64([self.vr["time"]])[0], *self.outputs()])
         return out
-
-    def refused(self, call: Any, *args: Any) -> str:
-        """The message of a call refused with fmi3Error."""
-        self.log.clear()
-        with pytest.raises(FMICallException, match="status 3"):
-            call(*args)
-        return self.log[-1][1]
 
     def close(self) -> None:
         self.s.freeInstance()
@@ -184,7 +204,7 @@ def test_fmu_state_round_trips_bit_identical(host: Any, model: str) -> None:
     h.s.freeFMUState(restored)
 
 
-class Host2:
+class Host2(_Host):
     """The FMI 2.0 twin, with a capturing logger (for the messages to compare)."""
 
     def __init__(self, fmu: Path, tmp: Path) -> None:
@@ -196,12 +216,7 @@ class Host2:
             fmi2CallbackLoggerTYPE,
         )
 
-        self.md = read_model_description(str(fmu))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.log: list[tuple[int, str]] = []
-        self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(fmu), str(tmp)),
-                           modelIdentifier=self.md.coSimulation.modelIdentifier,
-                           instanceName="fmi2")
+        super().__init__(FMU2Slave, fmu, tmp, "fmi2")
 
         def log(env: Any, inst: Any, status: int, cat: bytes, msg: bytes) -> None:
             self.log.append((status, msg.decode()))
@@ -212,12 +227,6 @@ class Host2:
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         self._cb = cb
         self.s.instantiate(callbacks=cb)
-
-    def refused(self, call: Any, *args: Any) -> str:
-        self.log.clear()
-        with pytest.raises(FMICallException, match="status 3"):
-            call(*args)
-        return self.log[-1][1]
 
 
 def _fmi3_text(msg: str) -> str:
@@ -368,7 +377,7 @@ def test_build_description_names_files_in_the_fmu(fmus3: dict[str, Path],
     md = ET.fromstring(zipfile.ZipFile(fmus3[model]).read("modelDescription.xml"))
     vrs = [int(v.get("valueReference")) for v in md.find("ModelVariables")]
     assert len(vrs) == len(set(vrs))  # unique across types (FMI 3.0)
-    assert all(fmi3_vr(v) in vrs for v in decls[model].variables)
+    assert sorted(vrs[1:]) == sorted(v3.vr for v3 in fmi3_variables(decls[model]))
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake not installed")
@@ -417,3 +426,141 @@ def test_fmi3_is_cached_apart_from_fmi2(fmus: dict[str, Path], fmus3: dict[str, 
     assert again == fmus3
     assert {m: (p.stat().st_mtime_ns, fmus3[m].stat().st_mtime_ns)
             for m, p in fmus.items()} == before
+
+
+# ---------------------------------------------------------------- arrays
+
+#: Arrays of the FMI 3.0 variants (variables.toml [[array]]) and their shapes.
+ARRAYS = {
+    "observer": {"L": (5, 2), "L_bias": (6, 2), "schedule_u": (9,), "L_schedule": (8, 5, 2),
+                 "L_bank": (3, 9, 5, 2), "bank_schedule_points": (3,)},
+    "carobserver": {"K": (43, 15), "m_s": (4,), "acc_s_fitted": (4,)},
+    "fullcar": {"m_s": (4,), "m_us": (4,)},
+}
+
+
+@pytest.mark.parametrize("model", sorted(ARRAYS))
+def test_arrays_are_one_variable_with_their_dimensions(fmus3: dict[str, Path],
+                                                       decls: dict[str, ModelDeclaration],
+                                                       model: str) -> None:
+    root = ET.fromstring(zipfile.ZipFile(fmus3[model]).read("modelDescription.xml"))
+    found = {el.get("name"): el for el in root.find("ModelVariables")}
+    for name, shape in ARRAYS[model].items():
+        el = found[name]
+        assert tuple(int(d.get("start")) for d in el.findall("Dimension")) == shape
+        (note,) = el.iter("Annotation")
+        elements = note.text.split()
+        assert len(elements) == math.prod(shape) == len(el.get("start").split())
+        first = decls[model].variable(elements[0])
+        assert int(el.get("valueReference")) == first.vr + FMI3_VR_OFFSET[first.type]
+        assert not set(elements) & set(found)  # no scalar aliases
+    if model == "observer":  # row-major: the last index the fastest
+        (note,) = found["L"].iter("Annotation")
+        assert note.text.split()[:3] == ["L_11", "L_12", "L_21"]
+    if model == "carobserver":
+        (note,) = found["K"].iter("Annotation")
+        assert note.text.split()[14:16] == ["K_z_def_fl_warp", "K_z_def_fr_acc_s_fl"]
+
+
+def _init(h: Any) -> None:
+    """Back to Initialization Mode after a refusal (fmi3Reset leaves the Error state)."""
+    h.s.reset()
+    h.s.enterInitializationMode(startTime=0.0)
+
+
+def test_wrong_array_sizes_are_refused_naming_the_variable_and_both_sizes(host: Any) -> None:
+    h = host("observer", init=False)
+    L, acc_s, points = h.vr["L"], h.vr["acc_s"], h.vr["bank_schedule_points"]
+    assert h.refused(h.s.setFloat64, [L], [0.0] * 7) == \
+        "fmi3SetFloat64: L has 10 elements, 7 values given"
+    _init(h)
+    assert h.refused(h.s.getFloat64, [L], 11) == \
+        "fmi3GetFloat64: L has 10 elements, 11 values given"
+    _init(h)
+    assert h.refused(h.s.getFloat64, [acc_s, L], 10) == \
+        "fmi3GetFloat64: 10 values given for 2 variables of 11 elements (L has 10)"
+    _init(h)
+    assert h.refused(h.s.getFloat64, [acc_s], 2) == \
+        "fmi3GetFloat64: acc_s has 1 element, 2 values given"
+    _init(h)
+    assert h.refused(h.s.setInt32, [points], [1, 1]) == \
+        "fmi3SetInt32: bank_schedule_points has 3 elements, 2 values given"
+    _init(h)
+    assert h.refused(h.s.getInt32, [points], 4) == \
+        "fmi3GetInt32: bank_schedule_points has 3 elements, 4 values given"
+    _init(h)
+    # an array's other elements have no FMI 3.0 value reference of their own
+    assert h.refused(h.s.getFloat64, [L + 1], 1) == \
+        f"fmi3GetFloat64: unknown value reference {L + 1}"
+    _init(h)
+    assert h.s.getInt32([points], 3) == [int(x) for x in
+                                         next(v for v in h.md.modelVariables
+                                              if v.name == "bank_schedule_points").start.split()]
+    # each element under the FMI 2.0 rules, with their messages (the element's name)
+    start = array_start(next(v for v in h.md.modelVariables if v.name == "L"))
+    h.s.setFloat64([L], start)
+    h.s.setFloat64([L], start)  # the kept request
+    assert h.refused(h.s.setFloat64, [L], [*start[:3], math.nan, *start[4:]]) == \
+        "fmi3SetFloat64: L_22 set to non-finite value nan at t=0"
+    _init(h)
+    h.s.exitInitializationMode()
+    assert h.refused(h.s.setFloat64, [L], start) == \
+        "fmi3SetFloat64: fixed parameter L_11 cannot be set in state StepComplete"
+
+
+def test_a_gain_array_set_from_fmpy_is_the_fmi2_scalars(fmus: dict[str, Path],
+                                                        fmus3: dict[str, Path],
+                                                        decls: dict[str, ModelDeclaration]
+                                                        ) -> None:
+    """fmpy.simulate_fmu sets an FMI 3.0 array from a list (start_values): the observer's
+    gain L as one array changes the estimate exactly as its ten FMI 2.0 scalars do."""
+    from fmpy import simulate_fmu
+
+    from cosim.fmu.reference import stimuli_array
+
+    d = decls["observer"]
+    names = [f"L_{i}{j}" for i in range(1, 6) for j in range(1, 3)]
+    gain = [0.95 * float(d.variable(n).start) for n in names]  # A - L C stays Hurwitz
+    outputs = [v.name for v in d.of("output")]
+
+    def run(fmu: Path, starts: dict[str, Any]) -> np.ndarray:
+        return simulate_fmu(str(fmu), start_time=0.0, stop_time=d.stop_time,
+                            step_size=d.step_size, output_interval=d.step_size,
+                            input=stimuli_array(d), output=outputs, start_values=starts,
+                            fmi_type="CoSimulation")
+
+    r2 = run(fmus["observer"], dict(zip(names, gain, strict=True)))
+    r3 = run(fmus3["observer"], {"L": gain})
+    base = run_reference(d, fmus3["observer"])
+    for name in outputs:
+        assert r2[name].tobytes() == r3[name].tobytes(), name
+    assert r3["F_D_hat"].tobytes() != base["F_D_hat"].tobytes()  # the gain is used
+
+
+def test_the_master_sets_array_elements_given_by_fmi2_name_as_whole_arrays(
+        fmus3: dict[str, Path]) -> None:
+    """cosim.master names variables as FMI 2.0 does: elements given as parameters are set with
+    their array, the others at their starts; an element cannot be connected or recorded."""
+    from cosim.master.fmi_versions import parameter_sets
+    from cosim.master.instance import Instance
+    from cosim.master.system import Component, SystemDefinitionError
+
+    md = read_model_description(str(fmus3["observer"]))
+    variables = {v.name: v for v in md.modelVariables}
+    sets = parameter_sets(variables, array_elements(md, fmus3["observer"]),
+                          {"L_12": 1.5, "m_s": 3.0, "L_51": -2.0}, lambda v, x, n: x)
+    start = array_start(variables["L"])
+    assert [(v.name, n) for v, _, n in sets] == [("L", "L"), ("m_s", "m_s")]
+    assert sets[0][1] == [start[0], 1.5, *start[2:8], -2.0, start[9]]
+    assert sets[1][1] == [3.0]
+    inst = Instance(Component("obs", fmus3["observer"], {"L_22": 0.5}))
+    try:
+        array, k = inst.elements["L_22"]
+        assert (array.name, k) == ("L", 3)
+        with pytest.raises(SystemDefinitionError, match=r"obs\.L_11 is an element of the array "
+                           r"L of HinfObserver\.fmu \(FMI 3\.0\), a parameter"):
+            inst.variable("L_11", ("input",), "connection")
+        with pytest.raises(SystemDefinitionError, match="has no parameter 'L_61'"):
+            inst.override({"L_61": 1.0})
+    finally:
+        inst.free()

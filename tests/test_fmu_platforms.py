@@ -30,6 +30,7 @@ from fmpy import read_model_description
 
 from cosim.fmu import IDENTIFIERS, MODELS, build_fmus
 from cosim.fmu.toolchains import binary_folder
+from cosim.master.fmi_versions import array_elements, parameter_sets
 
 HOST_C = Path(__file__).with_name("fmu_platform_host.c")
 MINGW = "x86_64-w64-mingw32-gcc"
@@ -48,7 +49,9 @@ CASES: dict[str, list[dict[str, float]]] = {
                                "noise_std": 0.1, "scale": 1.03}],
     "observer": [{}],
     "fullcar": [{"road_input": 1}, {"road_input": 1, "damper_model": 2, "damper_lag": 1,
-                                    "tyre_liftoff": 1}],
+                                    "tyre_liftoff": 1},
+                # elements of the FMI 3.0 array m_s: set as the array there
+                {"road_input": 1, "m_s_fl": 2.4, "m_s_rr": 2.1}],
     "controller": [{"law": 1}, {"law": 3, "sample_time": 0.005}, {"law": 2}],
     "carobserver": [{}, {"input_hold": 0, "predict_substep": 0.0}],
 }
@@ -121,11 +124,14 @@ def _plan(fmus: dict[str, Path], libs: dict[str, Path], dest: Path, windows: boo
             path = "Z:" + path.replace("/", "\\")
         lines.append(f"fmu {path} {md.guid}")
         by_name = {v.name: v for v in md.modelVariables}
+        elements = array_elements(md, fmus[model])
         for case in CASES[model]:
-            for name, value in case.items():
-                v = by_name[name]
+            for v, values, _ in parameter_sets(by_name, elements, case, lambda v, x, n: x):
+                if v.shape:  # an FMI 3.0 array: one reference, every element
+                    lines.append(f"array {v.valueReference} {' '.join(map(repr, values))}")
+                    continue
                 lines.append(f"{'int' if v.type in ('Integer', 'Int32') else 'real'} "
-                             f"{v.valueReference} {value!r}")
+                             f"{v.valueReference} {values[0]!r}")
             for v in md.modelVariables:
                 if v.causality == "input":
                     off, amp, f = INPUTS[v.unit or "1"]

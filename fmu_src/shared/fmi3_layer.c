@@ -23,7 +23,10 @@
  *   reference, an Integer (Int32) or a Boolean gets VR3_INTEGER or VR3_BOOLEAN added to it,
  *   and the independent variable time, which FMI 3.0 requires, is VR3_TIME (read only)
  *   (cosim/fmu/fmi3.py FMI3_VR_OFFSET and FMI3_TIME_VR are the same numbers);
- * - scalars only: nValues must equal nValueReferences;
+ * - arrays: a quantity declared as one ([[array]] in variables.toml) is one variable, its
+ *   value reference its first element's; its elements are the FMI 2.0 variables, row-major
+ *   (variables3.h), each under all the FMI 2.0 rules. nValues must be the number of elements
+ *   of the references, else fmi3Error naming the variable and both sizes;
  * - every other function (model exchange, scheduled execution, clocks, configuration and
  *   event modes, derivatives, dependencies) is fmi3Error with a log message.
  */
@@ -36,17 +39,30 @@
 #include "fmi2_layer.c"
 
 #include "fmi3Functions.h"
+#include "variables3.h"
 
 #define VR3_TIME 0u /* the independent variable "time" (no declared variable has vr 0) */
 #define VR3_INTEGER 1000000000u
 #define VR3_BOOLEAN 2000000000u
 
+/* The FMI 3.0 value references of the last request of one kind (fmi3GetFloat64,
+ * fmi3SetFloat64), resolved into the FMI 2.0 ones of their elements (an array's, row-major):
+ * a master asks for the same references at every step. Rows of constant tables only, so
+ * fmi3Reset and FMU states leave it valid. n3 = 0: empty. */
+typedef struct {
+    size_t n3, n2;
+    fmi3ValueReference vr3[COSIM_ALLOC(N_VARS)];
+    fmi2ValueReference vr2[COSIM_ALLOC(N_VARS)];
+} Request3;
+
 /* One instance: the layer's Instance first (an Instance3 * is an Instance *), then the host's
- * logger and environment, which the trampoline log3 reaches through cb.componentEnvironment. */
+ * logger and environment, which the trampoline log3 reaches through cb.componentEnvironment,
+ * and the last Float64 requests. */
 typedef struct {
     Instance core;
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
+    Request3 get3, set3;
 } Instance3;
 
 typedef char vr_sizes_match[sizeof(fmi3ValueReference) == sizeof(fmi2ValueReference) ? 1 : -1];
@@ -266,71 +282,229 @@ static fmi3Status unsupported(fmi3Instance c, const char *fn, const char *why)
 
 /* ---------------------------------------------------------------- getting and setting */
 
-/* Scalars only: one value per value reference. */
-static int scalars(Instance *inst, size_t nvr, size_t nValues, const char *fn)
+/* The elements of the FMI 3.0 value reference vr3 of type type: *n FMI 2.0 value references
+ * at *vr2 (an array's, row-major; a scalar's in *one), *name its FMI 3.0 name. 0 when vr3 is
+ * none of that type's variables (an array's elements but the first have no FMI 3.0 one). */
+static int elements(int type, fmi3ValueReference vr3, fmi2ValueReference *one,
+                    const fmi2ValueReference **vr2, size_t *n, const char **name)
 {
-    if (nValues == nvr) return 1;
-    LOG_ERR(inst, "%s: nValues=%lu for %lu value references (no array variables)", fn,
-            (unsigned long)nValues, (unsigned long)nvr);
-    return 0;
-}
-
-/* The FMI 2.0 value reference of the variable of type type (VT_INTEGER, VT_BOOLEAN) whose
- * FMI 3.0 one is vr3; 0 and a logged error when there is none. */
-static int fmi2_vr(Instance *inst, int type, fmi3ValueReference vr3, fmi2ValueReference *vr2,
-                   const char *fn)
-{
-    fmi3ValueReference off = type == VT_INTEGER ? VR3_INTEGER : VR3_BOOLEAN;
-    if (vr3 >= off && vr3 - off < VR3_INTEGER && model_lookup(type, vr3 - off) >= 0) {
-        *vr2 = vr3 - off;
+    fmi3ValueReference off = type == VT_INTEGER ? VR3_INTEGER
+                             : type == VT_BOOLEAN ? VR3_BOOLEAN : 0u;
+    const Var3 *a = NULL;
+    int kind, k;
+    if (vr3 < off || (off > 0u && vr3 - off >= VR3_INTEGER)) return 0;
+    kind = var3_kind(type, vr3 - off, &a);
+    if (kind > 0) {
+        *vr2 = a->vr2;
+        *n = a->size;
+        *name = a->name;
         return 1;
     }
-    LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr3);
-    return 0;
+    k = kind < 0 ? -1 : model_lookup(type, vr3 - off);
+    if (k < 0) return 0;
+    *one = vr3 - off;
+    *vr2 = one;
+    *n = 1;
+    *name = model_variable(k)->name;
+    return 1;
 }
 
-/* Int32 or Boolean values, one at a time through get_values (the FMI 2.0 path). */
-static fmi2Status get_typed(Instance *inst, int type, const fmi3ValueReference vr[],
-                            size_t nvr, void *values, size_t nValues, const char *fn)
+/* Request vr[0 .. nvr) of type type with nValues values (with_time: the independent variable
+ * may be among them): every reference known, and as many values as their elements, else it
+ * is refused (0) with a message naming the variable and both sizes. When r is given and the
+ * elements fit in it (time not among them), r keeps the request and its elements: 2; else 1,
+ * the request to be taken a reference at a time. */
+static int resolve(Instance *inst, int type, const fmi3ValueReference vr[], size_t nvr,
+                   size_t nValues, int with_time, Request3 *r, const char *fn)
 {
-    size_t n;
-    fmi2Status st = fmi2OK;
-    if (!scalars(inst, nvr, nValues, fn)) return fmi2Error;
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
+    size_t i, total = 0, big_n = 0;
+    const char *big = NULL;
+    int fits = r != NULL && nvr <= (size_t)COSIM_ALLOC(N_VARS);
+    if (r != NULL) r->n3 = r->n2 = 0;
+    if (nvr > 0 && vr == NULL) {
         LOG_ERR(inst, "%s: NULL array with nvr=%lu", fn, (unsigned long)nvr);
-        return fmi2Error;
+        return 0;
     }
-    for (n = 0; n < nvr; n++) {
-        fmi2ValueReference v2;
-        fmi2Integer x = 0;
-        if (!fmi2_vr(inst, type, vr[n], &v2, fn)) return fmi2Error;
-        st = worst(st, get_values(inst, type, &v2, 1, &x, fn));
-        if (st > fmi2Warning) return st;
-        if (type == VT_INTEGER) ((fmi3Int32 *)values)[n] = (fmi3Int32)x;
-        else ((fmi3Boolean *)values)[n] = x != fmi2False;
+    for (i = 0; i < nvr; i++) {
+        fmi2ValueReference one;
+        const fmi2ValueReference *e = NULL;
+        size_t n = 1;
+        const char *name = "time";
+        if (with_time && vr[i] == VR3_TIME) {
+            fits = 0;
+        } else if (!elements(type, vr[i], &one, &e, &n, &name)) {
+            LOG_ERR(inst, "%s: unknown value reference %u", fn, (unsigned)vr[i]);
+            return 0;
+        }
+        if (big == NULL || n > big_n) {
+            big = name;
+            big_n = n;
+        }
+        if (fits && total + n <= (size_t)COSIM_ALLOC(N_VARS))
+            memcpy(r->vr2 + total, e, n * sizeof *e);
+        else
+            fits = 0;
+        total += n;
+    }
+    if (total != nValues) {
+        if (big == NULL)
+            LOG_ERR(inst, "%s: %lu values given for no value references", fn,
+                    (unsigned long)nValues);
+        else if (nvr == 1)
+            LOG_ERR(inst, "%s: %s has %lu element%s, %lu value%s given", fn, big,
+                    (unsigned long)total, total == 1 ? "" : "s", (unsigned long)nValues,
+                    nValues == 1 ? "" : "s");
+        else
+            LOG_ERR(inst, "%s: %lu values given for %lu variables of %lu elements (%s has "
+                    "%lu)", fn, (unsigned long)nValues, (unsigned long)nvr,
+                    (unsigned long)total, big, (unsigned long)big_n);
+        return 0;
+    }
+    if (!fits) return 1;
+    if (nvr > 0) memcpy(r->vr3, vr, nvr * sizeof vr[0]);
+    r->n3 = nvr;
+    r->n2 = total;
+    return 2;
+}
+
+/* r holds this request (every reference compared) with nValues elements. */
+static int cached(const Request3 *r, const fmi3ValueReference vr[], size_t nvr, size_t nValues)
+{
+    size_t i;
+    if (r->n3 != nvr || r->n2 != nValues || nvr == 0 || vr == NULL) return 0;
+    for (i = 0; i < nvr; i++)
+        if (r->vr3[i] != vr[i]) return 0;
+    return 1;
+}
+
+/* A resolved request taken a reference at a time: each one's elements through get_values or
+ * set_values (Real), the time read from the instance. */
+static fmi2Status by_reference(Instance *inst, const fmi3ValueReference vr[], size_t nvr,
+                               double *values, int set, const char *fn)
+{
+    fmi2Status st = fmi2OK;
+    size_t i, at = 0;
+    for (i = 0; i < nvr && st <= fmi2Warning; i++) {
+        fmi2ValueReference one;
+        const fmi2ValueReference *e = NULL;
+        size_t n = 1;
+        const char *name;
+        if (!set && vr[i] == VR3_TIME) {
+            if (values != NULL) values[at] = inst->d.time;
+        } else {
+            (void)elements(VT_REAL, vr[i], &one, &e, &n, &name); /* known: resolved */
+            st = worst(st, set ? set_values(inst, VT_REAL, e, n, values + at, fn)
+                               : get_values(inst, VT_REAL, e, n, values + at, fn));
+        }
+        at += n;
     }
     return st;
 }
 
-static fmi2Status set_typed(Instance *inst, int type, const fmi3ValueReference vr[],
-                            size_t nvr, const void *values, size_t nValues, const char *fn)
+/* fmi3GetFloat64 (set = 0) and fmi3SetFloat64: a request equal to the last one of its kind
+ * reuses its elements and may take fmi2GetReal's / fmi2SetReal's quick path; any other is
+ * resolved, its size checked, and its elements go the full FMI 2.0 way, every rule applied to
+ * each element, with fmi2_layer.c's messages. */
+static fmi3Status float64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                          double *values, size_t nValues, int set)
 {
-    size_t n;
+    Instance3 *in3 = (Instance3 *)c;
+    Instance *inst = (Instance *)c;
+    const char *fn = set ? "fmi3SetFloat64" : "fmi3GetFloat64";
+    Request3 *r;
+    int how;
+    if (in3 != NULL) {
+        /* The quick path. A kept request of scalars only (as many elements as references:
+         * its FMI 2.0 references are its FMI 3.0 ones) is the one fmi2_layer.c keeps too,
+         * and quick_get / quick_set compare every reference with it; one with arrays is
+         * compared here, and its elements go there. */
+        const fmi2ValueReference *v2;
+        r = set ? &in3->set3 : &in3->get3;
+        v2 = r->n2 == r->n3 ? (const fmi2ValueReference *)vr : r->vr2;
+        if (nValues == r->n2 && (r->n2 == r->n3 ? nvr == r->n3 : cached(r, vr, nvr, nValues))
+            && (set ? quick_set(inst, v2, nValues, values) : quick_get(inst, v2, nValues, values)))
+            return fmi3OK;
+    }
+    if (!begin(inst, set ? MASK_Set : MASK_Get, fn)) return fmi3Error;
+    r = set ? &in3->set3 : &in3->get3;
+    how = cached(r, vr, nvr, nValues) ? 2 : resolve(inst, VT_REAL, vr, nvr, nValues, !set, r, fn);
+    if (how == 0) return st3(finish(inst, fmi2Error));
+    if (how == 1) return st3(finish(inst, by_reference(inst, vr, nvr, values, set, fn)));
+    return st3(finish(inst, set ? set_values(inst, VT_REAL, r->vr2, r->n2, values, fn)
+                                : get_values(inst, VT_REAL, r->vr2, r->n2, values, fn)));
+}
+
+fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Float64 values[], size_t nValues)
+{
+    return float64(c, vr, nvr, values, nValues, 0);
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t nValues)
+{
+    return float64(c, vr, nvr, (double *)values, nValues, 1);
+}
+
+/* Int32 or Boolean values of fmi3Get/SetInt32, fmi3Get/SetBoolean: resolved and their size
+ * checked, then an element at a time through get_values / set_values (the FMI 2.0 path). */
+static fmi3Status typed(fmi3Instance c, int type, const fmi3ValueReference vr[], size_t nvr,
+                        void *values, size_t nValues, int set, const char *fn)
+{
+    Instance *inst = (Instance *)c;
+    size_t i, j, at = 0;
     fmi2Status st = fmi2OK;
-    if (!scalars(inst, nvr, nValues, fn)) return fmi2Error;
-    if (nvr > 0 && (vr == NULL || values == NULL)) {
+    if (!begin(inst, set ? MASK_Set : MASK_Get, fn)) return fmi3Error;
+    if (!resolve(inst, type, vr, nvr, nValues, 0, NULL, fn)) return st3(finish(inst, fmi2Error));
+    if (nValues > 0 && values == NULL) {
         LOG_ERR(inst, "%s: NULL array with nvr=%lu", fn, (unsigned long)nvr);
-        return fmi2Error;
+        return st3(finish(inst, fmi2Error));
     }
-    for (n = 0; n < nvr; n++) {
-        fmi2ValueReference v2;
-        fmi2Integer x = type == VT_INTEGER ? (fmi2Integer)((const fmi3Int32 *)values)[n]
-                        : (((const fmi3Boolean *)values)[n] ? fmi2True : fmi2False);
-        if (!fmi2_vr(inst, type, vr[n], &v2, fn)) return fmi2Error;
-        st = worst(st, set_values(inst, type, &v2, 1, &x, fn));
-        if (st > fmi2Warning) return st;
+    for (i = 0; i < nvr; i++) {
+        fmi2ValueReference one;
+        const fmi2ValueReference *e = NULL;
+        size_t n = 0;
+        const char *name;
+        (void)elements(type, vr[i], &one, &e, &n, &name); /* known: resolved */
+        for (j = 0; j < n; j++, at++) {
+            fmi2Integer x = 0;
+            if (set)
+                x = type == VT_INTEGER ? (fmi2Integer)((const fmi3Int32 *)values)[at]
+                    : (((const fmi3Boolean *)values)[at] ? fmi2True : fmi2False);
+            st = worst(st, set ? set_values(inst, type, &e[j], 1, &x, fn)
+                               : get_values(inst, type, &e[j], 1, &x, fn));
+            if (st > fmi2Warning) return st3(finish(inst, st));
+            if (set) continue;
+            if (type == VT_INTEGER) ((fmi3Int32 *)values)[at] = (fmi3Int32)x;
+            else ((fmi3Boolean *)values)[at] = x != fmi2False;
+        }
     }
-    return st;
+    return st3(finish(inst, st));
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Int32 values[], size_t nValues)
+{
+    return typed(c, VT_INTEGER, vr, nvr, values, nValues, 0, "fmi3GetInt32");
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Int32 values[], size_t nValues)
+{
+    return typed(c, VT_INTEGER, vr, nvr, (void *)values, nValues, 1, "fmi3SetInt32");
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Boolean values[], size_t nValues)
+{
+    return typed(c, VT_BOOLEAN, vr, nvr, values, nValues, 0, "fmi3GetBoolean");
+}
+
+fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Boolean values[], size_t nValues)
+{
+    return typed(c, VT_BOOLEAN, vr, nvr, (void *)values, nValues, 1,
+                 "fmi3SetBoolean");
 }
 
 /* A type without variables: every value reference is unknown. */
@@ -343,82 +517,6 @@ static fmi3Status absent(fmi3Instance c, int mask, const fmi3ValueReference vr[]
     LOG_ERR(inst, "%s: unknown value reference %u (no %s variables)", fn,
             vr ? (unsigned)vr[0] : 0u, type);
     return st3(finish(inst, fmi2Error));
-}
-
-/* Real values, the independent variable time (VR3_TIME) among them: a request without it
- * is fmi2GetReal's (quick path included), one with it is answered a value at a time. */
-static fmi2Status get_reals(Instance *inst, const fmi3ValueReference vr[], size_t nvr,
-                            fmi3Float64 values[], const char *fn)
-{
-    const fmi2ValueReference *v2 = (const fmi2ValueReference *)vr;
-    fmi2Status st = fmi2OK;
-    size_t n, k = nvr;
-    for (n = 0; vr != NULL && n < nvr; n++)
-        if (vr[n] == VR3_TIME) k = n;
-    if (k == nvr || values == NULL) return get_values(inst, VT_REAL, v2, nvr, values, fn);
-    for (n = 0; n < nvr && st <= fmi2Warning; n++) {
-        if (vr[n] == VR3_TIME) values[n] = inst->d.time;
-        else st = worst(st, get_values(inst, VT_REAL, &v2[n], 1, &values[n], fn));
-    }
-    return st;
-}
-
-fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Float64 values[], size_t nValues)
-{
-    Instance *inst = (Instance *)c;
-    const fmi2ValueReference *v2 = (const fmi2ValueReference *)vr;
-    if (inst != NULL && nValues == nvr && quick_get(inst, v2, nvr, values)) return fmi3OK;
-    if (!begin(inst, MASK_Get, "fmi3GetFloat64")) return fmi3Error;
-    if (!scalars(inst, nvr, nValues, "fmi3GetFloat64")) return st3(finish(inst, fmi2Error));
-    return st3(finish(inst, get_reals(inst, vr, nvr, values, "fmi3GetFloat64")));
-}
-
-fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues)
-{
-    Instance *inst = (Instance *)c;
-    const fmi2ValueReference *v2 = (const fmi2ValueReference *)vr;
-    if (inst != NULL && nValues == nvr && quick_set(inst, v2, nvr, values)) return fmi3OK;
-    if (!begin(inst, MASK_Set, "fmi3SetFloat64")) return fmi3Error;
-    if (!scalars(inst, nvr, nValues, "fmi3SetFloat64")) return st3(finish(inst, fmi2Error));
-    return st3(finish(inst, set_values(inst, VT_REAL, v2, nvr, values, "fmi3SetFloat64")));
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                        fmi3Int32 values[], size_t nValues)
-{
-    Instance *inst = (Instance *)c;
-    if (!begin(inst, MASK_Get, "fmi3GetInt32")) return fmi3Error;
-    return st3(finish(inst, get_typed(inst, VT_INTEGER, vr, nvr, values, nValues,
-                                      "fmi3GetInt32")));
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Int32 values[], size_t nValues)
-{
-    Instance *inst = (Instance *)c;
-    if (!begin(inst, MASK_Set, "fmi3SetInt32")) return fmi3Error;
-    return st3(finish(inst, set_typed(inst, VT_INTEGER, vr, nvr, values, nValues,
-                                      "fmi3SetInt32")));
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          fmi3Boolean values[], size_t nValues)
-{
-    Instance *inst = (Instance *)c;
-    if (!begin(inst, MASK_Get, "fmi3GetBoolean")) return fmi3Error;
-    return st3(finish(inst, get_typed(inst, VT_BOOLEAN, vr, nvr, values, nValues,
-                                      "fmi3GetBoolean")));
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Boolean values[], size_t nValues)
-{
-    Instance *inst = (Instance *)c;
-    if (!begin(inst, MASK_Set, "fmi3SetBoolean")) return fmi3Error;
-    return st3(finish(inst, set_typed(inst, VT_BOOLEAN, vr, nvr, values, nValues,
-                                      "fmi3SetBoolean")));
 }
 
 /* The types without variables. */
@@ -602,212 +700,91 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance c, const fmi3ValueReference vr[
 
 #define NO_EVENTS "hasEventMode=false"
 #define CS_ONLY "co-simulation only"
+#define NO_CLOCKS "no clocks"
 
-fmi3Status fmi3EnterEventMode(fmi3Instance c)
-{
-    return unsupported(c, "fmi3EnterEventMode", NO_EVENTS);
-}
+/* Marks its arguments used (the stubs below ignore all but the instance). */
+static void ignored(int n, ...) { (void)n; }
 
-fmi3Status fmi3EnterStepMode(fmi3Instance c)
-{
-    return unsupported(c, "fmi3EnterStepMode", NO_EVENTS);
-}
+/* fmi3<Name><params>: fmi3Error with why, the instance in the Error state; `...` are the
+ * parameters besides the instance. */
+#define NOT_PROVIDED(Name, params, why, ...)                                                 \
+    fmi3Status fmi3##Name params                                                             \
+    {                                                                                        \
+        ignored(0, __VA_ARGS__);                                                             \
+        return unsupported(c, "fmi3" #Name, why);                                            \
+    }
 
-fmi3Status fmi3EnterConfigurationMode(fmi3Instance c)
-{
-    return unsupported(c, "fmi3EnterConfigurationMode", "no structural parameters");
-}
-
-fmi3Status fmi3ExitConfigurationMode(fmi3Instance c)
-{
-    return unsupported(c, "fmi3ExitConfigurationMode", "no structural parameters");
-}
-
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance c, fmi3ValueReference valueReference,
-                                               size_t *nDependencies)
-{
-    (void)valueReference; (void)nDependencies;
-    return unsupported(c, "fmi3GetNumberOfVariableDependencies",
-                       "providesPerElementDependencies=false");
-}
-
-fmi3Status fmi3GetVariableDependencies(fmi3Instance c, fmi3ValueReference dependent,
-                                       size_t elementIndicesOfDependent[],
-                                       fmi3ValueReference independents[],
-                                       size_t elementIndicesOfIndependents[],
-                                       fmi3DependencyKind dependencyKinds[],
-                                       size_t nDependencies)
-{
-    (void)dependent; (void)elementIndicesOfDependent; (void)independents;
-    (void)elementIndicesOfIndependents; (void)dependencyKinds; (void)nDependencies;
-    return unsupported(c, "fmi3GetVariableDependencies", "providesPerElementDependencies=false");
-}
-
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance c, const fmi3ValueReference unknowns[],
-                                        size_t nUnknowns, const fmi3ValueReference knowns[],
-                                        size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                                        fmi3Float64 sensitivity[], size_t nSensitivity)
-{
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(c, "fmi3GetDirectionalDerivative", "providesDirectionalDerivatives=false");
-}
-
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance c, const fmi3ValueReference unknowns[],
-                                    size_t nUnknowns, const fmi3ValueReference knowns[],
-                                    size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
-                                    fmi3Float64 sensitivity[], size_t nSensitivity)
-{
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;
-    (void)sensitivity; (void)nSensitivity;
-    return unsupported(c, "fmi3GetAdjointDerivative", "providesAdjointDerivatives=false");
-}
-
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                                  fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
-{
-    (void)vr; (void)nvr; (void)intervals; (void)qualifiers;
-    return unsupported(c, "fmi3GetIntervalDecimal", "no clocks");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                                   fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                   fmi3IntervalQualifier qualifiers[])
-{
-    (void)vr; (void)nvr; (void)counters; (void)resolutions; (void)qualifiers;
-    return unsupported(c, "fmi3GetIntervalFraction", "no clocks");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                               fmi3Float64 shifts[])
-{
-    (void)vr; (void)nvr; (void)shifts;
-    return unsupported(c, "fmi3GetShiftDecimal", "no clocks");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                                fmi3UInt64 counters[], fmi3UInt64 resolutions[])
-{
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(c, "fmi3GetShiftFraction", "no clocks");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                                  const fmi3Float64 intervals[])
-{
-    (void)vr; (void)nvr; (void)intervals;
-    return unsupported(c, "fmi3SetIntervalDecimal", "no clocks");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
-{
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(c, "fmi3SetIntervalFraction", "no clocks");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                               const fmi3Float64 shifts[])
-{
-    (void)vr; (void)nvr; (void)shifts;
-    return unsupported(c, "fmi3SetShiftDecimal", "no clocks");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
-{
-    (void)vr; (void)nvr; (void)counters; (void)resolutions;
-    return unsupported(c, "fmi3SetShiftFraction", "no clocks");
-}
-
-fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance c)
-{
-    return unsupported(c, "fmi3EvaluateDiscreteStates", "providesEvaluateDiscreteStates=false");
-}
-
-fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *discreteStatesNeedUpdate,
-                                    fmi3Boolean *terminateSimulation,
-                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
-                                    fmi3Boolean *valuesOfContinuousStatesChanged,
-                                    fmi3Boolean *nextEventTimeDefined,
-                                    fmi3Float64 *nextEventTime)
-{
-    (void)discreteStatesNeedUpdate; (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged; (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined; (void)nextEventTime;
-    return unsupported(c, "fmi3UpdateDiscreteStates", NO_EVENTS);
-}
-
-fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance c)
-{
-    return unsupported(c, "fmi3EnterContinuousTimeMode", CS_ONLY);
-}
-
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c,
-                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi3Boolean *enterEventMode,
-                                       fmi3Boolean *terminateSimulation)
-{
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    return unsupported(c, "fmi3CompletedIntegratorStep", CS_ONLY);
-}
-
-fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 time)
-{
-    (void)time;
-    return unsupported(c, "fmi3SetTime", CS_ONLY);
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates)
-{
-    (void)continuousStates; (void)nContinuousStates;
-    return unsupported(c, "fmi3SetContinuousStates", CS_ONLY);
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 derivatives[],
-                                             size_t nContinuousStates)
-{
-    (void)derivatives; (void)nContinuousStates;
-    return unsupported(c, "fmi3GetContinuousStateDerivatives", CS_ONLY);
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 eventIndicators[],
-                                  size_t nEventIndicators)
-{
-    (void)eventIndicators; (void)nEventIndicators;
-    return unsupported(c, "fmi3GetEventIndicators", CS_ONLY);
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates)
-{
-    (void)continuousStates; (void)nContinuousStates;
-    return unsupported(c, "fmi3GetContinuousStates", CS_ONLY);
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 nominals[],
-                                             size_t nContinuousStates)
-{
-    (void)nominals; (void)nContinuousStates;
-    return unsupported(c, "fmi3GetNominalsOfContinuousStates", CS_ONLY);
-}
-
-fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *nEventIndicators)
-{
-    (void)nEventIndicators;
-    return unsupported(c, "fmi3GetNumberOfEventIndicators", CS_ONLY);
-}
-
-fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance c, size_t *nContinuousStates)
-{
-    (void)nContinuousStates;
-    return unsupported(c, "fmi3GetNumberOfContinuousStates", CS_ONLY);
-}
-
-fmi3Status fmi3ActivateModelPartition(fmi3Instance c, fmi3ValueReference clockReference,
-                                      fmi3Float64 activationTime)
-{
-    (void)clockReference; (void)activationTime;
-    return unsupported(c, "fmi3ActivateModelPartition", CS_ONLY);
-}
+NOT_PROVIDED(EnterEventMode, (fmi3Instance c), NO_EVENTS, 0)
+NOT_PROVIDED(EnterStepMode, (fmi3Instance c), NO_EVENTS, 0)
+NOT_PROVIDED(EnterConfigurationMode, (fmi3Instance c), "no structural parameters", 0)
+NOT_PROVIDED(ExitConfigurationMode, (fmi3Instance c), "no structural parameters", 0)
+NOT_PROVIDED(GetNumberOfVariableDependencies, (fmi3Instance c, fmi3ValueReference
+             valueReference, size_t *nDependencies), "providesPerElementDependencies=false",
+             valueReference, nDependencies)
+NOT_PROVIDED(GetVariableDependencies, (fmi3Instance c, fmi3ValueReference dependent, size_t
+             elementIndicesOfDependent[], fmi3ValueReference independents[], size_t
+             elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[], size_t
+             nDependencies), "providesPerElementDependencies=false", dependent,
+             elementIndicesOfDependent, independents, elementIndicesOfIndependents,
+             dependencyKinds, nDependencies)
+NOT_PROVIDED(GetDirectionalDerivative, (fmi3Instance c, const fmi3ValueReference unknowns[],
+             size_t nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const
+             fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity),
+             "providesDirectionalDerivatives=false", unknowns, nUnknowns, knowns, nKnowns, seed,
+             nSeed, sensitivity, nSensitivity)
+NOT_PROVIDED(GetAdjointDerivative, (fmi3Instance c, const fmi3ValueReference unknowns[], size_t
+             nUnknowns, const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64
+             seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity),
+             "providesAdjointDerivatives=false", unknowns, nUnknowns, knowns, nKnowns, seed,
+             nSeed, sensitivity, nSensitivity)
+NOT_PROVIDED(GetIntervalDecimal, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+             fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]), NO_CLOCKS, vr, nvr,
+             intervals, qualifiers)
+NOT_PROVIDED(GetIntervalFraction, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+             fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier
+             qualifiers[]), NO_CLOCKS, vr, nvr, counters, resolutions, qualifiers)
+NOT_PROVIDED(GetShiftDecimal, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+             fmi3Float64 shifts[]), NO_CLOCKS, vr, nvr, shifts)
+NOT_PROVIDED(GetShiftFraction, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+             fmi3UInt64 counters[], fmi3UInt64 resolutions[]), NO_CLOCKS, vr, nvr, counters,
+             resolutions)
+NOT_PROVIDED(SetIntervalDecimal, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+             const fmi3Float64 intervals[]), NO_CLOCKS, vr, nvr, intervals)
+NOT_PROVIDED(SetIntervalFraction, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+             const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), NO_CLOCKS, vr, nvr,
+             counters, resolutions)
+NOT_PROVIDED(SetShiftDecimal, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const
+             fmi3Float64 shifts[]), NO_CLOCKS, vr, nvr, shifts)
+NOT_PROVIDED(SetShiftFraction, (fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const
+             fmi3UInt64 counters[], const fmi3UInt64 resolutions[]), NO_CLOCKS, vr, nvr,
+             counters, resolutions)
+NOT_PROVIDED(EvaluateDiscreteStates, (fmi3Instance c), "providesEvaluateDiscreteStates=false",
+             0)
+NOT_PROVIDED(UpdateDiscreteStates, (fmi3Instance c, fmi3Boolean *discreteStatesNeedUpdate,
+             fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
+             fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
+             fmi3Float64 *nextEventTime), NO_EVENTS, discreteStatesNeedUpdate,
+             terminateSimulation, nominalsOfContinuousStatesChanged,
+             valuesOfContinuousStatesChanged, nextEventTimeDefined, nextEventTime)
+NOT_PROVIDED(EnterContinuousTimeMode, (fmi3Instance c), CS_ONLY, 0)
+NOT_PROVIDED(CompletedIntegratorStep, (fmi3Instance c, fmi3Boolean
+             noSetFMUStatePriorToCurrentPoint, fmi3Boolean *enterEventMode, fmi3Boolean
+             *terminateSimulation), CS_ONLY, noSetFMUStatePriorToCurrentPoint, enterEventMode,
+             terminateSimulation)
+NOT_PROVIDED(SetTime, (fmi3Instance c, fmi3Float64 time), CS_ONLY, time)
+NOT_PROVIDED(SetContinuousStates, (fmi3Instance c, const fmi3Float64 continuousStates[], size_t
+             nContinuousStates), CS_ONLY, continuousStates, nContinuousStates)
+NOT_PROVIDED(GetContinuousStateDerivatives, (fmi3Instance c, fmi3Float64 derivatives[], size_t
+             nContinuousStates), CS_ONLY, derivatives, nContinuousStates)
+NOT_PROVIDED(GetEventIndicators, (fmi3Instance c, fmi3Float64 eventIndicators[], size_t
+             nEventIndicators), CS_ONLY, eventIndicators, nEventIndicators)
+NOT_PROVIDED(GetContinuousStates, (fmi3Instance c, fmi3Float64 continuousStates[], size_t
+             nContinuousStates), CS_ONLY, continuousStates, nContinuousStates)
+NOT_PROVIDED(GetNominalsOfContinuousStates, (fmi3Instance c, fmi3Float64 nominals[], size_t
+             nContinuousStates), CS_ONLY, nominals, nContinuousStates)
+NOT_PROVIDED(GetNumberOfEventIndicators, (fmi3Instance c, size_t *nEventIndicators), CS_ONLY,
+             nEventIndicators)
+NOT_PROVIDED(GetNumberOfContinuousStates, (fmi3Instance c, size_t *nContinuousStates), CS_ONLY,
+             nContinuousStates)
+NOT_PROVIDED(ActivateModelPartition, (fmi3Instance c, fmi3ValueReference clockReference,
+             fmi3Float64 activationTime), CS_ONLY, clockReference, activationTime)

@@ -38,6 +38,8 @@
 
 #ifdef FUZZ_FMI3
 #include "fmi3Functions.h"
+#include "model.h"
+#include "variables3.h" /* the FMU's arrays: var3_kind */
 #else
 #include "fmi2Functions.h"
 #endif
@@ -363,14 +365,64 @@ static Status x_exit_init(void *c)
 {
     return CALL(ExitInitializationMode, ExitInitializationMode)(c);
 }
+#ifdef FUZZ_FMI3
+/* The number of values of FMI 3.0 Real reference vr: an array's elements, else 1 (a scalar,
+ * the time, or an unknown reference, which the layer refuses whatever the count). */
+static size_t size3(Vr vr)
+{
+    const Var3 *a = NULL;
+    return var3_kind(VT_REAL, vr, &a) > 0 ? a->size : 1u;
+}
+
+static size_t values3(const Vr vr[], size_t n)
+{
+    size_t k, total = 0;
+    for (k = 0; vr != NULL && k < n; k++) total += size3(vr[k]);
+    return total;
+}
+
+/* One value per reference for the harness, as many as its elements for the FMU: an array
+ * gets its reference's value in every element, and reads back as its first non-finite
+ * element, else its first (so that check_get sees any non-finite one). */
 static Status x_get_real(void *c, const Vr vr[], size_t n, double v[])
 {
-    return CALL(GetReal, GetFloat64)(c, vr, n, v NVALUES(n));
+    size_t total = values3(vr, n), k, j, at = 0;
+    double *buf = (double *)calloc(total + 1, sizeof(double));
+    Status st;
+    if (buf == NULL) return S_ERROR;
+    st = fmi3GetFloat64(c, vr, n, v == NULL ? NULL : buf, total);
+    for (k = 0; v != NULL && vr != NULL && k < n; k++) {
+        size_t m = size3(vr[k]);
+        v[k] = buf[at];
+        for (j = 0; j < m; j++)
+            if (!isfinite(buf[at + j])) v[k] = buf[at + j];
+        at += m;
+    }
+    free(buf);
+    return st;
 }
 static Status x_set_real(void *c, const Vr vr[], size_t n, const double v[])
 {
-    return CALL(SetReal, SetFloat64)(c, vr, n, v NVALUES(n));
+    size_t total = values3(vr, n), k, j, at = 0;
+    double *buf = (double *)calloc(total + 1, sizeof(double));
+    Status st;
+    if (buf == NULL) return S_ERROR;
+    for (k = 0; v != NULL && vr != NULL && k < n; k++)
+        for (j = size3(vr[k]); j > 0; j--) buf[at++] = v[k];
+    st = fmi3SetFloat64(c, vr, n, v == NULL ? NULL : buf, total);
+    free(buf);
+    return st;
 }
+#else
+static Status x_get_real(void *c, const Vr vr[], size_t n, double v[])
+{
+    return fmi2GetReal(c, vr, n, v);
+}
+static Status x_set_real(void *c, const Vr vr[], size_t n, const double v[])
+{
+    return fmi2SetReal(c, vr, n, v);
+}
+#endif
 static Status x_get_int(void *c, const Vr vr[], size_t n, int v[])
 {
     return CALL(GetInteger, GetInt32)(c, vr, n, v NVALUES(n));
@@ -507,12 +559,26 @@ static uint64_t fnv1a(const unsigned char *p, size_t n)
     return h;
 }
 
+/* v has a value reference of its own in this FMI version (in FMI 3.0 an array's elements
+ * but the first have none: the array is reached by the first's). */
+static int addressable(const VarInfo *v)
+{
+#ifdef FUZZ_FMI3
+    const Var3 *a = NULL;
+    return var3_kind(v->type, v->vr, &a) >= 0;
+#else
+    (void)v;
+    return 1;
+#endif
+}
+
 static const VarInfo *pick_var(Rng *r, int type)
 {
     int k, tries;
     for (tries = 0; tries < 8; tries++) {
         k = below(r, N_VARS);
-        if (model_variable(k)->type == type) return model_variable(k);
+        if (model_variable(k)->type == type && addressable(model_variable(k)))
+            return model_variable(k);
     }
     return NULL;
 }
@@ -531,7 +597,7 @@ static int all_reals(Vr *vr, const VarInfo **vars)
 {
     int k, n = 0;
     for (k = 0; k < N_VARS; k++) {
-        if (model_variable(k)->type == VT_REAL) {
+        if (model_variable(k)->type == VT_REAL && addressable(model_variable(k))) {
             vars[n] = model_variable(k);
             vr[n++] = model_variable(k)->vr;
         }
@@ -707,8 +773,8 @@ static Status extras(Fuzz *f, Inst *in, long call)
     fmi3Boolean bv[4] = {0, 1, 0, 1};
     fmi3UInt64 u[4] = {0, 1, 2, 3};
     fmi3IntervalQualifier q[4];
-    size_t nvr = 1 + (size_t)below(r, 3), sizes[4] = {1, 1, 1, 1}, nd;
-    size_t nv = chance(r, 0.5) ? nvr + 1 : nvr - 1; /* never nvr */
+    size_t nvr = 1 + (size_t)below(r, 3), sizes[4] = {1, 1, 1, 1}, nd, nv, na;
+    double *big;
     fmi3String sv[4] = {"x", "y", "z", "w"};
     fmi3Binary bin[4] = {NULL, NULL, NULL, NULL};
     fmi3Boolean b1, b2, b3, b4, b5;
@@ -716,11 +782,19 @@ static Status extras(Fuzz *f, Inst *in, long call)
     int n = 1 + below(r, 3), k;
     const VarInfo *v;
     vr[1] = pick_vr(r, VT_REAL, &v);
+    nv = values3(vr, nvr);
+    nv = chance(r, 0.5) ? nv + 1 : nv - 1; /* never the number of elements */
+    na = size3(vr[1]); /* vr[1] alone: an array's elements, or 1 */
+    big = (double *)calloc((nv > na ? nv : na) + 2, sizeof(double));
+    if (big == NULL) return S_ERROR;
     g_current = "fmi3 extras";
     for (k = 0; k < n; k++) {
         switch (below(r, 24)) {
-        case 0: refused(f, call, st = fmi3GetFloat64(c, vr, nvr, x, nv), "fmi3GetFloat64 (nValues)"); break;
-        case 1: refused(f, call, st = fmi3SetFloat64(c, &vr[1], 1, x, 2), "fmi3SetFloat64 (nValues)"); break;
+        case 0: refused(f, call, st = fmi3GetFloat64(c, vr, nvr, big, nv), "fmi3GetFloat64 (nValues)"); break;
+        case 1:
+            refused(f, call, st = fmi3SetFloat64(c, &vr[1], 1, big, chance(r, 0.5) ? na + 1
+                                                 : na - 1), "fmi3SetFloat64 (nValues)");
+            break;
         case 2: refused(f, call, st = fmi3GetInt32(c, &vr[2], 1, iv, 0), "fmi3GetInt32 (nValues)"); break;
         case 3: refused(f, call, st = fmi3SetBoolean(c, &vr[2], 1, bv, 3), "fmi3SetBoolean (nValues)"); break;
         case 4: refused(f, call, st = fmi3SetFloat64(c, vr, 1, x, 1), "fmi3SetFloat64 (time)"); break;
@@ -775,6 +849,7 @@ static Status extras(Fuzz *f, Inst *in, long call)
             break;
         }
     }
+    free(big);
     return st;
 }
 

@@ -22,7 +22,7 @@ import re
 import shutil
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from cosim.errors import FmuError, UsageError
 
@@ -48,6 +48,25 @@ def _start_value(value: float | int | bool) -> str:
     return repr(value)
 
 
+def _start_values(comp: Any) -> list[tuple[str, str]]:
+    """(variable, start value) of a component's parameters; an FMI 3.0 FMU's array once,
+    with the values of all its elements (the ones not given at their starts)."""
+    from fmpy import read_model_description
+
+    from cosim.master.fmi_versions import array_elements, parameter_sets
+
+    md = read_model_description(str(comp.path), validate=False)
+    elements = array_elements(md, comp.path)
+    if not elements:
+        return [(name, _start_value(value)) for name, value in comp.parameters.items()]
+    variables = {v.name: v for v in md.modelVariables}
+    unknown = [n for n in comp.parameters if n not in variables and n not in elements]
+    if unknown:  # the toolbox names the port it does not find
+        return [(name, _start_value(value)) for name, value in comp.parameters.items()]
+    sets = parameter_sets(variables, elements, comp.parameters, lambda v, x, n: x)
+    return [(v.name, " ".join(_start_value(x) for x in values)) for v, values, _ in sets]
+
+
 def container_node(system: System, identifier: str) -> object:
     """The fmu-manipulation-toolbox assembly node of ``system``: one embedded FMU per
     instance (``<instance>.fmu``), its links, start values and exposed outputs."""
@@ -61,8 +80,8 @@ def container_node(system: System, identifier: str) -> object:
                         auto_input=False, auto_output=False, auto_parameter=False)
     for comp in system.components:
         node.add_fmu(f"{comp.name}.fmu")
-        for name, value in comp.parameters.items():
-            node.add_start_value(f"{comp.name}.fmu", name, _start_value(value))
+        for name, value in _start_values(comp):
+            node.add_start_value(f"{comp.name}.fmu", name, value)
     for c in system.connections:
         node.add_link(f"{c.src}.fmu", c.src_var, f"{c.dst}.fmu", c.dst_var)
     # a wired output is a local of the container named <instance>.<variable>: expose the

@@ -63,8 +63,8 @@ class ObserverStepper:
         if self._host.started:
             self._call("reset", fmu.fmu.reset)
         self._call("setup", fmu.setup, t0, None)
-        for name, value in self.params.items():
-            self._set(name, value)
+        for v, values, _ in fmu.parameter_sets(self.params, self._value):
+            self._set(v, values)
         self._call("enter_init", fmu.enter_init)
         self._call("set_real", fmu.set_real, self._in, [acc_s, acc_us, u])
         self._call("exit_init", fmu.fmu.exitInitializationMode)
@@ -91,16 +91,19 @@ class ObserverStepper:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def _set(self, name: str, value: float) -> None:
+    def _value(self, kind: str | None, value: float, name: str) -> float | int:
+        """A parameter value as its variable's type takes it (``name`` in the error)."""
         from cosim.master.system import fmi_integer, fmi_real
 
-        v = self.vars[name]
+        what = f"{self.path.name}: {name}"
+        return fmi_integer(value, what) if kind == "integer" else fmi_real(value, what)
+
+    def _set(self, v: Any, values: list[float | int]) -> None:
+        """Set variable ``v`` (an FMI 3.0 array: all its elements) to ``values``."""
         if self._fmu.KINDS.get(v.type) == "integer":
-            self._call("set_integer", self._fmu.set_integer, [v.valueReference],
-                       [fmi_integer(value, f"{self.path.name}: {name}")])
+            self._call("set_integer", self._fmu.set_integer, [v.valueReference], values)
         else:
-            self._call("set_real", self._fmu.set_real, [v.valueReference],
-                       [fmi_real(value, f"{self.path.name}: {name}")])
+            self._call("set_real", self._fmu.set_real, [v.valueReference], values)
 
     def _call(self, role: str, fn: Any, *args: Any) -> Any:
         """``fn(*args)``, the call of the FMI function of ``role`` ("set_real")."""

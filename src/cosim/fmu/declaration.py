@@ -18,6 +18,14 @@ outer. The expanded variables are adjacent, so the C side reaches the k-th as
 may also run over a list of names: ``repeat = { s = ["z_def_fl", "dz_b"], m = ["acc_s_fl"] }``
 (the full-vehicle observer's gains ``K_<state>_<measurement>``), each name's position its
 offset.
+
+A quantity that is an array (a gain matrix, a per-corner input) is declared as one in an
+``[[array]]`` table: its FMI 3.0 name, a description and its elements, the scalars declared
+above, named by a template and a ``repeat`` of the same form, row-major (the last index the
+fastest): ``{ name = "L", elements = "L_{i}{j}", repeat = { i = [1, 5], j = [1, 2] } }`` is
+the 5 x 2 array of L_11, L_12, ..., L_52. The FMI 3.0 variant declares it as one variable with
+the first element's value reference and ``<Dimension>`` elements; the FMI 2.0 variant, and the
+GUID, know only the scalars.
 """
 
 from __future__ import annotations
@@ -86,6 +94,7 @@ _KEYS = {
     "name", "vr", "type", "causality", "variability", "initial", "unit", "start", "param",
     "description", "min", "max", "saturate", "depends", "repeat",
 }
+_ARRAY_KEYS = {"name", "description", "elements", "repeat"}
 #: Most variables one ``repeat`` entry may expand into.
 MAX_REPEAT = 64
 
@@ -123,6 +132,17 @@ class Variable:
 
 
 @dataclass(frozen=True)
+class ArrayDeclaration:
+    """One FMI 3.0 array variable: its name, description, shape and elements (the names of
+    the scalar variables it is made of, row-major)."""
+
+    name: str
+    description: str
+    shape: tuple[int, ...]
+    elements: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class ModelDeclaration:
     """A model's declaration: identifier, documentation, variables, reference-run settings."""
 
@@ -137,6 +157,8 @@ class ModelDeclaration:
     stop_time: float
     step_size: float
     stimuli: dict[str, list[tuple[float, float]]]
+    #: the FMI 3.0 arrays (not part of :meth:`canonical`: the FMI 2.0 FMU does not know them)
+    arrays: tuple[ArrayDeclaration, ...] = ()
 
     @property
     def name(self) -> str:
@@ -165,6 +187,10 @@ class ModelDeclaration:
             "variables": [{k: getattr(v, k) for k in _VARIABLE_FIELDS} for v in self.variables],
         }
         return json.dumps(data, sort_keys=True, default=str)
+
+    def canonical_arrays(self) -> str:
+        """A canonical JSON text of the FMI 3.0 arrays (hashed into the FMI 3.0 build key)."""
+        return json.dumps([[a.name, a.description, a.shape, a.elements] for a in self.arrays])
 
 
 _VARIABLE_FIELDS = tuple(f.name for f in fields(Variable))  # canonical(): asdict, 10x faster
@@ -250,7 +276,7 @@ def load_declaration(
                  for k, v in ref.get("stimuli", {}).items()},
     )
     _check(src, decl)
-    return decl
+    return replace(decl, arrays=_arrays(src, raw.get("array", []), decl))
 
 
 def _expanded(src: str, entries: Any) -> list[tuple[int, dict[str, Any]]]:
@@ -282,6 +308,60 @@ def _expanded(src: str, entries: Any) -> list[tuple[int, dict[str, Any]]]:
             one.update(name=n, description=dsc, vr=vr + j)
             out.append((i, one))
     return out
+
+
+def _arrays(src: str, entries: Any, decl: ModelDeclaration) -> tuple[ArrayDeclaration, ...]:
+    """The ``[[array]]`` tables: each a name, a description and its elements, scalars of one
+    type, causality and variability, none in two arrays, no name taken twice."""
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise DeclarationError(f"{src}: [[array]] must be an array of tables")
+    by_name = {v.name: v for v in decl.variables}
+    taken: dict[str, str] = {}
+    out = []
+    for i, e in enumerate(entries):
+        name = e.get("name")
+        where = f"{src}: array #{i + 1} ({name!r})"
+        if not isinstance(name, str) or not _NAME.match(name):
+            raise DeclarationError(f"{where}: name must be a C identifier")
+        if set(e) != _ARRAY_KEYS:
+            raise DeclarationError(f"{where}: an array has exactly the keys "
+                                   f"{sorted(_ARRAY_KEYS)}")
+        desc, template = e["description"], e["elements"]
+        ranges = _ranges(where, e["repeat"])
+        if not (isinstance(desc, str) and desc.strip() and isinstance(template, str)
+                and all("{" + k + "}" in template for k in ranges)):
+            raise DeclarationError(f"{where}: elements must be a name holding "
+                                   f"{' and '.join('{' + k + '}' for k in ranges)}, and the "
+                                   "description a non-empty string")
+        elements = []
+        for values in itertools.product(*ranges.values()):
+            n = template
+            for key, v in zip(ranges, values, strict=True):
+                n = n.replace("{" + key + "}", str(v))
+            elements.append(n)
+        for n in elements:
+            if n not in by_name:
+                raise DeclarationError(f"{where}: element {n} is not a declared variable")
+            if n in taken:
+                raise DeclarationError(f"{where}: element {n} is already in array {taken[n]}")
+            taken[n] = name
+        first = by_name[elements[0]]
+        for n in elements:
+            v = by_name[n]
+            if (v.type, v.causality, v.variability) != (first.type, first.causality,
+                                                        first.variability):
+                raise DeclarationError(f"{where}: element {n} is a {v.variability} "
+                                       f"{v.type} {v.causality}, {first.name} a "
+                                       f"{first.variability} {first.type} {first.causality}: "
+                                       "the elements of an array are alike")
+        out.append(ArrayDeclaration(name=name, description=desc.strip(),
+                                    shape=tuple(len(r) for r in ranges.values()),
+                                    elements=tuple(elements)))
+    names = [a.name for a in out] + [v.name for v in decl.variables if v.name not in taken]
+    for a in out:
+        if names.count(a.name) > 1:
+            raise DeclarationError(f"{src}: array {a.name}: the name is taken")
+    return tuple(out)
 
 
 def _ranges(where: str, rep: Any) -> dict[str, list[Any]]:

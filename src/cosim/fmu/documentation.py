@@ -8,7 +8,7 @@ import html
 
 from cosim import __version__
 from cosim.fmu.declaration import ModelDeclaration
-from cosim.fmu.fmi3 import FMI3_TYPE, fmi3_vr
+from cosim.fmu.fmi3 import FMI3_TYPE, fmi3_variables, fmi3_vr
 from cosim.fmu.generate import LOG_CATEGORIES, PAPER, number_text
 
 #: What the FMI 3.0 variant's documentation adds to the interface above.
@@ -17,7 +17,10 @@ the FMI 2.0 FMU and bit-identical to it: the FMI 2.0 functions named above are i
 counterparts (fmi3GetFloat64, fmi3SetFloat64, fmi3ExitInitializationMode, ...), with the same
 checks and messages. Value references are unique across types: a Float64 keeps the FMI 2.0
 reference, an Int32 has 1000000000 added, a Boolean 2000000000; <code>time</code> (vr 0) is
-the independent variable. No event mode, no early return, no clocks; scalars only.</p>
+the independent variable. No event mode, no early return, no clocks. A quantity that is an
+array (a gain matrix, a per-corner parameter) is one array variable here, its value reference
+its first element's: the table names each element as NAME[i, j] (row-major, from 0); getting
+or setting it takes all its elements.</p>
 """
 
 #: The project's readings of the paper (errata and gaps), in every FMU's documentation.
@@ -104,6 +107,14 @@ def documentation_html(decl: ModelDeclaration, fmi: int = 2) -> str:
     """documentation/index.html: the model, its variables (from the declaration), the paper;
     for FMI 3.0 (``fmi=3``) with its value references and a note on what differs."""
     rows = []
+    where: dict[str, tuple[str, int]] = {}  # FMI 3.0: an array's elements, NAME[i, j], vr
+    for v3 in fmi3_variables(decl) if fmi == 3 else []:
+        for k, e in enumerate(v3.elements if v3.shape else ()):
+            index = []
+            for n in reversed(v3.shape):
+                index.insert(0, str(k % n))
+                k //= n
+            where[e.name] = (f"{e.name} = {v3.name}[{', '.join(index)}]", v3.vr)
     for v in decl.variables:
         start = "" if v.start is None else number_text(v.start)
         rng = ""
@@ -115,7 +126,7 @@ def documentation_html(decl: ModelDeclaration, fmi: int = 2) -> str:
             "<tr>"
             + "".join(
                 f"<td>{html.escape(str(c))}</td>"
-                for c in (v.name, v.vr if fmi == 2 else fmi3_vr(v),
+                for c in (*where.get(v.name, (v.name, v.vr if fmi == 2 else fmi3_vr(v))),
                           v.type if fmi == 2 else FMI3_TYPE[v.type], v.causality,
                           v.variability, v.unit or "", start, rng, v.description)
             )

@@ -1,15 +1,24 @@
-"""The FMI 3.0 co-simulation descriptions of a declaration: ``modelDescription.xml`` (the same
-variables, names, starts, limits and units as the FMI 2.0 one) and
-``sources/buildDescription.xml``.
+"""The FMI 3.0 co-simulation descriptions of a declaration: ``modelDescription.xml`` (the
+variables of the FMI 2.0 one, with its starts, limits and units, each declared array as one
+variable), ``sources/variables3.h`` (the FMI 3.0 variables over the FMI 2.0 table, for
+fmi3_layer.c) and ``sources/buildDescription.xml``.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
 from cosim import __version__
 from cosim.fmu.declaration import UNITS, ModelDeclaration, Variable
-from cosim.fmu.generate import LOG_CATEGORIES, c_sources, number_text, units_of
+from cosim.fmu.generate import (
+    _C_TYPE,
+    LOG_CATEGORIES,
+    c_sources,
+    common_attributes,
+    number_text,
+    units_of,
+)
 
 #: FMI 3.0 value references are unique across types: a Real keeps its FMI 2.0 one, an Integer
 #: or a Boolean gets this added (fmu_src/shared/fmi3_layer.c VR3_INTEGER, VR3_BOOLEAN).
@@ -21,13 +30,56 @@ FMI3_TIME = "time"
 FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 
 
+#: The annotation of an array variable that names its elements (the FMI 2.0 scalars),
+#: row-major, separated by spaces: how a master addressing the FMI 2.0 names finds them.
+ELEMENTS_ANNOTATION = "org.cosim.elements"
+
+
 def fmi3_vr(v: Variable) -> int:
-    """The FMI 3.0 value reference of ``v``."""
+    """The FMI 3.0 value reference of ``v`` (of an array's first element: the array's)."""
     return v.vr + FMI3_VR_OFFSET[v.type]
+
+
+@dataclass(frozen=True)
+class Variable3:
+    """One variable of the FMI 3.0 model description: a declared scalar (shape ``()``) or a
+    declared array of scalars (``elements``, row-major)."""
+
+    name: str
+    description: str
+    shape: tuple[int, ...]
+    elements: tuple[Variable, ...]
+
+    @property
+    def first(self) -> Variable:
+        return self.elements[0]
+
+    @property
+    def vr(self) -> int:
+        return fmi3_vr(self.first)
+
+
+def fmi3_variables(decl: ModelDeclaration) -> list[Variable3]:
+    """The FMI 3.0 variables, in declaration order (an array where its first element is)."""
+    by_name = {v.name: v for v in decl.variables}
+    first = {a.elements[0]: a for a in decl.arrays}
+    inside = {n for a in decl.arrays for n in a.elements}
+    out = []
+    for v in decl.variables:
+        if v.name in first:
+            a = first[v.name]
+            out.append(Variable3(a.name, a.description, a.shape,
+                                 tuple(by_name[n] for n in a.elements)))
+        elif v.name not in inside:
+            out.append(Variable3(v.name, v.description, (), (v,)))
+    return out
 
 
 def _check_fmi3(decl: ModelDeclaration) -> None:
     """The declaration's variables fit FMI 3.0's value references and the time variable."""
+    if any(a.name == FMI3_TIME for a in decl.arrays):
+        raise ValueError(f"{decl.name}: array {FMI3_TIME} collides with the FMI 3.0 "
+                         "independent variable")
     for v in decl.variables:
         if v.name == FMI3_TIME or fmi3_vr(v) == FMI3_TIME_VR:
             raise ValueError(f"{decl.name}: {v.name} (vr {v.vr}) collides with the FMI 3.0 "
@@ -74,9 +126,10 @@ def model_description3(decl: ModelDeclaration, guid: str) -> str:
     out.append(f'    <Float64 name="{FMI3_TIME}" valueReference="{FMI3_TIME_VR}"'
                ' description="Simulation time" causality="independent"'
                ' variability="continuous" unit="s"/>')
-    out += [_variable3(v) for v in decl.variables]
+    variables = fmi3_variables(decl)
+    out += [_variable3(v) for v in variables]
     out.append("  </ModelVariables>")
-    out += _model_structure3(decl)
+    out += _model_structure3(decl, variables)
     out.append("</fmiModelDescription>")
     return "\n".join(out) + "\n"
 
@@ -100,22 +153,35 @@ def _header_elements(decl: ModelDeclaration) -> list[str]:
     return out
 
 
-def _variable3(v: Variable) -> str:
-    attrs = [
-        f'name="{v.name}"',
-        f'valueReference="{fmi3_vr(v)}"',
-        f"description={quoteattr(v.description)}",
-        f'causality="{v.causality}"',
-        f'variability="{v.variability}"',
-    ]
-    if v.initial is not None:
-        attrs.append(f'initial="{v.initial}"')
-    if v.unit is not None and v.type == "Real":
-        attrs.append(f'unit="{v.unit}"')
-    for key, x in (("min", v.min), ("max", v.max), ("start", v.start)):
+def _variable3(v3: Variable3) -> str:
+    """A <Float64>, <Int32> or <Boolean> element; an array's with the unit, min and max its
+    elements share (none where they differ: each element keeps its own, fmi3_layer.c checks
+    them), the starts of all, the element names (:data:`ELEMENTS_ANNOTATION`) and its
+    <Dimension>s."""
+    v, elems = v3.first, v3.elements
+    attrs = common_attributes(v, v3.name, v3.vr, v3.description)
+
+    def shared(key: str) -> float | int | bool | str | None:
+        values = {getattr(e, key) for e in elems}
+        return values.pop() if len(values) == 1 else None
+
+    unit = shared("unit")
+    if unit is not None and v.type == "Real":
+        attrs.append(f'unit="{unit}"')
+    for key in ("min", "max"):
+        x = shared(key)
         if x is not None:
-            attrs.append(f'{key}="{_number3(v, x)}"')
-    return f"    <{FMI3_TYPE[v.type]} {' '.join(attrs)}/>"
+            attrs.append(f'{key}="{_number3(v, x)}"')  # type: ignore[arg-type]
+    if v.start is not None:
+        attrs.append(f'start="{" ".join(_number3(e, e.start) for e in elems)}"')  # type: ignore[arg-type]
+    head = f"    <{FMI3_TYPE[v.type]} {' '.join(attrs)}"
+    if not v3.shape:
+        return head + "/>"
+    names = " ".join(e.name for e in elems)
+    inner = [f'      <Annotations><Annotation type="{ELEMENTS_ANNOTATION}">{names}'
+             "</Annotation></Annotations>"]
+    inner += [f'      <Dimension start="{n}"/>' for n in v3.shape]
+    return "\n".join([head + ">", *inner, f"    </{FMI3_TYPE[v.type]}>"])
 
 
 def _number3(v: Variable, x: float | int | bool) -> str:
@@ -125,21 +191,67 @@ def _number3(v: Variable, x: float | int | bool) -> str:
     return number_text(x)
 
 
-def _model_structure3(decl: ModelDeclaration) -> list[str]:
-    """<ModelStructure>: the outputs (with their dependencies, by value reference) and the
-    initial unknowns (the outputs: their initial values depend on parameters and inputs)."""
-    by_name = {v.name: v for v in decl.variables}
+def _model_structure3(decl: ModelDeclaration, variables: list[Variable3]) -> list[str]:
+    """<ModelStructure>: the outputs (with their dependencies, by value reference: an array's
+    once) and the initial unknowns (the outputs: their initial values depend on parameters
+    and inputs)."""
+    vr3 = {e.name: v3.vr for v3 in variables for e in v3.elements}
+    outputs = [v3 for v3 in variables if v3.first.causality == "output"]
     out = ["  <ModelStructure>"]
-    for v in decl.of("output"):
+    for v3 in outputs:
         deps = ""
-        if v.depends is not None:
-            refs = sorted(fmi3_vr(by_name[d]) for d in v.depends)
+        depends = [d for e in v3.elements for d in (e.depends or ())]
+        if any(e.depends is not None for e in v3.elements):
+            refs = sorted({vr3[d] for d in depends})
             deps = f' dependencies="{" ".join(map(str, refs))}"'
-        out.append(f'    <Output valueReference="{fmi3_vr(v)}"{deps}/>')
-    for v in decl.of("output"):
-        out.append(f'    <InitialUnknown valueReference="{fmi3_vr(v)}"/>')
+        out.append(f'    <Output valueReference="{v3.vr}"{deps}/>')
+    for v3 in outputs:
+        out.append(f'    <InitialUnknown valueReference="{v3.vr}"/>')
     out.append("  </ModelStructure>")
     return out
+
+
+def variables3_h(decl: ModelDeclaration) -> str:
+    """sources/variables3.h, included by fmi3_layer.c only: the FMI 3.0 variables that are
+    arrays, over the FMI 2.0 table of variables.c. ``var3_kind(type, vr, &array)`` tells
+    whether the FMI 2.0 value reference vr of that type is an array's (its first element's:
+    1, *array set), another element of an array (-1: not an FMI 3.0 value reference) or a
+    scalar's (0)."""
+    arrays = [v3 for v3 in fmi3_variables(decl) if v3.shape]
+    pool: list[str] = []
+    rows = []
+    for v3 in arrays:
+        rows.append(f'        {{"{v3.name}", {len(v3.elements)}u, VR2S + {len(pool)}}},')
+        pool += [f"{e.vr}u" for e in v3.elements]
+    lines = [f"/* GENERATED by cosim.fmu from {decl.name}/variables.toml -- do not edit. */",
+             "#ifndef COSIM_VARIABLES3_H", "#define COSIM_VARIABLES3_H", "",
+             "/* An FMI 3.0 array: its name, its number of elements and their FMI 2.0 value",
+             " * references, row-major. */",
+             "typedef struct {", "    const char *name;", "    unsigned int size;",
+             "    const unsigned int *vr2;", "} Var3;", "",
+             "static int var3_kind(int type, unsigned int vr, const Var3 **array)", "{",
+             "    (void)vr;"]
+    if arrays:
+        lines.append("    static const unsigned int VR2S[] = {")
+        lines += ["        " + ", ".join(pool[i:i + 12]) + ","
+                  for i in range(0, len(pool), 12)]
+        lines += ["    };", f"    static const Var3 ARRAYS[{len(arrays)}] = {{", *rows,
+                  "    };"]
+    lines.append("    switch (type) {")
+    for t in ("Real", "Integer", "Boolean"):
+        mine = [(k, v3) for k, v3 in enumerate(arrays) if v3.first.type == t]
+        if not mine:
+            continue
+        lines += [f"    case {_C_TYPE[t]}:", "        switch (vr) {"]
+        for k, v3 in mine:
+            lines.append(f"        case {v3.first.vr}u: *array = &ARRAYS[{k}]; return 1;"
+                         f" /* {v3.name} */")
+        others = [f"case {e.vr}u:" for _, v3 in mine for e in v3.elements[1:]]
+        for i in range(0, len(others), 8):
+            lines.append("        " + " ".join(others[i:i + 8]))
+        lines += ["            return -1;", "        default: return 0;", "        }"]
+    lines += ["    default: (void)array; return 0;", "    }", "}", "", "#endif", ""]
+    return "\n".join(lines)
 
 
 def build_description(decl: ModelDeclaration) -> str:

@@ -206,16 +206,19 @@ def model_description(decl: ModelDeclaration, guid: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def _scalar(v: Variable) -> str:
-    attrs = [
-        f'name="{v.name}"',
-        f'valueReference="{v.vr}"',
-        f"description={quoteattr(v.description)}",
-        f'causality="{v.causality}"',
-        f'variability="{v.variability}"',
-    ]
+def common_attributes(v: Variable, name: str, vr: int, description: str) -> list[str]:
+    """The attributes every variable element of a modelDescription.xml starts with (FMI 2.0
+    and 3.0): name, value reference, description, causality, variability, initial."""
+    attrs = [f'name="{name}"', f'valueReference="{vr}"',
+             f"description={quoteattr(description)}", f'causality="{v.causality}"',
+             f'variability="{v.variability}"']
     if v.initial is not None:
         attrs.append(f'initial="{v.initial}"')
+    return attrs
+
+
+def _scalar(v: Variable) -> str:
+    attrs = common_attributes(v, v.name, v.vr, v.description)
     typ = [] if v.unit is None else [f'unit="{v.unit}"']
     if v.min is not None:
         typ.append(f'min="{number_text(v.min)}"')

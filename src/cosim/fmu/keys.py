@@ -56,6 +56,7 @@ def build_key(decl: ModelDeclaration, guid: str, platforms: Iterable[str],
     h.update(decl.canonical().encode())
     if fmi != 2:
         _add_fmi3(h, decl.folder)
+        h.update(decl.canonical_arrays().encode())
     return h.hexdigest()
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from cosim.data.output import OutputError, atomic_write
 from cosim.fmu.declaration import ModelDeclaration, source_files
 from cosim.fmu.documentation import documentation_html
-from cosim.fmu.fmi3 import build_description, model_description3
+from cosim.fmu.fmi3 import build_description, model_description3, variables3_h
 from cosim.fmu.generate import c_sources, cmake_lists, model_description, variables_c, variables_h
 from cosim.fmu.reference import LS_REF, write_reference
 from cosim.fmu.toolchains import TOOLCHAINS, BuildError, binary_folder, compile_binary
@@ -42,6 +42,7 @@ def write_sources(decl: ModelDeclaration, guid: str, dest: Path, fmi: int = 2) -
     generated = {"variables.h": variables_h(decl, guid), "variables.c": variables_c(decl),
                  "CMakeLists.txt": cmake_lists(decl, fmi)}
     if fmi == 3:
+        generated["variables3.h"] = variables3_h(decl)
         generated["buildDescription.xml"] = build_description(decl)
     for name, text in generated.items():
         (dest / name).write_text(text)

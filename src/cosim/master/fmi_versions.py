@@ -10,7 +10,13 @@ steps scalars at fixed communication points: one class a version (:class:`Fmi2`,
 - The stepping loop's three bare functions and their arguments: fmi2SetReal(c, vr, nvr, v) or
   fmi3SetFloat64(c, vr, nvr, v, nValues), fmi2DoStep(c, t, h, noSetFMUStatePriorToCurrentPoint)
   or fmi3DoStep(c, t, h, noSet..., &eventHandlingNeeded, &terminateSimulation, &earlyReturn,
-  &lastSuccessfulTime), fmi2GetReal or fmi3GetFloat64. With scalars only, nValues = nvr.
+  &lastSuccessfulTime), fmi2GetReal or fmi3GetFloat64. The loop's variables are scalars:
+  nValues = nvr.
+- The variables' names: the master addresses every variable by its FMI 2.0 name. An FMI 3.0
+  FMU's array (the observer's gain L) is one variable whose elements are those scalars
+  (``L_11``, ``L_12``, ...): :func:`array_elements` finds them in its model description
+  (the annotation ``org.cosim.elements``), and the parameters set on elements are set as
+  whole arrays, the other elements at their start values.
 
 Everything else (the stepping order, the columns, the result, the errors' form) is the
 master's, the same for both: a system may mix FMI 2.0 and FMI 3.0 instances.
@@ -19,7 +25,11 @@ master's, the same for both: a system may mix FMI 2.0 and FMI 3.0 instances.
 from __future__ import annotations
 
 import ctypes
+import xml.etree.ElementTree as ET
+import zipfile
 from collections import deque
+from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any, ClassVar
 
 from cosim.master.fmu_log import fmi3_logger, fmu_callbacks, release_callbacks
@@ -59,6 +69,9 @@ class Fmi2:
 
     def __init__(self, md: Any, unzipdir: str, instance_name: str, log: deque[str]) -> None:
         self.log = log
+        #: the variables by name, and the FMI 3.0 arrays' elements by their FMI 2.0 names
+        self.vars = {v.name: v for v in md.modelVariables}
+        self.elements = array_elements(md, unzipdir)
         self._log_id = 0
         self._start: float = 0.0
         self._stop: float | None = None
@@ -69,6 +82,14 @@ class Fmi2:
         self.set_real, self.get_real, self.set_integer, self.set_boolean = (
             getattr(self.fmu, self.FMPY[k])
             for k in ("set_real", "get_real", "set_integer", "set_boolean"))
+
+    def parameter_sets(self, values: Mapping[str, Any],
+                       convert: Callable[[str | None, Any, str], Any]
+                       ) -> list[tuple[Any, list[Any], str]]:
+        """:func:`parameter_sets` of this FMU, ``convert(kind, value, name)`` (kind: "real",
+        "integer", "boolean", None) making each value the type its variable takes."""
+        return parameter_sets(self.vars, self.elements, values,
+                              lambda v, x, n: convert(self.KINDS.get(v.type), x, n))
 
     def name(self, role: str) -> str:
         """The FMI function of ``role`` ("do_step" -> "fmi2DoStep")."""
@@ -144,6 +165,78 @@ class Fmi3(Fmi2):
 
     def release(self) -> None:
         pass  # the logger is fmpy's, freed with the instance
+
+
+#: The annotation naming an FMI 3.0 array's elements (cosim.fmu.fmi3.ELEMENTS_ANNOTATION).
+ELEMENTS_ANNOTATION = "org.cosim.elements"
+
+
+def array_elements(md: Any, source: str | Path) -> dict[str, tuple[Any, int]]:
+    """{element name: (array variable, row-major index)} of an FMU's arrays: its FMI 3.0
+    variables with dimensions whose annotation names their elements; empty for FMI 2.0.
+    ``source`` is the FMU file or the folder it is extracted in (raises ValueError when an
+    array's annotation does not match its shape, OSError or ET.ParseError when the model
+    description cannot be read)."""
+    if md.fmiVersion != "3.0":
+        return {}
+    arrays = {v.name: v for v in md.modelVariables if v.shape}
+    if not arrays:
+        return {}
+    if Path(source).is_dir():
+        root = ET.parse(Path(source) / "modelDescription.xml").getroot()
+    else:
+        with zipfile.ZipFile(source) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    out: dict[str, tuple[Any, int]] = {}
+    for el in root.iter():
+        v = arrays.get(el.get("name", ""))
+        if v is None or el.find("Dimension") is None:
+            continue
+        names = [a.text or "" for a in el.iter("Annotation")
+                 if a.get("type") == ELEMENTS_ANNOTATION]
+        if not names:
+            continue
+        elements = names[0].split()
+        size = 1
+        for n in v.shape:
+            size *= n
+        if len(elements) != size:
+            raise ValueError(f"array {v.name}: {len(elements)} element names for "
+                             f"{size} elements")
+        out.update((e, (v, k)) for k, e in enumerate(elements))
+    return out
+
+
+def array_start(v: Any) -> list[float | int | bool]:
+    """The start values of an FMI 3.0 array variable (Float64, Int32 or Boolean), row-major."""
+    words = str(v.start if v.start is not None else "").split()
+    if v.type == "Boolean":
+        return [w.lower() in ("true", "1") for w in words]
+    return [int(w) for w in words] if v.type.startswith("Int") else [float(w) for w in words]
+
+
+def parameter_sets(variables: Mapping[str, Any], elements: Mapping[str, tuple[Any, int]],
+                   values: Mapping[str, Any], convert: Callable[[Any, Any, str], Any]
+                   ) -> list[tuple[Any, list[Any], str]]:
+    """How to set parameter (or input start) ``values`` given by FMI 2.0 name: [(variable,
+    its values, its name)], each value converted by ``convert(variable, value, name given)``.
+    The elements of an FMI 3.0 array (``elements``, :func:`array_elements`) are set with the
+    array, once, where its first element given is: all its values, the others at their start
+    values (as an instance holds them before initialization, after an instantiation or a
+    reset)."""
+    out: list[tuple[Any, list[Any], str]] = []
+    arrays: dict[str, tuple[Any, list[Any], str]] = {}
+    for name, value in values.items():
+        if name not in elements:
+            v = variables[name]
+            out.append((v, [convert(v, value, name)], name))
+            continue
+        array, k = elements[name]
+        if array.name not in arrays:
+            arrays[array.name] = (array, array_start(array), array.name)
+            out.append(arrays[array.name])
+        arrays[array.name][1][k] = convert(array, value, name)
+    return out
 
 
 #: The FMI versions the master runs, by the model description's fmiVersion.

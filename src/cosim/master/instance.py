@@ -38,9 +38,15 @@ class Instance:
         md, unzipdir = _extracted(self.path, comp.name)
         self.md = md
         self.vars = {v.name: v for v in md.modelVariables}
-        self.base_parameters = dict(comp.parameters)
-        self.override({})
         self.binding: Fmi2 = _binding(md, unzipdir, comp.name, self.log, self.path)
+        #: the elements of the FMU's FMI 3.0 arrays by their FMI 2.0 names: (array, index)
+        self.elements = self.binding.elements
+        self.base_parameters = dict(comp.parameters)
+        try:
+            self.override({})
+        except SystemDefinitionError:
+            self.binding.fmu.freeLibrary()
+            raise
         self.version = self.binding.VERSION
         self._fmu = self.binding.fmu
         self.state = "loaded"
@@ -69,6 +75,13 @@ class Instance:
             _untyped(self.functions[role]) for role in LOOP_FUNCTIONS)
 
     def variable(self, name: str, causalities: tuple[str, ...], what: str) -> Any:
+        if name in self.elements:
+            array = self.elements[name][0]
+            raise SystemDefinitionError(
+                f"{self.name}.{name} is an element of the array {array.name} of "
+                f"{self.path.name} (FMI 3.0), a {array.causality}: only scalar inputs and "
+                f"outputs can be connected or recorded ({what})"
+            )
         v = self.vars.get(name)
         if v is None:
             raise SystemDefinitionError(
@@ -116,7 +129,7 @@ class Instance:
         """Parameter values of the next run: the component's, updated with ``values``."""
         params = {**self.base_parameters, **values}
         for pname in params:
-            v = self.vars.get(pname)
+            v = self.elements[pname][0] if pname in self.elements else self.vars.get(pname)
             if v is None or v.causality not in ("parameter", "input"):
                 raise SystemDefinitionError(
                     f"instance {self.name} ({self.path.name}) has no parameter {pname!r}"
@@ -124,27 +137,25 @@ class Instance:
         self.parameters = params
 
     def setup(self, start: float, stop: float) -> None:
+        """The experiment and the parameters, then Initialization Mode. A parameter that is
+        an element of an FMI 3.0 array is set with its array: every element given, the others
+        at their start values (the instance has just been instantiated or reset)."""
         b = self.binding
         self.call("setup", b.setup, start, stop, t=start)
-        for name, value in self.parameters.items():
-            self._set_start(name, value, start)
+        for v, values, name in b.parameter_sets(
+                self.parameters, lambda kind, x, n: _value(kind, x, f"{self.name}.{n}")):
+            self._set_start(v, values, f"{self.name}.{name}", start)
         self.call("enter_init", b.enter_init, t=start)
         self.state = "initialising"
 
-    def _set_start(self, name: str, value: float | int | bool, t: float) -> None:
-        v = self.vars[name]
+    def _set_start(self, v: Any, values: list[Any], what: str, t: float) -> None:
+        """Set variable ``v`` (an array: all its elements, row-major) to ``values``."""
         b = self.binding
         kind = b.KINDS.get(v.type)
-        what = f"{self.name}.{name}"
-        if kind == "real":
-            self.call("set_real", b.set_real, [v.valueReference], [fmi_real(value, what)], t=t)
-        elif kind == "integer":
-            self.call("set_integer", b.set_integer, [v.valueReference],
-                      [fmi_integer(value, what)], t=t)
-        elif kind == "boolean":
-            self.call("set_boolean", b.set_boolean, [v.valueReference], [bool(value)], t=t)
-        else:
+        if kind not in ("real", "integer", "boolean"):
             raise SystemDefinitionError(f"{what}: cannot set a {v.type} parameter")
+        self.call(f"set_{kind}", getattr(b, f"set_{kind}"), [v.valueReference],
+                  [_value(kind, x, what) for x in values], t=t)
 
     def get_reals(self, vrs: list[int], t: float) -> list[float]:
         """The values of Real (Float64) variables ``vrs`` through fmpy, outside the loop."""
@@ -190,10 +201,17 @@ class Instance:
         self.state = "freed"
 
 
+def _value(kind: str | None, x: Any, what: str) -> float | int | bool:
+    """A parameter value of ``kind`` ("real", "integer", "boolean"), checked."""
+    if kind == "real":
+        return fmi_real(x, what)
+    return fmi_integer(x, what) if kind == "integer" else bool(x)
+
+
 def _binding(md: Any, unzipdir: str, name: str, log: deque[str], path: Path) -> Fmi2:
     try:
         return binding(md, unzipdir, name, log)
-    except ValueError as exc:  # a version the master does not run
+    except ValueError as exc:  # a version the master does not run, a bad array annotation
         raise SystemDefinitionError(f"instance {name}: {path.name} is {exc}") from None
     except Exception as exc:  # fmpy: no binary for this platform, a missing function
         raise SystemDefinitionError(f"instance {name}: cannot load {path.name}: {exc}") from None

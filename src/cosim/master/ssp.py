@@ -39,6 +39,7 @@ from fmpy import read_model_description
 from cosim import __version__
 from cosim.data.output import atomic_write
 from cosim.errors import CosimUserError
+from cosim.master.fmi_versions import array_elements
 from cosim.master.system import Component, System
 
 NS = {
@@ -148,6 +149,12 @@ def _fmu_info(comp: Component) -> dict[str, Any]:
     if md.coSimulation is None:
         raise SspExportError(f"instance {comp.name}: {comp.path} is not a co-simulation FMU")
     types = {v.name: v.type for v in md.modelVariables}
+    # SSP 1.0 values are scalars: an FMI 3.0 array's elements keep their FMI 2.0 names
+    try:
+        elements = array_elements(md, comp.path)
+    except (OSError, ValueError, ET.ParseError, zipfile.BadZipFile) as exc:
+        raise SspExportError(f"instance {comp.name}: cannot read FMU {comp.path}: {exc}") from None
+    types.update((name, array.type) for name, (array, _) in elements.items())
     return {"source": f"resources/{md.coSimulation.modelIdentifier}.fmu", "types": types}
 
 
