@@ -564,3 +564,35 @@ def test_the_master_sets_array_elements_given_by_fmi2_name_as_whole_arrays(
             inst.override({"L_61": 1.0})
     finally:
         inst.free()
+
+
+@pytest.mark.parametrize(("array", "message"), [
+    ('name = "m_s"\nelements = "m_s_{c}"\nrepeat = { c = ["fl", "xx"] }\ndescription = "d"',
+     r"array #1 \('m_s'\): element m_s_xx is not a declared variable"),
+    ('name = "mix"\nelements = "{n}"\nrepeat = { n = ["m_s_fl", "noise_seed"] }\n'
+     'description = "d"', r"element noise_seed is a fixed Integer parameter, m_s_fl a fixed "
+     r"Real parameter: the elements of an array are alike"),
+    ('name = "k_s"\nelements = "m_s_{c}"\nrepeat = { c = ["fl", "fr"] }\ndescription = "d"',
+     r"array k_s: the name is taken"),
+    ('name = "m"\nelements = "m_s_{c}"\nrepeat = { c = ["fl"] }\ndescription = "d"\n'
+     'unit = "kg"', r"an array has exactly the keys"),
+    ('name = "m"\nelements = "m_s"\nrepeat = { c = ["fl"] }\ndescription = "d"',
+     r"elements must be a name holding \{c\}"),
+])
+def test_bad_array_declarations_are_refused_naming_the_array(tmp_path: Path, array: str,
+                                                            message: str) -> None:
+    from cosim.fmu.declaration import FMU_SRC, DeclarationError, load_declaration
+
+    src = (FMU_SRC / "fullcar" / "variables.toml").read_text()
+    src = src[:src.index("[[array]]")]  # the declared arrays off, one bad one on
+    bad = tmp_path / "fullcar"
+    bad.mkdir()
+    (bad / "variables.toml").write_text(src + "[[array]]\n" + array + "\n")
+    with pytest.raises(DeclarationError, match=message):
+        load_declaration(bad)
+    taken = src + ('[[array]]\nname = "a"\nelements = "m_s_{c}"\nrepeat = { c = ["fl"] }\n'
+                   'description = "d"\n[[array]]\nname = "b"\nelements = "m_s_{c}"\n'
+                   'repeat = { c = ["fl", "fr"] }\ndescription = "d"\n')
+    (bad / "variables.toml").write_text(taken)
+    with pytest.raises(DeclarationError, match="element m_s_fl is already in array a"):
+        load_declaration(bad)
