@@ -92,6 +92,8 @@ typedef struct {
     Vr array_vr;                 /* FMI 3.0: one Float64 array parameter (n_array values) */
     double array_value[MAX_PORTS];
     size_t n_array;
+    size_t in_size[MAX_PORTS], out_size[MAX_PORTS]; /* values per reference (arrays) */
+    size_t n_in_values, n_out_values;
 } Case;
 
 static int fail(const char *what, const char *where)
@@ -163,13 +165,31 @@ static int set_reals(Fmu *fmu, const Vr *vr, size_t n, const double *v)
 {
     return fmu->SetReal(fmu->c, vr, n, v NVALUES(n));
 }
+#ifdef HOST_FMI3
+/* n references of nv values in all (FMI 3.0 arrays take as many as their elements) */
+static int set_values(Fmu *fmu, const Vr *vr, size_t n, const double *v, size_t nv)
+{
+    return fmu->SetReal(fmu->c, vr, n, v, nv);
+}
+static int get_values(Fmu *fmu, const Vr *vr, size_t n, double *v, size_t nv)
+{
+    return fmu->GetReal(fmu->c, vr, n, v, nv);
+}
+#else
+static int set_values(Fmu *fmu, const Vr *vr, size_t n, const double *v, size_t nv)
+{
+    (void)nv;
+    return fmu->SetReal(fmu->c, vr, n, v);
+}
+static int get_values(Fmu *fmu, const Vr *vr, size_t n, double *v, size_t nv)
+{
+    (void)nv;
+    return fmu->GetReal(fmu->c, vr, n, v);
+}
+#endif
 static int set_ints(Fmu *fmu, const Vr *vr, size_t n, const int *v)
 {
     return fmu->SetInteger(fmu->c, vr, n, v NVALUES(n));
-}
-static int get_reals(Fmu *fmu, const Vr *vr, size_t n, double *v)
-{
-    return fmu->GetReal(fmu->c, vr, n, v NVALUES(n));
 }
 
 static int load(Fmu *fmu, const char *path, const char *guid)
@@ -190,14 +210,17 @@ static void unload(Fmu *fmu)
     fmu->lib = NULL;
 }
 
+/* Each input's triangle signal; an array's elements each its own phase. */
 static void inputs(const Case *cs, double t, double *v)
 {
-    size_t k;
+    size_t k, e, at = 0;
     double x;
     for (k = 0; k < cs->n_in; k++) {
-        x = cs->in_freq[k] * t + 0.25 * (double)k;
-        x -= floor(x);
-        v[k] = cs->in_offset[k] + cs->in_amp[k] * (4.0 * fabs(x - 0.5) - 1.0);
+        for (e = 0; e < cs->in_size[k]; e++, at++) {
+            x = cs->in_freq[k] * t + 0.25 * (double)at;
+            x -= floor(x);
+            v[at] = cs->in_offset[k] + cs->in_amp[k] * (4.0 * fabs(x - 0.5) - 1.0);
+        }
     }
 }
 
@@ -217,15 +240,15 @@ static int run(Fmu *fmu, const Case *cs, long steps, double h)
 #endif
     CHECK(enter_init(fmu), FMI "EnterInitializationMode");
     inputs(cs, 0.0, vin);
-    CHECK(set_reals(fmu, cs->in_vr, cs->n_in, vin), FMI "SetReal");
+    CHECK(set_values(fmu, cs->in_vr, cs->n_in, vin, cs->n_in_values), FMI "SetReal");
     CHECK(fmu->ExitInitializationMode(fmu->c), FMI "ExitInitializationMode");
     for (step = 0; step < steps; step++) {
         inputs(cs, t, vin);
-        CHECK(set_reals(fmu, cs->in_vr, cs->n_in, vin), FMI "SetReal");
+        CHECK(set_values(fmu, cs->in_vr, cs->n_in, vin, cs->n_in_values), FMI "SetReal");
         CHECK(do_step(fmu, t, h), FMI "DoStep");
         t = (double)(step + 1) * h;
-        CHECK(get_reals(fmu, cs->out_vr, cs->n_out, vout), FMI "GetReal");
-        for (k = 0; k < cs->n_out; k++) printf(k ? " %.17g" : "%.17g", vout[k]);
+        CHECK(get_values(fmu, cs->out_vr, cs->n_out, vout, cs->n_out_values), FMI "GetReal");
+        for (k = 0; k < cs->n_out_values; k++) printf(k ? " %.17g" : "%.17g", vout[k]);
         printf("\n");
     }
     CHECK(fmu->Reset(fmu->c), FMI "Reset");
@@ -237,7 +260,8 @@ int main(int argc, char **argv)
     Fmu fmu;
     Case cs;
     char line[4096], a[2048], b[2048];
-    double x, y, z;
+    double x, y, z, w;
+    int n;
     long steps;
     FILE *plan;
     int status = 0;
@@ -257,10 +281,15 @@ int main(int argc, char **argv)
         } else if (cs.n_int < MAX_PORTS && sscanf(line, "int %lf %lf", &x, &y) == 2) {
             cs.int_vr[cs.n_int] = (Vr)x;
             cs.int_value[cs.n_int++] = (int)y;
-        } else if (cs.n_in < MAX_PORTS && sscanf(line, "in %lf %lf %lf %lf", &x, &y, &z,
-                                                  &cs.in_freq[cs.n_in]) == 4) {
+        } else if (cs.n_in < MAX_PORTS && (n = sscanf(line, "in %lf %lf %lf %lf %lf", &x,
+                                                       &y, &z, &cs.in_freq[cs.n_in], &w)) >= 4) {
+            /* in VR OFFSET AMPLITUDE FREQUENCY [ELEMENTS] */
+            size_t size = n == 5 && w >= 1.0 ? (size_t)w : 1u;
+            if (cs.n_in_values + size > MAX_PORTS) return fail("too many input values:", line);
             cs.in_vr[cs.n_in] = (Vr)x;
             cs.in_offset[cs.n_in] = y;
+            cs.in_size[cs.n_in] = size;
+            cs.n_in_values += size;
             cs.in_amp[cs.n_in++] = z;
         } else if (strncmp(line, "array ", 6) == 0 && cs.n_array == 0) {
             /* array VR V1 V2 ...: the values of an FMI 3.0 array, row-major */
@@ -271,7 +300,12 @@ int main(int argc, char **argv)
                 if (end == p) break;
                 cs.array_value[cs.n_array++] = x;
             }
-        } else if (cs.n_out < MAX_PORTS && sscanf(line, "out %lf", &x) == 1) {
+        } else if (cs.n_out < MAX_PORTS && (n = sscanf(line, "out %lf %lf", &x, &w)) >= 1) {
+            /* out VR [ELEMENTS] */
+            size_t size = n == 2 && w >= 1.0 ? (size_t)w : 1u;
+            if (cs.n_out_values + size > MAX_PORTS) return fail("too many output values:", line);
+            cs.out_size[cs.n_out] = size;
+            cs.n_out_values += size;
             cs.out_vr[cs.n_out++] = (Vr)x;
         } else if (sscanf(line, "run %ld %lf", &steps, &x) == 2) {
             if (!fmu.c) status = fail("run before", "fmu");

@@ -77,7 +77,8 @@ def test_same_variables_guid_and_value_references(fmus: dict[str, Path],
             assert w.valueReference == v.valueReference + FMI3_VR_OFFSET[v.type]
             assert (w.start, w.min, w.max) == (v.start, v.min, v.max), v.name
             continue
-        assert array_start(w)[k] == v._python_type(v.start), v.name
+        if v.start is not None:  # outputs have none
+            assert array_start(w)[k] == v._python_type(v.start), v.name
         if k == 0:
             assert w.valueReference == v.valueReference + FMI3_VR_OFFSET[v.type]
 
@@ -88,9 +89,24 @@ def test_outputs_bit_identical_to_fmi2(fmus: dict[str, Path], fmus3: dict[str, P
     """The declaration's reference run (its stimuli, its step) through fmpy on both."""
     r2 = run_reference(decls[model], fmus[model])
     r3 = run_reference(decls[model], fmus3[model])
-    assert r2.dtype.names == r3.dtype.names and len(r2) == len(r3) > 10
+    assert len(r2) == len(r3) > 10
+    columns = _fmi3_columns(decls[model])
+    assert [c for c, _ in columns.values()] == \
+        [n for n in r3.dtype.names for _ in range(max(1, r3[n][0].size))]
     for name in r2.dtype.names:
-        assert r2[name].tobytes() == r3[name].tobytes(), name
+        column, k = columns[name]
+        got = r3[column] if k is None else r3[column][:, k]
+        assert r2[name].tobytes() == np.ascontiguousarray(got).tobytes(), name
+
+
+def _fmi3_columns(decl: ModelDeclaration) -> dict[str, tuple[str, int | None]]:
+    """{FMI 2.0 output column: (FMI 3.0 column, element index or None)} of a reference run."""
+    out: dict[str, tuple[str, int | None]] = {"time": ("time", None)}
+    for v3 in fmi3_variables(decl):
+        if v3.first.causality == "output":
+            out.update((e.name, (v3.name, k if v3.shape else None))
+                       for k, e in enumerate(v3.elements))
+    return out
 
 
 def _ref_csv(fmu: Path) -> bytes:
@@ -101,8 +117,28 @@ def _ref_csv(fmu: Path) -> bytes:
 
 @pytest.mark.parametrize("model", ALL)
 def test_shipped_reference_results_are_the_fmi2_ones(fmus: dict[str, Path],
-                                                     fmus3: dict[str, Path], model: str) -> None:
-    assert _ref_csv(fmus3[model]) == _ref_csv(fmus[model])
+                                                     fmus3: dict[str, Path],
+                                                     decls: dict[str, ModelDeclaration],
+                                                     model: str) -> None:
+    """The same CSV where every output is a scalar; an array output is one column of its
+    elements, which fmpy's write_csv writes with 16 digits."""
+    if not any(a.elements[0] in {v.name for v in decls[model].of("output")}
+               for a in decls[model].arrays):
+        assert _ref_csv(fmus3[model]) == _ref_csv(fmus[model])
+        return
+    rows2 = [line.split(",") for line in _ref_csv(fmus[model]).decode().splitlines()]
+    rows3 = [line.split(",") for line in _ref_csv(fmus3[model]).decode().splitlines()]
+    head2, head3 = [h.strip('"') for h in rows2[0]], [h.strip('"') for h in rows3[0]]
+    columns = _fmi3_columns(decls[model])
+    assert len(rows2) == len(rows3)
+    for r2, r3 in zip(rows2[1:], rows3[1:], strict=True):
+        for name, text in zip(head2, r2, strict=True):
+            column, k = columns[name]
+            cell = r3[head3.index(column)]
+            if k is None:
+                assert cell == text, name
+            else:
+                assert float(cell.split()[k]) == pytest.approx(float(text), rel=1e-15, abs=0)
 
 
 # ---------------------------------------------------------------- a host for raw calls
@@ -142,19 +178,22 @@ class Host3(_Host):
             self.s.exitInitializationMode()
 
     def outputs(self) -> list[float]:
-        return self.s.getFloat64([v.valueReference for v in self.md.modelVariables
-                                  if v.causality == "output"])
+        outs = [v for v in self.md.modelVariables if v.causality == "output"]
+        return self.s.getFloat64([v.valueReference for v in outs],
+                                 sum(math.prod(v.shape or ()) for v in outs))
 
     def drive(self, k: int) -> None:
-        """Every Real input at a value of step k inside its limits (a varying signal)."""
+        """Every Real input (an array: each element) at a value of step k inside its limits
+        (a varying signal)."""
         ins = [v for v in self.md.modelVariables
                if v.causality == "input" and v.type == "Float64"]
         vals = []
-        for j, v in enumerate(ins):
+        for v in ins:
             lo = float(v.min) if v.min is not None else -1.0
             hi = float(v.max) if v.max is not None else 1.0
             lo, hi = max(lo, -1.0), min(hi, 1.0)
-            vals.append((lo + hi) / 2 + 0.4 * (hi - lo) * np.sin(0.3 * k + j))
+            for _ in range(math.prod(v.shape or ())):
+                vals.append((lo + hi) / 2 + 0.4 * (hi - lo) * np.sin(0.3 * k + len(vals)))
         if ins:
             self.s.setFloat64([v.valueReference for v in ins], vals)
 
@@ -434,8 +473,9 @@ def test_fmi3_is_cached_apart_from_fmi2(fmus: dict[str, Path], fmus3: dict[str, 
 ARRAYS = {
     "observer": {"L": (5, 2), "L_bias": (6, 2), "schedule_u": (9,), "L_schedule": (8, 5, 2),
                  "L_bank": (3, 9, 5, 2), "bank_schedule_points": (3,)},
-    "carobserver": {"K": (43, 15), "m_s": (4,), "acc_s_fitted": (4,)},
-    "fullcar": {"m_s": (4,), "m_us": (4,)},
+    "carobserver": {"K": (43, 15), "m_s": (4,), "acc_s_fitted": (4,), "F_D_hat": (4,)},
+    "fullcar": {"m_s": (4,), "m_us": (4,), "z_r": (4,), "u": (4,), "F_D": (4,),
+                "u_eff": (4,)},
 }
 
 
@@ -450,7 +490,9 @@ def test_arrays_are_one_variable_with_their_dimensions(fmus3: dict[str, Path],
         assert tuple(int(d.get("start")) for d in el.findall("Dimension")) == shape
         (note,) = el.iter("Annotation")
         elements = note.text.split()
-        assert len(elements) == math.prod(shape) == len(el.get("start").split())
+        assert len(elements) == math.prod(shape)
+        if el.get("causality") != "output":  # outputs have no start
+            assert len(el.get("start").split()) == len(elements)
         first = decls[model].variable(elements[0])
         assert int(el.get("valueReference")) == first.vr + FMI3_VR_OFFSET[first.type]
         assert not set(elements) & set(found)  # no scalar aliases
@@ -540,7 +582,7 @@ def test_a_gain_array_set_from_fmpy_is_the_fmi2_scalars(fmus: dict[str, Path],
 def test_the_master_sets_array_elements_given_by_fmi2_name_as_whole_arrays(
         fmus3: dict[str, Path]) -> None:
     """cosim.master names variables as FMI 2.0 does: elements given as parameters are set with
-    their array, the others at their starts; an element cannot be connected or recorded."""
+    their array, the others at their starts; an element is connected as its array allows."""
     from cosim.master.fmi_versions import parameter_sets
     from cosim.master.instance import Instance
     from cosim.master.system import Component, SystemDefinitionError
@@ -558,7 +600,7 @@ def test_the_master_sets_array_elements_given_by_fmi2_name_as_whole_arrays(
         array, k = inst.elements["L_22"]
         assert (array.name, k) == ("L", 3)
         with pytest.raises(SystemDefinitionError, match=r"obs\.L_11 is an element of the array "
-                           r"L of HinfObserver\.fmu \(FMI 3\.0\), a parameter"):
+                           r"L, a parameter, not a input \(connection\)"):
             inst.variable("L_11", ("input",), "connection")
         with pytest.raises(SystemDefinitionError, match="has no parameter 'L_61'"):
             inst.override({"L_61": 1.0})

@@ -16,6 +16,7 @@ the test. Elsewhere the tests skip, naming the Debian package to install.
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -132,11 +133,13 @@ def _plan(fmus: dict[str, Path], libs: dict[str, Path], dest: Path, windows: boo
                     continue
                 lines.append(f"{'int' if v.type in ('Integer', 'Int32') else 'real'} "
                              f"{v.valueReference} {values[0]!r}")
-            for v in md.modelVariables:
+            for v in md.modelVariables:  # an FMI 3.0 array: all its elements
                 if v.causality == "input":
                     off, amp, f = INPUTS[v.unit or "1"]
-                    lines.append(f"in {v.valueReference} {off!r} {amp!r} {f!r}")
-            lines += [f"out {v.valueReference}" for v in md.modelVariables
+                    lines.append(f"in {v.valueReference} {off!r} {amp!r} {f!r} "
+                                 f"{math.prod(v.shape or ())}")
+            lines += [f"out {v.valueReference} {math.prod(v.shape or ())}"
+                      for v in md.modelVariables
                       if v.causality == "output" and v.type in ("Real", "Float64")]
             lines.append(f"run {STEPS} {STEP!r}")
     plan = dest / ("plan-win64.txt" if windows else "plan-linux64.txt")

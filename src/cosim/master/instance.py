@@ -11,7 +11,7 @@ import math
 import shutil
 import tempfile
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,9 @@ from cosim.master.fmu_log import STATUS
 from cosim.master.system import Component, CosimError, SystemDefinitionError, fmi_integer, fmi_real
 
 _LOG_LINES = 20  # last FMU log lines kept per instance for error reports
+#: The value references the master gives the elements of FMI 3.0 arrays it connects or
+#: records (Instance.vr): above every FMI 3.0 value reference of the package's FMUs.
+VIRTUAL = 0xF000_0000
 
 
 class Instance:
@@ -41,6 +44,8 @@ class Instance:
         self.binding: Fmi2 = _binding(md, unzipdir, comp.name, self.log, self.path)
         #: the elements of the FMU's FMI 3.0 arrays by their FMI 2.0 names: (array, index)
         self.elements = self.binding.elements
+        self._virtual_of: dict[str, int] = {}  # element name -> its vr (vr())
+        self._virtual: dict[int, tuple[Any, int]] = {}  # that vr -> (array, index)
         self.base_parameters = dict(comp.parameters)
         try:
             self.override({})
@@ -74,14 +79,48 @@ class Instance:
         self.set_real, self.do_step, self.get_real = (
             _untyped(self.functions[role]) for role in LOOP_FUNCTIONS)
 
+    def vr(self, name: str) -> int:
+        """The value reference the master uses for variable ``name``: its own, or for an
+        element of an FMI 3.0 array one of :data:`VIRTUAL` and up, which :meth:`request`
+        turns into the array's (and never reaches the FMU)."""
+        if name not in self.elements:
+            return int(self.vars[name].valueReference)
+        if name not in self._virtual_of:
+            vr = VIRTUAL + len(self._virtual_of)
+            self._virtual_of[name] = vr
+            self._virtual[vr] = self.elements[name]
+        return self._virtual_of[name]
+
+    def request(self, vrs: Sequence[int]) -> tuple[tuple[int, ...], int, tuple[int, ...]] | None:
+        """The FMI 3.0 request of the scalars ``vrs`` (:meth:`vr`) when elements of arrays are
+        among them: (value references, each array's once, in order of first use; their
+        number of values; the position of each scalar among those values). None when every
+        one is a variable of its own."""
+        if not any(vr in self._virtual for vr in vrs):
+            return None
+        refs: list[int] = []
+        at: dict[int, int] = {}
+        pos = []
+        total = 0
+        for vr in vrs:
+            array, k = self._virtual.get(vr, (None, 0))
+            ref, size = (vr, 1) if array is None else (array.valueReference,
+                                                     math.prod(array.shape))
+            if ref not in at:
+                at[ref] = total
+                refs.append(ref)
+                total += size
+            pos.append(at[ref] + k)
+        return tuple(refs), total, tuple(pos)
+
     def variable(self, name: str, causalities: tuple[str, ...], what: str) -> Any:
-        if name in self.elements:
+        if name in self.elements:  # an element of an FMI 3.0 array: as the array is
             array = self.elements[name][0]
-            raise SystemDefinitionError(
-                f"{self.name}.{name} is an element of the array {array.name} of "
-                f"{self.path.name} (FMI 3.0), a {array.causality}: only scalar inputs and "
-                f"outputs can be connected or recorded ({what})"
-            )
+            if array.causality not in causalities:
+                raise SystemDefinitionError(
+                    f"{self.name}.{name} is an element of the array {array.name}, a "
+                    f"{array.causality}, not a {' or '.join(causalities)} ({what})")
+            return array
         v = self.vars.get(name)
         if v is None:
             raise SystemDefinitionError(
@@ -158,16 +197,38 @@ class Instance:
                   [_value(kind, x, what) for x in values], t=t)
 
     def get_reals(self, vrs: list[int], t: float) -> list[float]:
-        """The values of Real (Float64) variables ``vrs`` through fmpy, outside the loop."""
-        return self.call("get_real", self.binding.get_real, vrs, t=t)
+        """The values of Real (Float64) variables ``vrs`` (:meth:`vr`) through fmpy, outside
+        the loop (the elements of an FMI 3.0 array: from the whole array)."""
+        req = self.request(vrs)
+        if req is None:
+            return self.call("get_real", self.binding.get_real, vrs, t=t)
+        refs, n, pos = req
+        values = self.call("get_real", self.binding.get_real, list(refs), n, t=t)
+        return [values[p] for p in pos]
+
+    def get_reals_as_is(self, refs: Sequence[int], n: int, t: float = math.nan) -> list[float]:
+        """The n values of the FMU's own Real (Float64) references ``refs`` (arrays whole)."""
+        return self.call("get_real", self.binding.get_real, list(refs), n, t=t)
 
     def set_reals(self, vrs: list[int], values: list[float], t: float) -> None:
-        """Set Real (Float64) variables ``vrs`` through fmpy, outside the loop."""
-        self.call("set_real", self.binding.set_real, vrs, values, t=t)
+        """Set Real (Float64) variables ``vrs`` (:meth:`vr`) through fmpy, outside the loop
+        (the elements of an FMI 3.0 array: with the whole array, the others as they are)."""
+        req = self.request(vrs)
+        if req is None:
+            self.call("set_real", self.binding.set_real, vrs, values, t=t)
+            return
+        refs, n, pos = req
+        full = self.call("get_real", self.binding.get_real, list(refs), n, t=t)
+        for p, x in zip(pos, values, strict=True):
+            full[p] = x
+        self.call("set_real", self.binding.set_real, list(refs), full, t=t)
 
     def get_into(self, vrs: Any, n: int, address: int, t: float) -> None:
         """The bare get of n Real (Float64) variables (a c_uint array) into the doubles at
         ``address``, outside the loop."""
+        if self.request(list(vrs)[:n]) is not None:
+            (ctypes.c_double * n).from_address(address)[:] = self.get_reals(list(vrs)[:n], t)
+            return
         count = (ctypes.c_size_t(n),) * (2 if self.binding.COUNT_TWICE else 1)
         self.check(self.binding.name("get_real"), self.get_real(
             self.component, vrs, count[0], ctypes.c_void_p(address), *count[1:]), t)

@@ -55,12 +55,33 @@ class InstanceRecord(ctypes.Structure):
     ]
 
 
+class Fmi3Map(ctypes.Structure):
+    """``cosim_fmi3_map`` of steploop.c: a record's values as elements of FMI 3.0 arrays."""
+
+    _fields_ = [("n3", ctypes.c_size_t), ("nv", ctypes.c_size_t), ("vr3", ctypes.c_void_p),
+                ("pos", ctypes.c_void_p), ("buf", ctypes.c_void_p)]
+
+
 class Fmi3Context(ctypes.Structure):
     """``cosim_fmi3`` of steploop.c: an fmi3Instance and its three fmi3 functions, the
-    ``component`` of a record whose functions are the loop's FMI 3.0 trampolines."""
+    ``component`` of a record whose functions are the loop's FMI 3.0 trampolines, and the
+    maps of its inputs and outputs that are elements of arrays."""
 
     _fields_ = [("instance", ctypes.c_void_p), ("set_float64", ctypes.c_void_p),
-                ("do_step", ctypes.c_void_p), ("get_float64", ctypes.c_void_p)]
+                ("do_step", ctypes.c_void_p), ("get_float64", ctypes.c_void_p),
+                ("set_map", Fmi3Map), ("get_map", Fmi3Map)]
+
+
+@dataclass(frozen=True)
+class ArrayMap:
+    """A record's inputs or outputs as elements of FMI 3.0 arrays: the arrays' value
+    references, their number of values, the position of each of the record's values among
+    them, and the staging values to start from (the elements not connected keep theirs)."""
+
+    vr3: tuple[int, ...]
+    n_values: int
+    pos: tuple[int, ...]
+    start: tuple[float, ...]
 
 
 class Outcome(ctypes.Structure):
@@ -85,6 +106,9 @@ class InstancePlan:
     #: 2: component and functions are fmi2's, called directly; 3: an fmi3Instance and
     #: fmi3SetFloat64, fmi3DoStep and fmi3GetFloat64, called through steploop.c's trampolines
     version: int = 2
+    #: FMI 3.0: the inputs, the outputs as elements of arrays (None: each a variable)
+    set_map: ArrayMap | None = None
+    get_map: ArrayMap | None = None
 
 
 @dataclass(frozen=True)
@@ -112,6 +136,14 @@ def _fill(rec: InstanceRecord, p: InstancePlan, keep: list[object], lib: ctypes.
     component, functions = p.component, (p.set_real, p.do_step, p.get_real)
     if p.version == 3:
         context = Fmi3Context(p.component, *functions)
+        for field, m in (("set_map", p.set_map), ("get_map", p.get_map)):
+            if m is not None:
+                arrays = ((ctypes.c_uint * len(m.vr3))(*m.vr3),
+                          (ctypes.c_long * len(m.pos))(*m.pos),
+                          (ctypes.c_double * m.n_values)(*m.start))
+                keep += arrays
+                setattr(context, field, Fmi3Map(len(m.vr3), m.n_values,
+                                                *(ctypes.addressof(a) for a in arrays)))
         keep.append(context)
         component = ctypes.addressof(context)
         functions = tuple(ctypes.cast(getattr(lib, f"cosim_fmi3_{role}"), ctypes.c_void_p).value

@@ -91,8 +91,8 @@ class Plan:
         if direct:
             ins = [c for _, c in sorted(zip(src, ins, strict=True), key=lambda x: x[0])]
             src = sorted(src)
-        in_vr = (ctypes.c_uint * max(len(ins), 1))(*(s.vars[c.dst_var].valueReference for c in ins))
-        out_vr = (ctypes.c_uint * max(len(outs), 1))(*(s.vars[v].valueReference for v in outs))
+        in_vr = (ctypes.c_uint * max(len(ins), 1))(*(s.vr(c.dst_var) for c in ins))
+        out_vr = (ctypes.c_uint * max(len(outs), 1))(*(s.vr(v) for v in outs))
         return _Step(
             slave=s,
             in_vr=in_vr,
@@ -102,8 +102,8 @@ class Plan:
             out_vr=out_vr,
             n_out=len(outs),
             out_col=self.offset[f"{s.name}.{outs[0]}"] if outs else 0,
-            init_inputs=tuple((s.vars[c.dst_var].valueReference, by_name[c.src],
-                               by_name[c.src].vars[c.src_var].valueReference) for c in ins),
+            init_inputs=tuple((s.vr(c.dst_var), by_name[c.src], by_name[c.src].vr(c.src_var))
+                              for c in ins),
         )
 
     def compile_steps(
@@ -144,12 +144,33 @@ class Plan:
             })
             # FMI 3.0's set and get take the count again after the values (nValues: scalars)
             in_tail, out_tail = (f", nin{i}", f", nout{i}") if b.COUNT_TWICE else ("", "")
+            # elements of FMI 3.0 arrays among the inputs or outputs: the whole arrays are
+            # set from (got into) a staging array, the elements at their positions in it
+            req_in = sl.request(list(st.in_vr)[:n_in]) if n_in else None
+            req_out = sl.request(list(st.out_vr)[:st.n_out]) if st.n_out else None
+            if req_in is not None:
+                refs, nv, in_pos = req_in
+                sb = (ctypes.c_double * nv)(*sl.get_reals_as_is(refs, nv))
+                env.update({f"ivr{i}": (ctypes.c_uint * len(refs))(*refs),
+                            f"nin{i}": ctypes.c_size_t(len(refs)), f"sb{i}": sb,
+                            f"niv{i}": ctypes.c_size_t(nv)})
+                in_tail = f", niv{i}"
+            if req_out is not None:
+                refs, nv, out_pos = req_out
+                env.update({f"ovr{i}": (ctypes.c_uint * len(refs))(*refs),
+                            f"nout{i}": ctypes.c_size_t(len(refs)),
+                            f"gb{i}": (ctypes.c_double * nv)(), f"nov{i}": ctypes.c_size_t(nv)})
+                out_tail = f", nov{i}"
             set_fn, do_fn, get_fn = (b.name(role) for role in LOOP_FUNCTIONS)
             for p, body in enumerate(bodies):  # p: parity of k, the row holding t_k
                 def row(newer: bool, p: int = p) -> int:
                     return 1 - p if newer else p
 
-                if st.direct and n_in:
+                if req_in is not None:
+                    body += [f"sb{i}[{q}] = mv{row(newer)}[{col}]"
+                             for q, (newer, col) in zip(in_pos, st.sources, strict=True)]
+                    env[f"iad{i}_{p}"] = ctypes.c_void_p(ctypes.addressof(env[f"sb{i}"]))
+                elif st.direct and n_in:
                     newer, col = st.sources[0]
                     env[f"iad{i}_{p}"] = ctypes.c_void_p(sbase + row(newer) * row_bytes + col * 8)
                 elif n_in:
@@ -164,8 +185,13 @@ class Plan:
                 if st.n_out:
                     env[f"oad{i}_{p}"] = ctypes.c_void_p(
                         sbase + (1 - p) * row_bytes + st.out_col * 8)
+                    if req_out is not None:
+                        env[f"oad{i}_{p}"] = ctypes.c_void_p(ctypes.addressof(env[f"gb{i}"]))
                     body += [f"s = get{i}(c{i}, ovr{i}, nout{i}, oad{i}_{p}{out_tail})",
                              f"if s: sl{i}.check('{get_fn}', s, t + h)"]
+                    if req_out is not None:
+                        body += [f"mv{1 - p}[{st.out_col + j}] = gb{i}[{q}]"
+                                 for j, q in enumerate(out_pos)]
         for p, body in enumerate(bodies):
             body += [f"mv{1 - p}[0] = start + (k + 1) * h",
                      f"flat[(k + 1) * {ncols}:(k + 2) * {ncols}] = mv{1 - p}"]
@@ -200,6 +226,8 @@ class Plan:
             in_src=tuple(newer * ncols + col for newer, col in st.sources),
             out_vr=tuple(st.out_vr)[:st.n_out], out_at=ncols + st.out_col,
             version=st.slave.version,
+            set_map=_array_map(st.slave, tuple(st.in_vr)[:len(st.sources)], True),
+            get_map=_array_map(st.slave, tuple(st.out_vr)[:st.n_out], False),
         ) for st in self.steps]
         steps = native.NativeSteps(lib, plans, buf, start, h)
         by_index = [st.slave for st in self.steps]
@@ -249,6 +277,18 @@ class Plan:
         return SimulationResult(
             data=data, algorithm=algorithm, wall_time=wall, complete=complete, steps=max(k_done, 0)
         )
+
+
+def _array_map(s: Instance, vrs: tuple[int, ...], staged: bool) -> native.ArrayMap | None:
+    """The compiled loop's map of the values ``vrs`` of an FMI 3.0 instance that are
+    elements of arrays (None when none is); ``staged``: start from the arrays' values now
+    (inputs: the elements not connected keep them)."""
+    req = s.request(vrs) if vrs else None
+    if req is None:
+        return None
+    refs, n, pos = req
+    start = tuple(s.get_reals_as_is(refs, n)) if staged else (0.0,) * n
+    return native.ArrayMap(vr3=refs, n_values=n, pos=pos, start=start)
 
 
 class _Step(NamedTuple):

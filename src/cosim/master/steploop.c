@@ -166,9 +166,12 @@ COSIM_EXPORT int cosim_steps_at(const cosim_instance *s, const double *times, lo
 }
 
 /* FMI 3.0: fmi3SetFloat64, fmi3DoStep and fmi3GetFloat64 behind the FMI 2.0 signatures the
- * loop calls. With scalars only, nValues = nvr. fmi3DoStep's four out flags are not read: the
- * master runs FMUs without event mode and early return, and a status of fmi3Discard or worse
- * is what stops a run, as in FMI 2.0. */
+ * loop calls. With scalars only, nValues = nvr. When the record's inputs (outputs) are
+ * elements of FMI 3.0 arrays, the context maps them: the call sets (gets) the whole arrays
+ * (n3 value references, nv values) from (into) a staging array, each of the record's values
+ * at its position there (pos); the elements not connected keep their values in it.
+ * fmi3DoStep's four out flags are not read: the master runs FMUs without event mode and early
+ * return, and a status of fmi3Discard or worse is what stops a run, as in FMI 2.0. */
 typedef int (*cosim_fmi3_set_float64)(void *, const unsigned int *, size_t, const double *,
                                       size_t);
 typedef int (*cosim_fmi3_do_step_fn)(void *, double, double, bool, bool *, bool *, bool *,
@@ -176,17 +179,30 @@ typedef int (*cosim_fmi3_do_step_fn)(void *, double, double, bool, bool *, bool 
 typedef int (*cosim_fmi3_get_float64)(void *, const unsigned int *, size_t, double *, size_t);
 
 typedef struct {
+    size_t n3, nv;               /* the arrays' value references, their values */
+    const unsigned int *vr3;
+    const long *pos;             /* per value of the record: its position in buf; NULL: none */
+    double *buf;                 /* nv values */
+} cosim_fmi3_map;
+
+typedef struct {
     void *instance;                      /* the fmi3Instance */
     cosim_fmi3_set_float64 set_float64;  /* fmi3SetFloat64 */
     cosim_fmi3_do_step_fn do_step;       /* fmi3DoStep */
     cosim_fmi3_get_float64 get_float64;  /* fmi3GetFloat64 */
+    cosim_fmi3_map set_map, get_map;     /* the record's inputs, outputs in arrays */
 } cosim_fmi3;
 
 COSIM_EXPORT int cosim_fmi3_set_real(void *context, const unsigned int *vr, size_t n,
                                      const double *values)
 {
     const cosim_fmi3 *c = context;
-    return c->set_float64(c->instance, vr, n, values, n);
+    const cosim_fmi3_map *m = &c->set_map;
+    if (m->pos == NULL)
+        return c->set_float64(c->instance, vr, n, values, n);
+    for (size_t j = 0; j < n; j++)
+        m->buf[m->pos[j]] = values[j];
+    return c->set_float64(c->instance, m->vr3, m->n3, m->buf, m->nv);
 }
 
 COSIM_EXPORT int cosim_fmi3_do_step(void *context, double t, double h, int no_set_prior)
@@ -201,5 +217,12 @@ COSIM_EXPORT int cosim_fmi3_get_real(void *context, const unsigned int *vr, size
                                      double *values)
 {
     const cosim_fmi3 *c = context;
-    return c->get_float64(c->instance, vr, n, values, n);
+    const cosim_fmi3_map *m = &c->get_map;
+    int st;
+    if (m->pos == NULL)
+        return c->get_float64(c->instance, vr, n, values, n);
+    st = c->get_float64(c->instance, m->vr3, m->n3, m->buf, m->nv);
+    for (size_t j = 0; j < n; j++)
+        values[j] = m->buf[m->pos[j]];
+    return st;
 }
