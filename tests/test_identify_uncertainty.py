@@ -51,6 +51,21 @@ def test_a_confounded_pair_names_the_combination_the_data_fix() -> None:
     assert f"a_disp * k_0^-0.99 = {value:.6g} +- 0.14 %" in text
 
 
+def test_a_nearly_exact_pair_gives_its_combination_in_logs_without_a_warning() -> None:
+    """A noise-free fit can make the regression's exponent huge: k_0^1000 overflows a
+    double, and the report says exp(...) instead of inf, with no numpy warning."""
+    import warnings
+
+    from cosim.identify.uncertainty import confounded
+
+    cov = np.array([[1.0, -1.0], [-1.0, 1e-3]])  # b = 1000
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        text = confounded(("a_disp", "k_0"), {"a_disp": 10.0, "k_0": 170.0}, cov, 0, 1, 0.99)
+    log_value = math.log(10.0) + 1000.0 * math.log(170.0)
+    assert f"a_disp * k_0^1e+03 = exp({log_value:.6g})" in text and "inf" not in text
+
+
 def test_coloured_residuals_widen_the_standard_errors_to_the_scatter() -> None:
     """A straight-line fit to AR(1) noise (rho 0.8) over 400 draws: the classical standard
     error of the slope is far below its scatter, the autocorrelation-consistent one holds it
