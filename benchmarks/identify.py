@@ -44,6 +44,7 @@ from cosim.experiments.experiment import ensure_fmus
 from cosim.hil.replay import Recording, load_recording, replay
 from cosim.identify.fit import identify, prepare
 from cosim.identify.independent import independent_recording
+from cosim.identify.recording import IdentificationError
 from cosim.vehicle.params import load_parameters
 
 #: The damper of the recordings: the tanh with values off Table 1 (the issue's).
@@ -95,38 +96,54 @@ def coverage(seeds: int, duration: float, fmus: dict[str, Path]) -> tuple[bool, 
 
 
 #: The damper structures the tanh forms are fitted to without a truth, and the tanh form the
-#: identification picks for each (the chain's ranking).
-MISSPECIFIED = (("bouc-wen", "tanh-field"), ("spencer", "tanh"))
+#: identification picks for each (the chain's ranking: the tanh on the force for both).
+MISSPECIFIED = (("bouc-wen", "tanh"), ("spencer", "tanh"))
+MISSPECIFIED_COLUMNS = "damper     model       seeds in 2 sigma   rms z  max |z|"
 QUIET = {"acc_s": 0.0, "acc_us": 0.0, "F_D": 0.0, "z_def": 0.0}
 
 
 def misspecified(seeds: int, duration: float, fmus: dict[str, Path]) -> float:
     """Coverage where the tanh is the wrong structure: no true tanh parameters, so each noisy
     fit is judged against the pseudo-true values, the fit of the same recording without its
-    noise (what the noisy fit would converge to with endless data of that motion)."""
+    noise (what the noisy fit would converge to with endless data of that motion). The
+    noise-free fit starts at the noisy fit's values, near its optimum; a seed whose fit does
+    not converge is counted apart, with the reason."""
+    print(f"\nmisspecified: the tanh fitted to hysteretic dampers, {seeds} seeds of "
+          f"{duration:g} s; each noisy fit against the noise-free fit of the same motion\n"
+          + MISSPECIFIED_COLUMNS)
     base = load_parameters()
     truth = replace(base, **TRUTH)
-    print(f"\nmisspecified: the tanh fitted to hysteretic dampers, {seeds} seeds of "
-          f"{duration:g} s; each noisy fit against the noise-free fit of the same motion")
-    print(f"{'damper':<10} {'model':<11} {'in 2 sigma':>10} {'rms z':>7} {'max |z|':>8}")
     inside = []
     for damper, model in MISSPECIFIED:
-        z = []
+        z, failed = [], []
         for k in range(seeds):
+            start = base
             fits = []
-            for noise in (QUIET, None):
+            for noise in (None, QUIET):
                 d = independent_recording(damper, parameters=truth, duration=duration,
                                           seed=200 + k, noise=noise)
-                # a wrong structure converges slowly, noise-free most: a wider budget
-                fits.append(identify(prepare(_recording(d, f"{damper}{k}")), base,
-                                     fmus["qov"], models=(model,), max_evaluations=400).best)
-            clean, noisy = fits
+                try:
+                    fits.append(identify(prepare(_recording(d, f"{damper}{k}")), start,
+                                         fmus["qov"], models=(model,),
+                                         max_evaluations=400).best)
+                except IdentificationError as exc:
+                    failed.append(f"seed {200 + k} {'noisy' if noise is None else 'noise-free'}"
+                                  f": {str(exc).split(':')[1].strip()}")
+                    break
+                start = replace(base, **{n: fits[0].values[n] for n in TRUTH})
+            if len(fits) < 2:
+                continue
+            noisy, clean = fits
             z += [(noisy.values[n] - clean.values[n]) / noisy.std_errors[n] for n in TRUTH]
         za = np.abs(np.array(z))
         inside += list(za <= 2.0)
-        print(f"{damper:<10} {model:<11} {np.mean(za <= 2.0):>10.0%} "
-              f"{np.sqrt(np.mean(za ** 2)):>7.2f} {np.max(za):>8.2f}")
-    share = float(np.mean(inside))
+        done = len(za) // len(TRUTH)
+        print(f"{damper:<10} {model:<11} {done:>5} "
+              + (f"{np.mean(za <= 2.0):>10.0%} {np.sqrt(np.mean(za ** 2)):>7.2f} "
+                 f"{np.max(za):>8.2f}" if done else f"{'-':>10} {'-':>7} {'-':>8}"))
+        for reason in failed:
+            print(f"  not measured, {reason}")
+    share = float(np.mean(inside)) if inside else float("nan")
     print(f"all: {share:.1%} of the 2-sigma intervals hold the pseudo-true value (reported; "
           "the target of 90 % is the tanh recordings')")
     return share

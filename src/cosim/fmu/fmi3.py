@@ -12,7 +12,7 @@ from xml.sax.saxutils import quoteattr
 from cosim import __version__
 from cosim.fmu.declaration import UNITS, ModelDeclaration, Variable
 from cosim.fmu.generate import (
-    _C_TYPE,
+    C_TYPE,
     LOG_CATEGORIES,
     c_sources,
     common_attributes,
@@ -242,7 +242,7 @@ def variables3_h(decl: ModelDeclaration) -> str:
         mine = [(k, v3) for k, v3 in enumerate(arrays) if v3.first.type == t]
         if not mine:
             continue
-        lines += [f"    case {_C_TYPE[t]}:", "        switch (vr) {"]
+        lines += [f"    case {C_TYPE[t]}:", "        switch (vr) {"]
         for k, v3 in mine:
             lines.append(f"        case {v3.first.vr}u: *array = &ARRAYS[{k}]; return 1;"
                          f" /* {v3.name} */")

@@ -237,7 +237,8 @@ def _unknown(v: Variable, index: dict[str, int]) -> str:
     return f'<Unknown index="{index[v.name]}" dependencies="{deps}"/>'
 
 
-_C_TYPE = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN"}
+#: The C name of each declared type in the variable table (fmu_src/shared/fmi2_layer.c VT_*).
+C_TYPE = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN"}
 _C_CAUS = {"parameter": "CA_PARAMETER", "input": "CA_INPUT", "output": "CA_OUTPUT",
            "local": "CA_LOCAL"}
 _C_VAR = {"fixed": "VA_FIXED", "tunable": "VA_TUNABLE", "discrete": "VA_DISCRETE",
@@ -308,7 +309,7 @@ def variables_c(decl: ModelDeclaration) -> str:
         lo = -math.inf if v.min is None else v.min
         hi = math.inf if v.max is None else v.max
         rows.append(
-            f"        {{{_c_string(v.name)}, {v.vr}u, {_C_TYPE[v.type]}, {idx[v.name]}, "
+            f"        {{{_c_string(v.name)}, {v.vr}u, {C_TYPE[v.type]}, {idx[v.name]}, "
             f"{_C_CAUS[v.causality]}, {_C_VAR[v.variability]}, {int(v.start is not None)}, "
             f"{_c_double(v.start)}, {int(v.saturate)}, {_c_double(lo)}, {_c_double(hi)}}},"
         )
@@ -332,7 +333,7 @@ def variables_c(decl: ModelDeclaration) -> str:
         "    switch (type) {",
     ]
     for t in ("Real", "Integer", "Boolean"):
-        out.append(f"    case {_C_TYPE[t]}:")
+        out.append(f"    case {C_TYPE[t]}:")
         out.append("        switch (vr) {")
         for k, v in enumerate(decl.variables):
             if v.type == t:
