@@ -3,7 +3,7 @@ reported standard errors over seeds, and the chain identify -> design -> replay 
 Table 1 observer.
 
 Run: python benchmarks/identify.py [--seeds N] [--duration S] [--quick] [--chain-only]
-[--ranking] [--misspecified SEEDS]
+[--ranking] [--misspecified SEEDS] [--misspecified-only]
 
 The recordings come from :mod:`cosim.identify.independent` (not the QoVPlant FMU): its own
 continuous ISO road, the duty acting from its sample, DOP853/LSODA at 1e-10, the recording
@@ -269,12 +269,17 @@ def main() -> int:
     ap.add_argument("--misspecified", type=int, default=0, metavar="SEEDS",
                     help="also the coverage of tanh fits to hysteretic dampers over SEEDS "
                     "seeds of 4 s (slow: two fits a seed)")
+    ap.add_argument("--misspecified-only", action="store_true",
+                    help="only the coverage of --misspecified (default 20 seeds)")
     ap.add_argument("--ranking", action="store_true",
                     help="fit every damper structure on the shipped example (slow)")
     args = ap.parse_args()
     print(header("cosim identify benchmark"))
     fmus = ensure_fmus()
     seeds = 5 if args.quick else args.seeds
+    if args.misspecified_only:
+        share = misspecified(args.misspecified or 20, 4.0, fmus)
+        return 0 if share == share else 1  # NaN: no seed measured
     if args.chain_only:
         ok = chain(args.duration, fmus, args.quick)
         if args.misspecified:
