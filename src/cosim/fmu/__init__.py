@@ -1,4 +1,5 @@
-"""The eight FMUs: their declarations (:mod:`cosim.fmu.declaration`, from variables.toml), the
+"""The eight FMUs: their declarations (:mod:`cosim.fmu.declaration`, from variables.toml, into
+the records of :mod:`cosim.fmu.declared`), the
 generated FMI 2.0 XML, C and CMake (:mod:`cosim.fmu.generate`), the FMI 3.0 descriptions
 (:mod:`cosim.fmu.fmi3`), the HTML page (:mod:`cosim.fmu.documentation`), the build of a set
 (:mod:`cosim.fmu.build`) with its cache keys (:mod:`cosim.fmu.keys`), the platforms and the
