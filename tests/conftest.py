@@ -58,6 +58,45 @@ def samples(fmus: dict[str, Path]) -> Any:
 
     return rig_samples(replace(load_scenario("test2"), duration=0.3), fmus)
 
+@pytest.fixture(scope="module")
+def fmus3(fmus: dict[str, Path]) -> dict[str, Path]:
+    """The FMI 3.0 FMUs, built beside the session's FMI 2.0 ones (in their fmi3/)."""
+    from cosim.fmu import build_fmus
+    from cosim.fmu.build import FMI3_FOLDER
+    from oracles.placeholder import session_starts
+
+    out = build_fmus(fmus["pwm"].parent, fmi=3, **session_starts())
+    assert {p.parent.name for p in out.values()} == {FMI3_FOLDER}
+    assert {p.name for p in out.values()} == {fmus[m].name for m in out}
+    return out
+
+
+@pytest.fixture(scope="module")
+def decls() -> dict[str, Any]:
+    """{model: its declaration} with the session's start values."""
+    from cosim.fmu import declarations
+    from oracles.placeholder import session_starts
+
+    return declarations(**session_starts())
+
+
+@pytest.fixture
+def host(fmus3: dict[str, Path], tmp_path: Path) -> Iterator[Any]:
+    """host(model, init=True): an FMI 3.0 instance of the model (:class:`fmi3_hosts.Host3`),
+    freed after the test."""
+    from fmi3_hosts import Host3
+
+    made: list[Host3] = []
+
+    def make(model: str, init: bool = True) -> Host3:
+        h = Host3(fmus3[model], tmp_path / f"{model}{len(made)}", init)
+        made.append(h)
+        return h
+
+    yield make
+    for h in made:
+        h.close()
+
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption("--fuzz-calls", type=int, default=None, metavar="N",

@@ -3,12 +3,10 @@ FMI 2.0 twins, the same FMU state round trips, the same refusals, buildable sour
 
 from __future__ import annotations
 
-import math
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
 import zipfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -16,35 +14,20 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.model_description import read_build_description
 from fmpy.validation import validate_fmu
 
-from cosim.fmu import MODELS, build_fmus, declarations
-from cosim.fmu.build import FMI3_FOLDER
+from cosim.fmu import MODELS, build_fmus
 from cosim.fmu.declaration import ModelDeclaration
 from cosim.fmu.fmi3 import FMI3_VR_OFFSET, fmi3_variables
 from cosim.fmu.generate import c_sources
 from cosim.fmu.reference import run_reference
 from cosim.master.fmi_versions import array_elements, array_start
+from fmi3_hosts import Host2
 from oracles.placeholder import session_starts
 
 ALL = list(MODELS)
-
-
-@pytest.fixture(scope="module")
-def fmus3(fmus: dict[str, Path]) -> dict[str, Path]:
-    """The FMI 3.0 FMUs, built beside the session's FMI 2.0 ones (in their fmi3/)."""
-    out = build_fmus(fmus["pwm"].parent, fmi=3, **session_starts())
-    assert {p.parent.name for p in out.values()} == {FMI3_FOLDER}
-    assert {p.name for p in out.values()} == {fmus[m].name for m in out}
-    return out
-
-
-@pytest.fixture(scope="module")
-def decls() -> dict[str, ModelDeclaration]:
-    return declarations(**session_starts())
 
 
 @pytest.mark.parametrize("model", ALL)
@@ -141,90 +124,6 @@ def test_shipped_reference_results_are_the_fmi2_ones(fmus: dict[str, Path],
                 assert float(cell.split()[k]) == pytest.approx(float(text), rel=1e-15, abs=0)
 
 
-# ---------------------------------------------------------------- a host for raw calls
-
-
-class _Host:
-    """An fmpy slave of an FMU (``cls``: FMU2Slave or FMU3Slave) whose logger keeps every
-    message, with its variables' value references by name."""
-
-    def __init__(self, cls: type, fmu: Path, tmp: Path, name: str) -> None:
-        self.md = read_model_description(str(fmu))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.log: list[tuple[int, str]] = []
-        self.s = cls(guid=self.md.guid, unzipDirectory=extract(str(fmu), str(tmp)),
-                     modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-
-    def refused(self, call: Any, *args: Any) -> str:
-        """The message of a call refused with fmi2Error / fmi3Error."""
-        self.log.clear()
-        with pytest.raises(FMICallException, match="status 3"):
-            call(*args)
-        return self.log[-1][1]
-
-
-class Host3(_Host):
-    """An instantiated, initialized FMU3Slave that keeps every logged message."""
-
-    def __init__(self, fmu: Path, tmp: Path, init: bool = True) -> None:
-        super().__init__(FMU3Slave, fmu, tmp, "fmi3")
-
-        def log(env: Any, status: int, category: bytes, message: bytes) -> None:
-            self.log.append((status, message.decode()))
-
-        self.s.instantiate(logMessage=log)
-        if init:
-            self.s.enterInitializationMode(startTime=0.0)
-            self.s.exitInitializationMode()
-
-    def outputs(self) -> list[float]:
-        outs = [v for v in self.md.modelVariables if v.causality == "output"]
-        return self.s.getFloat64([v.valueReference for v in outs],
-                                 sum(math.prod(v.shape or ()) for v in outs))
-
-    def drive(self, k: int) -> None:
-        """Every Real input (an array: each element) at a value of step k inside its limits
-        (a varying signal)."""
-        ins = [v for v in self.md.modelVariables
-               if v.causality == "input" and v.type == "Float64"]
-        vals = []
-        for v in ins:
-            lo = float(v.min) if v.min is not None else -1.0
-            hi = float(v.max) if v.max is not None else 1.0
-            lo, hi = max(lo, -1.0), min(hi, 1.0)
-            for _ in range(math.prod(v.shape or ())):
-                vals.append((lo + hi) / 2 + 0.4 * (hi - lo) * np.sin(0.3 * k + len(vals)))
-        if ins:
-            self.s.setFloat64([v.valueReference for v in ins], vals)
-
-    def steps(self, n: int, k0: int = 0, h: float = 1e-3) -> list[list[float]]:
-        """n steps driven from step k0: [time, outputs...] after each."""
-        out = []
-        for k in range(k0, k0 + n):
-            self.drive(k)
-            t = self.s.getFloat64([self.vr["time"]])[0]
-            self.s.doStep(t, h)
-            out.append([self.s.getFloat64([self.vr["time"]])[0], *self.outputs()])
-        return out
-
-    def close(self) -> None:
-        self.s.freeInstance()
-
-
-@pytest.fixture
-def host(fmus3: dict[str, Path], tmp_path: Path) -> Iterator[Any]:
-    made: list[Host3] = []
-
-    def make(model: str, init: bool = True) -> Host3:
-        h = Host3(fmus3[model], tmp_path / f"{model}{len(made)}", init)
-        made.append(h)
-        return h
-
-    yield make
-    for h in made:
-        h.close()
-
-
 @pytest.mark.parametrize("model", ALL)
 def test_fmu_state_round_trips_bit_identical(host: Any, model: str) -> None:
     h = host(model)
@@ -241,31 +140,6 @@ def test_fmu_state_round_trips_bit_identical(host: Any, model: str) -> None:
     h.s.setFMUState(restored)
     assert h.steps(30, 20) == first
     h.s.freeFMUState(restored)
-
-
-class Host2(_Host):
-    """The FMI 2.0 twin, with a capturing logger (for the messages to compare)."""
-
-    def __init__(self, fmu: Path, tmp: Path) -> None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-
-        super().__init__(FMU2Slave, fmu, tmp, "fmi2")
-
-        def log(env: Any, inst: Any, status: int, cat: bytes, msg: bytes) -> None:
-            self.log.append((status, msg.decode()))
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(log)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self._cb = cb
-        self.s.instantiate(callbacks=cb)
 
 
 def _fmi3_text(msg: str) -> str:
@@ -470,171 +344,3 @@ def test_fmi3_is_cached_apart_from_fmi2(fmus: dict[str, Path], fmus3: dict[str, 
 # ---------------------------------------------------------------- arrays
 
 #: Arrays of the FMI 3.0 variants (variables.toml [[array]]) and their shapes.
-ARRAYS = {
-    "observer": {"L": (5, 2), "L_bias": (6, 2), "schedule_u": (9,), "L_schedule": (8, 5, 2),
-                 "L_bank": (3, 9, 5, 2), "bank_schedule_points": (3,)},
-    "carobserver": {"K": (43, 15), "m_s": (4,), "acc_s_fitted": (4,), "F_D_hat": (4,)},
-    "fullcar": {"m_s": (4,), "m_us": (4,), "z_r": (4,), "u": (4,), "F_D": (4,),
-                "u_eff": (4,)},
-}
-
-
-@pytest.mark.parametrize("model", sorted(ARRAYS))
-def test_arrays_are_one_variable_with_their_dimensions(fmus3: dict[str, Path],
-                                                       decls: dict[str, ModelDeclaration],
-                                                       model: str) -> None:
-    root = ET.fromstring(zipfile.ZipFile(fmus3[model]).read("modelDescription.xml"))
-    found = {el.get("name"): el for el in root.find("ModelVariables")}
-    for name, shape in ARRAYS[model].items():
-        el = found[name]
-        assert tuple(int(d.get("start")) for d in el.findall("Dimension")) == shape
-        (note,) = el.iter("Annotation")
-        elements = note.text.split()
-        assert len(elements) == math.prod(shape)
-        if el.get("causality") != "output":  # outputs have no start
-            assert len(el.get("start").split()) == len(elements)
-        first = decls[model].variable(elements[0])
-        assert int(el.get("valueReference")) == first.vr + FMI3_VR_OFFSET[first.type]
-        assert not set(elements) & set(found)  # no scalar aliases
-    if model == "observer":  # row-major: the last index the fastest
-        (note,) = found["L"].iter("Annotation")
-        assert note.text.split()[:3] == ["L_11", "L_12", "L_21"]
-    if model == "carobserver":
-        (note,) = found["K"].iter("Annotation")
-        assert note.text.split()[14:16] == ["K_z_def_fl_warp", "K_z_def_fr_acc_s_fl"]
-
-
-def _init(h: Any) -> None:
-    """Back to Initialization Mode after a refusal (fmi3Reset leaves the Error state)."""
-    h.s.reset()
-    h.s.enterInitializationMode(startTime=0.0)
-
-
-def test_wrong_array_sizes_are_refused_naming_the_variable_and_both_sizes(host: Any) -> None:
-    h = host("observer", init=False)
-    L, acc_s, points = h.vr["L"], h.vr["acc_s"], h.vr["bank_schedule_points"]
-    assert h.refused(h.s.setFloat64, [L], [0.0] * 7) == \
-        "fmi3SetFloat64: L has 10 elements, 7 values given"
-    _init(h)
-    assert h.refused(h.s.getFloat64, [L], 11) == \
-        "fmi3GetFloat64: L has 10 elements, 11 values given"
-    _init(h)
-    assert h.refused(h.s.getFloat64, [acc_s, L], 10) == \
-        "fmi3GetFloat64: 10 values given for 2 variables of 11 elements (L has 10)"
-    _init(h)
-    assert h.refused(h.s.getFloat64, [acc_s], 2) == \
-        "fmi3GetFloat64: acc_s has 1 element, 2 values given"
-    _init(h)
-    assert h.refused(h.s.setInt32, [points], [1, 1]) == \
-        "fmi3SetInt32: bank_schedule_points has 3 elements, 2 values given"
-    _init(h)
-    assert h.refused(h.s.getInt32, [points], 4) == \
-        "fmi3GetInt32: bank_schedule_points has 3 elements, 4 values given"
-    _init(h)
-    # an array's other elements have no FMI 3.0 value reference of their own
-    assert h.refused(h.s.getFloat64, [L + 1], 1) == \
-        f"fmi3GetFloat64: unknown value reference {L + 1}"
-    _init(h)
-    assert h.s.getInt32([points], 3) == [int(x) for x in
-                                         next(v for v in h.md.modelVariables
-                                              if v.name == "bank_schedule_points").start.split()]
-    # each element under the FMI 2.0 rules, with their messages (the element's name)
-    start = array_start(next(v for v in h.md.modelVariables if v.name == "L"))
-    h.s.setFloat64([L], start)
-    h.s.setFloat64([L], start)  # the kept request
-    assert h.refused(h.s.setFloat64, [L], [*start[:3], math.nan, *start[4:]]) == \
-        "fmi3SetFloat64: L_22 set to non-finite value nan at t=0"
-    _init(h)
-    h.s.exitInitializationMode()
-    assert h.refused(h.s.setFloat64, [L], start) == \
-        "fmi3SetFloat64: fixed parameter L_11 cannot be set in state StepComplete"
-
-
-def test_a_gain_array_set_from_fmpy_is_the_fmi2_scalars(fmus: dict[str, Path],
-                                                        fmus3: dict[str, Path],
-                                                        decls: dict[str, ModelDeclaration]
-                                                        ) -> None:
-    """fmpy.simulate_fmu sets an FMI 3.0 array from a list (start_values): the observer's
-    gain L as one array changes the estimate exactly as its ten FMI 2.0 scalars do."""
-    from fmpy import simulate_fmu
-
-    from cosim.fmu.reference import stimuli_array
-
-    d = decls["observer"]
-    names = [f"L_{i}{j}" for i in range(1, 6) for j in range(1, 3)]
-    gain = [0.95 * float(d.variable(n).start) for n in names]  # A - L C stays Hurwitz
-    outputs = [v.name for v in d.of("output")]
-
-    def run(fmu: Path, starts: dict[str, Any]) -> np.ndarray:
-        return simulate_fmu(str(fmu), start_time=0.0, stop_time=d.stop_time,
-                            step_size=d.step_size, output_interval=d.step_size,
-                            input=stimuli_array(d), output=outputs, start_values=starts,
-                            fmi_type="CoSimulation")
-
-    r2 = run(fmus["observer"], dict(zip(names, gain, strict=True)))
-    r3 = run(fmus3["observer"], {"L": gain})
-    base = run_reference(d, fmus3["observer"])
-    for name in outputs:
-        assert r2[name].tobytes() == r3[name].tobytes(), name
-    assert r3["F_D_hat"].tobytes() != base["F_D_hat"].tobytes()  # the gain is used
-
-
-def test_the_master_sets_array_elements_given_by_fmi2_name_as_whole_arrays(
-        fmus3: dict[str, Path]) -> None:
-    """cosim.master names variables as FMI 2.0 does: elements given as parameters are set with
-    their array, the others at their starts; an element is connected as its array allows."""
-    from cosim.master.fmi_versions import parameter_sets
-    from cosim.master.instance import Instance
-    from cosim.master.system import Component, SystemDefinitionError
-
-    md = read_model_description(str(fmus3["observer"]))
-    variables = {v.name: v for v in md.modelVariables}
-    sets = parameter_sets(variables, array_elements(md, fmus3["observer"]),
-                          {"L_12": 1.5, "m_s": 3.0, "L_51": -2.0}, lambda v, x, n: x)
-    start = array_start(variables["L"])
-    assert [(v.name, n) for v, _, n in sets] == [("L", "L"), ("m_s", "m_s")]
-    assert sets[0][1] == [start[0], 1.5, *start[2:8], -2.0, start[9]]
-    assert sets[1][1] == [3.0]
-    inst = Instance(Component("obs", fmus3["observer"], {"L_22": 0.5}))
-    try:
-        array, k = inst.elements["L_22"]
-        assert (array.name, k) == ("L", 3)
-        with pytest.raises(SystemDefinitionError, match=r"obs\.L_11 is an element of the array "
-                           r"L, a parameter, not a input \(connection\)"):
-            inst.variable("L_11", ("input",), "connection")
-        with pytest.raises(SystemDefinitionError, match="has no parameter 'L_61'"):
-            inst.override({"L_61": 1.0})
-    finally:
-        inst.free()
-
-
-@pytest.mark.parametrize(("array", "message"), [
-    ('name = "m_s"\nelements = "m_s_{c}"\nrepeat = { c = ["fl", "xx"] }\ndescription = "d"',
-     r"array #1 \('m_s'\): element m_s_xx is not a declared variable"),
-    ('name = "mix"\nelements = "{n}"\nrepeat = { n = ["m_s_fl", "noise_seed"] }\n'
-     'description = "d"', r"element noise_seed is a fixed Integer parameter, m_s_fl a fixed "
-     r"Real parameter: the elements of an array are alike"),
-    ('name = "k_s"\nelements = "m_s_{c}"\nrepeat = { c = ["fl", "fr"] }\ndescription = "d"',
-     r"array k_s: the name is taken"),
-    ('name = "m"\nelements = "m_s_{c}"\nrepeat = { c = ["fl"] }\ndescription = "d"\n'
-     'unit = "kg"', r"an array has exactly the keys"),
-    ('name = "m"\nelements = "m_s"\nrepeat = { c = ["fl"] }\ndescription = "d"',
-     r"elements must be a name holding \{c\}"),
-])
-def test_bad_array_declarations_are_refused_naming_the_array(tmp_path: Path, array: str,
-                                                            message: str) -> None:
-    from cosim.fmu.declaration import FMU_SRC, DeclarationError, load_declaration
-
-    src = (FMU_SRC / "fullcar" / "variables.toml").read_text()
-    src = src[:src.index("[[array]]")]  # the declared arrays off, one bad one on
-    bad = tmp_path / "fullcar"
-    bad.mkdir()
-    (bad / "variables.toml").write_text(src + "[[array]]\n" + array + "\n")
-    with pytest.raises(DeclarationError, match=message):
-        load_declaration(bad)
-    taken = src + ('[[array]]\nname = "a"\nelements = "m_s_{c}"\nrepeat = { c = ["fl"] }\n'
-                   'description = "d"\n[[array]]\nname = "b"\nelements = "m_s_{c}"\n'
-                   'repeat = { c = ["fl", "fr"] }\ndescription = "d"\n')
-    (bad / "variables.toml").write_text(taken)
-    with pytest.raises(DeclarationError, match="element m_s_fl is already in array a"):
-        load_declaration(bad)
