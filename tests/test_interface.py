@@ -192,3 +192,26 @@ def test_a_command_line_loads_only_its_own_command() -> None:
     bad = subprocess.run([sys.executable, "-m", "cosim.cli", "rnu"], capture_output=True,
                          text=True)
     assert bad.returncode == EXIT_USAGE and "'fullcar'" in bad.stderr
+
+
+def test_a_command_runs_openblas_on_one_thread_unless_told_otherwise() -> None:
+    """The console script and ``python -m cosim.cli`` start OpenBLAS with one thread (its
+    pool only spins on these small matrices); a user's OPENBLAS_NUM_THREADS is kept, and
+    importing the package changes nothing."""
+    import os
+
+    code = ("import os, runpy, sys; sys.argv = ['cosim', '--version']; "
+            "before = os.environ.get('OPENBLAS_NUM_THREADS'); import cosim.cli.__main__; "
+            "print(before, os.environ.get('OPENBLAS_NUM_THREADS'), end=' '); "
+            "runpy.run_module('cosim.cli', run_name='__main__')")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env).stdout
+    assert out.startswith("None None ") and "cosim " in out  # imported: untouched
+    probe = ("import os, sys; from cosim.console import single_threaded_blas; "
+             "single_threaded_blas(); import numpy; print(os.environ['OPENBLAS_NUM_THREADS'])")
+    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          env=env, check=True).stdout.strip() == "1"
+    assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          env={**env, "OPENBLAS_NUM_THREADS": "2"},
+                          check=True).stdout.strip() == "2"
