@@ -30,7 +30,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import header
-from cosim.console import BLAS_THREADS
+from cosim.cli import BLAS_THREADS
 
 IMPORTS = ("import numpy, fmpy.fmi2, matplotlib.figure, "
            "matplotlib.backends.backend_agg, cosim.experiments.experiment")
@@ -62,11 +62,11 @@ def bytecode_env(tmp: Path) -> dict[str, str]:
     the checkout that has no up-to-date bytecode on every command instead. Here the warm-up
     fills a cache of the benchmark's own (PYTHONPYCACHEPREFIX), so nothing is written into
     the checkout or the environment. OpenBLAS runs on the threads a command's process
-    takes (:data:`cosim.console.BLAS_THREADS` unless the environment says otherwise)."""
+    takes (:data:`cosim.cli.BLAS_THREADS` unless the environment says otherwise)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     env["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
-    # OpenBLAS's threads as a command's process has them (cosim.console), so that the rows
-    # of bare imports are the base of the commands' own CPU
+    # OpenBLAS's threads as a command's process has them (cosim.cli.single_threaded_blas),
+    # so that the rows of bare imports are the base of the commands' own CPU
     env.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
     return env
 

@@ -208,7 +208,7 @@ def test_a_command_runs_openblas_on_one_thread_unless_told_otherwise() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env).stdout
     assert out.startswith("None None ") and "cosim " in out  # imported: untouched
-    probe = ("import os, sys; from cosim.console import single_threaded_blas; "
+    probe = ("import os, sys; from cosim.cli import single_threaded_blas; "
              "single_threaded_blas(); import numpy; print(os.environ['OPENBLAS_NUM_THREADS'])")
     assert subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           env=env, check=True).stdout.strip() == "1"

@@ -25,26 +25,15 @@ def _before_start(_signum: int, _frame: object) -> None:
     os._exit(INTERRUPTED)
 
 
-#: OpenBLAS's thread count for a command's process, unless the user sets one. Its matrices
-#: are small (the LMIs' and the observers'); on two cores a thread pool only spins: importing
-#: numpy took 0.21-0.25 s of CPU with it and 0.11-0.12 s without (2026-12-25).
-BLAS_THREADS = "1"
-
-
-def single_threaded_blas() -> None:
-    """OpenBLAS on one thread in this process and its children, unless the environment
-    already says how many (``OPENBLAS_NUM_THREADS``); effective only before numpy's import."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
-
-
 def main() -> int:
     """Entry point of the ``cosim`` console script; returns the exit code."""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _before_start)
-    single_threaded_blas()
     try:
-        from cosim.cli import main as run
+        from cosim.cli import main as run  # imports no numpy yet
+        from cosim.cli import single_threaded_blas
 
+        single_threaded_blas()
         return run(console=True)
     finally:  # also after argparse's own exits (--help, --version, a usage error)
         for sig in (signal.SIGINT, signal.SIGTERM):

@@ -55,6 +55,20 @@ __all__ = ["EXIT_BAD_INPUT", "EXIT_DESIGN", "EXIT_FMU", "EXIT_INTERRUPTED", "EXI
            "EXIT_USAGE", "main"]
 
 
+#: OpenBLAS's thread count for a command's process, unless the user sets one. Its matrices
+#: are small (the LMIs' and the observers'); on two cores a thread pool only spins: importing
+#: numpy took 0.21-0.25 s of CPU with it and 0.11-0.12 s without (2026-12-25).
+BLAS_THREADS = "1"
+
+
+def single_threaded_blas() -> None:
+    """OpenBLAS on one thread in this process and its children, unless the environment
+    already says how many (``OPENBLAS_NUM_THREADS``); effective only before numpy's import,
+    so the entry points (the console script, ``python -m cosim.cli``) call it first. This
+    module imports no numpy."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
+
+
 def main(argv: Sequence[str] | None = None, *, console: bool = False) -> int:
     """Run a command line (default: ``sys.argv``); returns the exit code. ``console``: the
     process is the command's (:mod:`cosim.console`), so signals are ignored once it is done,

@@ -2,8 +2,7 @@
 
 import sys
 
-from cosim.cli import main  # imports no numpy: the BLAS setting below still applies
-from cosim.console import single_threaded_blas
+from cosim.cli import main, single_threaded_blas  # imports no numpy: the setting applies
 
 if __name__ == "__main__":  # importing this module (e.g. walking the package) runs nothing
     single_threaded_blas()
