@@ -188,13 +188,13 @@ class Instance:
         self.state = "initialising"
 
     def _set_start(self, v: Any, values: list[Any], what: str, t: float) -> None:
-        """Set variable ``v`` (an array: all its elements, row-major) to ``values``."""
+        """Set variable ``v`` (an array: all its elements, row-major) to ``values``, already
+        checked and converted by :meth:`Fmi2.parameter_sets`."""
         b = self.binding
         kind = b.KINDS.get(v.type)
         if kind not in ("real", "integer", "boolean"):
             raise SystemDefinitionError(f"{what}: cannot set a {v.type} parameter")
-        self.call(f"set_{kind}", getattr(b, f"set_{kind}"), [v.valueReference],
-                  [_value(kind, x, what) for x in values], t=t)
+        self.call(f"set_{kind}", getattr(b, f"set_{kind}"), [v.valueReference], values, t=t)
 
     def get_reals(self, vrs: list[int], t: float) -> list[float]:
         """The values of Real (Float64) variables ``vrs`` (:meth:`vr`) through fmpy, outside
