@@ -163,3 +163,16 @@ def test_declaration_errors_name_the_variable(tmp_path: Path) -> None:
         load_declaration("observer", starts={"nonsense": 1.0})
     with pytest.raises(DeclarationError, match="not finite"):
         load_declaration("observer", starts={"L_11": float("nan")})
+
+
+@pytest.mark.parametrize("text", ["", "plain", 'say "hi"', "it's", "both ' and \"",
+                                  "<&>\n\r\t", "a & b < c > d", "°C ±3 % — 1:5"])
+def test_attribute_quoting_is_the_standard_librarys(text: str) -> None:
+    """The XML generators quote attributes themselves (xml.sax.saxutils imports urllib,
+    http and email into every command that checks its build); the same text, to the byte."""
+    from xml.sax.saxutils import quoteattr as standard
+
+    from cosim.fmu.generate import quoteattr
+
+    assert quoteattr(text) == standard(text)
+

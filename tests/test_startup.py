@@ -29,7 +29,8 @@ if sys.argv[1:] == ["build"]:  # the FMU set's default designs too (a fresh cach
     ensure_fmus()
 print(json.dumps({"design": d.to_json(), "same": again is d,
                   "loaded": sorted(m for m in ("cvxpy", "control", "scipy.signal",
-                                                         "scipy.linalg", "slycot")
+                                                         "scipy.linalg", "slycot",
+                                                         "urllib.request", "email", "xml.sax")
                                    if m in sys.modules)}))
 """
 
@@ -52,8 +53,11 @@ def test_a_kept_design_is_read_back_to_the_bit_without_a_solver(tmp_path: Path) 
     first = _probe(tmp_path, "build")
     second = _probe(tmp_path, "build")
     # solved and verified: cvxpy, scipy.linalg and slycot, never python-control
-    assert first["loaded"] == ["cvxpy", "scipy.linalg", "slycot"]
-    assert second["loaded"] == []  # read back, its digest checked: no solver, no verification
+    assert {"cvxpy", "scipy.linalg", "slycot"} <= set(first["loaded"])
+    assert not {"control", "scipy.signal"} & set(first["loaded"])
+    # read back, its digest checked: no solver, no verification; and the set found built
+    # imports no network modules (xml.sax.saxutils would bring urllib, http and email)
+    assert second["loaded"] == []
     assert first["design"] == second["design"] and first["same"] and second["same"]
     # test2's design is the first of the default bank the FMU set carries: 4 kept, not 5
     assert len(_kept(tmp_path)) == len(DEFAULT_BANK_STEPS)

@@ -7,7 +7,6 @@ fmi3_layer.c) and ``sources/buildDescription.xml``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from xml.sax.saxutils import quoteattr
 
 from cosim import __version__
 from cosim.fmu.declaration import UNITS, ModelDeclaration, Variable
@@ -17,6 +16,7 @@ from cosim.fmu.generate import (
     c_sources,
     common_attributes,
     number_text,
+    quoteattr,
     units_of,
 )
 

@@ -7,10 +7,24 @@ FMI 3.0 descriptions are :mod:`cosim.fmu.fmi3`'s, the HTML page :mod:`cosim.fmu.
 from __future__ import annotations
 
 import math
-from xml.sax.saxutils import quoteattr
 
 from cosim import __version__
 from cosim.fmu.declaration import UNITS, ModelDeclaration, Variable
+
+
+def quoteattr(text: str) -> str:
+    """``text`` as a quoted XML attribute value: what ``xml.sax.saxutils.quoteattr`` gives
+    (&, <, > and the white-space controls as references; the quote that ``text`` lacks),
+    without its import of urllib, http and email, which would cost a command that only
+    checks that its FMUs are built about 0.04 s."""
+    text = text.replace("&", "&amp;").replace(">", "&gt;").replace("<", "&lt;")
+    text = text.replace("\n", "&#10;").replace("\r", "&#13;").replace("\t", "&#9;")
+    if '"' not in text:
+        return f'"{text}"'
+    if "'" not in text:
+        return f"'{text}'"
+    return '"{}"'.format(text.replace('"', "&quot;"))
+
 
 #: Log categories, in the order of the LOG_* enum of fmu_src/shared/fmi2_layer.c.
 LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
