@@ -12,7 +12,6 @@ is checked; an error names the file, the field and what was expected.
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -106,11 +105,11 @@ _SCALE_MAX = 10.0  # 1, a sensor's scale factor (SensorChain's declared limit)
 @functools.cache
 def fmu_limits(model: str) -> dict[str, tuple[float, float]]:
     """{variable: (min, max)} of an FMU's declaration (``variables.toml``): the plausibility
-    limits that the FMU itself enforces, checked here first to name the file and field."""
-    from cosim.fmu.declaration import load_declaration
+    limits that the FMU itself enforces, checked here first to name the file and field
+    (kept per user: :mod:`cosim.fmu.limits`)."""
+    from cosim.fmu.limits import declared_limits
 
-    return {v.name: (-math.inf if v.min is None else v.min, math.inf if v.max is None
-                     else v.max) for v in load_declaration(model).variables}
+    return declared_limits(model)
 # Section 4.1 bounds of the random PWM sequence (defaults when a file omits them).
 _PWM_RANDOM_DEFAULTS = {"rand_low": 0.05, "rand_high": 0.40, "sat_low": 0.10, "sat_high": 0.35}
 
