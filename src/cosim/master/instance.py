@@ -296,6 +296,13 @@ def unzip_folder() -> str:
     return folder
 
 
+def needed_to_run(member: str) -> bool:
+    """Whether an FMU's archive member is one an instance runs on: its model description,
+    its binaries and its resources (FMI 2.0 and 3.0 section 2.5/2.9), not its sources,
+    documentation or extra files (a third to a half of the package FMUs' bytes)."""
+    return member == "modelDescription.xml" or member.startswith(("binaries/", "resources/"))
+
+
 def _extracted(path: Path, name: str) -> tuple[Any, str]:
     """Model description and unzip folder of an FMU, extracted once per process."""
     try:
@@ -307,7 +314,7 @@ def _extracted(path: Path, name: str) -> tuple[Any, str]:
         unzipdir = unzip_folder()
         try:
             md = read_model_description(str(path), validate=False)
-            extract(str(path), unzipdir=unzipdir)
+            extract(str(path), unzipdir=unzipdir, include=needed_to_run)
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
             raise SystemDefinitionError(f"instance {name}: cannot read FMU {path}: {exc}") from None
         if md.coSimulation is None:
