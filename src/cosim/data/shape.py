@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+from itertools import accumulate
 from pathlib import Path
 from typing import Any
 
@@ -23,39 +24,32 @@ MAX_KEY_PARTS = 64
 MAX_KEYS = 200_000
 
 _DOTTED = re.compile(r"(?:[A-Za-z0-9_-]+[ \t]*\.[ \t]*){" + str(MAX_KEY_PARTS) + ",}")
+# A string from its opening quote to its closing one: a basic one (") with its backslash
+# escapes, a literal one (') without. A one-line string ends at its line's end at the
+# latest, a multi-line one (TOML's triple quotes) at the end of the text: the parser then
+# names the error.
+_BASIC = r'"(?:[^"\\\n]|\\[\s\S]?)*(?:"|(?=\n)|\Z)'
+_LITERAL = r"'[^'\n]*(?:'|(?=\n)|\Z)"
+_MULTI_BASIC = r'"""(?:[^"\\]|\\[\s\S]?|"(?!""))*(?:"""|\Z)'
+_MULTI_LITERAL = r"'''[\s\S]*?(?:'''|\Z)"
+_TOML_SKIP = re.compile("|".join((_MULTI_BASIC, _MULTI_LITERAL, _BASIC, _LITERAL, "#[^\n]*")))
+_JSON_SKIP = re.compile(_BASIC + "|" + _LITERAL)
+_STEP = {"[": 1, "{": 1, "]": -1, "}": -1}
+_NOT_BRACKET = re.compile(r"[^\[\]{}]+")
 
 
 def check_shape(text: str, toml: bool = True) -> None:
     """Raise ValueError naming the bound ``text`` exceeds (nesting depth, dotted-key length,
-    number of keys), scanning it once outside its strings (and TOML comments)."""
-    depth = deepest = keys = 0
-    plain: list[str] = []  # the text with strings and comments blanked, for the key check
-    i, n = 0, len(text)
-    while i < n:
-        c = text[i]
-        if c in "\"'":
-            end = _string_end(text, i, toml)
-            plain.append(" ")
-            i = end
-            continue
-        if toml and c == "#":
-            j = text.find("\n", i)
-            i = n if j < 0 else j
-            continue
-        if c in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-            if deepest > MAX_DEPTH:
-                raise ValueError(f"nested more than {MAX_DEPTH} levels deep")
-        elif c in "]}":
-            depth -= 1
-        elif c == ("=" if toml else ":"):
-            keys += 1
-            if keys > MAX_KEYS:
-                raise ValueError(f"more than {MAX_KEYS} keys")
-        plain.append(c)
-        i += 1
-    if toml and _DOTTED.search("".join(plain)):
+    number of keys), counted outside its strings (and TOML comments). One regular expression
+    blanks the strings and drops the comments, and the brackets are counted on what is
+    left: a kept design's 30 kB of JSON took 4 ms character by character in Python."""
+    plain = (_TOML_SKIP if toml else _JSON_SKIP).sub(_blank, text)
+    steps = map(_STEP.__getitem__, _NOT_BRACKET.sub("", plain))
+    if max(accumulate(steps), default=0) > MAX_DEPTH:
+        raise ValueError(f"nested more than {MAX_DEPTH} levels deep")
+    if plain.count("=" if toml else ":") > MAX_KEYS:
+        raise ValueError(f"more than {MAX_KEYS} keys")
+    if toml and _DOTTED.search(plain):
         raise ValueError(f"a dotted key of more than {MAX_KEY_PARTS} parts")
 
 
@@ -74,19 +68,7 @@ def checked_json(text: str) -> str:
     return text
 
 
-def _string_end(text: str, start: int, toml: bool) -> int:
-    """The index just past the string that opens at ``start`` (its end of text if open)."""
-    quote = text[start]
-    triple = toml and text.startswith(quote * 3, start)
-    close = quote * 3 if triple else quote
-    i = start + len(close)
-    while i < len(text):
-        if text.startswith(close, i):
-            return i + len(close)
-        if text[i] == "\\" and quote == '"':
-            i += 2
-            continue
-        if text[i] == "\n" and not triple:
-            return i  # an unterminated one-line string: the parser will say so
-        i += 1
-    return len(text)
+
+def _blank(match: re.Match[str]) -> str:
+    """A string counts as one blank (the key check sees a gap), a comment as nothing."""
+    return "" if match.group().startswith("#") else " "

@@ -6,8 +6,9 @@ generated FMI 2.0 XML, C and CMake (:mod:`cosim.fmu.generate`), the FMI 3.0 desc
 compiling (:mod:`cosim.fmu.toolchains`), one FMU's packing (:mod:`cosim.fmu.pack`) and
 reference run (:mod:`cosim.fmu.reference`), the observer's gain parameters
 (:mod:`cosim.fmu.gains`), the per-user cache (:mod:`cosim.fmu.cache`), the declared limits
-kept in it (:mod:`cosim.fmu.limits`) and the reference pages (:mod:`cosim.fmu.pages`). The Python references that the tests compare the C with are
-the test suite's (``tests/oracles``), not the package's.
+kept in it (:mod:`cosim.fmu.limits`) and the reference pages (:mod:`cosim.fmu.pages`). The
+Python references that the tests compare the C with are the test suite's (``tests/oracles``),
+not the package's.
 
 Public API::
 
