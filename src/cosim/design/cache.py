@@ -34,6 +34,7 @@ cache folder that cannot be written only costs the solve.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import sys
@@ -260,15 +261,25 @@ def source_key(inputs: str, packages: tuple[str, ...], modules: tuple[str, ...] 
     every module of ``packages`` (but this one, which makes no design) and of the ``modules``
     (dotted names)."""
     h = hashlib.sha256(f"{__version__}\0{inputs}".encode())
+    for chunk in _sources(packages, modules):
+        h.update(chunk)
+    return h.hexdigest()[:32]
+
+
+@functools.cache
+def _sources(packages: tuple[str, ...], modules: tuple[str, ...]) -> tuple[bytes, ...]:
+    """What :func:`source_key` hashes of the code, read once per process (the default FMU
+    set's five designs read the same 20 files each)."""
+    chunks = []
     for package in packages:
         pkg = files(package)
         for name in sorted(p.name for p in pkg.iterdir() if p.name.endswith(".py")):
             if f"{package}.{name[:-3]}" != __name__:
-                h.update(name.encode() + b"\0" + (pkg / name).read_bytes())
+                chunks.append(name.encode() + b"\0" + (pkg / name).read_bytes())
     for module in modules:
         package, _, name = module.rpartition(".")
-        h.update(module.encode() + b"\0" + (files(package) / f"{name}.py").read_bytes())
-    return h.hexdigest()[:32]
+        chunks.append(module.encode() + b"\0" + (files(package) / f"{name}.py").read_bytes())
+    return tuple(chunks)
 
 
 def _digest(record: dict[str, Any]) -> str:
