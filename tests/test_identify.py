@@ -450,3 +450,20 @@ def test_a_road_beyond_the_plants_limits_is_named(
     assert main(["identify", str(bad), "--out", str(tmp_path / "id.toml")]) != 0
     err = capsys.readouterr().err.strip()
     assert "no message" not in err and "dz_r" in err and "z_r column" in err, err
+
+
+def test_known_noise_levels_weigh_the_fit_in_one_pass(
+        independent_clean: np.ndarray, fmus: dict[str, Path]) -> None:
+    """With the channels' noise levels given (the benchmark's pseudo-true fits take the noisy
+    fit's), the fit is weighted by them, not by its own residuals, and says so; the right
+    structure is recovered as well. A channel without a level is named."""
+    from cosim.errors import UsageError
+    from cosim.identify.independent import NOISE
+
+    data = prepare(_recording(independent_clean))
+    fit = identify(data, BASE, fmus["qov"], models=("tanh",), noise=dict(NOISE)).best
+    assert fit.sigma == {c: NOISE[c] for c in data.measured}
+    assert max(abs(fit.values[n] / t - 1) for n, t in TRUTH.items()) < 5e-4
+    with pytest.raises(UsageError, match="noise: channel acc_us: a level > 0"):
+        identify(data, BASE, fmus["qov"], models=("tanh",),
+                 noise={c: v for c, v in NOISE.items() if c != "acc_us"})

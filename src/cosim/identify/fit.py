@@ -186,7 +186,8 @@ class Identification:
 def identify(data: Data, base: Parameters, fmu: str | Path, *,
              models: Sequence[str] = tuple(CANDIDATES), fit_vehicle: bool = False,
              progress: Callable[[str], None] | None = None,
-             max_evaluations: int = MAX_EVALUATIONS) -> Identification:
+             max_evaluations: int = MAX_EVALUATIONS,
+             noise: dict[str, float] | None = None) -> Identification:
     """Fit every candidate of ``models`` to ``data``, starting from ``base``; rank them.
 
     The tanh candidates (the observer's) come first, each to convergence; the hysteretic
@@ -195,7 +196,9 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
     one whose fit fails is left out of the ranking with the reason (``left_out``). Raises
     :class:`~cosim.errors.UsageError` for an unknown model or no tanh candidate,
     :class:`IdentificationError` when the first tanh candidate's fit does not converge
-    within ``max_evaluations`` per pass.
+    within ``max_evaluations`` per pass. ``noise`` gives every channel's noise level when it
+    is known ({channel: level} in the channel's unit): the tanh candidates are then weighted
+    by it in one pass instead of by their residuals (see :func:`fit_candidate`).
     """
     if max_evaluations < 1:
         raise UsageError(f"--max-evaluations: a count >= 1, got {max_evaluations!r}")
@@ -223,7 +226,7 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
             begin = {n: v for n, v in fits[0].values.items() if n in NUISANCE} if fits else None
             try:
                 fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma,
-                                          max_evaluations, delay, initial, begin))
+                                          max_evaluations, delay, initial, begin, noise))
             except IdentificationError as exc:
                 if not fits:  # the first tanh form must converge: it makes the file
                     raise
@@ -237,7 +240,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
                   fit_vehicle: bool = False, sigma: dict[str, float] | None = None,
                   max_evaluations: int = MAX_EVALUATIONS, u_delay: float | None = None,
                   initial: dict[str, float] | None = None,
-                  begin: dict[str, float] | None = None) -> Fit:
+                  begin: dict[str, float] | None = None,
+                  noise: dict[str, float] | None = None) -> Fit:
     """The output-error fit of one candidate.
 
     A tanh candidate (the observer's) is fitted to :data:`TOLERANCE` with each channel
@@ -249,18 +253,26 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     one that stops there is kept with a warning that says so (its validation error is then
     what it reached, an upper bound of what the structure can do). ``u_delay`` and
     ``initial`` fix the nuisances (else they are fitted), ``begin`` gives their start.
+    ``noise``, the channels' known noise levels, weighs a tanh candidate in one pass (the
+    expected cost of a noisy recording is then the noise-free one's plus a constant, so the
+    noise-free recording fitted with the noisy fit's levels gives the values that fit tends
+    to: its pseudo-true values where the structure is wrong).
     """
     from scipy.optimize import least_squares
 
     search = Search(data, base, cand, fit_vehicle, u_delay, initial, begin)
     residual = Residual(sim, data, search, RANKING_SECONDS)
-    if cand.observer:
+    if cand.observer and noise is not None:
+        passes = [(_known_levels(noise, residual), TOLERANCE, DIFF_STEP, max_evaluations)]
+    elif cand.observer:
         passes = [(residual.spread, TOLERANCE, DIFF_STEP, max_evaluations)]
         passes += [(None, TOLERANCE, DIFF_STEP, max_evaluations)] * MAX_REWEIGHTS
     else:
         passes = [(sigma or residual.spread, RANKING_TOLERANCE, RANKING_DIFF_STEP,
                    RANKING_EVALUATIONS)]
     end = _run_passes(least_squares, residual, cand, passes)
+    if cand.observer and noise is not None:  # weighted by the levels given, not its own
+        end = end._replace(weights=passes[0][0])
     x = end.x
     values = search.values_of(x)
     spread = _spread(residual, x, end)
@@ -287,6 +299,17 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     return Fit(cand, names, search.start, values_d, se_d, se_w, intervals, spread.corr,
                spread.cond, end.weights, fit_nrmse, val_nrmse, val_esr, full, search.plant(x),
                search.delay_of(x), end.evaluations, warnings)
+
+
+def _known_levels(noise: dict[str, float], residual: Residual) -> dict[str, float]:
+    """The given noise level of each channel the fit compares, checked: each named, > 0."""
+    levels = {}
+    for c in residual.meas:
+        level = noise.get(c)
+        if not (isinstance(level, (int, float)) and math.isfinite(level) and level > 0):
+            raise UsageError(f"noise: channel {c}: a level > 0 in its unit, got {level!r}")
+        levels[c] = float(level)
+    return levels
 
 
 class _End(NamedTuple):
