@@ -40,8 +40,36 @@ def test_laws_match_reference(fmus: dict[str, Path], tmp_path: Path, law: int) -
             got.append(s.getReal([vr["u"], vr["F_des"]]))
     want = [ref.controller_duty(law, *row, p) for row in x]
     np.testing.assert_allclose(np.array(got), np.array(want), rtol=1e-12, atol=1e-12)
-    if law in (1, 2):
-        assert set(np.array(got)[:, 0]) == {0.0, 1.0}  # clipped optimal: on or off
+    if law == 1:  # modulated clipped optimal: off, and between (groundhook's f_full is 0.16 N)
+        u = np.array(got)[:, 0]
+        assert 0.0 in u and np.any((u > 0.0) & (u < 1.0))
+
+
+@pytest.mark.parametrize(("law", "dz", "full"), [(1, "dz_s", "f_full_sky"),
+                                                  (2, "dz_us", "f_full_gnd")])
+def test_skyhook_and_groundhook_modulate_the_field(fmus: dict[str, Path], tmp_path: Path,
+                                                   law: int, dz: str, full: str) -> None:
+    """While the force has the desired sign and falls short of F_des, the duty is the
+    shortfall over f_full (from u_min towards u_max), full from f_full on; f_full = 0 is the
+    unmodulated clipped-optimal rule; a force of the wrong sign or too large gets u_min."""
+    sign = 1.0 if law == 1 else -1.0  # F_des = c_sky dz_s, = -c_gnd dz_us
+
+    runs = iter(range(100))
+
+    def duty(force: float, f_des: float, **params: float) -> float:
+        c = 40.0 if law == 1 else 5.0
+        with slave(fmus["controller"], tmp_path, f"inst{next(runs)}") as (s, vr):
+            start(s, vr, {"F": force, dz: sign * f_des / c, **params}, {"law": law})
+            return s.getReal([vr["u"]])[0]
+
+    assert duty(1.0, 2.0, **{full: 4.0}) == pytest.approx(0.25, abs=1e-12)
+    assert duty(-1.0, -2.0, **{full: 4.0}) == pytest.approx(0.25, abs=1e-12)
+    assert duty(1.0, 2.0, **{full: 4.0, "u_min": 0.2, "u_max": 0.6}) == pytest.approx(
+        0.3, abs=1e-12)
+    assert duty(1.0, 9.0, **{full: 4.0}) == 1.0  # beyond f_full: full field
+    assert duty(1.0, 1.5, **{full: 0.0}) == 1.0  # unmodulated
+    assert duty(1.0, 0.5, **{full: 4.0}) == 0.0  # too large a force
+    assert duty(-1.0, 2.0, **{full: 4.0}) == 0.0  # the wrong sign
 
 
 def test_own_clock_holds_the_duty(fmus: dict[str, Path], tmp_path: Path) -> None:
@@ -75,11 +103,12 @@ def test_non_finite_force_is_refused(fmus: dict[str, Path], tmp_path: Path) -> N
 def test_non_finite_gains_are_refused_by_name(fmus: dict[str, Path]) -> None:
     from tests.test_fmu_api import ERROR, OK, host
 
-    for name in ("c_sky", "c_gnd", "k_f"):
+    for name, bad in [(n, v) for n in ("c_sky", "c_gnd", "k_f", "f_full_sky", "f_full_gnd")
+                      for v in (float("nan"), float("inf"), -1.0)]:
         with host(fmus["controller"]) as h:
             h.s.setupExperiment(startTime=0.0)
             h.s.enterInitializationMode()
-            status = h.set_real([name], [float("nan")])
+            status = h.set_real([name], [bad])
             if status == OK:  # kept until initialization: refused there
                 status = h.raw("fmi2ExitInitializationMode", h.c)
-            assert status == ERROR and name in h.errors(), (name, h.errors())
+            assert status == ERROR and name in h.errors(), (name, bad, h.errors())

@@ -20,6 +20,7 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
     ModelStatus st = MODEL_OK;
 #define NONNEG(name) MODEL_NONNEG(ctx, st, r, name)
     NONNEG(c_sky); NONNEG(c_gnd); NONNEG(k_f); NONNEG(sample_time);
+    NONNEG(f_full_sky); NONNEG(f_full_gnd);
     NONNEG(k_0); NONNEG(c_0); NONNEG(a_vel); NONNEG(a_disp);
 #undef NONNEG
     MODEL_POS(ctx, st, r, f_c);
@@ -52,7 +53,7 @@ static double desired(const ModelData *d)
 static double duty(const ModelData *d, double f_des)
 {
     const double *r = d->r;
-    double f = r[R_F], lo = r[R_u_min], hi = r[R_u_max];
+    double f = r[R_F], lo = r[R_u_min], hi = r[R_u_max], full;
     if (d->i[I_law] == LAW_FIXED) return r[R_duty];
     if (d->i[I_law] == LAW_TRACKING) {
         /* eqs 2-5 inverted at the measured deflection: F_D = k_0 z + c_0 dz + f_c tanh u */
@@ -63,9 +64,13 @@ static double duty(const ModelData *d, double f_des)
         u_ff = (f_des - passive) / (r[R_f_c] * th);
         return clamp(u_ff + r[R_k_f] * (f_des - f) * sgn / r[R_f_c], lo, hi);
     }
-    /* clipped optimal (Dyke et al. 1996): full field while the force has the desired sign
-     * and is too small, else none */
-    return (f_des - f) * f > 0.0 ? hi : lo;
+    /* clipped optimal (Dyke et al. 1996), modulated: while the force has the desired sign and
+     * is too small, the field in proportion to the shortfall, full from f_full on; else none.
+     * f_full = 0: full field at any shortfall. */
+    if ((f_des - f) * f <= 0.0) return lo;
+    full = d->i[I_law] == LAW_SKYHOOK ? r[R_f_full_sky] : r[R_f_full_gnd];
+    if (full <= 0.0 || fabs(f_des - f) >= full) return hi;
+    return lo + (hi - lo) * fabs(f_des - f) / full;
 }
 
 static void sample(ModelData *d)

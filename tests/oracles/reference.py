@@ -387,12 +387,15 @@ def run_plant_velocity_road(
 
 
 def controller_duty(law: int, F: float, dz_s: float, dz_us: float, z_def: float,
-                    dz_def: float, p: Parameters, *, c_sky: float = 40.0, c_gnd: float = 20.0,
+                    dz_def: float, p: Parameters, *, c_sky: float = 40.0, c_gnd: float = 5.0,
                     k_f: float = 0.5, u_min: float = 0.0, u_max: float = 1.0,
-                    duty: float = 0.35) -> tuple[float, float]:
+                    duty: float = 0.35, f_full_sky: float = 2.625,
+                    f_full_gnd: float = 0.164) -> tuple[float, float]:
     """(u, F_des) of the SemiActiveController's laws at the inputs: 0 fixed, 1 skyhook and
-    2 groundhook by clipped-optimal force feedback (Dyke et al. 1996), 3 force tracking of
-    the skyhook force through the inverse damper model of eqs 2-5 with force feedback."""
+    2 groundhook by modulated clipped-optimal force feedback (Dyke et al. 1996: on while the
+    force has the desired sign and is too small, the duty in proportion to the shortfall up to
+    f_full, full beyond it or at any shortfall when f_full is 0), 3 force tracking of the
+    skyhook force through the inverse damper model of eqs 2-5 with force feedback."""
     if law == 0:
         return duty, 0.0
     f_des = c_sky * dz_s if law in (1, 3) else -c_gnd * dz_us
@@ -403,7 +406,12 @@ def controller_duty(law: int, F: float, dz_s: float, dz_us: float, z_def: float,
         u_ff = (f_des - p.k_0 * z_def - p.c_0 * dz_def) / (p.f_c * th)
         u = u_ff + k_f * (f_des - F) * math.copysign(1.0, th) / p.f_c
         return min(max(u, u_min), u_max), f_des
-    return (u_max if (f_des - F) * F > 0.0 else u_min), f_des
+    if (f_des - F) * F <= 0.0:
+        return u_min, f_des
+    full = f_full_sky if law == 1 else f_full_gnd
+    if full <= 0.0 or abs(f_des - F) >= full:
+        return u_max, f_des
+    return u_min + (u_max - u_min) * abs(f_des - F) / full, f_des
 
 
 class ObserverModelLike(Protocol):
