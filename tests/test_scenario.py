@@ -56,6 +56,8 @@ def test_chirp_crosses_both_modes() -> None:
      "controller.c_sky", ">= 0"),
     ("[observer]", '[controller]\nlaw = "skyhook"\nforce = "guessed"\n[observer]',
      "controller.force", "one of"),
+    ("[observer]", '[controller]\nlaw = "groundhook"\nf_full_gnd = -0.1\n[observer]',
+     "controller.f_full_gnd", ">= 0"),
     ("[observer]", '[controller]\nlaw = "skyhook"\nu_min = 0.9\nu_max = 0.2\n[observer]',
      "controller.u_min", "u_max"),
 ])
