@@ -72,6 +72,25 @@ def test_skyhook_and_groundhook_modulate_the_field(fmus: dict[str, Path], tmp_pa
     assert duty(-1.0, 2.0, **{full: 4.0}) == 0.0  # the wrong sign
 
 
+def test_tracking_does_not_invert_the_damper_below_tanh_min(fmus: dict[str, Path],
+                                                            tmp_path: Path) -> None:
+    """Near a zero of the deflection rate force tracking divides by tanh_min, not by the
+    damper's vanishing slope (which asked for full field); tanh_min = 0 is the exact inverse."""
+    p = load_parameters()
+    x = {"F": 2.0, "dz_s": 0.05, "dz_us": 0.0, "z_def": 0.0, "dz_def": 0.001}  # F = F_des
+    runs = iter(range(100))
+
+    def duty(**params: float) -> float:
+        with slave(fmus["controller"], tmp_path, f"inst{next(runs)}") as (s, vr):
+            start(s, vr, {**x, **params}, {"law": 3})
+            return s.getReal([vr["u"]])[0]
+
+    want = (2.0 - p.c_0 * 0.001) / (p.f_c * 0.3)
+    assert duty() == pytest.approx(want, rel=1e-12)
+    assert duty(tanh_min=0.5) == pytest.approx(want * 0.3 / 0.5, rel=1e-12)
+    assert duty(tanh_min=0.0) == 1.0  # the exact inverse: (F_des - c_0 dz) / (f_c tanh) > 1
+
+
 def test_own_clock_holds_the_duty(fmus: dict[str, Path], tmp_path: Path) -> None:
     """sample_time 5 ms on 1 ms steps: the duty changes only at the steps that start at a
     multiple of 5 ms, from the inputs given before that step."""
@@ -103,8 +122,9 @@ def test_non_finite_force_is_refused(fmus: dict[str, Path], tmp_path: Path) -> N
 def test_non_finite_gains_are_refused_by_name(fmus: dict[str, Path]) -> None:
     from tests.test_fmu_api import ERROR, OK, host
 
-    for name, bad in [(n, v) for n in ("c_sky", "c_gnd", "k_f", "f_full_sky", "f_full_gnd")
-                      for v in (float("nan"), float("inf"), -1.0)]:
+    for name, bad in [*[(n, v) for n in ("c_sky", "c_gnd", "k_f", "f_full_sky", "f_full_gnd",
+                                         "tanh_min")
+                        for v in (float("nan"), float("inf"), -1.0)], ("tanh_min", 1.5)]:
         with host(fmus["controller"]) as h:
             h.s.setupExperiment(startTime=0.0)
             h.s.enterInitializationMode()

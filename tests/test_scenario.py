@@ -58,6 +58,8 @@ def test_chirp_crosses_both_modes() -> None:
      "controller.force", "one of"),
     ("[observer]", '[controller]\nlaw = "groundhook"\nf_full_gnd = -0.1\n[observer]',
      "controller.f_full_gnd", ">= 0"),
+    ("[observer]", '[controller]\nlaw = "tracking"\ntanh_min = 1.5\n[observer]',
+     "controller.tanh_min", "<= 1"),
     ("[observer]", '[controller]\nlaw = "skyhook"\nu_min = 0.9\nu_max = 0.2\n[observer]',
      "controller.u_min", "u_max"),
 ])

@@ -29,6 +29,8 @@ ModelStatus model_validate(const ModelData *d, void *ctx)
     model_require(ctx, &st, r[R_u_max] <= 1.0, "u_max", r[R_u_max], "<= 1");
     model_require(ctx, &st, r[R_duty] >= 0.0 && r[R_duty] <= 1.0, "duty", r[R_duty],
                   "in [0, 1]");
+    model_require(ctx, &st, r[R_tanh_min] >= 0.0 && r[R_tanh_min] <= 1.0, "tanh_min",
+                  r[R_tanh_min], "in [0, 1]");
     if (d->i[I_law] < LAW_FIXED || d->i[I_law] > LAW_TRACKING) {
         model_log(ctx, MODEL_ERROR, "invalid parameter law = %d: must be 0 (fixed duty), 1 "
                   "(skyhook), 2 (groundhook) or 3 (force tracking)", d->i[I_law]);
@@ -61,7 +63,8 @@ static double duty(const ModelData *d, double f_des)
         double passive = r[R_k_0] * r[R_z_def] + r[R_c_0] * r[R_dz_def];
         double sgn = th > 0.0 ? 1.0 : (th < 0.0 ? -1.0 : 0.0), u_ff;
         if (fabs(th) < 1e-9) return lo; /* no controllable force at rest */
-        u_ff = (f_des - passive) / (r[R_f_c] * th);
+        /* not trusted where the slope is below tanh_min */
+        u_ff = (f_des - passive) / (r[R_f_c] * sgn * fmax(fabs(th), r[R_tanh_min]));
         return clamp(u_ff + r[R_k_f] * (f_des - f) * sgn / r[R_f_c], lo, hi);
     }
     /* clipped optimal (Dyke et al. 1996), modulated: while the force has the desired sign and

@@ -390,12 +390,13 @@ def controller_duty(law: int, F: float, dz_s: float, dz_us: float, z_def: float,
                     dz_def: float, p: Parameters, *, c_sky: float = 40.0, c_gnd: float = 5.0,
                     k_f: float = 0.5, u_min: float = 0.0, u_max: float = 1.0,
                     duty: float = 0.35, f_full_sky: float = 2.625,
-                    f_full_gnd: float = 0.164) -> tuple[float, float]:
+                    f_full_gnd: float = 0.164, tanh_min: float = 0.3) -> tuple[float, float]:
     """(u, F_des) of the SemiActiveController's laws at the inputs: 0 fixed, 1 skyhook and
     2 groundhook by modulated clipped-optimal force feedback (Dyke et al. 1996: on while the
     force has the desired sign and is too small, the duty in proportion to the shortfall up to
     f_full, full beyond it or at any shortfall when f_full is 0), 3 force tracking of the
-    skyhook force through the inverse damper model of eqs 2-5 with force feedback."""
+    skyhook force through the inverse damper model of eqs 2-5 (its tanh not below tanh_min)
+    with force feedback."""
     if law == 0:
         return duty, 0.0
     f_des = c_sky * dz_s if law in (1, 3) else -c_gnd * dz_us
@@ -403,7 +404,8 @@ def controller_duty(law: int, F: float, dz_s: float, dz_us: float, z_def: float,
         th = math.tanh(p.a_vel * dz_def + p.a_disp * z_def)
         if abs(th) < 1e-9:
             return u_min, f_des
-        u_ff = (f_des - p.k_0 * z_def - p.c_0 * dz_def) / (p.f_c * th)
+        u_ff = (f_des - p.k_0 * z_def - p.c_0 * dz_def) / (
+            p.f_c * math.copysign(max(abs(th), tanh_min), th))
         u = u_ff + k_f * (f_des - F) * math.copysign(1.0, th) / p.f_c
         return min(max(u, u_min), u_max), f_des
     if (f_des - F) * F <= 0.0:

@@ -55,7 +55,7 @@ CONTROLLER_LAWS = {"fixed": 0, "skyhook": 1, "groundhook": 2, "tracking": 3}
 FEEDBACK = ("true", "estimated")
 #: Its numeric parameters a scenario may set, with their plausibility limits.
 _CONTROLLER_NUMBERS = {"duty": 1.0, "c_sky": 1e7, "c_gnd": 1e7, "k_f": 1e3, "u_min": 1.0,
-                       "u_max": 1.0, "f_full_sky": 1e5, "f_full_gnd": 1e5}
+                       "u_max": 1.0, "f_full_sky": 1e5, "f_full_gnd": 1e5, "tanh_min": 1.0}
 
 # Road fields per profile: name -> (kind, minimum or None, strict, maximum or None).
 # "int" / "float" / "class". The maxima are plausibility limits (SI units): beyond them a
