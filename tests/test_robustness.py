@@ -43,11 +43,12 @@ def test_shipped_suite_loads() -> None:
 
 def test_controller_duties_switch_full_field_or_none() -> None:
     """The suite's controller duties are the unmodulated clipped-optimal rule (f_full 0, and
-    groundhook at c_gnd 20 N s/m): the switching duty it was tuned and reported on, whatever
-    the controller's defaults."""
+    groundhook at c_gnd 20 N s/m) and force tracking through the exact inverse (tanh_min 0):
+    the duties it was tuned and reported on, whatever the controller's defaults."""
     suite = load_suite()
-    pinned = {"skyhook duty": {"f_full_sky": 0.0}, "groundhook duty": {"f_full_gnd": 0.0,
-                                                                        "c_gnd": 20.0}}
+    pinned = {"skyhook duty": {"f_full_sky": 0.0},
+              "groundhook duty": {"f_full_gnd": 0.0, "c_gnd": 20.0},
+              "force-tracking duty": {"tanh_min": 0.0}}
     seen = 0
     for case in suite.cases:
         for what, want in pinned.items():
@@ -55,7 +56,7 @@ def test_controller_duties_switch_full_field_or_none() -> None:
                 ctrl = load_scenario(case.scenario, case.overrides).controller or {}
                 assert {k: ctrl.get(k) for k in want} == want, case.name
                 seen += 1
-    assert seen >= 2
+    assert seen >= 3
 
 
 @pytest.mark.parametrize("old, new, field", [
