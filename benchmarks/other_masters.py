@@ -270,18 +270,19 @@ def as_checker(case: Case) -> dict[str, np.ndarray]:
     """The case's FMU at its default start values stepped as fmuCheck steps: its time summed
     (t += h, the last step cut to end at the stop), each step of h, the inputs interpolated
     at its time as FMIL does (v1 (1 - l) + v2 l)."""
-    times, t = [0.0], 0.0
-    while t < case.stop:
-        t = t + case.step if t + case.step <= case.stop - 1e-3 * case.step else case.stop
+    times, steps, t = [0.0], [], 0.0
+    while t < case.stop:  # its fmi2_cs_sim.c: a step ending within 1e-3 h of the stop ends there
+        h = case.step if t + case.step <= case.stop - 1e-3 * case.step else case.stop - t
+        t = t + h if h == case.step else case.stop
         times.append(t)
+        steps.append(h)
     grid = case.ours["time"]
     at = np.asarray(times[:-1])
     i2 = np.clip(np.searchsorted(grid, at), 1, len(grid) - 1)
     lam = np.clip((at - grid[i2 - 1]) / (grid[i2] - grid[i2 - 1]), 0.0, 1.0)[:, None]
     cols = np.column_stack([case.ours[c] for c in case.sources.values()] or [np.zeros(len(grid))])
     inputs = cols[i2 - 1] * (1.0 - lam) + cols[i2] * lam
-    steps = np.minimum(case.step, case.stop - at)
-    return stepped(case, at, steps, inputs, {})
+    return stepped(case, at, np.asarray(steps), inputs, {})
 
 
 def _run(cmd: list[str], work: Path) -> None:
