@@ -66,7 +66,63 @@ def test_literal_paper_design_verifies_or_is_refused() -> None:
         assert str(exc) and "\n" not in str(exc)
         return
     assert np.all(d.poles.real <= -10.0 * (1 - 1e-6))
-    assert d.hinf_norm <= d.gamma * (1 + 1e-6)
+    assert d.hinf_norm <= d.gamma * (1 + 1e-6) + 1e-12
+
+
+def test_literal_paper_design_is_the_decoupled_limit() -> None:
+    """gamma's infimum 0 is reached: L dC = dB to rounding, the w channel's norm 0."""
+    d = design_observer(P, alpha=10.0, formulation="paper", performance="states")
+    dB = np.array([0.0, 0.0, -1.0, 0.0, 0.0])
+    assert np.abs(d.L @ np.array(P.dC) - dB).max() < 1e-14
+    assert d.gamma == 0.0 and d.hinf_norm < 1e-14 and d.hinf_force < 1e-14
+    assert np.isclose(np.trace(d.P), 1.0) and np.all(np.linalg.eigvalsh(d.P) > 0)
+    assert np.all(np.abs(d.poles) <= d.radius * (1 + 1e-6))
+
+
+#: Clarabel's own tolerances, loosened: the literal design's gain must not follow them.
+_LOOSE = {"tol_gap_abs": 1e-5, "tol_gap_rel": 1e-5, "tol_feas": 1e-5}
+
+
+def test_literal_paper_gain_is_pinned(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The gain is one point (the analytic centre of gamma -> 0), not wherever a solver stops
+    on a flat optimum: loosened solver tolerances, another diagonal scaling of the states and
+    another start (the solver's point instead of the placed poles) give the same gain to
+    1e-7, entry by entry (measured: 1e-8). Minimising gamma in (19) itself gave L_41 = 1.07e-2,
+    1.14e-2, 2.30e-2 under three BLAS kernels, and moved by 4e-5 with looser tolerances."""
+    from cosim.design import lmi
+
+    def paper() -> np.ndarray:
+        return design_observer(P, alpha=10.0, formulation="paper", performance="states").L
+
+    L = paper()
+    balanced = lmi._balanced
+
+    def rescaled(model: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        T, _, _ = balanced(model)  # type: ignore[arg-type]
+        T = T @ np.diag([4.0, 0.5, 2.0, 0.25, 8.0])  # still x = T x_s, other numbers
+        Ti = np.linalg.inv(T)
+        return T, Ti @ model.A @ T, model.C @ T  # type: ignore[attr-defined]
+
+    variants = {}
+    with monkeypatch.context() as m:
+        m.setattr(lmi, "_solver_options", lambda solver: dict(_LOOSE))
+        variants["loose"] = paper()
+    with monkeypatch.context() as m:
+        m.setattr(lmi, "_balanced", rescaled)
+        variants["scaled"] = paper()
+    with monkeypatch.context() as m:
+        m.setattr(lmi, "_placed_start", lambda *args: None)
+        d = design_observer(P, alpha=10.0, formulation="paper", performance="states")
+        assert d.solver == "CLARABEL + newton"
+        variants["solver start"] = d.L
+    for name, other in variants.items():
+        np.testing.assert_allclose(other, L, rtol=1e-7, atol=1e-15, err_msg=name)
+
+
+def test_literal_paper_design_infeasible_is_refused() -> None:
+    with pytest.raises(DesignError, match="LMI infeasible"):
+        design_observer(P, alpha=500.0, radius=1000.0, formulation="paper",
+                        performance="states")
 
 
 @pytest.mark.parametrize("formulation", ["separate", "paper"])

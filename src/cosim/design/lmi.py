@@ -8,6 +8,12 @@ Chilali-Gahinet disk |lambda| < radius:
 
     [[-radius P, P A + Y C], [(P A + Y C)^T, -radius P]] < 0.
 
+With the lumped w of eq (19) (``paper``), gamma's infimum is 0, reached by every gain with
+L dC = dB (the w channel then vanishes) but by no finite P: minimising gamma stops anywhere on
+that flat set. The literal design is therefore the limit taken analytically, the gain of the
+analytic centre of the decoupled region LMIs (:func:`_decoupled_limit`), unique and found by
+Newton's method to rounding.
+
 Disturbance channels: ``paper`` is the lumped scalar w of eq (19), Bw = dB - L dC;
 ``separate`` has w = [w1; w2_s; w2_us], Bw = [dB, -L diag(dC)] (independent road velocity and
 noise of each sensor). Performance output: ``force`` weights the damper-force
@@ -100,6 +106,16 @@ def design_continuous(params: Parameters, settings: DesignSettings,
             f"infeasible request: the modelled anti-alias filter's poles (about {w_filter:.0f} "
             f"rad/s) lie outside the disk |s| < radius = {radius:g} rad/s; raise radius above "
             "them or use a discrete design at the sample time (time = 'discrete')")
+    if s.formulation == "paper":
+        start = time.perf_counter()
+        limit = _decoupled_limit(params, model, s, solver)
+        if limit is not None:  # gamma's infimum 0 is reached: the gain of its limit
+            L, P0, how = limit
+            design = solved_design(L, P0, 0.0, np.linalg.eigvals(model.A - L @ model.C),
+                                   how, "analytic centre", time.perf_counter() - start,
+                                   params, s)
+            hinf, hinf_f = verify_continuous(design)
+            return replace(design, hinf_norm=hinf, hinf_force=hinf_f)
     problem, P, Y, gamma, T = _build_problem(params, model, s)
     start = time.perf_counter()
     status = _solve(problem, solver)
@@ -179,7 +195,9 @@ def verify_continuous(design: ObserverDesign) -> tuple[float, float]:
 
     Every eigenvalue of A - L C must satisfy Re <= -alpha and |lambda| <= radius, and the
     H-infinity norm to the performance output must not exceed gamma (relative tolerance
-    VERIFY_RTOL). Raises :class:`DesignError` otherwise.
+    VERIFY_RTOL, plus 1e-12 for rounding: the literal design's gamma is 0, its w decoupled,
+    L dC = dB, and its norm that of the rounding left in dB - L dC). Raises
+    :class:`DesignError` otherwise.
     """
     model = observer_model(design.params, design.settings.structure)
     L = np.asarray(design.L, dtype=float)
@@ -296,6 +314,197 @@ def _build_problem(
         _disk(P, PA, radius) << -MARGIN * np.eye(2 * n),
     ]
     return cp.Problem(cp.Minimize(gamma), constraints), P, Y, gamma, T
+
+
+def _decoupled_limit(params: Parameters, model: ObserverModel, s: DesignSettings,
+                     solver: str) -> tuple[np.ndarray, np.ndarray, str] | None:
+    """(L, P0, method) of the literal LMI (19) in its limit gamma -> 0, or None when no gain
+    that decouples the lumped w fits the pole region (gamma's infimum is then above 0).
+
+    With one lumped w, dB - L dC = 0 is solvable, and any such L whose poles lie in the region
+    makes the w channel's H-infinity norm 0: (P, Y) = (P0, Y0) / gamma satisfies (19) for
+    every gamma > 0 when He(P0 A + Y0 C) + 2 alpha P0 + Cz^T Cz < 0, P0 dB + Y0 dC = 0 and the
+    disk hold. The infimum gamma = 0 is not attained by any finite P, and minimising gamma
+    leaves the gain free within the region (a solver stops at P ~ 1e9 on a flat set, its gain
+    following its rounding). The limit's constraints are homogeneous in (P0, Y0) (Cz^T Cz only
+    scales P0), so the gain taken is the analytic centre of that cone: the unique maximiser of
+    log det P0 + log det(-He(P0 A + Y0 C) - 2 alpha P0) + log det(-disk) with P0 dB + Y0 dC = 0
+    and trace P0 = 1 in eq (7)'s coordinates (the I_n of eq 13 as the weight). The log det
+    terms are invariant under a change of state coordinates, so the centre is; it is found by
+    Newton's method (to rounding) from a strictly feasible point, which pole placement gives
+    (the solver only where that fails), so no solver tolerance enters the gain.
+    """
+    T, A, C = _balanced(model)
+    Ti = np.linalg.inv(T)
+    Gw = Ti @ _process_inputs(model, s)
+    if Gw.shape[1] != 1:  # a model-error channel too: no single L decouples both
+        return None
+    dC = np.array(params.dC).reshape(C.shape[0], 1)
+    W = Ti.T @ Ti  # trace(W P_s) is the trace of P in eq (7)'s coordinates
+    cone = _LimitCone(A, C, Gw, dC, W, s.alpha, s.radius)
+    start, how = _placed_start(A, C, Gw, dC, s.alpha, s.radius), "newton"  # no solver
+    if start is None or not math.isfinite(cone.barrier(cone.point(*start))):
+        start, how = _deep_point(A, C, Gw, dC, s.alpha, s.radius, solver), f"{solver} + newton"
+        if start is None:
+            return None
+    P_s, Y_s = cone.unpack(cone.centre(cone.point(*start)))
+    L = T @ (-np.linalg.solve(P_s, Y_s))  # eq (15), back to physical coordinates
+    dB = _process_inputs(model, s)
+    L = L + (dB - L @ dC) @ dC.T / float(np.sum(dC * dC))  # L dC = dB to rounding
+    return L, Ti.T @ P_s @ Ti, how
+
+
+def _placed_start(A: np.ndarray, C: np.ndarray, Gw: np.ndarray, dC: np.ndarray, alpha: float,
+                  radius: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """A strictly feasible (P, Y) of the limit cone without a solver, or None: the decoupling
+    gain L = Gw dC^+ + k e^T (e^T dC = 0) whose k places the poles at n distinct reals across
+    the region, by the one output e^T y that carries no w; P = V^-T V^-1 from its
+    eigenvectors V makes both region LMIs diagonal, each entry inside."""
+    n, d = A.shape[0], dC.ravel()
+    e = np.array([[d[1], -d[0]]]) / float(np.linalg.norm(d))
+    L0 = Gw @ dC.T / float(d @ d)
+    A0, c = A - L0 @ C, e @ C  # A - L C = A0 - k c
+    poles = -alpha - (radius - alpha) * np.arange(1, n + 1) / (n + 1)
+    # det(s I - A0 + k c) = det(s I - A0) (1 + c (s I - A0)^-1 k): zero at each pole
+    try:
+        M = np.vstack([c @ np.linalg.solve(p * np.eye(n) - A0, np.eye(n)) for p in poles])
+        k = np.linalg.solve(M, -np.ones(n))
+    except np.linalg.LinAlgError:  # a mode the output e^T y does not see
+        return None
+    L = L0 + k.reshape(n, 1) @ e
+    lam, V = np.linalg.eig(A - L @ C)
+    if not np.all(np.isfinite(V)) or np.abs(lam.imag).max() > 0.0:
+        return None
+    Vi = np.linalg.inv(V.real)
+    P = Vi.T @ Vi
+    return P, -P @ L
+
+
+def _deep_point(A: np.ndarray, C: np.ndarray, Gw: np.ndarray, dC: np.ndarray, alpha: float,
+                radius: float, solver: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """A strictly feasible (P, Y) of the limit cone from the solver (the deepest point,
+    trace P = 1 in balanced coordinates), or None when it finds none."""
+    n = A.shape[0]
+    P = cp.Variable((n, n), symmetric=True)
+    Y = cp.Variable((n, C.shape[0]))
+    t = cp.Variable()
+    PA = P @ A + Y @ C
+    constraints = [P @ Gw + Y @ dC == 0, cp.trace(P) == 1, P >> t * np.eye(n),
+                   _sym(PA + PA.T + 2.0 * alpha * P) << -t * np.eye(n),
+                   _disk(P, PA, radius) << -t * np.eye(2 * n)]
+    _solve(cp.Problem(cp.Maximize(t), constraints), solver)
+    if P.value is None or Y.value is None or t.value is None or not t.value > MARGIN:
+        return None
+    return P.value, Y.value
+
+
+#: Newton's decrement squared at which the analytic centre counts as reached: the point is
+#: within 3e-9 of it in the barrier's own metric (its floor from rounding is about 1e-19).
+CENTRE_TOL = 1e-17
+#: The most Newton steps towards the centre (about 40 from the placed start here).
+MAX_NEWTON = 200
+
+
+class _LimitCone:
+    """The limit cone of LMI (19) (balanced coordinates), parametrised on its affine slice
+    P dB + Y dC = 0, trace(W P) = 1 as z = (upper triangle of P, Y by rows)."""
+
+    def __init__(self, A: np.ndarray, C: np.ndarray, Gw: np.ndarray, dC: np.ndarray,
+                 W: np.ndarray, alpha: float, radius: float) -> None:
+        from scipy.linalg import null_space
+
+        self.A, self.C, self.alpha, self.radius = A, C, alpha, radius
+        self.n, self.p = A.shape[0], C.shape[0]
+        self.iu = np.triu_indices(self.n)
+        m = len(self.iu[0]) + self.n * self.p
+        rows = []
+        for e in np.eye(m):
+            P_e, Y_e = self.unpack(e)
+            rows.append(np.concatenate([(P_e @ Gw + Y_e @ dC).ravel(), [np.trace(W @ P_e)]]))
+        self.M = np.array(rows).T
+        self.rhs = np.zeros(self.M.shape[0])
+        self.rhs[-1] = 1.0
+        self.N = null_space(self.M)
+        self.basis = [np.stack(b) for b in zip(*(self.blocks(v) for v in self.N.T),
+                                               strict=True)]
+
+    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        k = len(self.iu[0])
+        P = np.zeros((self.n, self.n))
+        P[self.iu] = z[:k]
+        P = P + np.triu(P, 1).T
+        return P, z[k:].reshape(self.n, self.p)
+
+    def point(self, P: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """z of a strictly feasible (P, Y) on the slice: scaled to trace(W P) = 1 (the cone
+        is homogeneous), any residual of P dB + Y dC = 0 projected away."""
+        P = 0.5 * (P + P.T)
+        z = np.concatenate([P[self.iu], Y.ravel()])
+        z = z / float(self.M[-1] @ z)
+        return z - np.linalg.lstsq(self.M, self.M @ z - self.rhs, rcond=None)[0]
+
+    def blocks(self, z: np.ndarray) -> list[np.ndarray]:
+        """P, -(He(P A + Y C) + 2 alpha P) and -disk at z: positive definite inside."""
+        P, Y = self.unpack(z)
+        PA = P @ self.A + Y @ self.C
+        return [P, -(PA + PA.T + 2.0 * self.alpha * P),
+                np.block([[self.radius * P, -PA], [-PA.T, self.radius * P]])]
+
+    def barrier(self, z: np.ndarray) -> float:
+        try:
+            return -sum(2.0 * float(np.sum(np.log(np.diag(np.linalg.cholesky(_symm(F))))))
+                        for F in self.blocks(z))
+        except np.linalg.LinAlgError:
+            return math.inf
+
+    def centre(self, z: np.ndarray) -> np.ndarray:
+        """Newton's method on the barrier from the strictly feasible z, each step's length
+        the exact minimiser along it (the barrier is a sum of -log(1 + h mu) there)."""
+        def congruent(R: np.ndarray, B: np.ndarray) -> np.ndarray:
+            """R^-1 B_i R^-T for every B_i of the stack B."""
+            Ri = np.linalg.inv(R)
+            return Ri @ B @ Ri.T
+
+        for _ in range(MAX_NEWTON):
+            try:
+                Rs = [np.linalg.cholesky(_symm(F)) for F in self.blocks(z)]
+            except np.linalg.LinAlgError:
+                raise DesignError("design failed: a point of the decoupled LMI (19) is not "
+                                  "strictly feasible") from None
+            # the Newton step as least squares, min |J dx - vec I| with J's columns
+            # R^-1 B_k R^-T (F = R R^T): the Hessian is J^T J, whose condition squares J's
+            J = np.concatenate([congruent(R, B).reshape(len(B), -1)
+                                for R, B in zip(Rs, self.basis, strict=True)], axis=1).T
+            target = np.concatenate([np.eye(len(R)).ravel() for R in Rs])
+            d = np.linalg.norm(J, axis=0)  # column scaling: entries of P and Y differ widely
+            step = np.linalg.lstsq(J / d, target, rcond=None)[0] / d
+            lam2 = float(np.sum((J @ step) ** 2))  # Newton's decrement squared
+            if lam2 < CENTRE_TOL:
+                return z
+            dz = self.N @ step
+            mu = np.concatenate([np.linalg.eigvalsh(_symm(congruent(R, F[None])[0]))
+                                 for R, F in zip(Rs, self.blocks(dz), strict=True)])
+            z = z + _line_minimum(mu) * dz
+        raise DesignError("design failed: Newton's method did not reach the analytic centre "
+                          f"of the decoupled LMI (19) in {MAX_NEWTON} steps")
+
+
+def _line_minimum(mu: np.ndarray) -> float:
+    """The h > 0 minimising -sum(log(1 + h mu)) (sum(mu) > 0), by bisection on its slope."""
+    lo, hi = 0.0, (float(np.min(-1.0 / mu[mu < 0.0])) if np.any(mu < 0.0) else 1e6)
+    for _ in range(100):  # to the last bit of h
+        h = 0.5 * (lo + hi)
+        if h in (lo, hi):
+            break
+        if float(np.sum(mu / (1.0 + h * mu))) > 0.0:
+            lo = h
+        else:
+            hi = h
+    return lo
+
+
+def _symm(M: np.ndarray) -> np.ndarray:
+    return 0.5 * (M + M.T)
 
 
 def _process_inputs(model: ObserverModel, s: DesignSettings) -> np.ndarray:

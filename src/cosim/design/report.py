@@ -95,7 +95,8 @@ def format_design(design: ObserverDesign, source: str = "") -> str:
         ]
     if not math.isnan(design.gamma):
         norm = design.hinf_force if design.discrete else design.hinf_norm
-        lines.append(f"    H-inf norm   = {norm:.6g} <= gamma = {design.gamma:.6g}")
+        lines.append(f"    H-inf norm   = {norm:.6g} <= gamma = {design.gamma:.6g}" + (
+            " (+1e-12: w decoupled to rounding)" if design.gamma == 0.0 else ""))
     return "\n".join(lines)
 
 
