@@ -169,39 +169,12 @@ def _readme_table() -> list[str]:
     return re.findall(r"^\| [1-6] \| .*\|$", text, re.M)[:6]
 
 
-#: Table 2's columns of the literal paper design (ESR, NRMSE). Its LMI optimum is flat: the
-#: gain the solver returns moves in its 3rd digit with the BLAS kernel's rounding (2.4 %
-#: between OpenBLAS's Haswell and SkylakeX kernels), and its ESR by up to 3 %, while gamma
-#: and the norms agree to 6 digits; printed to 4 decimals, a cell of 0.0039 can then read
-#: 0.0041. These cells agree within FLAT_RTOL plus one unit of their last printed digit;
-#: every other cell is compared as printed (the default's H2 optimum is unique: the same
-#: digits under both kernels).
-FLAT_COLUMNS, FLAT_RTOL = (6, 10), 0.05
-
-
-def _unit(cell: str) -> float:
-    """One unit of the last printed digit of a number like '0.0039' or '1.33%'."""
-    digits = cell.strip().rstrip("%").strip()
-    return 10.0 ** -len(digits.partition(".")[2])
-
-
 def same_table2(rows: list[str], want: list[str]) -> bool:
-    """The rows of a Table 2 equal the README's, the literal design's cells within
-    FLAT_RTOL (relative) plus one unit of their last digit, every other cell as printed."""
-    if len(rows) != len(want):
-        return False
-    for got, ref in zip(rows, want, strict=True):
-        a, b = got.split("|"), ref.split("|")
-        if len(a) != len(b):
-            return False
-        for k, (x, y) in enumerate(zip(a, b, strict=True)):
-            if k in FLAT_COLUMNS:
-                vx, vy = (float(v.strip().rstrip("%").strip()) for v in (x, y))
-                if abs(vx - vy) > FLAT_RTOL * abs(vy) + _unit(y) * (1 + 1e-9):
-                    return False
-            elif x != y:
-                return False
-    return True
+    """The rows of a Table 2 equal the README's, every cell as printed: each of the three
+    designs is one well-defined gain (the literal paper design's the analytic centre of its
+    gamma -> 0 limit, no longer a solver's stop on a flat optimum that followed the BLAS
+    kernel's rounding), so no digit may move."""
+    return rows == want
 
 
 def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> None:
@@ -267,14 +240,13 @@ def test_the_readme_commands_work_from_another_folder(user: dict[str, Any]) -> N
     assert _fmus_in(user["venv"]) == {} and _fmus_in(ROOT) == checkout_fmus
 
 
-def test_table2_comparison_tolerates_only_the_flat_design() -> None:
-    """The README comparison: a literal-design cell may move within its tolerance, any
-    other cell not at all."""
-    row = ("| 2 | Rough road | 0.0104 | 0.0038 | 0.0012 | 0.0066 | 1.86 % | 0.96% | 0.55% | "
-           "1.33% |")
+def test_table2_comparison_is_cell_for_cell() -> None:
+    """The README comparison: no cell may move, the literal design's included."""
+    row = ("| 2 | Rough road | 0.0104 | 0.0038 | 0.0012 | 0.0020 | 1.86 % | 0.96% | 0.55% | "
+           "0.72% |")
     assert same_table2([row], [row])
-    assert same_table2([row.replace("0.0066", "0.0068").replace("1.33%", "1.34%")], [row])
-    assert not same_table2([row.replace("0.0066", "0.0073")], [row])  # 10 % off
+    assert not same_table2([row.replace("0.0020", "0.0021")], [row])  # the literal design's
+    assert not same_table2([row.replace("0.72%", "0.73%")], [row])
     assert not same_table2([row.replace("0.0038", "0.0039")], [row])  # the default's cell
     assert not same_table2([row.replace("0.55%", "0.56%")], [row])
 
