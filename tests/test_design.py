@@ -110,11 +110,18 @@ def test_literal_paper_gain_is_pinned(monkeypatch: pytest.MonkeyPatch) -> None:
     with monkeypatch.context() as m:
         m.setattr(lmi, "_balanced", rescaled)
         variants["scaled"] = paper()
+    deep = lmi._deep_point
+    used: list[bool] = []
+
+    def solver_start(*args: object) -> object:
+        used.append(True)
+        return deep(*args)  # type: ignore[arg-type]
+
     with monkeypatch.context() as m:
         m.setattr(lmi, "_placed_start", lambda *args: None)
-        d = design_observer(P, alpha=10.0, formulation="paper", performance="states")
-        assert d.solver == "CLARABEL + newton"
-        variants["solver start"] = d.L
+        m.setattr(lmi, "_deep_point", solver_start)
+        variants["solver start"] = paper()
+    assert used
     for name, other in variants.items():
         np.testing.assert_allclose(other, L, rtol=1e-7, atol=1e-15, err_msg=name)
 

@@ -342,16 +342,17 @@ def _decoupled_limit(params: Parameters, model: ObserverModel, s: DesignSettings
     dC = np.array(params.dC).reshape(C.shape[0], 1)
     W = Ti.T @ Ti  # trace(W P_s) is the trace of P in eq (7)'s coordinates
     cone = _LimitCone(A, C, Gw, dC, W, s.alpha, s.radius)
-    start, how = _placed_start(A, C, Gw, dC, s.alpha, s.radius), "newton"  # no solver
+    start = _placed_start(A, C, Gw, dC, s.alpha, s.radius)  # no solver
     if start is None or not math.isfinite(cone.barrier(cone.point(*start))):
-        start, how = _deep_point(A, C, Gw, dC, s.alpha, s.radius, solver), f"{solver} + newton"
-        if start is None:
+        # a thin cone (a fast request): rounding may decide this, but not the centre
+        start = _deep_point(A, C, Gw, dC, s.alpha, s.radius, solver)
+        if start is None or not math.isfinite(cone.barrier(cone.point(*start))):
             return None
     P_s, Y_s = cone.unpack(cone.centre(cone.point(*start)))
     L = T @ (-np.linalg.solve(P_s, Y_s))  # eq (15), back to physical coordinates
     dB = _process_inputs(model, s)
     L = L + (dB - L @ dC) @ dC.T / float(np.sum(dC * dC))  # L dC = dB to rounding
-    return L, Ti.T @ P_s @ Ti, how
+    return L, Ti.T @ P_s @ Ti, "newton"  # whichever start: the centre does not depend on it
 
 
 def _placed_start(A: np.ndarray, C: np.ndarray, Gw: np.ndarray, dC: np.ndarray, alpha: float,
@@ -393,14 +394,18 @@ def _deep_point(A: np.ndarray, C: np.ndarray, Gw: np.ndarray, dC: np.ndarray, al
                    _sym(PA + PA.T + 2.0 * alpha * P) << -t * np.eye(n),
                    _disk(P, PA, radius) << -t * np.eye(2 * n)]
     _solve(cp.Problem(cp.Maximize(t), constraints), solver)
-    if P.value is None or Y.value is None or t.value is None or not t.value > MARGIN:
-        return None
+    if P.value is None or Y.value is None or t.value is None or not t.value > 0.0:
+        return None  # strict feasibility is checked on the point itself
     return P.value, Y.value
 
 
 #: Newton's decrement squared at which the analytic centre counts as reached: the point is
-#: within 3e-9 of it in the barrier's own metric (its floor from rounding is about 1e-19).
+#: within 3e-9 of it in the barrier's own metric (its floor from rounding is about 1e-19 on
+#: the paper's request, 1e-17 at alpha = 30, radius = 1000).
 CENTRE_TOL = 1e-17
+#: The decrement squared accepted when rounding stops Newton's progress above CENTRE_TOL:
+#: within 1e-6 of the centre in the barrier's metric.
+CENTRE_FLOOR = 1e-12
 #: The most Newton steps towards the centre (about 40 from the placed start here).
 MAX_NEWTON = 200
 
@@ -465,6 +470,7 @@ class _LimitCone:
             Ri = np.linalg.inv(R)
             return Ri @ B @ Ri.T
 
+        last = math.inf
         for _ in range(MAX_NEWTON):
             try:
                 Rs = [np.linalg.cholesky(_symm(F)) for F in self.blocks(z)]
@@ -479,19 +485,24 @@ class _LimitCone:
             d = np.linalg.norm(J, axis=0)  # column scaling: entries of P and Y differ widely
             step = np.linalg.lstsq(J / d, target, rcond=None)[0] / d
             lam2 = float(np.sum((J @ step) ** 2))  # Newton's decrement squared
-            if lam2 < CENTRE_TOL:
-                return z
+            if lam2 < CENTRE_TOL or (lam2 < CENTRE_FLOOR and lam2 > 0.25 * last):
+                return z  # reached, or at rounding's floor (no quadratic progress left)
+            last = lam2
             dz = self.N @ step
             mu = np.concatenate([np.linalg.eigvalsh(_symm(congruent(R, F[None])[0]))
                                  for R, F in zip(Rs, self.blocks(dz), strict=True)])
-            z = z + _line_minimum(mu) * dz
+            h = _line_minimum(mu)
+            while not math.isfinite(self.barrier(z + h * dz)) and h > 0.0:
+                h *= 0.5  # rounding put the minimiser at the boundary: back off
+            z = z + h * dz
         raise DesignError("design failed: Newton's method did not reach the analytic centre "
                           f"of the decoupled LMI (19) in {MAX_NEWTON} steps")
 
 
 def _line_minimum(mu: np.ndarray) -> float:
     """The h > 0 minimising -sum(log(1 + h mu)) (sum(mu) > 0), by bisection on its slope."""
-    lo, hi = 0.0, (float(np.min(-1.0 / mu[mu < 0.0])) if np.any(mu < 0.0) else 1e6)
+    # (at most 0.99 of the way to the boundary, which rounding may misplace)
+    lo, hi = 0.0, (0.99 * float(np.min(-1.0 / mu[mu < 0.0])) if np.any(mu < 0.0) else 1e6)
     for _ in range(100):  # to the last bit of h
         h = 0.5 * (lo + hi)
         if h in (lo, hi):
