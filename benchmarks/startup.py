@@ -1,7 +1,7 @@
 """Wall and CPU time of whole commands: `cosim run test2` and `cosim table2`, with and without
 figures.
 
-Run: python benchmarks/startup.py [--repeats N]
+Run: python benchmarks/startup.py [--repeats N] [--instructions]
 
 Each command runs as a fresh process (``<this python> -m cosim.cli ...``) into a temporary
 folder, after one warm-up that builds the FMUs and keeps the designs (what a user's second
@@ -13,13 +13,20 @@ CPU is the child's user + system time (getrusage). Targets (issue 11): `cosim ta
 and `cosim run test2` <= 1.5 s wall on this machine; (issue 26) `cosim run test2 --no-figures`
 <= 0.25 s CPU, printed both whole and beyond the interpreter and the imports of a run without
 figures (the command's own work).
+
+``--instructions`` also counts, with valgrind's callgrind, the user-space instructions of one
+run of each command without figures, whole process: they do not move with the machine's load
+(system calls and page faults are not in them), so they show what a change saves where the
+CPU seconds of a shared machine cannot.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import re
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -82,10 +89,39 @@ def wall(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
     return w, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+#: The rows counted by --instructions (the figures' worker processes are not followed).
+COUNTED = ("python -c pass", "imports of a run, no figures", "cosim run test2 --no-figures",
+           "... --format npz")
+
+
+def instructions(cmd: list[str], env: dict[str, str]) -> int:
+    """User-space instructions of one run of ``cmd`` (callgrind, whole process)."""
+    proc = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
+                           *cmd], env={**env, "PYTHONHASHSEED": "0"}, check=True,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    found = re.search(r"Collected : (\d+)", proc.stderr)
+    if found is None:
+        raise SystemExit(f"callgrind printed no count for {cmd[2:]}: {proc.stderr[-300:]}")
+    return int(found.group(1))
+
+
+def print_instructions(counts: dict[str, int]) -> None:
+    base = counts["imports of a run, no figures"]
+    print(f"\n{'command (callgrind, one run)':<32}{'instructions':>14}{'beyond imports':>16}")
+    for name, n in counts.items():
+        beyond = f"{(n - base) / 1e6:>14,.0f} M" if name.startswith(("cosim", "...")) else ""
+        print(f"{name:<32}{n / 1e6:>12,.0f} M{beyond}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--instructions", action="store_true",
+                    help="also count each command's instructions with callgrind (needs "
+                    "valgrind)")
     args = ap.parse_args()
+    if args.instructions and shutil.which("valgrind") is None:
+        raise SystemExit("--instructions needs valgrind (Debian: apt-get install valgrind)")
     print(header("whole commands, fresh processes, warm caches"))
     with tempfile.TemporaryDirectory() as tmp:
         cmds = commands(Path(tmp))
@@ -104,6 +140,8 @@ def main() -> int:
                 times[name].append(w)
                 cpus[name].append(c)
         after = os.getloadavg()
+        counts = ({name: instructions(cmds[name], env) for name in COUNTED}
+                  if args.instructions else None)
     print(f"# load average before {before[0]:.2f} {before[1]:.2f}, "
           f"after {after[0]:.2f} {after[1]:.2f}")
     print(f"{'command':<32}{'median s':>10}{'min':>8}{'max':>8}{'CPU s':>8}")
@@ -121,6 +159,8 @@ def main() -> int:
               f"{cpu - imports:.2f} s beyond its imports ({imports:.2f} s), "
               f"{'met' if cpu <= 0.25 else 'MISSED'} whole, "
               f"{'met' if cpu - imports <= 0.25 else 'MISSED'} beyond the imports")
+    if counts is not None:
+        print_instructions(counts)
     return 0
 
 
