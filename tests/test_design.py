@@ -118,7 +118,7 @@ def test_literal_paper_gain_is_pinned(monkeypatch: pytest.MonkeyPatch) -> None:
         return deep(*args)  # type: ignore[arg-type]
 
     with monkeypatch.context() as m:
-        m.setattr(lmi, "_placed_start", lambda *args: None)
+        m.setattr(lmi, "placed_start", lambda *args: None)
         m.setattr(lmi, "_deep_point", solver_start)
         variants["solver start"] = paper()
     assert used

@@ -11,7 +11,8 @@ independently of the solver.
   and its observability;
 - :mod:`cosim.design.record` — the immutable, verified :class:`ObserverDesign` and its JSON
   (the round trip both design records share);
-- :mod:`cosim.design.lmi` — continuous time: LMI (19) with a pole disk;
+- :mod:`cosim.design.lmi` — continuous time: LMI (19) with a pole disk; the lumped w's limit
+  gamma -> 0 at the analytic centre of its decoupled cone (:mod:`cosim.design.decoupled`);
 - :mod:`cosim.design.discrete` — discrete time at the sample time: H-infinity, H2 or mixed;
   its error system (:mod:`cosim.design.discrete_system`), LMIs
   (:mod:`cosim.design.discrete_lmi`) and checks (:mod:`cosim.design.discrete_verify`);

@@ -7,7 +7,7 @@ on eq (7); ``paper`` is the literal design of the paper: lumped w of eq (19), I_
 output, alpha = 10, with the default pole disk (without a disk the LMI is ill-posed:
 minimising gamma drives the gain to infinity). Its gamma's infimum 0 is taken as the limit:
 the gain that cancels w exactly, at the analytic centre of the region LMIs
-(:func:`cosim.design.lmi._decoupled_limit`), the same under every BLAS kernel.
+(:mod:`cosim.design.decoupled`), the same under every BLAS kernel.
 """
 
 from __future__ import annotations
