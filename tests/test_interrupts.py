@@ -227,7 +227,7 @@ def test_an_interrupt_while_an_fmu_is_extracted_leaves_no_folder(
     """A SIGTERM mid-extraction left the FMU's unzip folder in TMPDIR (fullcar, 1 of 50)."""
     code = ("import fmpy, cosim.master.instance as c\n"
             "from pathlib import Path\n"
-            "def interrupted(path, unzipdir=None):\n"
+            "def interrupted(path, unzipdir=None, include=None):\n"
             "    (Path(unzipdir) / 'modelDescription.xml').write_text('partial')\n"
             "    raise KeyboardInterrupt\n"
             "c.extract = interrupted\n"
