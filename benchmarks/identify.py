@@ -31,6 +31,7 @@ import time
 import tomllib
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
@@ -98,55 +99,77 @@ def coverage(seeds: int, duration: float, fmus: dict[str, Path]) -> tuple[bool, 
 #: The damper structures the tanh forms are fitted to without a truth, and the tanh form the
 #: identification picks for each (the chain's ranking: the tanh on the force for both).
 MISSPECIFIED = (("bouc-wen", "tanh"), ("spencer", "tanh"))
-MISSPECIFIED_COLUMNS = "damper     model       seeds in 2 sigma   rms z  max |z|"
+MISSPECIFIED_COLUMNS = ("damper     model       seeds  values in 2 sigma   rms z  max |z|  "
+                        "at a bound")
 QUIET = {"acc_s": 0.0, "acc_us": 0.0, "F_D": 0.0, "z_def": 0.0}
 
 
 def misspecified(seeds: int, duration: float, fmus: dict[str, Path]) -> float:
     """Coverage where the tanh is the wrong structure: no true tanh parameters, so each noisy
     fit is judged against the pseudo-true values, the fit of the same recording without its
-    noise (what the noisy fit would converge to with endless data of that motion). The
-    noise-free fit starts at the noisy fit's values, near its optimum; a seed whose fit does
-    not converge is counted apart, with the reason."""
+    noise weighted by the noise levels the noisy fit settled on (what the noisy fit would
+    converge to with endless data of that motion: its expected cost is that one's plus a
+    constant; a noise-free fit weighting itself by its own residuals, the model error alone,
+    would weigh the channels otherwise and tend elsewhere). Both fits start at Table 1's
+    values, so they search the same box. A value on a bound of the search in either fit has
+    no interval (the report says the structure does not fit there): counted apart. A seed
+    whose fit does not converge is counted apart, with the reason."""
     print(f"\nmisspecified: the tanh fitted to hysteretic dampers, {seeds} seeds of "
-          f"{duration:g} s; each noisy fit against the noise-free fit of the same motion\n"
-          + MISSPECIFIED_COLUMNS)
+          f"{duration:g} s; each noisy fit against the noise-free fit of the same motion "
+          "weighted as the noisy fit\n" + MISSPECIFIED_COLUMNS)
     base = load_parameters()
     truth = replace(base, **TRUTH)
     inside = []
     for damper, model in MISSPECIFIED:
-        z, failed = [], []
+        z, bounded, failed, done = [], 0, [], 0
         for k in range(seeds):
-            start = base
-            fits = []
-            for noise in (None, QUIET):
-                d = independent_recording(damper, parameters=truth, duration=duration,
-                                          seed=200 + k, noise=noise)
-                try:
-                    fits.append(identify(prepare(_recording(d, f"{damper}{k}")), start,
-                                         fmus["qov"], models=(model,),
-                                         max_evaluations=400).best)
-                except IdentificationError as exc:
-                    failed.append(f"seed {200 + k} {'noisy' if noise is None else 'noise-free'}"
-                                  f": {str(exc).split(':')[1].strip()}")
-                    break
-                start = replace(base, **{n: fits[0].values[n] for n in TRUTH})
-            if len(fits) < 2:
+            fits = _noisy_and_clean(damper, model, 200 + k, duration, truth, base, fmus,
+                                    failed)
+            if fits is None:
                 continue
+            done += 1
             noisy, clean = fits
-            z += [(noisy.values[n] - clean.values[n]) / noisy.std_errors[n] for n in TRUTH]
+            for n in TRUTH:
+                if _at_bound(noisy, n) or _at_bound(clean, n):
+                    bounded += 1
+                else:
+                    z.append((noisy.values[n] - clean.values[n]) / noisy.std_errors[n])
         za = np.abs(np.array(z))
         inside += list(za <= 2.0)
-        done = len(za) // len(TRUTH)
-        print(f"{damper:<10} {model:<11} {done:>5} "
+        print(f"{damper:<10} {model:<11} {done:>5} {len(za):>7} "
               + (f"{np.mean(za <= 2.0):>10.0%} {np.sqrt(np.mean(za ** 2)):>7.2f} "
-                 f"{np.max(za):>8.2f}" if done else f"{'-':>10} {'-':>7} {'-':>8}"))
+                 f"{np.max(za):>8.2f}" if len(za) else f"{'-':>10} {'-':>7} {'-':>8}")
+              + f" {bounded:>11}")
         for reason in failed:
             print(f"  not measured, {reason}")
     share = float(np.mean(inside)) if inside else float("nan")
-    print(f"all: {share:.1%} of the 2-sigma intervals hold the pseudo-true value (reported; "
-          "the target of 90 % is the tanh recordings')")
+    print(f"target 2 on the hysteretic dampers: {share:.1%} of the 2-sigma intervals of the "
+          f"values inside the search box hold the pseudo-true value, >= 90 %: "
+          f"{'met' if share >= 0.9 else 'MISSED'} (a value on a bound has none: counted apart)")
     return share
+
+
+def _noisy_and_clean(damper: str, model: str, seed: int, duration: float, truth: Any,
+                     base: Any, fmus: dict[str, Path], failed: list[str]) -> tuple | None:
+    """The fit of a noisy recording and of the same motion without noise, weighted by the
+    noisy fit's levels; None (and the reason in ``failed``) when one does not converge."""
+    fits: list[Any] = []
+    for noise in (None, QUIET):
+        d = independent_recording(damper, parameters=truth, duration=duration, seed=seed,
+                                  noise=noise)
+        try:
+            fits.append(identify(prepare(_recording(d, f"{damper}{seed}")), base,
+                                 fmus["qov"], models=(model,), max_evaluations=400,
+                                 noise=fits[0].sigma if fits else None).best)
+        except IdentificationError as exc:
+            failed.append(f"seed {seed} {'noisy' if noise is None else 'noise-free'}: "
+                          f"{str(exc).split(':')[1].strip()}")
+            return None
+    return fits[0], fits[1]
+
+
+def _at_bound(fit: Any, name: str) -> bool:
+    return any(w.startswith(f"{name}: at the bound") for w in fit.warnings)
 
 
 #: The chain's recordings: (label, damper, independent_recording options).
