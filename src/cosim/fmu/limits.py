@@ -19,7 +19,7 @@ from pathlib import Path
 
 from cosim.data.cache import cache_dir
 from cosim.data.output import OutputError, atomic_write, read_text
-from cosim.fmu import declaration
+from cosim.fmu import declaration, declared
 from cosim.fmu.declaration import FMU_SRC, load_declaration
 
 #: Layout of a kept limits file.
@@ -59,9 +59,11 @@ def _resolved(model: str) -> Limits:
 
 
 def _digest(path: Path) -> str:
-    """What the limits follow from: the declaration file and the code that resolves it."""
+    """What the limits follow from: the declaration file and the code that resolves it
+    (the reader and its records)."""
     h = hashlib.sha256(path.read_bytes())
-    h.update(Path(declaration.__file__).read_bytes())
+    for module in (declaration, declared):
+        h.update(Path(module.__file__ or "").read_bytes())
     return h.hexdigest()[:24]
 
 
