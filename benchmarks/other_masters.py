@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import functools
 import re
 import subprocess
 import sys
@@ -126,8 +127,10 @@ def cases(names: Iterable[str], fmus: dict[str, Path]) -> list[Case]:
     return out
 
 
+@functools.cache
 def fmu_layout(fmu: Path) -> tuple[Any, dict[str, tuple[Any, int]]]:
-    """An FMU's model description and its arrays' elements ({element: (array, index)})."""
+    """An FMU's model description and its arrays' elements ({element: (array, index)}),
+    read once per FMU."""
     from fmpy import read_model_description
 
     from cosim.master.fmi_versions import array_elements
@@ -404,10 +407,11 @@ def main() -> int:
 def _missing(tools: Mapping[str, Path | None]) -> str:
     """Why the tools given cannot run, in one line ("" when they can)."""
     if not any(tools.values()):
-        return "give --fmusim PATH, --fmu-check PATH or both (docs/master.md: how to build them)"
+        return ("give --fmusim PATH, --fmu-check PATH or both (docs/master.md: what they "
+                "are built from)")
     for flag, path in tools.items():
         if path is not None and not path.is_file():
-            return f"{flag}: {path} not found (docs/master.md: how to build it)"
+            return f"{flag}: {path} not found (docs/master.md: what it is built from)"
     return ""
 
 

@@ -337,7 +337,8 @@ def _decoupled_limit(params: Parameters, model: ObserverModel, s: DesignSettings
     """
     T, A, C = _balanced(model)
     Ti = np.linalg.inv(T)
-    Gw = Ti @ _process_inputs(model, s)
+    dB = _process_inputs(model, s)
+    Gw = Ti @ dB
     if Gw.shape[1] != 1:  # a model-error channel too: no single L decouples both
         return None
     dC = np.array(params.dC).reshape(C.shape[0], 1)
@@ -351,7 +352,6 @@ def _decoupled_limit(params: Parameters, model: ObserverModel, s: DesignSettings
             return None
     P_s, Y_s = cone.unpack(cone.centre(cone.point(*start)))
     L = T @ (-np.linalg.solve(P_s, Y_s))  # eq (15), back to physical coordinates
-    dB = _process_inputs(model, s)
     L = L + (dB - L @ dC) @ dC.T / float(np.sum(dC * dC))  # L dC = dB to rounding
     return L, Ti.T @ P_s @ Ti, "newton"  # whichever start: the centre does not depend on it
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.errors import CosimUserError
-from cosim.master.instance import free_instance, unzip_folder
+from cosim.master.instance import free_instance, needed_to_run, unzip_folder
 
 
 class StandaloneFmu:
@@ -38,7 +38,8 @@ class StandaloneFmu:
         self.path = Path(path)
         try:
             self.md = read_model_description(str(self.path), validate=False)
-            self.folder = extract(str(self.path), unzipdir=unzip_folder())
+            self.folder = extract(str(self.path), unzipdir=unzip_folder(),
+                                  include=needed_to_run)
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
             raise error(f"{self.path}: cannot read the {role} FMU ({exc})") from None
         self.vars = {v.name: v for v in self.md.modelVariables}
