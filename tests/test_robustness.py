@@ -213,3 +213,23 @@ def test_the_suite_keeps_its_designs_between_runs(fmus: dict[str, Path], tmp_pat
     monkeypatch.setattr(cosim.design, "design", lambda *a: solved.append(a))  # must not run
     again = DesignCache().get(sc, spec)  # a new suite run: a new in-process cache
     assert not solved and again.to_json() == first.to_json()
+
+
+def test_tuning_ranks_ties_of_the_worst_case_by_the_next_worst() -> None:
+    """The tuning's order: the lowest worst-case ESR wins; worst cases within 1 % are a tie,
+    decided by the next-worst case (a hard case no setting moves must not pick the winner by
+    its fifth digit); a refused point (inf) ranks last; the admissible filter is kept."""
+    from cosim.robustness.tune import TuningPoint, best, leximax
+
+    flat = TuningPoint("d", 6e-4, 30.0, (0.0630, 0.0622, 0.016))
+    better = TuningPoint("d", 2e-3, 3000.0, (0.0634, 0.0325, 0.020))
+    lowest = TuningPoint("d", 2e-5, 1e4, (0.0403, 0.0320, 0.030))
+    refused = TuningPoint("d", 2e-2, 10.0, (0.02, float("inf"), 0.01))
+    assert flat.esr == 0.0630 and leximax(flat, better) == 1 and leximax(better, flat) == -1
+    assert leximax(flat, flat) == 0 and leximax(lowest, better) == -1
+    assert leximax(refused, flat) == 1
+    points = [flat, refused, better, lowest]
+    assert best(points, "d") is lowest
+    assert best(points, "d", lambda p: p is not lowest) is better
+    # without the tie rule the flat case's fifth digit would have chosen the other point
+    assert min((flat, better), key=lambda p: p.esr) is flat
