@@ -79,3 +79,10 @@ def test_default_design_is_discrete_at_the_step(tmp_path: Path) -> None:
                   "--filter-cutoff", "200")
     assert five.returncode == 0 and "a posteriori at 5 ms" in five.stdout
     assert "anti-alias filter 200 Hz" in five.stdout
+
+
+def test_car_weights_apply_to_the_full_vehicle_observer_only(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["design", "--car-road-weight", "1e-3"]) == EXIT_USAGE
+    err = capsys.readouterr().err
+    assert "--car-road-weight applies to the full-vehicle observer: add --car" in err

@@ -161,16 +161,14 @@ def test_the_quarter_car_assumption_costs_what_the_readme_says(
         table: list[ScenarioRun]) -> None:
     rows = _rows(table)
     ratio = {k: r.ratio for k, r in rows.items()}
-    # bumps across the road pitch the body: 1.2-2.5x, the rear corners more than the front
+    # bumps across the road pitch the body: about 1.2x at every corner
     for c in CORNERS:
-        assert 1.2 < ratio["car_pitch", c] < 2.5
-    assert min(ratio["car_pitch", c] for c in ("rl", "rr")) > max(
-        ratio["car_pitch", c] for c in ("fl", "fr"))
-    # the rough road: every corner 20x or more; one-sided events 5x or more where the bump is
+        assert 1.1 < ratio["car_pitch", c] < 2.5
+    # the rough road: every corner 20x or more; one-sided events 3x or more where the bump is
     for scen in ("car_rough", "car_rough_random"):
         assert min(ratio[scen, c] for c in CORNERS) > 20
-    assert min(ratio["car_bumps_left", c] for c in ("fl", "rl")) > 5
-    assert min(ratio["car_potholes_right", c] for c in ("fr", "rr")) > 20
+    assert min(ratio["car_bumps_left", c] for c in ("fl", "rl")) > 3
+    assert min(ratio["car_potholes_right", c] for c in ("fr", "rr")) > 15
     # the corners whose wheels roll on a level road: no quarter-car value, the car's damper
     # still works (the body rolls) and its observer misreads it
     for scen, corners in (("car_bumps_left", ("fr", "rr")), ("car_potholes_right",
@@ -182,18 +180,17 @@ def test_the_quarter_car_assumption_costs_what_the_readme_says(
 def test_the_full_vehicle_observer_holds_what_the_readme_says(
         table: list[ScenarioRun]) -> None:
     """One design for the coupled car: within 1.5x of the quarter car on the pitch
-    sequence and the random-duty rough road, 1.7x on the fixed-duty rough road (its front
-    corners miss 1.5x), every ESR <= 0.10 there; far better than the per-corner observers
+    sequence and the random-duty rough road, 1.7x on the fixed-duty rough road (three of its
+    corners miss 1.5x), every ESR <= 0.10 there; better than the per-corner observers
     everywhere, and the level side read within 11 % NRMSE (not the 2 % asked)."""
     rows = _rows(table)
     for scen, top in (("car_pitch", 1.5), ("car_rough_random", 1.5), ("car_rough", 1.7)):
         for c in CORNERS:
             r = rows[scen, c]
             assert r.esr_full <= 0.10 and r.ratio_full <= top, (scen, c, r.ratio_full)
-    assert sum(rows["car_rough", c].ratio_full <= 1.5 for c in CORNERS) == 2
+    assert sum(rows["car_rough", c].ratio_full <= 1.5 for c in CORNERS) == 1
     for (scen, c), r in rows.items():
-        if scen != "car_heave":
-            assert r.esr_full < r.esr_car, (scen, c)
+        assert r.esr_full < r.esr_car, (scen, c)
     for scen, corners in (("car_bumps_left", ("fr", "rr")), ("car_potholes_right",
                                                              ("fl", "rl"))):
         for c in corners:

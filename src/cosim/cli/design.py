@@ -9,6 +9,9 @@ from cosim.cli.options import add_params
 from cosim.design.settings import FIELDS, ONLY_FOR
 from cosim.errors import UsageError
 
+#: The weights --car gives the full-vehicle observer (its car_road_weight, ...).
+CAR_WEIGHTS = ("road_weight", "model_error_weight")
+
 HELP = ("design and verify the observer gain (continuous LMI 19, or discrete at a sample "
         "time)")
 DESCRIPTION = """\
@@ -62,12 +65,19 @@ def run(args: argparse.Namespace) -> int:
     def fail(name: str, expected: str, got: object) -> None:
         raise UsageError(f"--{name.replace('_', '-')}: expected {expected}, got {got!r}")
 
+    if args.car:  # a weight given for the car is the car's
+        given |= {f"car_{k}": given[k] for k in CAR_WEIGHTS if k in given
+                  and f"car_{k}" not in given}
     settings = settings_from(given, base=pfile.design, fail=fail)
     _check_applies(given, settings)
     if args.car:
         return _run_car_design(args, pfile.path, settings)
     if args.imu or args.deflection:
         raise UsageError("--imu and --deflection apply to the full-vehicle observer: add --car")
+    car_only = [k for k in given if k.startswith("car_")]
+    if car_only:
+        raise UsageError(f"--{car_only[0].replace('_', '-')} applies to the full-vehicle "
+                         "observer: add --car")
     result = design_for(pfile.params, settings)  # kept per user, as every command's
     print(format_design(result, source=str(pfile.path)))
     if args.json:

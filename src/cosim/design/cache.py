@@ -347,7 +347,7 @@ def car_observer_design(vehicle: Vehicle, settings: DesignSettings,
     from cosim.design.car_model import CarSensors
 
     se = sensors or CarSensors()
-    settings = settings.for_step(step)
+    settings = settings.for_step(step).for_car()
 
     def make() -> CarObserverDesign:
         from cosim.design.car import design_car_observer  # cvxpy on first use only

@@ -108,9 +108,11 @@ def design_car_observer(vehicle: Vehicle, settings: DesignSettings,
                         ) -> CarObserverDesign:
     """The verified full-vehicle observer of ``vehicle`` for ``settings`` (discrete, the
     sample time resolved) and ``sensors`` (default: the four body and four wheel
-    accelerometers with the warp prior). Raises :class:`DesignError` with the reason."""
+    accelerometers with the warp prior), with the car's own weights where ``settings``
+    give them (:meth:`DesignSettings.for_car`). Raises :class:`DesignError` with the
+    reason."""
     sensors = sensors or CarSensors()
-    s = settings
+    s = settings.for_car()
     check_settings(s)
     check_observable(vehicle, s, sensors)
     cm = car_observer_model(vehicle, s.structure, sensors)

@@ -16,7 +16,9 @@ scenario's ``[design]`` gives plain values that override the parameter file's.
   ``schedule_points`` (1: one gain; N >= 2: a gain at each of N duties over [0, 1], each made
   for the whole range of the damper's slope at its duty, interpolated on the duty);
 - the observer's model, for both: ``damper_lag``, ``force_lag``, ``filter_cutoff``,
-  ``filter_damping``, ``bias_states`` (:class:`~cosim.design.structure.ObserverStructure`).
+  ``filter_damping``, ``bias_states`` (:class:`~cosim.design.structure.ObserverStructure`);
+- the full-vehicle observer's own intensities ``car_road_weight`` and
+  ``car_model_error_weight`` (0: the quarter car's; :meth:`DesignSettings.for_car`).
 """
 
 from __future__ import annotations
@@ -81,12 +83,12 @@ FIELDS: dict[str, Field] = {
     "decay": Field("1/s", "nonneg", "discrete designs: every error mode decays at least as "
                    "e^(-decay t) (0: stable)"),
     "road_weight": Field("m2/s", "pos", "intensity of the road velocity, white noise",
-                         limits=(1e-9, 1.0)),  # chosen: 1e-6 to 1600 times the default 6e-4
+                         limits=(1e-9, 1.0)),  # chosen: 5e-7 to 500 times the default 2e-3
     "model_error_weight": Field("N2/s", "nonneg", "intensity of the damper-model error on the "
                                 "F_ER equation, white noise (0: none; a continuous design "
                                 "weighs it sqrt(weight / road_weight) beside the paper's unit "
                                 "road and its dC noise)",
-                                limits=(0.0, 1e6)),  # chosen: 3e4 times the default 30
+                                limits=(0.0, 1e6)),  # chosen: 333 times the default 3000
     "bias_weight": Field("m2/s5", "pos", "intensity of each sensor offset's random walk",
                          limits=(1e-12, 1.0)),  # chosen: 1e-8 to 1e4 times the default 1e-4
     "robust_duty": Field("1", "nonneg", "discrete designs with one gain: also decay where "
@@ -105,6 +107,11 @@ FIELDS: dict[str, Field] = {
                            "(0: none)"),
     "filter_damping": Field("1", "pos", "its damping ratio (0.7071: Butterworth)"),
     "bias_states": Field("", "bool", "estimate a constant offset of each accelerometer"),
+    "car_road_weight": Field("m2/s", "nonneg", "the full-vehicle observer's road_weight, per "
+                             "corner (0: road_weight)", limits=(0.0, 1.0)),  # as road_weight
+    "car_model_error_weight": Field("N2/s", "nonneg", "the full-vehicle observer's "
+                                    "model_error_weight, per corner (0: model_error_weight)",
+                                    limits=(0.0, 1e6)),  # as model_error_weight
 }
 
 
@@ -132,6 +139,8 @@ class DesignSettings:
     filter_cutoff: float = 0.0  # Hz, modelled anti-alias filter; 0: none
     filter_damping: float = BUTTERWORTH  # 1, its damping ratio
     bias_states: bool = False  # one offset state per accelerometer
+    car_road_weight: float = 0.0  # m^2/s, the full-vehicle observer's; 0: road_weight
+    car_model_error_weight: float = 0.0  # N^2/s, the full-vehicle observer's; 0: the above
 
     @property
     def structure(self) -> ObserverStructure:
@@ -146,6 +155,14 @@ class DesignSettings:
         if self.time == "discrete" and self.sample_time == 0.0:
             return replace(self, sample_time=float(step))
         return self
+
+    def for_car(self) -> DesignSettings:
+        """The settings the full-vehicle observer is designed with: its own weights where
+        they are given (car_road_weight, car_model_error_weight > 0)."""
+        return replace(self, road_weight=self.car_road_weight or self.road_weight,
+                       model_error_weight=self.car_model_error_weight
+                       or self.model_error_weight, car_road_weight=0.0,
+                       car_model_error_weight=0.0)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
