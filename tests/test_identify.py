@@ -261,6 +261,9 @@ def test_identify_design_build_replay(tmp_path: Path, short_csv: Path, fmus: dic
         assert entry["std_error"] > 0
         assert abs(entry["value"] - true) < 5 * entry["std_error"], name
     assert raw["design"]["damper_lag"]["value"] == "force"
+    # the model error the design is told is what the fit left on the load cell: 2 r^2 / tau
+    r, tau = ident["noise"]["F_D"], raw["damper"]["tau"]["value"]
+    assert raw["design"]["model_error_weight"]["value"] == pytest.approx(2 * r * r / tau)
     assert load_parameter_file(out).params.f_c == raw["damper"]["f_c"]["value"]
     assert (tmp_path / "id_report.md").is_file()
     assert not (tmp_path / "id_residuals.png").exists()

@@ -4,7 +4,8 @@ validation part as a recording.
 - :func:`parameter_file_text`: a parameter file in the format of ``inove_1to5.toml`` (every
   field ``{ value, unit, description }``, the ``[design]`` table of the base file), the best
   tanh fit's values with ``std_error`` beside each fitted one, ``[design] damper_lag`` set to
-  where the fit found the lag, and an ``[identification]`` table: the recording, the parts,
+  where the fit found the lag and ``model_error_weight`` to what the fit's load-cell residual
+  says (:func:`_model_error_entry`), and an ``[identification]`` table: the recording, the parts,
   the scores, the correlations, the warnings and every candidate's fit, ranked. It loads with
   :func:`~cosim.design.parameter_file.load_parameter_file` and drives ``cosim design --params``.
 - :func:`format_report`: the terminal report (also written as ``<stem>_report.md``).
@@ -97,6 +98,8 @@ def parameter_file_text(ident: Identification, base_raw: dict[str, Any], base_pa
     lines.append("[design]")
     for name, entry in base_raw["design"].items():
         entry = dict(entry)
+        if name == "model_error_weight":
+            entry = _model_error_entry(ident, entry, rec)
         if name == "damper_lag":
             entry["value"] = best.candidate.damper_lag
             entry["description"] = (f"{str(entry['description']).split('; set by')[0]}; "
@@ -112,6 +115,25 @@ def parameter_file_text(ident: Identification, base_raw: dict[str, Any], base_pa
     lines.append("")
     lines += _identification_tables(ident, rec)
     return "\n".join(lines) + "\n"
+
+
+def _model_error_entry(ident: Identification, base: dict[str, Any], rec: str
+                       ) -> dict[str, Any]:
+    """[design] model_error_weight: the intensity q of white noise on the F_ER equation
+    (dF_ER/dt = (F_NL u' - F_ER) / tau + w) whose stationary variance, q tau / 2, is the
+    load cell's residual variance r^2 on the fit part: q = 2 r^2 / tau, so that the
+    observer designed from the file trusts the identified model as far as it fitted (r holds
+    the load cell's noise too: an upper bound); the base file's when the fit did not see
+    the load cell."""
+    r = ident.best.sigma.get("F_D")
+    if r is None:
+        return base
+    tau = float(ident.best.values.get("tau", ident.base.tau))
+    desc = str(base["description"]).split("; set by cosim identify")[0]
+    return {**base, "value": float(2.0 * r * r / tau),
+            "description": f"{desc}; set by cosim identify from {rec}: 2 r^2 / tau, the "
+                           f"load cell's residual RMS r = {r:.3g} N on the fit part and "
+                           f"tau = {tau:.3g} s"}
 
 
 def _noise_entry(ident: Identification, base: dict[str, Any], rec: str) -> dict[str, Any]:
