@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -224,10 +225,38 @@ def test_the_table_files_follow_the_naming_rule(table: list[ScenarioRun],
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fullcar.csv", "fullcar.md"]
 
 
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in line.strip().strip("|").split("|")]
+
+
+def _same_printed(got: str, quoted: str) -> bool:
+    """Two printed cells agree: equal text, or numbers within one unit of their last digit
+    (a value on a rounding boundary prints either way under another BLAS kernel)."""
+    if got == quoted:
+        return True
+    unit = re.compile(r"^(-?\d+\.(\d+))( ?[×%])?$")
+    a, b = unit.match(got), unit.match(quoted)
+    if not (a and b and a.group(3) == b.group(3) and len(a.group(2)) == len(b.group(2))):
+        return False
+    return abs(float(a.group(1)) - float(b.group(1))) <= 1.5 * 10.0 ** -len(a.group(2))
+
+
 def test_the_guide_quotes_the_table(table: list[ScenarioRun]) -> None:
+    """Every row of the table is in the guide, cell for cell."""
+    def key(cells: list[str]) -> tuple[object, ...]:
+        return (*cells[:2], len(cells))
+
     text = GUIDE.read_text(encoding="utf-8")
+    rows = {key(_cells(line)): _cells(line) for line in text.splitlines()
+            if line.startswith("|")}
     for line in format_table(table).splitlines():
-        assert line in text, line
+        if not line.startswith("|"):
+            assert line in text, line
+            continue
+        got = _cells(line)
+        quoted = rows.get(key(got))
+        assert quoted is not None, line
+        assert all(_same_printed(g, q) for g, q in zip(got, quoted, strict=True)), line
 
 
 # --------------------------------------------------------------------------- wiring
