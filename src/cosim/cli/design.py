@@ -113,6 +113,9 @@ def _run_car_design(args: argparse.Namespace, params_file: Any, settings: Any) -
     print(f"full-vehicle observer of {params_file} ([car]): discrete {s.method} at "
           f"{1e3 * s.sample_time:g} ms, {cm.n} states, measurements "
           f"{', '.join(cm.measurements)}")
+    print(f"  weights     road {s.road_weight:g} m2/s, model error {s.model_error_weight:g} "
+          f"N2/s, offsets {s.bias_weight:g} m2/s5, per corner (the car's own: "
+          "car_road_weight, car_model_error_weight)")
     print(f"  solved      {d.solver} ({d.solver_status}) in {d.solve_time:.2f} s; the gain "
           f"holds over the dampers' slopes up to duty {d.u_max:g}")
     print(f"  verified    every error eigenvalue |z| <= {d.radius:.6f} over the slope box; "
