@@ -212,17 +212,25 @@ def test_the_warp_is_what_the_full_vehicle_observer_misses(table: list[ScenarioR
            for k, w in modes.items()}
     assert rms["warp"] == pytest.approx(0.34, abs=0.01)
     assert max(rms[k] for k in ("heave", "pitch", "roll")) < 0.16 < 2 * 0.16 < rms["warp"]
+    split = run.car.modes["full-vehicle"]  # the report's split is this one
+    assert {k: e for k, (e, _) in split.items()} == pytest.approx(rms, rel=1e-12)
+    assert set(run.car.modes) == {"per-corner", "full-vehicle"}
 
 
 def test_the_table_files_follow_the_naming_rule(table: list[ScenarioRun],
                                                 tmp_path: Path) -> None:
-    md, csv_path = write_table(table, tmp_path)
-    assert (md.name, csv_path.name) == ("fullcar.md", "fullcar.csv")
+    md, csv_path, modes = write_table(table, tmp_path)
+    assert (md.name, csv_path.name, modes.name) == ("fullcar.md", "fullcar.csv",
+                                                    "fullcar_modes.csv")
     header = csv_path.read_text(encoding="utf-8").splitlines()[0].split(",")
     assert [c for c in header if "esr" in c or "nrmse" in c] == [
         "esr_quarter_car", "esr_car", "esr_ratio", "nrmse_quarter_car", "nrmse_car",
         "esr_full_vehicle", "esr_full_ratio", "nrmse_full_vehicle"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fullcar.csv", "fullcar.md"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fullcar.csv", "fullcar.md",
+                                                          "fullcar_modes.csv"]
+    rows = modes.read_text(encoding="utf-8").splitlines()
+    assert rows[0] == "case,estimator,mode,rms_error_N,rms_force_N"
+    assert len(rows) == 1 + 4 * sum(len(r.car.modes) for r in table)
 
 
 def _cells(line: str) -> list[str]:

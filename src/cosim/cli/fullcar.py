@@ -52,9 +52,8 @@ def run(args: argparse.Namespace) -> int:
     runs = run_table(args.scenarios or None, algorithm=args.algorithm, progress=progress,
                      fmus=fmus_of(args))
     out = Path(args.out)
-    md, csv_path = write_table(runs, out)
+    written = list(write_table(runs, out))
     print(format_table(runs))
-    written = [md, csv_path]
     if args.figures:
         from cosim.experiments.plots import save_figure
 

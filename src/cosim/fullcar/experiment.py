@@ -35,6 +35,7 @@ from cosim.experiments.experiment import (
 from cosim.experiments.metrics import esr, nrmse, window
 from cosim.experiments.sampled import observer_parameters
 from cosim.experiments.scenario import Scenario
+from cosim.fullcar.modes import modal_split
 from cosim.fullcar.scenario import CarScenario
 from cosim.master import Component, CoSimulation, System, SystemDefinitionError
 from cosim.master.results import SimulationResult
@@ -90,6 +91,10 @@ class CarResult:
     #: other full-vehicle estimators run beside (instance -> corner -> ESR / NRMSE)
     extra_esr: dict[str, dict[str, float]] = field(default_factory=dict)
     extra_nrmse: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: each estimator's error and true force split into the car's modes (RMS, N;
+    #: :func:`cosim.fullcar.modes.modal_split`): "per-corner" when the QoV observers
+    #: observe all four corners, "full-vehicle", and each extra instance
+    modes: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
 
 
 def check_wiring(observers: Mapping[str, str]) -> dict[str, str]:
@@ -231,6 +236,9 @@ def run_car(scenario: CarScenario, *, designs: Mapping[str, ObserverDesign] | No
                                  for c in CORNERS}
     more = {inst: {c: (result[f"{inst}.F_D_hat_{c}"][mask], result[force(c)][mask])
                    for c in CORNERS} for inst in (extra or {})}
+    modes = {name: _split(pairs) for name, pairs in
+             (("per-corner", scores), ("full-vehicle", car), *more.items())
+             if set(pairs) == set(CORNERS)}
     return CarResult(scenario=scenario, designs=d, observers=wiring, result=result,
                      esr={c: esr(e, a) for c, (e, a) in scores.items()},
                      nrmse={c: nrmse(e, a) for c, (e, a) in scores.items()},
@@ -239,7 +247,15 @@ def run_car(scenario: CarScenario, *, designs: Mapping[str, ObserverDesign] | No
                      extra_esr={i: {c: esr(e, a) for c, (e, a) in v.items()}
                                 for i, v in more.items()},
                      extra_nrmse={i: {c: nrmse(e, a) for c, (e, a) in v.items()}
-                                  for i, v in more.items()})
+                                  for i, v in more.items()},
+                     modes=modes)
+
+
+def _split(pairs: Mapping[str, tuple[np.ndarray, np.ndarray]]
+          ) -> dict[str, tuple[float, float]]:
+    """The modal split of {corner: (estimate, true force)}."""
+    return modal_split({c: e for c, (e, _) in pairs.items()},
+                       {c: a for c, (_, a) in pairs.items()})
 
 
 def score_mask(scenario: CarScenario, time: np.ndarray) -> np.ndarray:

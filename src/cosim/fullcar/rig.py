@@ -10,7 +10,7 @@ samples:
 - ``full-vehicle``: the FullVehicleObserver, the default design with the production sensors
   (four body and four wheel accelerometers);
 - ``full-vehicle + deflection``: the same design method with four deflection sensors too
-  (ideal sensors: the plant's deflections), which make the warp observable;
+  (ideal sensors: the plant's deflections), which give the warp motion;
 - ``kalman``: the baseline a user would pick instead, a steady-state Kalman filter on the
   car's coupled model (19 states, 8 accelerometers) with the robustness suite's tuned
   intensities of its quarter-car Kalman filter (:data:`KALMAN_ROAD`,
@@ -25,7 +25,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO
 
@@ -36,6 +36,7 @@ from cosim.design.car_record import fmu_parameters
 from cosim.experiments.experiment import ensure_fmus
 from cosim.experiments.scenario import SCENARIO_DIR
 from cosim.fullcar.experiment import level, run_car, scenario_car_design
+from cosim.fullcar.modes import ModeRow, format_modes, write_modes
 from cosim.fullcar.scenario import CarScenario, load_car_scenario
 from cosim.vehicle.car import CORNERS
 
@@ -67,6 +68,8 @@ class RigRun:
     nrmse: dict[str, dict[str, float]]
     level: tuple[str, ...]  # corners on a level road
     wall: float  # s, the co-simulation's wall time
+    #: estimator -> its error and true force by mode (:func:`cosim.fullcar.modes.modal_split`)
+    modes: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
 
 
 def rig_paths() -> list[Path]:
@@ -100,8 +103,10 @@ def run_rig_car(scenario: CarScenario, fmus: dict[str, Path] | None = None) -> R
              "kalman": r.extra_nrmse[KALMAN]}
     flat = tuple(c for c, corner in zip(CORNERS, scenario.corners, strict=True)
                  if level(corner))
+    named = {DEFLECTION: "full-vehicle + deflection", KALMAN: "kalman"}
+    modes = {named.get(k, k): v for k, v in r.modes.items()}
     return RigRun(scenario=scenario, esr=esr, nrmse=nrmse, level=flat,
-                  wall=r.result.wall_time)
+                  wall=r.result.wall_time, modes={n: modes[n] for n in ESTIMATORS})
 
 
 def run_rig(names: Iterable[str | Path] | None = None, fmus: dict[str, Path] | None = None,
@@ -158,15 +163,23 @@ def format_rig(runs: Sequence[RigRun]) -> str:
               f"{t['esr_moving'][0]} of {t['esr_moving'][1]}); full-vehicle ESR <= the Kalman "
               f"baseline's: {t['kalman'][0]} of {t['kalman'][1]}.", "",
               "ESR (eq 20) and NRMSE (eq 21) over the samples at t >= the scenario's "
-              "metric_start."]
+              "metric_start.", "",
+              "The error by mode (the warp loads no body motion):", "",
+              format_modes(mode_rows(runs))]
     return "\n".join(lines)
+
+
+def mode_rows(runs: Sequence[RigRun]) -> list[ModeRow]:
+    """Each case's estimators' modal splits, in the report's order."""
+    return [(r.scenario.name, n, r.modes[n]) for r in runs for n in ESTIMATORS]
 
 
 CSV_COLUMNS = ("case", "corner", "level_road", "estimator", "esr", "nrmse")
 
 
-def write_rig(runs: Sequence[RigRun], out_dir: str | Path) -> tuple[Path, Path]:
-    """Write fullcar_rig.md and fullcar_rig.csv in ``out_dir``, each atomically."""
+def write_rig(runs: Sequence[RigRun], out_dir: str | Path) -> tuple[Path, Path, Path]:
+    """Write fullcar_rig.md, fullcar_rig.csv and fullcar_rig_modes.csv (the error by mode)
+    in ``out_dir``, each atomically."""
     out = Path(out_dir)
 
     def table(fh: IO[str]) -> None:
@@ -180,4 +193,6 @@ def write_rig(runs: Sequence[RigRun], out_dir: str | Path) -> tuple[Path, Path]:
 
     md = write_text(out / "fullcar_rig.md", format_rig(runs) + "\n", what="rig-like car report")
     path = atomic_write(out / "fullcar_rig.csv", table, what="rig-like car table")
-    return md, path
+    modes = write_modes(mode_rows(runs), out / "fullcar_rig_modes.csv",
+                        what="rig-like car modal table")
+    return md, path, modes

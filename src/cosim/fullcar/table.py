@@ -25,6 +25,7 @@ from cosim.fullcar.experiment import (
     run_car,
     run_quarter_cars,
 )
+from cosim.fullcar.modes import ModeRow, format_modes, write_modes
 from cosim.fullcar.scenario import CarScenario, load_car_scenario, shipped_car_scenarios
 from cosim.vehicle.car import CORNERS
 
@@ -139,7 +140,15 @@ def format_table(runs: Sequence[ScenarioRun]) -> str:
         b = run.body
         lines.append(f"| {run.scenario.name} | {run.scenario.description} | "
                      f"{1e3 * b['z_b']:.3f} | {1e3 * b['theta']:.3f} | {1e3 * b['phi']:.3f} |")
+    lines += ["", "The error by mode (t >= metric_start; the warp loads no body motion):", "",
+              format_modes(mode_rows(runs))]
     return "\n".join(lines)
+
+
+def mode_rows(runs: Sequence[ScenarioRun]) -> list[ModeRow]:
+    """Each scenario's estimators' modal splits (those that estimate all four corners)."""
+    return [(run.scenario.name, name, split) for run in runs
+            for name, split in run.car.modes.items()]
 
 
 CSV_COLUMNS = ("scenario", "corner", "esr_quarter_car", "esr_car", "esr_ratio",
@@ -147,9 +156,10 @@ CSV_COLUMNS = ("scenario", "corner", "esr_quarter_car", "esr_car", "esr_ratio",
                "nrmse_full_vehicle", "rms_heave_m", "rms_pitch_rad", "rms_roll_rad")
 
 
-def write_table(runs: Sequence[ScenarioRun], out_dir: str | Path) -> tuple[Path, Path]:
-    """Write fullcar.md and fullcar.csv (one row per scenario and corner) in ``out_dir``,
-    each atomically (a temporary file renamed when complete)."""
+def write_table(runs: Sequence[ScenarioRun], out_dir: str | Path) -> tuple[Path, Path, Path]:
+    """Write fullcar.md, fullcar.csv (one row per scenario and corner) and
+    fullcar_modes.csv (the error by mode) in ``out_dir``, each atomically (a temporary file
+    renamed when complete)."""
     out = Path(out_dir)
 
     def table(fh: IO[str]) -> None:
@@ -164,7 +174,9 @@ def write_table(runs: Sequence[ScenarioRun], out_dir: str | Path) -> tuple[Path,
 
     md = write_text(out / "fullcar.md", format_table(runs) + "\n", what="four-corner table")
     csv_path = atomic_write(out / "fullcar.csv", table, what="four-corner table")
-    return md, csv_path
+    modes = write_modes(mode_rows(runs), out / "fullcar_modes.csv",
+                        what="four-corner modal table")
+    return md, csv_path, modes
 
 
 def force_figure(run: CarResult) -> Figure:
