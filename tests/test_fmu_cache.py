@@ -17,7 +17,7 @@ import pytest
 
 from cosim.data.cache import ENV_VAR, cache_dir
 from cosim.errors import EXIT_BAD_INPUT
-from cosim.fmu import build_fmus
+from cosim.fmu import build, build_fmus, keys
 from cosim.fmu.cache import fmu_cache_dir
 
 
@@ -57,12 +57,39 @@ def test_default_builds_go_to_the_cache_one_folder_per_set(
     mtimes = {k: os.stat(v).st_mtime_ns for k, v in first.items()}
     again = build_fmus(models=["pwm", "observer"])  # a repeat costs no build
     assert again == first and {k: os.stat(v).st_mtime_ns for k, v in again.items()} == mtimes
+    with monkeypatch.context() as m:  # nor reading the default designs back
+        m.setattr(build, "default_starts", _refused)
+        assert build_fmus(models=["pwm", "observer"]) == first
     other = build_fmus(observer_starts={"L_11": 0.01}, models=["pwm", "observer"])
     assert other["observer"].parent != folder  # another design: another folder
     assert {k: os.stat(v).st_mtime_ns for k, v in first.items()} == mtimes  # untouched
     package = Path(str(files("cosim")))
     assert not list(package.rglob("*.fmu"))
     assert not list(Path(str(files("cosim.data.models"))).rglob("*.fmu"))
+
+
+def _refused(*args: object, **kw: object) -> None:
+    raise AssertionError("the default designs were read")
+
+
+def test_the_quick_key_of_default_starts_is_what_the_designs_are_made_of(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Starts left to the default designs are keyed by the design code (and the parameter
+    file and parameters, in every key): another design code is another quick key for the
+    observers, not for a model without gains, nor for gains given in full."""
+    given = {f"L_{i}{j}": 0.5 for i in range(1, 6) for j in range(1, 3)}
+    before = build._quick_keys(("pwm", "observer", "carobserver"), None, None, None,
+                               ("linux64",))
+    full = build._quick_keys(("observer",), given, None, None, ("linux64",))
+    partial = build._quick_keys(("observer",), {"L_11": 0.5}, None, None, ("linux64",))
+    monkeypatch.setattr(keys, "default_designs_digest", lambda: b"other design code")
+    after = build._quick_keys(("pwm", "observer", "carobserver"), None, None, None,
+                              ("linux64",))
+    assert before and after and after["pwm"] == before["pwm"]
+    assert after["observer"] != before["observer"]
+    assert after["carobserver"] != before["carobserver"]
+    assert build._quick_keys(("observer",), given, None, None, ("linux64",)) == full
+    assert build._quick_keys(("observer",), {"L_11": 0.5}, None, None, ("linux64",)) != partial
 
 
 def _build(cache: Path, cwd: Path) -> subprocess.CompletedProcess[str]:

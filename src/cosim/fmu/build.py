@@ -31,7 +31,7 @@ from cosim.data.cache import ENV_VAR, cache_dir
 from cosim.data.output import folder_lock, read_text
 from cosim.data.shape import checked_json
 from cosim.errors import UsageError
-from cosim.fmu.cache import fmu_cache_dir, writable_dir
+from cosim.fmu.cache import fmu_cache_dir, writable_dir, write_atomic
 from cosim.fmu.declaration import (
     FMU_SRC,
     MODELS,
@@ -42,8 +42,6 @@ from cosim.fmu.declaration import (
 from cosim.fmu.gains import default_starts, gain_names, gain_starts
 from cosim.fmu.generate import FMI_VERSIONS
 from cosim.fmu.keys import build_key, file_digest, quick_keys, set_digest
-from cosim.fmu.pack import build_one, build_one3, write_atomic, write_sources
-from cosim.fmu.reference import LS_REF, run_reference, stimuli_array, write_reference
 from cosim.fmu.toolchains import (
     CFLAGS,
     DEFAULT_PLATFORMS,
@@ -57,6 +55,7 @@ from cosim.fmu.toolchains import (
     unavailable,
     unavailable_message,
 )
+from cosim.lazy import lazy_exports
 from cosim.vehicle.params import Parameters, load_parameters
 
 __all__ = [
@@ -64,7 +63,6 @@ __all__ = [
     "DEFAULT_PLATFORMS",
     "FMI3_FOLDER",
     "FMI_VERSIONS",
-    "LS_REF",
     "MAX_CACHE_BYTES",
     "MODELS",
     "PLATFORMS",
@@ -79,23 +77,37 @@ __all__ = [
     "gain_starts",
     "parse_fmi_versions",
     "parse_platforms",
-    "run_reference",
     "set_digest",
-    "stimuli_array",
     "unavailable",
     "unavailable_message",
-    "write_reference",
-    "write_sources",
 ]
+
+# One FMU's packing and reference run, imported when a model is built (a run whose FMUs are
+# built already does without them, their generators and the documentation's html); their
+# public names, importable from here, are theirs to list.
+__getattr__, __dir__ = lazy_exports(__name__, {
+    "LS_REF": "cosim.fmu.reference", "run_reference": "cosim.fmu.reference",
+    "stimuli_array": "cosim.fmu.reference", "write_reference": "cosim.fmu.reference",
+    "write_sources": "cosim.fmu.pack"})
 
 _CACHE_FILE = "build-hash.json"
 #: The largest build-hash.json read (it holds a digest per model: about 1 kB); a larger one
 #: is not the build's, and the set is rebuilt.
 MAX_CACHE_BYTES = 2**20
-#: One FMU's build (:func:`cosim.fmu.pack.build_one`), looked up here at each build.
-_build_one = build_one
-#: One FMI 3.0 FMU's build (:func:`cosim.fmu.pack.build_one3`), likewise.
-_build_one3 = build_one3
+
+
+def _build_one(*args: Any, **kw: Any) -> Any:
+    """One FMU's build (:func:`cosim.fmu.pack.build_one`), looked up here at each build."""
+    from cosim.fmu.pack import build_one
+
+    return build_one(*args, **kw)
+
+
+def _build_one3(*args: Any, **kw: Any) -> Any:
+    """One FMI 3.0 FMU's build (:func:`cosim.fmu.pack.build_one3`), likewise."""
+    from cosim.fmu.pack import build_one3
+
+    return build_one3(*args, **kw)
 #: The sub-folder of an output folder that holds the FMI 3.0 FMUs (same file names).
 FMI3_FOLDER = "fmi3"
 
@@ -174,13 +186,13 @@ def build_fmus(
     if missing:
         raise PlatformUnavailable(unavailable_message(missing))
     models = tuple(models)
-    observer_starts, car_starts = default_starts(models, observer_starts, params, car_starts)
     quick = _quick_keys(models, observer_starts, params, car_starts, targets, fmi)
     folder = _version_folder(Path(out_dir), fmi) if out_dir is not None else None
     if quick and not force:
         found = _quick_found(folder, quick)
         if found is not None:
             return found
+    observer_starts, car_starts = default_starts(models, observer_starts, params, car_starts)
     decls = declarations(observer_starts, models, params, car_starts)
     guids = {name: model_guid(decl) for name, decl in decls.items()}
     keys = {name: build_key(decl, guids[name], targets, fmi) for name, decl in decls.items()}
@@ -205,7 +217,8 @@ def _quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | 
                 params: Parameters | None, car_starts: Mapping[str, float | int] | None,
                 platforms: tuple[str, ...], fmi: int = 2) -> dict[str, str] | None:
     """{model: quick key} (:func:`cosim.fmu.keys.quick_keys`) of the sources under
-    ``FMU_SRC``, or None when some start would be a computed default."""
+    ``FMU_SRC`` and the starts as given (those left to the default designs by what those
+    are made from), or None when a model folder cannot be read."""
     return quick_keys(models, observer_starts, params, car_starts, platforms, FMU_SRC, fmi)
 
 

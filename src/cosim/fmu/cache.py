@@ -19,7 +19,9 @@ import tempfile
 from pathlib import Path
 
 from cosim.data.cache import cache_dir
+from cosim.data.output import OutputError, atomic_write
 from cosim.errors import CosimUserError
+from cosim.fmu.toolchains import BuildError
 
 
 class CacheError(CosimUserError):
@@ -47,3 +49,12 @@ def writable_dir(path: Path, hint: str = "") -> Path:
         raise CacheError(f"{where}: cannot write FMUs there ({exc.strerror or exc})"
                          + (f"; {hint}" if hint else "")) from None
     return path
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``path`` through a uniquely named temporary file (:func:`atomic_write`), so that
+    concurrent builds into one folder never see a partial file."""
+    try:
+        atomic_write(path, lambda fh: fh.write(data), binary=True, what="")
+    except OutputError as exc:
+        raise BuildError(str(exc)) from None

@@ -9,13 +9,16 @@ the declarations. A built FMU's own digest (:func:`file_digest`) is kept beside 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections.abc import Iterable, Mapping
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
+from cosim import __version__
 from cosim.fmu.declaration import MODELS, ModelDeclaration, source_files
+from cosim.fmu.gains import gain_names
 from cosim.fmu.toolchains import TOOLCHAINS
 from cosim.vehicle.params import DEFAULT_PARAMS_FILE, Parameters
 
@@ -70,11 +73,41 @@ def _add_fmi3(h: Any, folder: Path) -> None:
 
 
 # A set found again from its inputs as given. Resolving the declarations (reading and
-# checking every variables.toml, applying the parameters and starts) is most of the time a
-# run spends on FMUs that are already built; the quick key hashes those inputs instead: the
-# declaration and source files, the parameters, the starts, the build flags and the
-# generator. The observers' starts are always given by then: build_fmus fills in the default
-# designs' before it asks (cosim.fmu.gains.default_starts).
+# checking every variables.toml, applying the parameters and starts) and reading the default
+# designs back (cosim.fmu.gains.default_starts: five kept records, their poles checked) is
+# most of the time a run spends on FMUs that are already built; the quick key hashes those
+# inputs instead: the declaration and source files, the parameters, the starts given, the
+# build flags and the generator, and for starts left to the default designs what those are
+# made from (DEFAULT_DESIGN_PACKAGES' code; the parameter file and the parameters are in it
+# already).
+
+#: The packages whose code makes the default designs out of the parameter file: its reading
+#: (the fields, the parameters, the car) and the designs themselves.
+DEFAULT_DESIGN_PACKAGES = ("cosim.data", "cosim.design", "cosim.vehicle")
+
+
+@functools.cache
+def default_designs_digest() -> bytes:
+    """A hash of what the default designs are made from beside the parameter file: the
+    package version and the code of :data:`DEFAULT_DESIGN_PACKAGES` (read once per process)."""
+    h = hashlib.sha256(f"cosim {__version__}\0".encode())
+    for package in DEFAULT_DESIGN_PACKAGES:
+        pkg = files(package)
+        for name in sorted(p.name for p in pkg.iterdir() if p.name.endswith(".py")):
+            h.update(f"{package}.{name}\0".encode() + (pkg / name).read_bytes())
+    return h.digest()
+
+
+def _starts_text(name: str, observer_starts: Mapping[str, float] | None,
+                 car_starts: Mapping[str, float | int] | None) -> bytes:
+    """What the quick key hashes of a model's starts: those given, and for those left to the
+    default designs (the observer's gains, the car observer's parameters) a marker and
+    :func:`default_designs_digest`."""
+    given = {"observer": observer_starts, "carobserver": car_starts}.get(name) or {}
+    text = repr(sorted(given.items())).encode()
+    defaulted = ((name == "observer" and not set(gain_names()) <= set(given))
+                 or (name == "carobserver" and car_starts is None))
+    return text + (b"\0default designs " + default_designs_digest() if defaulted else b"")
 
 
 def quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | None,
@@ -90,8 +123,7 @@ def quick_keys(models: tuple[str, ...], observer_starts: Mapping[str, float] | N
             return None  # the full path names it
         h = common.copy()
         folder = root / name
-        starts = {"observer": observer_starts, "carobserver": car_starts}.get(name) or {}
-        h.update(repr(sorted(starts.items())).encode())
+        h.update(_starts_text(name, observer_starts, car_starts))
         try:
             for f in (folder / "variables.toml", *source_files(folder)):
                 h.update(f"{f.name}\n".encode() + f.read_bytes())

@@ -14,22 +14,13 @@ import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 
-from cosim.data.output import OutputError, atomic_write
+from cosim.fmu.cache import write_atomic
 from cosim.fmu.declaration import ModelDeclaration, source_files
 from cosim.fmu.documentation import documentation_html
 from cosim.fmu.fmi3 import build_description, model_description3, variables3_h
 from cosim.fmu.generate import c_sources, cmake_lists, model_description, variables_c, variables_h
 from cosim.fmu.reference import LS_REF, write_reference
-from cosim.fmu.toolchains import TOOLCHAINS, BuildError, binary_folder, compile_binary
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write ``path`` through a uniquely named temporary file (:func:`atomic_write`), so that
-    concurrent builds into one folder never see a partial file."""
-    try:
-        atomic_write(path, lambda fh: fh.write(data), binary=True, what="")
-    except OutputError as exc:
-        raise BuildError(str(exc)) from None
+from cosim.fmu.toolchains import TOOLCHAINS, binary_folder, compile_binary
 
 
 def write_sources(decl: ModelDeclaration, guid: str, dest: Path, fmi: int = 2) -> list[Path]:
