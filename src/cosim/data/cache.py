@@ -4,8 +4,9 @@ It is ``$COSIM_CACHE_DIR`` when set, else the platform's per-user cache:
 ``$XDG_CACHE_HOME/cosim-er-observer`` (``~/.cache/...`` when unset) on Linux,
 ``~/Library/Caches/cosim-er-observer`` on macOS, ``%LOCALAPPDATA%\\cosim-er-observer\\Cache``
 on Windows. Under it: the built FMUs (``fmus/``, ``fmu-sets/``: :mod:`cosim.fmu.cache`), the
-kept designs (``designs/``: :mod:`cosim.design.cache`) and the master's compiled loop
-(``native/``: :mod:`cosim.master.native`).
+kept designs (``designs/``: :mod:`cosim.design.cache`), the master's compiled loop
+(``native/``: :mod:`cosim.master.native`) and the FMUs' parsed model descriptions
+(``model-descriptions/``: :mod:`cosim.master.descriptions`).
 """
 
 from __future__ import annotations

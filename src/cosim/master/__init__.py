@@ -4,6 +4,8 @@ they come), coupled by variable name.
 - :mod:`cosim.master.system` — :class:`System` (instances, connections, recorded
   variables, time grid), the errors and the FMI value rules;
 - :mod:`cosim.master.instance` — one loaded FMU instance, its extraction and its log;
+- :mod:`cosim.master.descriptions` — the FMUs' model descriptions, parsed once per user and
+  kept in the per-user cache;
 - :mod:`cosim.master.fmi_versions` — what differs between FMI 2.0 and FMI 3.0 for the master
   (fmpy's class, the functions' names and arguments, the variable types);
 - :mod:`cosim.master.fmu_log` — the FMUs' messages routed to their instance's log;

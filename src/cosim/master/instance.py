@@ -15,9 +15,10 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from fmpy import extract, read_model_description
+from fmpy import extract
 from fmpy.fmi1 import FMICallException
 
+from cosim.master.descriptions import model_description
 from cosim.master.fmi_versions import LOOP_FUNCTIONS, Fmi2, binding
 from cosim.master.fmu_log import STATUS
 from cosim.master.system import Component, CosimError, SystemDefinitionError, fmi_integer, fmi_real
@@ -304,7 +305,8 @@ def needed_to_run(member: str) -> bool:
 
 
 def _extracted(path: Path, name: str) -> tuple[Any, str]:
-    """Model description and unzip folder of an FMU, extracted once per process."""
+    """Model description (read once per user, :mod:`cosim.master.descriptions`) and unzip
+    folder of an FMU, extracted once per process."""
     try:
         st = path.stat()
     except OSError:
@@ -313,7 +315,7 @@ def _extracted(path: Path, name: str) -> tuple[Any, str]:
     if key not in _EXTRACTED:
         unzipdir = unzip_folder()
         try:
-            md = read_model_description(str(path), validate=False)
+            md = model_description(path)
             extract(str(path), unzipdir=unzipdir, include=needed_to_run)
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
             raise SystemDefinitionError(f"instance {name}: cannot read FMU {path}: {exc}") from None

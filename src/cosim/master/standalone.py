@@ -31,13 +31,14 @@ class StandaloneFmu:
                  error: type[CosimUserError], required: Sequence[str] = (),
                  status_logging: bool = False, log_lines: int = 20,
                  versions: Sequence[str] = ("2.0",)) -> None:
-        from fmpy import extract, read_model_description
+        from fmpy import extract
 
+        from cosim.master.descriptions import model_description
         from cosim.master.fmi_versions import binding
 
         self.path = Path(path)
         try:
-            self.md = read_model_description(str(self.path), validate=False)
+            self.md = model_description(self.path)
             self.folder = extract(str(self.path), unzipdir=unzip_folder(),
                                   include=needed_to_run)
         except Exception as exc:  # fmpy raises bare Exceptions for bad archives
