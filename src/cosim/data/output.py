@@ -90,10 +90,10 @@ def atomic_write(path: str | Path, write: Callable[[IO[Any]], None], *, binary: 
 
 
 def _temporary_name(path: Path) -> str:
-    """A fresh ``.NAME.XXXXXXXX.tmp`` beside ``path`` (created with O_EXCL by the caller)."""
-    import secrets
-
-    return str(path.parent / f".{path.name}.{secrets.token_hex(4)}.tmp")
+    """A fresh ``.NAME.XXXXXXXX.tmp`` beside ``path`` (created with O_EXCL by the caller):
+    four random bytes from os.urandom (what secrets.token_hex takes, without importing
+    secrets, hmac and base64 for it)."""
+    return str(path.parent / f".{path.name}.{os.urandom(4).hex()}.tmp")
 
 
 #: The temporary files of the writes in progress -> the pid writing them (a forked worker

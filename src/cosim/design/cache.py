@@ -49,13 +49,13 @@ from cosim import __version__
 from cosim.data.cache import cache_dir
 from cosim.data.output import OutputError, atomic_write, read_text
 from cosim.data.shape import checked_json
-from cosim.design.car_record import CarObserverDesign
 from cosim.design.record import ObserverDesign
 from cosim.design.settings import DEFAULT_SAMPLE_TIME
 from cosim.errors import CosimUserError, DesignError
 
 if TYPE_CHECKING:
     from cosim.design.car_model import CarSensors
+    from cosim.design.car_record import CarObserverDesign
     from cosim.design.settings import DesignSettings
     from cosim.vehicle.car import Vehicle
     from cosim.vehicle.params import Parameters
@@ -345,6 +345,7 @@ def car_observer_design(vehicle: Vehicle, settings: DesignSettings,
     """The verified full-vehicle observer design of a car, settings (discrete; a sample_time
     of 0 is made for ``step``) and sensors, solved once per user and kept."""
     from cosim.design.car_model import CarSensors
+    from cosim.design.car_record import CarObserverDesign
 
     se = sensors or CarSensors()
     settings = settings.for_step(step).for_car()

@@ -25,8 +25,6 @@ master's, the same for both: a system may mix FMI 2.0 and FMI 3.0 instances.
 from __future__ import annotations
 
 import ctypes
-import xml.etree.ElementTree as ET
-import zipfile
 from collections import deque
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -182,6 +180,9 @@ def array_elements(md: Any, source: str | Path) -> dict[str, tuple[Any, int]]:
     arrays = {v.name: v for v in md.modelVariables if v.shape}
     if not arrays:
         return {}
+    import xml.etree.ElementTree as ET  # FMI 3.0 arrays only
+    import zipfile
+
     if Path(source).is_dir():
         root = ET.parse(Path(source) / "modelDescription.xml").getroot()
     else:
