@@ -91,20 +91,22 @@ def _csv_rows(block: np.ndarray) -> bytes:
     """CSV rows of a float64 table, each value spelled as repr spells it, in bulk rather than
     one repr per value: orjson formats the numbers (the same shortest round-trip digits as
     repr; tested against it), except those it spells otherwise (below 1e-4, not finite),
-    which it writes as ``null`` and repr fills in."""
+    which it writes as ``null`` and repr fills in, row by row (a few rows in a hundred)."""
     if not len(block):
         return b""
     odd = ~np.isfinite(block) | ((np.abs(block) < _REPR_BELOW) & (block != 0.0))
     text = orjson.dumps(np.where(odd, np.nan, block), option=orjson.OPT_SERIALIZE_NUMPY)
-    text = text[2:-2].replace(b"],[", b"\r\n") + b"\r\n"
-    if not odd.any():
-        return text
-    pieces = text.split(b"null")
-    spelled = [repr(v).encode() for v in block[odd].tolist()]
-    out = [pieces[0]]
-    for word, piece in zip(spelled, pieces[1:], strict=True):
-        out += (word, piece)
-    return b"".join(out)
+    rows = text[2:-2].split(b"],[")
+    if odd.any():
+        spelled = iter([repr(v).encode() for v in block[odd].tolist()])  # row-major order
+        for r in np.flatnonzero(odd.any(axis=1)).tolist():
+            pieces = rows[r].split(b"null")
+            out = [pieces[0]]
+            for piece in pieces[1:]:
+                out += (next(spelled), piece)
+            rows[r] = b"".join(out)
+    rows.append(b"")
+    return b"\r\n".join(rows)
 
 
 def write_npz(data: np.ndarray, path: str | Path) -> Path:
