@@ -14,6 +14,12 @@ and `cosim run test2` <= 1.5 s wall on this machine; (issue 26) `cosim run test2
 <= 0.25 s CPU, printed both whole and beyond the interpreter and the imports of a run without
 figures (the command's own work).
 
+``--baseline PYTHON`` also runs `cosim run test2 --no-figures` with another installation's
+interpreter (a virtual environment holding another commit of the package, e.g. issue 26's
+4790ecb), taking turns with the others, and prints this tree's ratio to it: issue 26's target
+of 0.25 s CPU was set against 0.45 s for that commit, so in the same run on a shared machine
+it reads as at most 0.25 / 0.45 = 0.56 times that commit's CPU.
+
 ``--instructions`` also counts, with valgrind's callgrind, the user-space instructions of one
 run of each command without figures, whole process: they do not move with the machine's load
 (system calls and page faults are not in them), so they show what a change saves where the
@@ -45,9 +51,16 @@ IMPORTS = ("import numpy, fmpy.fmi2, matplotlib.figure, "
 IMPORTS_NO_FIGURES = "import numpy, fmpy.fmi2, cosim.cli, cosim.experiments.experiment"
 
 
-def commands(out: Path) -> dict[str, list[str]]:
+#: The row of --baseline, and issue 26's target as a ratio to it (0.25 s against 0.45 s).
+BASELINE = "baseline: cosim run test2 --no-figures"
+TARGET_RATIO = 0.25 / 0.45
+
+
+def commands(out: Path, baseline: str | None = None) -> dict[str, list[str]]:
     py = [sys.executable]
-    return {
+    extra = ({BASELINE: [baseline, "-m", "cosim.cli", "run", "test2", "--out", str(out / "b"),
+                         "--no-figures"]} if baseline else {})
+    return {**extra,
         "python -c pass": [*py, "-c", "pass"],
         "imports of a run": [*py, "-c", IMPORTS],
         "imports of a run, no figures": [*py, "-c", IMPORTS_NO_FIGURES],
@@ -78,12 +91,20 @@ def bytecode_env(tmp: Path) -> dict[str, str]:
     return env
 
 
+def own_env(cmd: list[str], env: dict[str, str]) -> dict[str, str]:
+    """``env`` for ``cmd``: another installation's interpreter (--baseline) without
+    PYTHONPATH, which would import this tree's package into it."""
+    if cmd[0] == sys.executable:
+        return env
+    return {k: v for k, v in env.items() if k != "PYTHONPATH"}
+
+
 def wall(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
     """Wall and CPU (user + system) seconds of one run of cmd."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   env=env)
+                   env=own_env(cmd, env))
     w = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return w, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -91,13 +112,13 @@ def wall(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
 
 #: The rows counted by --instructions (the figures' worker processes are not followed).
 COUNTED = ("python -c pass", "imports of a run, no figures", "cosim run test2 --no-figures",
-           "... --format npz")
+           "... --format npz", BASELINE)
 
 
 def instructions(cmd: list[str], env: dict[str, str]) -> int:
     """User-space instructions of one run of ``cmd`` (callgrind, whole process)."""
     proc = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null",
-                           *cmd], env={**env, "PYTHONHASHSEED": "0"}, check=True,
+                           *cmd], env={**own_env(cmd, env), "PYTHONHASHSEED": "0"}, check=True,
                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     found = re.search(r"Collected : (\d+)", proc.stderr)
     if found is None:
@@ -107,15 +128,18 @@ def instructions(cmd: list[str], env: dict[str, str]) -> int:
 
 def print_instructions(counts: dict[str, int]) -> None:
     base = counts["imports of a run, no figures"]
-    print(f"\n{'command (callgrind, one run)':<32}{'instructions':>14}{'beyond imports':>16}")
+    print(f"\n{'command (callgrind, one run)':<40}{'instructions':>14}{'beyond imports':>16}")
     for name, n in counts.items():
         beyond = f"{(n - base) / 1e6:>14,.0f} M" if name.startswith(("cosim", "...")) else ""
-        print(f"{name:<32}{n / 1e6:>12,.0f} M{beyond}")
+        print(f"{name:<40}{n / 1e6:>12,.0f} M{beyond}")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--baseline", metavar="PYTHON",
+                    help="also run cosim run test2 --no-figures with this interpreter (another "
+                    "installation of the package) and print the ratio to it")
     ap.add_argument("--instructions", action="store_true",
                     help="also count each command's instructions with callgrind (needs "
                     "valgrind)")
@@ -124,7 +148,7 @@ def main() -> int:
         raise SystemExit("--instructions needs valgrind (Debian: apt-get install valgrind)")
     print(header("whole commands, fresh processes, warm caches"))
     with tempfile.TemporaryDirectory() as tmp:
-        cmds = commands(Path(tmp))
+        cmds = commands(Path(tmp), args.baseline)
         env = bytecode_env(Path(tmp))
         print("# bytecode cache: on, in the benchmark's temporary folder (PYTHONPYCACHEPREFIX)"
               + ("; this environment sets PYTHONDONTWRITEBYTECODE, which the commands do not "
@@ -140,13 +164,13 @@ def main() -> int:
                 times[name].append(w)
                 cpus[name].append(c)
         after = os.getloadavg()
-        counts = ({name: instructions(cmds[name], env) for name in COUNTED}
+        counts = ({name: instructions(cmds[name], env) for name in COUNTED if name in cmds}
                   if args.instructions else None)
     print(f"# load average before {before[0]:.2f} {before[1]:.2f}, "
           f"after {after[0]:.2f} {after[1]:.2f}")
-    print(f"{'command':<32}{'median s':>10}{'min':>8}{'max':>8}{'CPU s':>8}")
+    print(f"{'command':<40}{'median s':>10}{'min':>8}{'max':>8}{'CPU s':>8}")
     for name, ts in times.items():
-        print(f"{name:<32}{statistics.median(ts):>10.2f}{min(ts):>8.2f}{max(ts):>8.2f}"
+        print(f"{name:<40}{statistics.median(ts):>10.2f}{min(ts):>8.2f}{max(ts):>8.2f}"
               f"{statistics.median(cpus[name]):>8.2f}")
     for name, target in (("cosim run test2", 1.5), ("cosim table2", 3.0)):
         med = statistics.median(times[name])
@@ -159,9 +183,25 @@ def main() -> int:
               f"{cpu - imports:.2f} s beyond its imports ({imports:.2f} s), "
               f"{'met' if cpu <= 0.25 else 'MISSED'} whole, "
               f"{'met' if cpu - imports <= 0.25 else 'MISSED'} beyond the imports")
+    if args.baseline:
+        print_baseline(cpus, counts)
     if counts is not None:
         print_instructions(counts)
     return 0
+
+
+def print_baseline(cpus: dict[str, list[float]], counts: dict[str, int] | None) -> None:
+    """This tree's CPU (and instructions) for a run without figures as a ratio to the
+    baseline's, against issue 26's target read as a ratio (:data:`TARGET_RATIO`)."""
+    ours = statistics.median(cpus["cosim run test2 --no-figures"])
+    theirs = statistics.median(cpus[BASELINE])
+    ratio = ours / theirs
+    print(f"target cosim run test2 --no-figures <= {TARGET_RATIO:.3f}x the baseline's CPU "
+          f"(issue 26: 0.25 s against 0.45 s): {ours:.3f} s against {theirs:.3f} s, "
+          f"{ratio:.3f}x, {'met' if ratio <= TARGET_RATIO else 'MISSED'}")
+    if counts is not None:
+        n = counts["cosim run test2 --no-figures"] / counts[BASELINE]
+        print(f"  in instructions: {n:.3f}x the baseline's")
 
 
 if __name__ == "__main__":
