@@ -470,3 +470,25 @@ def test_known_noise_levels_weigh_the_fit_in_one_pass(
     with pytest.raises(UsageError, match="noise: channel acc_us: a level > 0"):
         identify(data, BASE, fmus["qov"], models=("tanh",),
                  noise={c: v for c, v in NOISE.items() if c != "acc_us"})
+
+
+def test_a_start_inside_the_box_is_kept_apart_from_its_centre(
+        independent_clean: np.ndarray, fmus: dict[str, Path]) -> None:
+    """``start`` begins the search elsewhere than ``base``, which still centres the box:
+    started at the optimum the fit stays there within a few evaluations; a start outside the
+    box, or of a quantity no fit adjusts, is refused before any simulation."""
+    from cosim.errors import UsageError
+    from cosim.identify.independent import NOISE
+
+    data = prepare(_recording(independent_clean))
+    first = identify(data, BASE, fmus["qov"], models=("tanh",), noise=dict(NOISE)).best
+    again = identify(data, BASE, fmus["qov"], models=("tanh",), noise=dict(NOISE),
+                     start=first.values).best
+    assert again.start == first.values and first.start["f_c"] == BASE.f_c
+    assert again.evaluations <= 10 < first.evaluations, (again.evaluations, first.evaluations)
+    for n in first.names:
+        assert abs(again.values[n] - first.values[n]) <= 0.01 * first.std_errors[n], n
+    with pytest.raises(UsageError, match=r"start: f_c = 1000\.0 is outside the search box"):
+        identify(data, BASE, fmus["qov"], models=("tanh",), start={"f_c": 1000.0})
+    with pytest.raises(UsageError, match="start: 'fc' is not a quantity a fit adjusts"):
+        identify(data, BASE, fmus["qov"], models=("tanh",), start={"fc": 30.0})

@@ -33,7 +33,7 @@ candidate's coordinates and residual :mod:`cosim.identify.search`'s, the warning
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -154,6 +154,7 @@ class Fit:
     u_delay: float  # s, when the duty acts after its sample (fitted or given)
     evaluations: int
     warnings: list[str] = field(default_factory=list)
+    cost: float = math.nan  # half the sum of squares of the weighted residual at the optimum
 
     def score(self, channel: str) -> float:
         return self.validation_nrmse[channel]
@@ -187,7 +188,8 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
              models: Sequence[str] = tuple(CANDIDATES), fit_vehicle: bool = False,
              progress: Callable[[str], None] | None = None,
              max_evaluations: int = MAX_EVALUATIONS,
-             noise: dict[str, float] | None = None) -> Identification:
+             noise: dict[str, float] | None = None,
+             start: Mapping[str, float] | None = None) -> Identification:
     """Fit every candidate of ``models`` to ``data``, starting from ``base``; rank them.
 
     The tanh candidates (the observer's) come first, each to convergence; the hysteretic
@@ -198,7 +200,10 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
     :class:`IdentificationError` when the first tanh candidate's fit does not converge
     within ``max_evaluations`` per pass. ``noise`` gives every channel's noise level when it
     is known ({channel: level} in the channel's unit): the tanh candidates are then weighted
-    by it in one pass instead of by their residuals (see :func:`fit_candidate`).
+    by it in one pass instead of by their residuals (see :func:`fit_candidate`). ``start``
+    ({fitted quantity: value}) starts every candidate that fits a quantity there instead of
+    at ``base``'s value, which still centres the search box (see
+    :class:`~cosim.identify.search.Search`).
     """
     if max_evaluations < 1:
         raise UsageError(f"--max-evaluations: a count >= 1, got {max_evaluations!r}")
@@ -226,7 +231,8 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
             begin = {n: v for n, v in fits[0].values.items() if n in NUISANCE} if fits else None
             try:
                 fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma,
-                                          max_evaluations, delay, initial, begin, noise))
+                                          max_evaluations, delay, initial, begin, noise,
+                                          start))
             except IdentificationError as exc:
                 if not fits:  # the first tanh form must converge: it makes the file
                     raise

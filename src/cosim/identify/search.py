@@ -6,10 +6,12 @@ linearly, in their scale) and its weighted residual over the fit part.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
-from cosim.identify.models import VEHICLE_PARAMETERS, Candidate
+from cosim.errors import UsageError
+from cosim.identify.models import CANDIDATES, VEHICLE_PARAMETERS, Candidate
 from cosim.identify.nuisances import (
     DUTY_DELAY,
     INITIAL_STATE,
@@ -30,11 +32,17 @@ BOUND_FACTOR = 10.0
 
 class Search:
     """The fitted quantities of one candidate, their start values and the search's
-    coordinates x: a parameter p = p0 e^x, a nuisance p = p0 x (p0 its scale)."""
+    coordinates x: a parameter p = p0 e^x, a nuisance p = p0 x (p0 its scale).
+
+    ``base`` (and ``begin``, the nuisances') centres the search box and fixes what is not
+    fitted; ``start`` (fitted quantity -> value) is where the search begins inside that box,
+    by default its centre. A name of ``start`` this candidate does not fit is left alone (the
+    other candidates of an identification may); a start outside the box is refused."""
 
     def __init__(self, data: Data, base: Parameters, cand: Candidate, fit_vehicle: bool,
                  u_delay: float | None, initial: dict[str, float] | None,
-                 begin: dict[str, float] | None) -> None:
+                 begin: dict[str, float] | None,
+                 start: Mapping[str, float] | None = None) -> None:
         self.cand = cand
         self.fixed = {**cand.plant_values(base), **(initial or {})}
         fixed = self.fixed
@@ -43,9 +51,9 @@ class Search:
                               + ((DUTY_DELAY,) if delay is None else ())
                               + (tuple(INITIAL_STATE) if initial is None and cand.observer
                                  and data.first == 0 else ()))
-        self.start = start = {n: (begin or {}).get(n, 0.0) if n in NUISANCE
-                              else float(fixed[n]) for n in names}
-        for n, v in start.items():
+        self.centre = centre = {n: (begin or {}).get(n, 0.0) if n in NUISANCE
+                                else float(fixed[n]) for n in names}
+        for n, v in centre.items():
             if n not in NUISANCE and not v > 0:
                 raise IdentificationError(f"--params: the start value of {n} is {v!r}; the "
                                           "fit needs positive start values")
@@ -56,17 +64,28 @@ class Search:
         self.scale = scale = {DUTY_DELAY: dt, **{n: v[0] for n, v in INITIAL_STATE.items()}}
         reach = {DUTY_DELAY: (-duty_lead(dt), MAX_DUTY_DELAY),
                  **{n: (-b, b) for n, b in initial_bounds(data).items()}}
-        self.p0 = np.array([scale[n] if n in NUISANCE else start[n] for n in names])
+        self.p0 = np.array([scale[n] if n in NUISANCE else centre[n] for n in names])
         self.bound = bound = math.log(BOUND_FACTOR)
         self.lower = np.array([reach[n][0] / scale[n] if n in NUISANCE else -bound
                                for n in names])
         self.upper = np.array([reach[n][1] / scale[n] if n in NUISANCE else bound
                                for n in names])
+        self.start = {**centre, **_checked_start(start or {}, names)}
+        self._check_inside()
+
+    def _check_inside(self) -> None:
+        """Refuses a start outside the search box, naming the quantity and the box."""
+        for i, (n, xi) in enumerate(zip(self.names, self.x0(), strict=True)):
+            if not self.lower[i] <= xi <= self.upper[i]:
+                lo, hi = self.value_at(i, self.lower[i]), self.value_at(i, self.upper[i])
+                raise UsageError(f"start: {n} = {self.start[n]!r} is outside the search box "
+                                 f"[{lo:.6g}, {hi:.6g}] (centred on the --params value; start "
+                                 "inside it, or centre the box elsewhere with --params)")
 
     def x0(self) -> np.ndarray:
         """The start values' coordinates."""
-        return np.array([self.start[n] / self.scale[n] if n in NUISANCE else 0.0
-                         for n in self.names])
+        return np.array([self.start[n] / self.scale[n] if n in NUISANCE
+                         else math.log(self.start[n] / self.centre[n]) for n in self.names])
 
     def values_of(self, x: np.ndarray) -> np.ndarray:
         linear, p0 = self.linear, self.p0
@@ -92,6 +111,27 @@ class Search:
         if self.delay is None:
             return float(self.values_of(x)[self.names.index(DUTY_DELAY)])
         return self.delay
+
+
+def fittable() -> frozenset[str]:
+    """Every quantity some candidate can fit (a start may name any of them)."""
+    free = {n for c in CANDIDATES.values() for n in c.free}
+    return frozenset(free | set(VEHICLE_PARAMETERS) | set(NUISANCE))
+
+
+def _checked_start(start: Mapping[str, float], names: tuple[str, ...]) -> dict[str, float]:
+    """The start values of ``names`` in ``start``, checked: every name one a fit knows, every
+    value a finite number (a parameter's > 0)."""
+    known = fittable()
+    for n, v in start.items():
+        if n not in known:
+            raise UsageError(f"start: {n!r} is not a quantity a fit adjusts (one of "
+                             f"{', '.join(sorted(known))})")
+        ok = isinstance(v, (int, float)) and math.isfinite(v) and (n in NUISANCE or v > 0)
+        if not ok:
+            raise UsageError(f"start: {n} needs a finite number"
+                             + ("" if n in NUISANCE else " > 0") + f", got {v!r}")
+    return {n: float(start[n]) for n in names if n in start}
 
 
 class Residual:
