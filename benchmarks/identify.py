@@ -3,7 +3,7 @@ reported standard errors over seeds, and the chain identify -> design -> replay 
 Table 1 observer.
 
 Run: python benchmarks/identify.py [--seeds N] [--duration S] [--quick] [--chain-only]
-[--ranking] [--misspecified SEEDS] [--misspecified-only]
+[--ranking] [--misspecified SEEDS] [--misspecified-only] [--damper D]
 
 The recordings come from :mod:`cosim.identify.independent` (not the QoVPlant FMU): its own
 continuous ISO road, the duty acting from its sample, DOP853/LSODA at 1e-10, the recording
@@ -104,27 +104,30 @@ MISSPECIFIED_COLUMNS = ("damper     model       seeds  values in 2 sigma   rms z
 QUIET = {"acc_s": 0.0, "acc_us": 0.0, "F_D": 0.0, "z_def": 0.0}
 
 
-def misspecified(seeds: int, duration: float, fmus: dict[str, Path]) -> float:
+def misspecified(seeds: int, duration: float, fmus: dict[str, Path],
+                 dampers: tuple[str, ...] = tuple(d for d, _ in MISSPECIFIED)) -> float:
     """Coverage where the tanh is the wrong structure: no true tanh parameters, so each noisy
     fit is judged against the pseudo-true values, the fit of the same recording without its
     noise weighted by the noise levels the noisy fit settled on (what the noisy fit would
     converge to with endless data of that motion: its expected cost is that one's plus a
     constant; a noise-free fit weighting itself by its own residuals, the model error alone,
-    would weigh the channels otherwise and tend elsewhere). Both fits start at Table 1's
-    values, so they search the same box. A value on a bound of the search in either fit has
-    no interval (the report says the structure does not fit there): counted apart. A seed
-    whose fit does not converge is counted apart, with the reason."""
+    would weigh the channels otherwise and tend elsewhere). The noise-free motion is fitted
+    from Table 1's values and from the noisy fit's end, both in the box centred on Table 1's,
+    and the lower cost is kept: the reference is the optimum, not a local minimum one start
+    fell into (the output says which was kept where they differ). A value on a bound of the
+    search in either fit has no interval (the report says the structure does not fit there):
+    counted apart. A seed whose fit does not converge is counted apart, with the reason."""
     print(f"\nmisspecified: the tanh fitted to hysteretic dampers, {seeds} seeds of "
           f"{duration:g} s; each noisy fit against the noise-free fit of the same motion "
           "weighted as the noisy fit\n" + MISSPECIFIED_COLUMNS)
     base = load_parameters()
     truth = replace(base, **TRUTH)
     inside = []
-    for damper, model in MISSPECIFIED:
-        z, bounded, failed, done = [], 0, [], 0
+    for damper, model in (m for m in MISSPECIFIED if m[0] in dampers):
+        z, bounded, failed, notes, done = [], 0, [], [], 0
         for k in range(seeds):
             fits = _noisy_and_clean(damper, model, 200 + k, duration, truth, base, fmus,
-                                    failed)
+                                    failed, notes)
             if fits is None:
                 continue
             done += 1
@@ -142,6 +145,8 @@ def misspecified(seeds: int, duration: float, fmus: dict[str, Path]) -> float:
               + f" {bounded:>11}")
         for reason in failed:
             print(f"  not measured, {reason}")
+        for note in notes:
+            print(f"  {note}")
     share = float(np.mean(inside)) if inside else float("nan")
     print(f"target 2 on the hysteretic dampers: {share:.1%} of the 2-sigma intervals of the "
           f"values inside the search box hold the pseudo-true value, >= 90 %: "
@@ -149,23 +154,59 @@ def misspecified(seeds: int, duration: float, fmus: dict[str, Path]) -> float:
     return share
 
 
+#: Two noise-free fits whose costs (half the weighted sum of squares) differ by more than this
+#: are different optima, and the benchmark says which one it kept (chosen: 0.5 is a change of
+#: 1 in chi-square, the profile likelihood's one-sigma step: below it the data cannot tell the
+#: two apart).
+COST_TOLERANCE = 0.5
+
+
 def _noisy_and_clean(damper: str, model: str, seed: int, duration: float, truth: Any,
-                     base: Any, fmus: dict[str, Path], failed: list[str]) -> tuple | None:
-    """The fit of a noisy recording and of the same motion without noise, weighted by the
-    noisy fit's levels; None (and the reason in ``failed``) when one does not converge."""
-    fits: list[Any] = []
-    for noise in (None, QUIET):
-        d = independent_recording(damper, parameters=truth, duration=duration, seed=seed,
-                                  noise=noise)
-        try:
-            fits.append(identify(prepare(_recording(d, f"{damper}{seed}")), base,
-                                 fmus["qov"], models=(model,), max_evaluations=400,
-                                 noise=fits[0].sigma if fits else None).best)
-        except IdentificationError as exc:
-            failed.append(f"seed {seed} {'noisy' if noise is None else 'noise-free'}: "
-                          f"{str(exc).split(':')[1].strip()}")
-            return None
-    return fits[0], fits[1]
+                     base: Any, fmus: dict[str, Path], failed: list[str],
+                     notes: list[str] | None = None) -> tuple | None:
+    """The fit of a noisy recording and its pseudo-true reference (:func:`_reference`); None
+    (and the reason in ``failed``) when one does not converge. ``notes`` collects which
+    reference was kept where the two differ."""
+    try:
+        noisy = _fit(damper, model, seed, duration, truth, base, fmus, None, None)
+        clean = _reference(damper, model, seed, duration, truth, base, fmus, noisy,
+                           notes if notes is not None else [])
+    except IdentificationError as exc:
+        failed.append(f"seed {seed} {exc}")
+        return None
+    return noisy, clean
+
+
+def _reference(damper: str, model: str, seed: int, duration: float, truth: Any, base: Any,
+               fmus: dict[str, Path], noisy: Any, notes: list[str]) -> Any:
+    """The pseudo-true values: the optimum of the noise-free motion weighted by the noisy
+    fit's levels, the lower-cost of its fits from Table 1's values and from the noisy fit's
+    end (both in the same box, centred on Table 1's): a fit stuck in a local minimum is not
+    the optimum."""
+    fits = [_fit(damper, model, seed, duration, truth, base, fmus, noisy.sigma, start)
+            for start in (None, noisy.values)]
+    kept = min(fits, key=lambda f: f.cost)
+    if abs(fits[0].cost - fits[1].cost) > COST_TOLERANCE:
+        notes.append(f"seed {seed}: reference from "
+                     f"{'Table 1' if kept is fits[0] else 'the noisy end'} (noise-free cost "
+                     f"{fits[0].cost:.6g} from Table 1, {fits[1].cost:.6g} from the noisy end)")
+    return kept
+
+
+def _fit(damper: str, model: str, seed: int, duration: float, truth: Any, base: Any,
+         fmus: dict[str, Path], noise: dict[str, float] | None,
+         start: dict[str, float] | None) -> Any:
+    """One fit of the seed's recording: noisy when ``noise`` (the levels to weigh by) is None,
+    else noise-free and weighted by them; from ``start`` (default: Table 1's values)."""
+    d = independent_recording(damper, parameters=truth, duration=duration, seed=seed,
+                              noise=None if noise is None else QUIET)
+    what = "noisy" if noise is None else "noise-free" + (" from the noisy end" if start
+                                                          else "")
+    try:
+        return identify(prepare(_recording(d, f"{damper}{seed}")), base, fmus["qov"],
+                        models=(model,), max_evaluations=400, noise=noise, start=start).best
+    except IdentificationError as exc:
+        raise IdentificationError(f"{what}: {str(exc).split(':')[1].strip()}") from exc
 
 
 def _at_bound(fit: Any, name: str) -> bool:
@@ -283,6 +324,11 @@ def example(fmus: dict[str, Path], ranking: bool) -> bool:
     return esr[0] <= esr[1]
 
 
+def _dampers(args: argparse.Namespace) -> tuple[str, ...]:
+    """The hysteretic dampers of the misspecified coverage: --damper's, or all."""
+    return tuple(args.damper or (d for d, _ in MISSPECIFIED))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -294,6 +340,8 @@ def main() -> int:
                     "seeds of 4 s (slow: two fits a seed)")
     ap.add_argument("--misspecified-only", action="store_true",
                     help="only the coverage of --misspecified (default 20 seeds)")
+    ap.add_argument("--damper", choices=[d for d, _ in MISSPECIFIED], action="append",
+                    help="the misspecified coverage of this damper only (repeatable)")
     ap.add_argument("--ranking", action="store_true",
                     help="fit every damper structure on the shipped example (slow)")
     args = ap.parse_args()
@@ -301,18 +349,18 @@ def main() -> int:
     fmus = ensure_fmus()
     seeds = 5 if args.quick else args.seeds
     if args.misspecified_only:
-        share = misspecified(args.misspecified or 20, 4.0, fmus)
+        share = misspecified(args.misspecified or 20, 4.0, fmus, _dampers(args))
         return 0 if share == share else 1  # NaN: no seed measured
     if args.chain_only:
         ok = chain(args.duration, fmus, args.quick)
         if args.misspecified:
-            misspecified(args.misspecified, 4.0, fmus)
+            misspecified(args.misspecified, 4.0, fmus, _dampers(args))
         return 0 if ok else 1
     each, covered = coverage(seeds, args.duration, fmus)
     ok = chain(args.duration, fmus, args.quick)
     ok = example(fmus, args.ranking) and ok
     if args.misspecified:
-        misspecified(args.misspecified, 4.0, fmus)
+        misspecified(args.misspecified, 4.0, fmus, _dampers(args))
     return 0 if (each and covered and ok) else 1
 
 

@@ -247,7 +247,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
                   max_evaluations: int = MAX_EVALUATIONS, u_delay: float | None = None,
                   initial: dict[str, float] | None = None,
                   begin: dict[str, float] | None = None,
-                  noise: dict[str, float] | None = None) -> Fit:
+                  noise: dict[str, float] | None = None,
+                  start: Mapping[str, float] | None = None) -> Fit:
     """The output-error fit of one candidate.
 
     A tanh candidate (the observer's) is fitted to :data:`TOLERANCE` with each channel
@@ -262,11 +263,12 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     ``noise``, the channels' known noise levels, weighs a tanh candidate in one pass (the
     expected cost of a noisy recording is then the noise-free one's plus a constant, so the
     noise-free recording fitted with the noisy fit's levels gives the values that fit tends
-    to: its pseudo-true values where the structure is wrong).
+    to: its pseudo-true values where the structure is wrong). ``start`` gives the values the
+    search begins at (by default ``base``'s and ``begin``'s, which centre its box).
     """
     from scipy.optimize import least_squares
 
-    search = Search(data, base, cand, fit_vehicle, u_delay, initial, begin)
+    search = Search(data, base, cand, fit_vehicle, u_delay, initial, begin, start)
     residual = Residual(sim, data, search, RANKING_SECONDS)
     if cand.observer and noise is not None:
         passes = [(_known_levels(noise, residual), TOLERANCE, DIFF_STEP, max_evaluations)]
@@ -304,7 +306,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     se_w = dict(zip(names, spread.se_white.tolist(), strict=True))
     return Fit(cand, names, search.start, values_d, se_d, se_w, intervals, spread.corr,
                spread.cond, end.weights, fit_nrmse, val_nrmse, val_esr, full, search.plant(x),
-               search.delay_of(x), end.evaluations, warnings)
+               search.delay_of(x), end.evaluations, warnings,
+               0.5 * float(spread.fun @ spread.fun))
 
 
 def _known_levels(noise: dict[str, float], residual: Residual) -> dict[str, float]:
