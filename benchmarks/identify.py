@@ -128,6 +128,8 @@ def misspecified(seeds: int, duration: float, fmus: dict[str, Path],
         for k in range(seeds):
             fits = _noisy_and_clean(damper, model, 200 + k, duration, truth, base, fmus,
                                     failed, notes)
+            print(f"  {damper} seed {200 + k}: {'failed' if fits is None else 'measured'}",
+                  file=sys.stderr, flush=True)  # progress of a long run
             if fits is None:
                 continue
             done += 1

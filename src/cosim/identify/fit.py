@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -42,6 +43,7 @@ import numpy as np
 
 from cosim.errors import CosimUserError, UsageError
 from cosim.experiments.metrics import esr, nrmse
+from cosim.identify.activeset import Solved, solve
 from cosim.identify.identifiability import (
     MAX_CORRELATION,
     MAX_RELATIVE_ERROR,
@@ -345,18 +347,20 @@ def _run_passes(least_squares: Callable[..., Any], residual: Residual, cand: Can
     evaluations = 0
     warnings: list[str] = []
     res = None
+    held = None
     weights = residual.spread
     for given, tol, step, budget in passes:
         used = weights = given if given is not None else weights
         try:
-            res = least_squares(residual, x, args=(weights,), method="trf", diff_step=step,
-                                ftol=tol, xtol=tol, gtol=tol, max_nfev=budget,
-                                bounds=(search.lower, search.upper))
+            solved = solve(least_squares, partial(residual, sigma=weights), x, search.lower,
+                           search.upper, search.at_bound, budget, step, held, method="trf",
+                           ftol=tol, xtol=tol, gtol=tol)
         except SimulationError as exc:
             raise IdentificationError(f"{data.path}: the {cand.name} fit failed: {exc}") from None
-        evaluations += res.nfev
-        warnings += _pass_warnings(res, cand, data, evaluations)
-        x = res.x
+        res, held = solved.res, solved.held
+        evaluations += solved.evaluations
+        warnings += _pass_warnings(solved, cand, data, evaluations)
+        x = solved.x
         out = residual.fitted(x)
         rms = residual.rms(out)
         spread = residual.spread
@@ -369,20 +373,22 @@ def _run_passes(least_squares: Callable[..., Any], residual: Residual, cand: Can
     return _End(x, out, weights, step, evaluations, warnings)
 
 
-def _pass_warnings(res: Any, cand: Candidate, data: Data, evaluations: int) -> list[str]:
+def _pass_warnings(solved: Solved, cand: Candidate, data: Data, evaluations: int
+                   ) -> list[str]:
     """Raises for a tanh candidate's pass that did not converge; a warning for a ranking
     candidate's that stopped."""
     # a residual at rounding level has nothing left to gain: the fit is exact (a
     # noise-free recording), whatever the tolerances' test made of its last digits
-    exact = res.status == 0 and res.cost <= EXACT_COST * len(res.fun)
-    if not np.all(np.isfinite(res.x)) or (res.status <= 0 and not exact
-                                            and cand.observer):
+    res = solved.res
+    exact = not solved.converged and res.cost <= EXACT_COST * len(res.fun)
+    if not np.all(np.isfinite(solved.x)) or (not solved.converged and not exact
+                                              and cand.observer):
         raise IdentificationError(
             f"{data.path}: the {cand.name} fit did not converge in {evaluations} "
             f"evaluations (cost {res.cost:.4g}): the recording may not excite the damper "
             f"enough, or the start values (--params) are too far off (allow more with "
             f"--max-evaluations, or leave the model out with --model)")
-    if res.status <= 0 and not exact:
+    if not solved.converged and not exact:
         return [f"the fit stopped after {evaluations} evaluations without "
                 "converging: its scores are what it reached, not the best the "
                 f"{cand.name} structure can do"]

@@ -20,17 +20,15 @@ MAX_CORRELATION = 0.98
 
 def bound_warnings(search: Search, x: np.ndarray, values: dict[str, float]) -> list[str]:
     """A warning per fitted quantity that ends on a bound of its search."""
-    names, linear, lower, upper = search.names, search.linear, search.lower, search.upper
-    centre, bound = search.centre, search.bound
+    names, centre = search.names, search.centre
+    on = search.at_bound(x)
     warnings = [f"{n}: at the bound of the search ({values[n]:.6g}, {BOUND_FACTOR:g} times "
                 f"or 1/{BOUND_FACTOR:g} of its --params value {centre[n]:g}): the data want "
                 "a value further off, or this structure does not fit them (start elsewhere "
-                "with --params)" for i, n in enumerate(names)
-                if not linear[i] and abs(x[i]) > 0.999 * bound]
+                "with --params)" for i, n in enumerate(names) if on[i] and n != DUTY_DELAY]
     warnings += [f"{n}: at the bound of the search ({values[n]:.6g} s): the duty acts "
                  "further off its sample than the search allows; check the u column's timing"
-                 for i, n in enumerate(names) if n == DUTY_DELAY
-                 and min(x[i] - lower[i], upper[i] - x[i]) < 1e-3 * (upper[i] - lower[i])]
+                 for i, n in enumerate(names) if on[i] and n == DUTY_DELAY]
     return warnings
 
 

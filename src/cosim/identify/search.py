@@ -82,6 +82,18 @@ class Search:
                                  f"[{lo:.6g}, {hi:.6g}] (centred on the --params value; start "
                                  "inside it, or centre the box elsewhere with --params)")
 
+    def at_bound(self, x: np.ndarray) -> np.ndarray:
+        """Per fitted quantity, -1 / +1 where x is on its lower / upper bound (a parameter
+        within 0.1 % of the log-range's half, the duty's delay within 0.1 % of its range), 0
+        elsewhere and for the initial state (its bounds only keep the search sane)."""
+        lower, upper = self.lower, self.upper
+        side = np.where(x - lower < upper - x, -1, 1)
+        near = np.where(self.linear, np.minimum(x - lower, upper - x) < 1e-3 * (upper - lower),
+                        np.abs(x) > 0.999 * self.bound)
+        near &= np.array([not self.linear[i] or n == DUTY_DELAY
+                          for i, n in enumerate(self.names)], dtype=bool)
+        return np.where(near, side, 0)
+
     def x0(self) -> np.ndarray:
         """The start values' coordinates."""
         return np.array([self.start[n] / self.scale[n] if n in NUISANCE
