@@ -9,9 +9,11 @@ channel counts by its own spread, and the fit is repeated with the levels of the
 until they settle (within :data:`WEIGHT_TOLERANCE`). scipy's
 ``least_squares`` (trust-region reflective) adjusts the logarithms of the parameters, which
 keeps them positive and the steps relative, each within a factor :data:`BOUND_FACTOR` of its
-start value. With them, linearly, the nuisances a real recording has: when the duty acts
-after its sample (:data:`DUTY_DELAY`) and the plant's state at the first sample
-(:data:`INITIAL_STATE`: a recording starts in motion).
+--params value (the box's centre; ``start`` may begin the search elsewhere in it); what ends
+on a bound is held there while the rest is fitted on (:mod:`cosim.identify.activeset`: trf
+alone crawls along the bounds). With them, linearly, the nuisances a real recording has:
+when the duty acts after its sample (:data:`DUTY_DELAY`) and the plant's state at the first
+sample (:data:`INITIAL_STATE`: a recording starts in motion).
 
 The fit sees the first part of the recording, after an optional transient; the last part,
 the validation part, is simulated on from there and scored only (NRMSE of eq 21, ESR of eq
