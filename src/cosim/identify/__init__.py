@@ -8,7 +8,8 @@
 - :mod:`cosim.identify.nuisances` — what a fit adjusts beside the parameters: the duty's delay
   and the plant's initial state;
 - :mod:`cosim.identify.search` — one candidate's least-squares problem: its coordinates
-  (logarithms, bounded) and its weighted residual;
+  (logarithms, bounded), its weighted residual, and the search that holds what ends on a
+  bound there;
 - :mod:`cosim.identify.fit` — the output-error least-squares fit, standard errors,
   correlations, the ranking;
 - :mod:`cosim.identify.identifiability` — the fit's warnings: values at a bound, parameters

@@ -10,8 +10,8 @@ until they settle (within :data:`WEIGHT_TOLERANCE`). scipy's
 ``least_squares`` (trust-region reflective) adjusts the logarithms of the parameters, which
 keeps them positive and the steps relative, each within a factor :data:`BOUND_FACTOR` of its
 --params value (the box's centre; ``start`` may begin the search elsewhere in it); what ends
-on a bound is held there while the rest is fitted on (:mod:`cosim.identify.activeset`: trf
-alone crawls along the bounds). With them, linearly, the nuisances a real recording has:
+on a bound is held there while the rest is fitted on (:func:`cosim.identify.search.solve`:
+trf alone crawls along the bounds). With them, linearly, the nuisances a real recording has:
 when the duty acts after its sample (:data:`DUTY_DELAY`) and the plant's state at the first
 sample (:data:`INITIAL_STATE`: a recording starts in motion).
 
@@ -45,7 +45,6 @@ import numpy as np
 
 from cosim.errors import CosimUserError, UsageError
 from cosim.experiments.metrics import esr, nrmse
-from cosim.identify.activeset import Solved, solve
 from cosim.identify.identifiability import (
     MAX_CORRELATION,
     MAX_RELATIVE_ERROR,
@@ -77,7 +76,7 @@ from cosim.identify.recording import (
     initial_bounds,
     prepare,
 )
-from cosim.identify.search import BOUND_FACTOR, Residual, Search
+from cosim.identify.search import BOUND_FACTOR, Residual, Search, Solved, solve
 from cosim.identify.uncertainty import covariance, profile_intervals
 from cosim.vehicle.params import Parameters
 

@@ -1,4 +1,4 @@
-"""The identification's least squares in a box (:mod:`cosim.identify.activeset`): what ends on
+"""The identification's least squares in a box (:func:`cosim.identify.search.solve`): what ends on
 a bound pushed outward is held there exactly, what the cost pulls inward is let go, and a fit
 inside the box is plain trf's."""
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from cosim.identify import activeset
-from cosim.identify.activeset import ROUND, solve
+from cosim.identify import search
+from cosim.identify.search import ROUND, solve
 
 LOWER, UPPER = np.array([-2.0, -2.0, -2.0]), np.array([0.5, 2.0, 2.0])
 OPTIONS = {"method": "trf", "ftol": 1e-12, "xtol": 1e-12, "gtol": 1e-12}
@@ -30,7 +30,7 @@ def _rosenbrock(centre: float):
 def test_an_optimum_beyond_a_bound_is_held_on_it(monkeypatch: pytest.MonkeyPatch) -> None:
     """Rounds too short to converge in (4 evaluations): the first coordinate, pushed out of
     the box, ends exactly on its bound and held; the others converge from there."""
-    monkeypatch.setattr(activeset, "ROUND", 4)
+    monkeypatch.setattr(search, "ROUND", 4)
     fun = _rosenbrock(1.0)  # x0 wants 1, the box stops it at 0.5
     s = solve(least_squares, fun, np.array([-1.0, 1.0, 0.0]), LOWER, UPPER, _at_bound, 400,
               1e-8, **OPTIONS)
