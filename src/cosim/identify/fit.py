@@ -9,9 +9,11 @@ channel counts by its own spread, and the fit is repeated with the levels of the
 until they settle (within :data:`WEIGHT_TOLERANCE`). scipy's
 ``least_squares`` (trust-region reflective) adjusts the logarithms of the parameters, which
 keeps them positive and the steps relative, each within a factor :data:`BOUND_FACTOR` of its
-start value. With them, linearly, the nuisances a real recording has: when the duty acts
-after its sample (:data:`DUTY_DELAY`) and the plant's state at the first sample
-(:data:`INITIAL_STATE`: a recording starts in motion).
+--params value (the box's centre; ``start`` may begin the search elsewhere in it); what ends
+on a bound is held there while the rest is fitted on (:func:`cosim.identify.search.solve`:
+trf alone crawls along the bounds). With them, linearly, the nuisances a real recording has:
+when the duty acts after its sample (:data:`DUTY_DELAY`) and the plant's state at the first
+sample (:data:`INITIAL_STATE`: a recording starts in motion).
 
 The fit sees the first part of the recording, after an optional transient; the last part,
 the validation part, is simulated on from there and scored only (NRMSE of eq 21, ESR of eq
@@ -33,8 +35,9 @@ candidate's coordinates and residual :mod:`cosim.identify.search`'s, the warning
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -73,7 +76,7 @@ from cosim.identify.recording import (
     initial_bounds,
     prepare,
 )
-from cosim.identify.search import BOUND_FACTOR, Residual, Search
+from cosim.identify.search import BOUND_FACTOR, Residual, Search, Solved, solve
 from cosim.identify.uncertainty import covariance, profile_intervals
 from cosim.vehicle.params import Parameters
 
@@ -154,6 +157,7 @@ class Fit:
     u_delay: float  # s, when the duty acts after its sample (fitted or given)
     evaluations: int
     warnings: list[str] = field(default_factory=list)
+    cost: float = math.nan  # half the sum of squares of the weighted residual at the optimum
 
     def score(self, channel: str) -> float:
         return self.validation_nrmse[channel]
@@ -187,7 +191,8 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
              models: Sequence[str] = tuple(CANDIDATES), fit_vehicle: bool = False,
              progress: Callable[[str], None] | None = None,
              max_evaluations: int = MAX_EVALUATIONS,
-             noise: dict[str, float] | None = None) -> Identification:
+             noise: dict[str, float] | None = None,
+             start: Mapping[str, float] | None = None) -> Identification:
     """Fit every candidate of ``models`` to ``data``, starting from ``base``; rank them.
 
     The tanh candidates (the observer's) come first, each to convergence; the hysteretic
@@ -198,7 +203,10 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
     :class:`IdentificationError` when the first tanh candidate's fit does not converge
     within ``max_evaluations`` per pass. ``noise`` gives every channel's noise level when it
     is known ({channel: level} in the channel's unit): the tanh candidates are then weighted
-    by it in one pass instead of by their residuals (see :func:`fit_candidate`).
+    by it in one pass instead of by their residuals (see :func:`fit_candidate`). ``start``
+    ({fitted quantity: value}) starts every candidate that fits a quantity there instead of
+    at ``base``'s value, which still centres the search box (see
+    :class:`~cosim.identify.search.Search`).
     """
     if max_evaluations < 1:
         raise UsageError(f"--max-evaluations: a count >= 1, got {max_evaluations!r}")
@@ -226,7 +234,8 @@ def identify(data: Data, base: Parameters, fmu: str | Path, *,
             begin = {n: v for n, v in fits[0].values.items() if n in NUISANCE} if fits else None
             try:
                 fits.append(fit_candidate(sim, data, base, CANDIDATES[m], fit_vehicle, sigma,
-                                          max_evaluations, delay, initial, begin, noise))
+                                          max_evaluations, delay, initial, begin, noise,
+                                          start))
             except IdentificationError as exc:
                 if not fits:  # the first tanh form must converge: it makes the file
                     raise
@@ -241,7 +250,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
                   max_evaluations: int = MAX_EVALUATIONS, u_delay: float | None = None,
                   initial: dict[str, float] | None = None,
                   begin: dict[str, float] | None = None,
-                  noise: dict[str, float] | None = None) -> Fit:
+                  noise: dict[str, float] | None = None,
+                  start: Mapping[str, float] | None = None) -> Fit:
     """The output-error fit of one candidate.
 
     A tanh candidate (the observer's) is fitted to :data:`TOLERANCE` with each channel
@@ -256,11 +266,12 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     ``noise``, the channels' known noise levels, weighs a tanh candidate in one pass (the
     expected cost of a noisy recording is then the noise-free one's plus a constant, so the
     noise-free recording fitted with the noisy fit's levels gives the values that fit tends
-    to: its pseudo-true values where the structure is wrong).
+    to: its pseudo-true values where the structure is wrong). ``start`` gives the values the
+    search begins at (by default ``base``'s and ``begin``'s, which centre its box).
     """
     from scipy.optimize import least_squares
 
-    search = Search(data, base, cand, fit_vehicle, u_delay, initial, begin)
+    search = Search(data, base, cand, fit_vehicle, u_delay, initial, begin, start)
     residual = Residual(sim, data, search, RANKING_SECONDS)
     if cand.observer and noise is not None:
         passes = [(_known_levels(noise, residual), TOLERANCE, DIFF_STEP, max_evaluations)]
@@ -298,7 +309,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
     se_w = dict(zip(names, spread.se_white.tolist(), strict=True))
     return Fit(cand, names, search.start, values_d, se_d, se_w, intervals, spread.corr,
                spread.cond, end.weights, fit_nrmse, val_nrmse, val_esr, full, search.plant(x),
-               search.delay_of(x), end.evaluations, warnings)
+               search.delay_of(x), end.evaluations, warnings,
+               0.5 * float(spread.fun @ spread.fun))
 
 
 def _known_levels(noise: dict[str, float], residual: Residual) -> dict[str, float]:
@@ -336,18 +348,20 @@ def _run_passes(least_squares: Callable[..., Any], residual: Residual, cand: Can
     evaluations = 0
     warnings: list[str] = []
     res = None
+    held = None
     weights = residual.spread
     for given, tol, step, budget in passes:
         used = weights = given if given is not None else weights
         try:
-            res = least_squares(residual, x, args=(weights,), method="trf", diff_step=step,
-                                ftol=tol, xtol=tol, gtol=tol, max_nfev=budget,
-                                bounds=(search.lower, search.upper))
+            solved = solve(least_squares, partial(residual, sigma=weights), x, search.lower,
+                           search.upper, search.at_bound, budget, step, held, method="trf",
+                           ftol=tol, xtol=tol, gtol=tol)
         except SimulationError as exc:
             raise IdentificationError(f"{data.path}: the {cand.name} fit failed: {exc}") from None
-        evaluations += res.nfev
-        warnings += _pass_warnings(res, cand, data, evaluations)
-        x = res.x
+        res, held = solved.res, solved.held
+        evaluations += solved.evaluations
+        warnings += _pass_warnings(solved, cand, data, evaluations)
+        x = solved.x
         out = residual.fitted(x)
         rms = residual.rms(out)
         spread = residual.spread
@@ -360,20 +374,22 @@ def _run_passes(least_squares: Callable[..., Any], residual: Residual, cand: Can
     return _End(x, out, weights, step, evaluations, warnings)
 
 
-def _pass_warnings(res: Any, cand: Candidate, data: Data, evaluations: int) -> list[str]:
+def _pass_warnings(solved: Solved, cand: Candidate, data: Data, evaluations: int
+                   ) -> list[str]:
     """Raises for a tanh candidate's pass that did not converge; a warning for a ranking
     candidate's that stopped."""
     # a residual at rounding level has nothing left to gain: the fit is exact (a
     # noise-free recording), whatever the tolerances' test made of its last digits
-    exact = res.status == 0 and res.cost <= EXACT_COST * len(res.fun)
-    if not np.all(np.isfinite(res.x)) or (res.status <= 0 and not exact
-                                            and cand.observer):
+    res = solved.res
+    exact = not solved.converged and res.cost <= EXACT_COST * len(res.fun)
+    if not np.all(np.isfinite(solved.x)) or (not solved.converged and not exact
+                                              and cand.observer):
         raise IdentificationError(
             f"{data.path}: the {cand.name} fit did not converge in {evaluations} "
             f"evaluations (cost {res.cost:.4g}): the recording may not excite the damper "
             f"enough, or the start values (--params) are too far off (allow more with "
             f"--max-evaluations, or leave the model out with --model)")
-    if res.status <= 0 and not exact:
+    if not solved.converged and not exact:
         return [f"the fit stopped after {evaluations} evaluations without "
                 "converging: its scores are what it reached, not the best the "
                 f"{cand.name} structure can do"]
