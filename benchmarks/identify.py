@@ -124,7 +124,7 @@ def misspecified(seeds: int, duration: float, fmus: dict[str, Path],
     truth = replace(base, **TRUTH)
     inside = []
     for damper, model in (m for m in MISSPECIFIED if m[0] in dampers):
-        z, bounded, failed, notes, done = [], 0, [], [], 0
+        z, bounded, failed, notes, done, beyond = [], 0, [], [], 0, 0
         for k in range(seeds):
             fits = _noisy_and_clean(damper, model, 200 + k, duration, truth, base, fmus,
                                     failed, notes)
@@ -137,14 +137,21 @@ def misspecified(seeds: int, duration: float, fmus: dict[str, Path],
             for n in TRUTH:
                 if _at_bound(noisy, n) or _at_bound(clean, n):
                     bounded += 1
-                else:
-                    z.append((noisy.values[n] - clean.values[n]) / noisy.std_errors[n])
+                    continue
+                z.append((noisy.values[n] - clean.values[n]) / noisy.std_errors[n])
+                off = abs(noisy.values[n] / clean.values[n] - 1.0)
+                if abs(z[-1]) > 3.0:  # target 1: within 3 standard errors or 5 %
+                    beyond += off > 0.05
+                    notes.append(_far(200 + k, n, z[-1], off))
         za = np.abs(np.array(z))
         inside += list(za <= 2.0)
         print(f"{damper:<10} {model:<11} {done:>5} {len(za):>7} "
               + (f"{np.mean(za <= 2.0):>10.0%} {np.sqrt(np.mean(za ** 2)):>7.2f} "
                  f"{np.max(za):>8.2f}" if len(za) else f"{'-':>10} {'-':>7} {'-':>8}")
               + f" {bounded:>11}")
+        print(f"  target 1: every value inside the box within 3 sigma or 5 % of its "
+              f"pseudo-true value: {len(za) - beyond} of {len(za)}, "
+              f"{'met' if beyond == 0 else 'MISSED'}")
         for reason in failed:
             print(f"  not measured, {reason}")
         for note in notes:
@@ -154,6 +161,13 @@ def misspecified(seeds: int, duration: float, fmus: dict[str, Path],
           f"values inside the search box hold the pseudo-true value, >= 90 %: "
           f"{'met' if share >= 0.9 else 'MISSED'} (a value on a bound has none: counted apart)")
     return share
+
+
+def _far(seed: int, name: str, z: float, off: float) -> str:
+    """The note on a value ``z`` standard errors and ``off`` (a fraction) from its
+    pseudo-true value, beyond 3 standard errors: whether it is within 5 % (target 1)."""
+    return (f"seed {seed}: {name} is {z:+.2f} sigma, {off:.1%} from its pseudo-true value "
+            + ("(beyond 3 sigma and 5 %)" if off > 0.05 else "(beyond 3 sigma, within 5 %)"))
 
 
 #: Two noise-free fits whose costs (half the weighted sum of squares) differ by more than this
