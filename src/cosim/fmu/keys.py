@@ -16,7 +16,6 @@ from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
-from cosim import __version__
 from cosim.fmu.declaration import MODELS, ModelDeclaration, source_files
 from cosim.fmu.gains import gain_names
 from cosim.fmu.toolchains import TOOLCHAINS
@@ -89,13 +88,11 @@ DEFAULT_DESIGN_PACKAGES = ("cosim.data", "cosim.design", "cosim.vehicle")
 @functools.cache
 def default_designs_digest() -> bytes:
     """A hash of what the default designs are made from beside the parameter file: the
-    package version and the code of :data:`DEFAULT_DESIGN_PACKAGES` (read once per process)."""
-    h = hashlib.sha256(f"cosim {__version__}\0".encode())
-    for package in DEFAULT_DESIGN_PACKAGES:
-        pkg = files(package)
-        for name in sorted(p.name for p in pkg.iterdir() if p.name.endswith(".py")):
-            h.update(f"{package}.{name}\0".encode() + (pkg / name).read_bytes())
-    return h.digest()
+    package version and the code of :data:`DEFAULT_DESIGN_PACKAGES`, as the design cache
+    keys its designs (:func:`cosim.design.cache.source_key`; once per process)."""
+    from cosim.design.cache import source_key
+
+    return source_key("default designs", DEFAULT_DESIGN_PACKAGES).encode()
 
 
 def _starts_text(name: str, observer_starts: Mapping[str, float] | None,
