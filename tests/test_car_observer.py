@@ -61,13 +61,13 @@ def test_the_car_is_designed_with_its_own_weights(small: CarObserverDesign):
     """The parameter file gives the full-vehicle observer weights of its own; 0 falls back to
     the quarter car's; the design records the weights it was made with."""
     d = load_parameter_file().design
-    assert (d.car_road_weight, d.car_model_error_weight) == (6e-4, 30.0)
+    assert (d.car_road_weight, d.car_model_error_weight) == (2e-4, 30.0)
     assert (d.road_weight, d.model_error_weight) == (2e-3, 3000.0)
     car = d.for_car()
-    assert (car.road_weight, car.model_error_weight) == (6e-4, 30.0) and car.for_car() == car
+    assert (car.road_weight, car.model_error_weight) == (2e-4, 30.0) and car.for_car() == car
     same = replace(d, car_road_weight=0.0, car_model_error_weight=0.0).for_car()
     assert (same.road_weight, same.model_error_weight) == (2e-3, 3000.0)
-    assert (small.settings.road_weight, small.settings.model_error_weight) == (6e-4, 30.0)
+    assert (small.settings.road_weight, small.settings.model_error_weight) == (2e-4, 30.0)
     assert small.settings.car_road_weight == 0.0
 
 

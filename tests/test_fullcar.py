@@ -181,15 +181,14 @@ def test_the_quarter_car_assumption_costs_what_the_readme_says(
 def test_the_full_vehicle_observer_holds_what_the_readme_says(
         table: list[ScenarioRun]) -> None:
     """One design for the coupled car: within 1.5x of the quarter car on the pitch
-    sequence and the random-duty rough road, 1.7x on the fixed-duty rough road (three of its
-    corners miss 1.5x), every ESR <= 0.10 there; better than the per-corner observers
-    everywhere, and the level side read within 11 % NRMSE (not the 2 % asked)."""
+    sequence and both rough roads, every ESR <= 0.10 there; better than the per-corner
+    observers everywhere, and the level side read within 11 % NRMSE (not the 2 % asked)."""
     rows = _rows(table)
-    for scen, top in (("car_pitch", 1.5), ("car_rough_random", 1.5), ("car_rough", 1.7)):
+    for scen in ("car_pitch", "car_rough_random", "car_rough"):
         for c in CORNERS:
             r = rows[scen, c]
-            assert r.esr_full <= 0.10 and r.ratio_full <= top, (scen, c, r.ratio_full)
-    assert sum(rows["car_rough", c].ratio_full <= 1.5 for c in CORNERS) == 1
+            assert r.esr_full <= 0.10 and r.ratio_full <= 1.5, (scen, c, r.ratio_full)
+    assert max(rows["car_rough", c].ratio_full for c in CORNERS) > 1.0
     for (scen, c), r in rows.items():
         assert r.esr_full < r.esr_car, (scen, c)
     for scen, corners in (("car_bumps_left", ("fr", "rr")), ("car_potholes_right",
@@ -210,8 +209,8 @@ def test_the_warp_is_what_the_full_vehicle_observer_misses(table: list[ScenarioR
              "warp": (1, -1, -1, 1)}
     rms = {k: float(np.sqrt(np.mean((err @ (np.array(w) / 2.0)) ** 2)))
            for k, w in modes.items()}
-    assert rms["warp"] == pytest.approx(0.34, abs=0.01)
-    assert max(rms[k] for k in ("heave", "pitch", "roll")) < 0.16 < 2 * 0.16 < rms["warp"]
+    assert rms["warp"] == pytest.approx(0.32, abs=0.01)
+    assert max(rms[k] for k in ("heave", "pitch", "roll")) < 0.13 < 2 * 0.13 < rms["warp"]
     split = run.car.modes["full-vehicle"]  # the report's split is this one
     assert {k: e for k, (e, _) in split.items()} == pytest.approx(rms, rel=1e-12)
     assert set(run.car.modes) == {"per-corner", "full-vehicle"}
