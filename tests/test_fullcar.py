@@ -32,7 +32,15 @@ from cosim.fullcar.scenario import (
     load_car_scenario,
     shipped_car_scenarios,
 )
-from cosim.fullcar.table import ScenarioRun, format_table, run_table, write_table
+from cosim.fullcar.table import (
+    TARGET_SCENARIOS,
+    ScenarioRun,
+    format_table,
+    format_targets,
+    run_table,
+    targets,
+    write_table,
+)
 from cosim.master import Component, CoSimulation, System, SystemDefinitionError, simulate
 from cosim.vehicle.car import CORNERS
 
@@ -373,3 +381,17 @@ def test_four_observers_run_in_libcosim_through_the_ssp_export(
                                          "resources/FullVehiclePlant.fmu",
                                          "resources/HinfObserver.fmu",
                                          "resources/PwmSignal.fmu", "resources/RoadProfile.fmu"]
+
+
+def test_the_targets_are_tallied_from_the_rows(table: list[ScenarioRun]) -> None:
+    """The table's targets line counts what the rows say: every corner of the rated
+    scenarios within 0.10 and 1.5x, and each level-side corner against 2 % NRMSE."""
+    rows = _rows(table)
+    rated = [rows[s, c] for s in TARGET_SCENARIOS for c in CORNERS]
+    level = [r for r in rows.values() if math.isnan(r.esr_quarter)]
+    t = targets(table)
+    assert t["ratio"] == (sum(r.esr_full <= 0.10 and r.ratio_full <= 1.5 for r in rated), 12)
+    assert t["level"] == (sum(r.nrmse_full <= 0.02 for r in level), 4)
+    assert format_targets(table) in format_table(table)
+    heave = [r for r in table if r.scenario.name == "car_heave"]
+    assert targets(heave) == {"ratio": (0, 0), "level": (0, 0)}

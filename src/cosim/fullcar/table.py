@@ -107,6 +107,36 @@ def run_table(scenarios: Iterable[str | Path] | None = None, *,
     return out
 
 
+#: The full-vehicle observer's targets on the nominal cars: on these scenarios every corner's
+#: ESR at most TARGET_ESR and at most TARGET_RATIO times its quarter car's, and on a one-sided
+#: event the level side's NRMSE at most TARGET_LEVEL_NRMSE (chosen: the coupled design should
+#: cost little beyond the quarter car, and read the corner an event does not reach).
+TARGET_SCENARIOS = ("car_rough", "car_rough_random", "car_pitch")
+TARGET_ESR = 0.10
+TARGET_RATIO = 1.5
+TARGET_LEVEL_NRMSE = 0.02
+
+
+def targets(runs: Sequence[ScenarioRun]) -> dict[str, tuple[int, int]]:
+    """(met, of) per target, over the runs of the scenarios they concern: ``ratio``, the
+    corners of :data:`TARGET_SCENARIOS` within TARGET_ESR and TARGET_RATIO of their quarter
+    car; ``level``, the level-side corners (no quarter car) within TARGET_LEVEL_NRMSE."""
+    rated = [r for run in runs if run.scenario.name in TARGET_SCENARIOS for r in run.rows]
+    level = [r for run in runs for r in run.rows if math.isnan(r.esr_quarter)]
+    return {"ratio": (sum(r.esr_full <= TARGET_ESR and r.ratio_full <= TARGET_RATIO
+                          for r in rated), len(rated)),
+            "level": (sum(r.nrmse_full <= TARGET_LEVEL_NRMSE for r in level), len(level))}
+
+
+def format_targets(runs: Sequence[ScenarioRun]) -> str:
+    """The targets' tally in one line."""
+    t = targets(runs)
+    return (f"Targets: full-vehicle ESR <= {TARGET_ESR:g} and <= {TARGET_RATIO:g}x the quarter "
+            f"car on {', '.join(TARGET_SCENARIOS)}: {t['ratio'][0]} of {t['ratio'][1]} "
+            f"corners; level-side NRMSE <= {100 * TARGET_LEVEL_NRMSE:g} % on one-sided "
+            f"events: {t['level'][0]} of {t['level'][1]}.")
+
+
 def _num(x: float, fmt: str = ".4f") -> str:
     return "—" if math.isnan(x) else format(x, fmt)
 
@@ -134,6 +164,7 @@ def format_table(runs: Sequence[ScenarioRun]) -> str:
                          f"{_num(r.esr_car)} | {_ratio(r.ratio)} | {_num(r.esr_full)} | "
                          f"{_ratio(r.ratio_full)} | {_pct(r.nrmse_quarter)} | "
                          f"{_pct(r.nrmse_car)} | {_pct(r.nrmse_full)} |")
+    lines += ["", format_targets(runs)]
     lines += ["", "| scenario | what | RMS heave [mm] | RMS pitch [mrad] | RMS roll [mrad] |",
               "|---|---|---|---|---|"]
     for run in runs:
