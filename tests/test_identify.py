@@ -225,6 +225,22 @@ def test_noisy_standard_errors_cover_the_truth(fmus: dict[str, Path]) -> None:
     assert inside / total >= 0.8, f"{inside} of {total} intervals hold the truth"
 
 
+def test_the_values_are_the_optimum_of_the_weights_reported(fmus: dict[str, Path]) -> None:
+    """The reweighted passes end when the residual RMS is within 5 % of the levels the last
+    pass was weighted by: the values are the optimum of that cost (``weights``, with the cost
+    and the standard errors), ``sigma`` the RMS beside them. Fitted again with those weights
+    from its end, the fit stays put with the same cost."""
+    data = _own(rig_recording(duration=3.0, plant=EXAMPLE_DAMPER, seed=2, fmus=fmus))
+    fit = identify(data, BASE, fmus["qov"], models=("tanh",)).best
+    assert fit.weights.keys() == fit.sigma.keys() and fit.weights != fit.sigma
+    assert all(abs(fit.sigma[c] / w - 1) < 0.05 for c, w in fit.weights.items())
+    again = identify(data, BASE, fmus["qov"], models=("tanh",), noise=fit.weights,
+                     start=fit.values).best
+    assert again.cost == pytest.approx(fit.cost, rel=1e-9)
+    for name in fit.names:
+        assert abs(again.values[name] - fit.values[name]) < 1e-3 * fit.std_errors[name], name
+
+
 def test_standard_errors_do_not_depend_on_the_start(fmus: dict[str, Path]) -> None:
     """From Table 1 or from the optimum, the same fit and the same standard errors (the
     Jacobian is taken anew at the optimum)."""

@@ -148,7 +148,8 @@ class Fit:
     intervals: dict[str, tuple[float, float]]  # 2-sigma profile intervals (profile_intervals)
     correlation: np.ndarray  # correlations of the fitted parameters, in ``names`` order
     condition: float  # condition number of the weighted Jacobian (log parameters)
-    sigma: dict[str, float]  # channel -> noise level the residual was weighted by
+    sigma: dict[str, float]  # channel -> its noise level: the residual RMS at the optimum
+    # (the levels given, with ``noise``)
     fit_nrmse: dict[str, float]  # channel -> NRMSE on the fit part (after the transient)
     validation_nrmse: dict[str, float]  # channel -> NRMSE on the validation part
     validation_esr: dict[str, float]  # channel -> ESR on the validation part
@@ -158,6 +159,10 @@ class Fit:
     evaluations: int
     warnings: list[str] = field(default_factory=list)
     cost: float = math.nan  # half the sum of squares of the weighted residual at the optimum
+    # channel -> the level its residual was weighted by in the last pass: the values are the
+    # optimum of that cost, and the standard errors are its (``sigma`` differs from it by
+    # less than WEIGHT_TOLERANCE)
+    weights: dict[str, float] = field(default_factory=dict)
 
     def score(self, channel: str) -> float:
         return self.validation_nrmse[channel]
@@ -282,8 +287,8 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
         passes = [(sigma or residual.spread, RANKING_TOLERANCE, RANKING_DIFF_STEP,
                    RANKING_EVALUATIONS)]
     end = _run_passes(least_squares, residual, cand, passes)
-    if cand.observer and noise is not None:  # weighted by the levels given, not its own
-        end = end._replace(weights=passes[0][0])
+    if cand.observer and noise is not None:  # the levels given, not its own
+        end = end._replace(levels=end.weights)
     x = end.x
     values = search.values_of(x)
     spread = _spread(residual, x, end)
@@ -308,9 +313,9 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
                                    residual.spread)
     se_w = dict(zip(names, spread.se_white.tolist(), strict=True))
     return Fit(cand, names, search.start, values_d, se_d, se_w, intervals, spread.corr,
-               spread.cond, end.weights, fit_nrmse, val_nrmse, val_esr, full, search.plant(x),
+               spread.cond, end.levels, fit_nrmse, val_nrmse, val_esr, full, search.plant(x),
                search.delay_of(x), end.evaluations, warnings,
-               0.5 * float(spread.fun @ spread.fun))
+               0.5 * float(spread.fun @ spread.fun), end.weights)
 
 
 def _known_levels(noise: dict[str, float], residual: Residual) -> dict[str, float]:
@@ -325,12 +330,14 @@ def _known_levels(noise: dict[str, float], residual: Residual) -> dict[str, floa
 
 
 class _End(NamedTuple):
-    """Where the passes of a fit ended: x, its fitted outputs, the weights they give, the
-    last pass's finite-difference step, the evaluations and the passes' warnings."""
+    """Where the passes of a fit ended: x, its fitted outputs, the noise levels the last pass
+    was weighted by (x is that cost's optimum), the levels its residuals give (their RMS),
+    the last pass's finite-difference step, the evaluations and the passes' warnings."""
 
     x: np.ndarray
     out: np.ndarray
     weights: dict[str, float]
+    levels: dict[str, float]
     step: float
     evaluations: int
     warnings: list[str]
@@ -371,7 +378,12 @@ def _run_passes(least_squares: Callable[..., Any], residual: Residual, cand: Can
                                  for c in residual.meas):
             break  # the noise levels the fit was weighted by are the residuals' own
     assert res is not None
-    return _End(x, out, weights, step, evaluations, warnings)
+    # the weights of the last pass, not the levels its residuals give: where the structure
+    # is wrong the channels pull the values apart and their balance moves with the weights
+    # (seed 212's tanh fit to a Bouc-Wen damper: weighted by its residual RMS, 1-3 % off the
+    # levels it was fitted with, the optimum's c_0 is 25.1 instead of 32.1, 3.8 of its
+    # standard errors), so x is the optimum of the cost weighted by them only
+    return _End(x, out, used, weights, step, evaluations, warnings)
 
 
 def _pass_warnings(solved: Solved, cand: Candidate, data: Data, evaluations: int
