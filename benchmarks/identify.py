@@ -199,7 +199,7 @@ def _reference(damper: str, model: str, seed: int, duration: float, truth: Any, 
     fit's levels, the lower-cost of its fits from Table 1's values and from the noisy fit's
     end (both in the same box, centred on Table 1's): a fit stuck in a local minimum is not
     the optimum."""
-    fits = [_fit(damper, model, seed, duration, truth, base, fmus, noisy.sigma, start)
+    fits = [_fit(damper, model, seed, duration, truth, base, fmus, noisy.weights, start)
             for start in (None, noisy.values)]
     kept = min(fits, key=lambda f: f.cost)
     if abs(fits[0].cost - fits[1].cost) > COST_TOLERANCE:
