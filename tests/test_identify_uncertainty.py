@@ -41,6 +41,40 @@ def test_profile_intervals_match_a_brute_force_profile() -> None:
     assert abs((hi - x[1]) / (x[1] - lo) - 1) > 0.02  # a cost that is not quadratic
 
 
+def test_a_quantity_held_on_a_bound_stays_there_in_the_profile() -> None:
+    """A fit with c held on its bound (y = a + b t + c t^2, c correlated with a): a's profile
+    re-fits b alone, its ends where the cost with c on the bound has risen by 2 s^2. Moved
+    along the unbounded path instead, c leaves its bound on one side, and that end is off by
+    half the interval (narrower: seed 212's Bouc-Wen c_0 had +-0.04 % so)."""
+    from scipy.optimize import least_squares
+
+    from cosim.identify.uncertainty import covariance, profile_intervals
+
+    t = np.linspace(0.0, 1.0, 40)
+    rng = np.random.default_rng(5)
+    y = 1.0 + 0.5 * t + 0.8 * t**2 + 0.1 * rng.standard_normal(len(t))
+    c_bound = 0.3  # the box stops c at 0.3, the data want about 0.8: pushed outward
+
+    def f(x: np.ndarray) -> np.ndarray:
+        return (x[0] + x[1] * t + x[2] * t**2 - y) / 0.1
+
+    bounds = (np.full(3, -5.0), np.array([5.0, 5.0, c_bound]))
+    fit = least_squares(lambda z: f(np.array([z[0], z[1], c_bound])), np.zeros(2))
+    x = np.array([*fit.x, c_bound])
+    fun = f(x)
+    jac = np.column_stack([np.ones_like(t), t, t**2]) / 0.1
+    _, white, _, _ = covariance(jac, fun, 3, 1)
+    fixed = np.array([False, False, True])
+    ends = profile_intervals(f, x, fun, jac, white, white, [0], bounds, fixed)[0]
+    s2 = float(fun @ fun) / (len(t) - 3)
+    base = 0.5 * float(fun @ fun)
+    for end in ends:  # brute force: the best b for this a, c on its bound
+        best = least_squares(lambda z, e=end: f(np.array([e, z[0], c_bound])), [x[1]])
+        assert 0.5 * float(best.fun @ best.fun) - base == pytest.approx(2.0 * s2, rel=0.1)
+    free = profile_intervals(f, x, fun, jac, white, white, [0], bounds)[0]
+    assert abs(free[1] - ends[1]) > 0.3 * (ends[1] - ends[0])
+
+
 def test_a_confounded_pair_names_the_combination_the_data_fix() -> None:
     from cosim.identify.uncertainty import confounded
 

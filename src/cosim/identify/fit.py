@@ -298,7 +298,7 @@ def fit_candidate(sim: PlantSimulator, data: Data, base: Parameters, cand: Candi
                  and not spread.dead[i]]
         ends = profile_intervals(lambda z: residual(z, end.weights), x, spread.fun,
                                  spread.jac, spread.cov, spread.white, which,
-                                 (search.lower, search.upper))
+                                 (search.lower, search.upper), search.at_bound(x) != 0)
         intervals = {search.names[i]: (search.value_at(i, lo), search.value_at(i, hi))
                      for i, (lo, hi) in ends.items()}
     full = sim.run(search.plant(x), data.time, data.z_r, data.u, road=data.road,

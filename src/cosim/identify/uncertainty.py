@@ -112,8 +112,8 @@ PROFILE_ITERATIONS = 3
 
 def profile_intervals(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fun: np.ndarray,
                       jac: np.ndarray, cov: np.ndarray, white: np.ndarray,
-                      which: Sequence[int], bounds: tuple[np.ndarray, np.ndarray]
-                      ) -> dict[int, tuple[float, float]]:
+                      which: Sequence[int], bounds: tuple[np.ndarray, np.ndarray],
+                      fixed: np.ndarray | None = None) -> dict[int, tuple[float, float]]:
     """2-sigma profile-likelihood intervals, in the fit's coordinates, of the parameters
     ``which`` of the optimum ``x`` of the weighted residual ``f`` (``fun`` = f(x), ``jac``
     its Jacobian there).
@@ -125,17 +125,29 @@ def profile_intervals(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, fun:
     Gauss-Newton step at the end; the distance is corrected from the cost's rise (at most
     :data:`PROFILE_ITERATIONS` times), so a cost that is not quadratic gives an interval
     that is not symmetric. An end at the search's bound is the bound.
+
+    ``fixed`` (a mask) keeps quantities where they are, those on a bound of the search that
+    the cost pushes outward: the profile re-fits the others within the box, and these stay
+    on their bound (followed along the unbounded path, a poorly determined one such as a
+    misspecified fit's a_disp, standard error 70 times its value, left the box at once, and
+    seed 212's c_0 got an interval of +-0.04 % against a standard error of 6 %).
     """
     n = len(x)
+    fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
     s2 = float(fun @ fun) / max(len(fun) - n, 1)
     base = 0.5 * float(fun @ fun)
     out: dict[int, tuple[float, float]] = {}
     for i in which:
         if not (white[i, i] > 0 and cov[i, i] > 0):
             continue
-        others = np.arange(n) != i
+        others = (np.arange(n) != i) & ~fixed
         solve = np.linalg.pinv(jac[:, others])
-        path = white[:, i] / white[i, i]
+        if fixed.any():  # the others' regression on it, the fixed ones apart
+            path = np.zeros(n)
+            path[i] = 1.0
+            path[others] = -solve @ jac[:, i]
+        else:
+            path = white[:, i] / white[i, i]
         target = 2.0 * s2 * cov[i, i] / white[i, i]
         ends = []
         for side in (-1.0, 1.0):
