@@ -54,27 +54,3 @@ def test_a_fit_inside_the_box_is_plain_trfs() -> None:
     plain = least_squares(fun, x0, bounds=(LOWER, UPPER), diff_step=1e-8, **OPTIONS)
     assert plain.nfev <= ROUND and s.evaluations == plain.nfev
     assert np.array_equal(s.x, plain.x) and s.converged and not s.held.any()
-
-
-def test_a_round_that_converges_short_of_a_bound_holds_it_there() -> None:
-    """trf's ftol or xtol can end a round with a quantity 0.1 % short of a bound the cost
-    pushes it through (its steps cut short by the bound): it is held on the bound and the
-    others are fitted on, not taken for the optimum."""
-    calls = []
-
-    def short(fun, x0, **kw):  # the first round stops 1e-4 of the range short of the bound
-        res = least_squares(fun, x0, **kw)
-        if not calls:
-            res.x = res.x.copy()
-            res.x[0] = UPPER[0] - 1e-4 * (UPPER[0] - LOWER[0])
-            res.x[1] = 0.0
-            res.status, res.grad = 2, np.array([-0.5, 0.0, 0.0])
-        calls.append(len(x0))
-        return res
-
-    fun = _rosenbrock(1.0)  # x0 wants 1, the box stops it at 0.5
-    s = solve(short, fun, np.array([-1.0, 1.0, 0.0]), LOWER, UPPER, _at_bound, 400, 1e-8,
-              **OPTIONS)
-    assert calls == [3, 2]  # a second round with the first held
-    assert s.converged and s.x[0] == UPPER[0] and list(s.held) == [True, False, False]
-    assert np.allclose(s.x[1:], [0.25, 1.0], atol=1e-9)

@@ -17,13 +17,8 @@ crawls alike, and the active-set ``dogbox`` falls into another minimum (cost 115
 So :func:`solve` runs in rounds (:data:`ROUND` evaluations): after a round that did not
 converge, a quantity on its bound (:meth:`Search.at_bound`, the bound warning's rule) whose
 cost falls outward is set on the bound and held, and the others are fitted on from there; a
-held one whose cost falls inward is let go. A round that converges is checked alike: trf's
-ftol and xtol stop it near a bound where its steps are cut short there (seed 212's Bouc-Wen
-fit "converged" with tau, a_disp, k_0 and a_vel 0.1 % off their bounds, the gradient 480,
-and the next pass crawled again), so what it leaves on a bound pushed outward is held and
-fitted on too. The fit has converged when a round converges, every held one stays and none
-is pushed out anew. A fit that converges in its first round inside the box is what it was
-without them.
+held one whose cost falls inward is let go. The fit has converged when a round converges and
+every held one stays. A fit that converges in its first round is what it was without them.
 """
 
 from __future__ import annotations
@@ -253,14 +248,13 @@ def solve(least_squares: Callable[..., Any], fun: Fun, x: np.ndarray, lower: np.
         x[free] = res.x
         side = at_bound(x)
         pushed = _pushed_out(fun, x, res, free, side, step)
-        if res.status > 0 and np.array_equal(pushed, held):
-            return Solved(x, res, used, True, held)  # converged, the held stay, none new
+        if res.status > 0 and np.array_equal(pushed & held, held):
+            return Solved(x, res, used, True, held)  # converged, and the held stay held
         if used >= budget:
             return Solved(x, res, used, False, held)
-        # what falls outward is held (a free quantity a round that converged left near its
-        # bound too: trf stops there by its ftol or xtol, its steps cut short by the bound,
-        # not at the optimum of the others), what falls inward let go
-        held = pushed
+        # a round that converged lets go what falls inward and holds nothing new: a free
+        # quantity it left on a bound is where the cost is least
+        held = pushed & held if res.status > 0 else pushed
         x = np.where(held, np.where(side < 0, lower, upper), x)
 
 
