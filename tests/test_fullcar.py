@@ -395,3 +395,4 @@ def test_the_targets_are_tallied_from_the_rows(table: list[ScenarioRun]) -> None
     assert format_targets(table) in format_table(table)
     heave = [r for r in table if r.scenario.name == "car_heave"]
     assert targets(heave) == {"ratio": (0, 0), "level": (0, 0)}
+    assert format_targets(heave).count("none in these scenarios") == 2

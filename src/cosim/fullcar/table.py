@@ -131,10 +131,15 @@ def targets(runs: Sequence[ScenarioRun]) -> dict[str, tuple[int, int]]:
 def format_targets(runs: Sequence[ScenarioRun]) -> str:
     """The targets' tally in one line."""
     t = targets(runs)
+
+    def tally(key: str, what: str) -> str:
+        met, of = t[key]
+        return f"{met} of {of}{what}" if of else "none in these scenarios"
+
     return (f"Targets: full-vehicle ESR <= {TARGET_ESR:g} and <= {TARGET_RATIO:g}x the quarter "
-            f"car on {', '.join(TARGET_SCENARIOS)}: {t['ratio'][0]} of {t['ratio'][1]} "
-            f"corners; level-side NRMSE <= {100 * TARGET_LEVEL_NRMSE:g} % on one-sided "
-            f"events: {t['level'][0]} of {t['level'][1]}.")
+            f"car on {', '.join(TARGET_SCENARIOS)}: {tally('ratio', ' corners')}; level-side "
+            f"NRMSE <= {100 * TARGET_LEVEL_NRMSE:g} % on one-sided events: "
+            f"{tally('level', '')}.")
 
 
 def _num(x: float, fmt: str = ".4f") -> str:
