@@ -12,20 +12,21 @@ per-step cost is benchmarks/car_observer_step.py's.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 
 from _common import header
 from cosim.experiments.experiment import ensure_fmus
-from cosim.fullcar.rig import TARGET_ESR, run_rig
+from cosim.fullcar.rig import TARGET_ESR as RIG_TARGET_ESR
+from cosim.fullcar.rig import run_rig
 from cosim.fullcar.rig import targets as rig_targets
 from cosim.fullcar.table import (
-    TARGET_LEVEL_NRMSE,
-    TARGET_RATIO,
-    TARGET_SCENARIOS,
     format_targets,
+    level_met,
+    level_rows,
+    rated_met,
+    rated_rows,
     run_table,
     targets,
 )
@@ -41,16 +42,12 @@ def main() -> int:
     runs = run_table(fmus=fmus)
     print(f"{'scenario':<20} {'corner':<7} {'ESR full-vehicle':>16} {'quarter car':>12} "
           f"{'ratio':>6} {'met':>4}")
-    for run in runs:
-        for r in run.rows:
-            if run.scenario.name in TARGET_SCENARIOS:
-                ok = r.esr_full <= 0.10 and r.ratio_full <= TARGET_RATIO
-                print(f"{r.scenario:<20} {r.corner:<7} {r.esr_full:>16.4f} "
-                      f"{r.esr_quarter:>12.4f} {r.ratio_full:>6.2f} {'yes' if ok else 'NO':>4}")
-            elif math.isnan(r.esr_quarter):
-                ok = r.nrmse_full <= TARGET_LEVEL_NRMSE
-                print(f"{r.scenario:<20} {r.corner:<7} {'NRMSE':>16} "
-                      f"{100 * r.nrmse_full:>11.2f}% {'':>6} {'yes' if ok else 'NO':>4}")
+    for r in rated_rows(runs):
+        print(f"{r.scenario:<20} {r.corner:<7} {r.esr_full:>16.4f} {r.esr_quarter:>12.4f} "
+              f"{r.ratio_full:>6.2f} {'yes' if rated_met(r) else 'NO':>4}")
+    for r in level_rows(runs):
+        print(f"{r.scenario:<20} {r.corner:<7} {'NRMSE':>16} {100 * r.nrmse_full:>11.2f}% "
+              f"{'':>6} {'yes' if level_met(r) else 'NO':>4}")
     print(format_targets(runs))
     t = targets(runs)
     met = t["ratio"][0] == t["ratio"][1] and t["level"][0] == t["level"][1]
@@ -60,7 +57,7 @@ def main() -> int:
             print(f"{r.scenario.name:<20} ESR full-vehicle "
                   + ", ".join(f"{c} {r.esr['full-vehicle'][c]:.4f}" for c in CORNERS))
         rt = rig_targets(rig)
-        print(f"rig-like cars: full-vehicle ESR <= {TARGET_ESR:g} at {rt['esr'][0]} of "
+        print(f"rig-like cars: full-vehicle ESR <= {RIG_TARGET_ESR:g} at {rt['esr'][0]} of "
               f"{rt['esr'][1]} corners; <= the Kalman baseline at {rt['kalman'][0]} of "
               f"{rt['kalman'][1]}")
         met = met and rt["esr"][0] == rt["esr"][1]

@@ -117,15 +117,33 @@ TARGET_RATIO = 1.5
 TARGET_LEVEL_NRMSE = 0.02
 
 
+def rated_rows(runs: Sequence[ScenarioRun]) -> list[CornerRow]:
+    """The corners of :data:`TARGET_SCENARIOS` among the runs, in order."""
+    return [r for run in runs if run.scenario.name in TARGET_SCENARIOS for r in run.rows]
+
+
+def level_rows(runs: Sequence[ScenarioRun]) -> list[CornerRow]:
+    """The corners on a level road (no quarter car) among the runs, in order."""
+    return [r for run in runs for r in run.rows if math.isnan(r.esr_quarter)]
+
+
+def rated_met(r: CornerRow) -> bool:
+    """A rated corner within TARGET_ESR and TARGET_RATIO of its quarter car."""
+    return r.esr_full <= TARGET_ESR and r.ratio_full <= TARGET_RATIO
+
+
+def level_met(r: CornerRow) -> bool:
+    """A level-side corner within TARGET_LEVEL_NRMSE."""
+    return r.nrmse_full <= TARGET_LEVEL_NRMSE
+
+
 def targets(runs: Sequence[ScenarioRun]) -> dict[str, tuple[int, int]]:
     """(met, of) per target, over the runs of the scenarios they concern: ``ratio``, the
-    corners of :data:`TARGET_SCENARIOS` within TARGET_ESR and TARGET_RATIO of their quarter
-    car; ``level``, the level-side corners (no quarter car) within TARGET_LEVEL_NRMSE."""
-    rated = [r for run in runs if run.scenario.name in TARGET_SCENARIOS for r in run.rows]
-    level = [r for run in runs for r in run.rows if math.isnan(r.esr_quarter)]
-    return {"ratio": (sum(r.esr_full <= TARGET_ESR and r.ratio_full <= TARGET_RATIO
-                          for r in rated), len(rated)),
-            "level": (sum(r.nrmse_full <= TARGET_LEVEL_NRMSE for r in level), len(level))}
+    :func:`rated_rows` that are :func:`rated_met`; ``level``, the :func:`level_rows` that are
+    :func:`level_met`."""
+    rated, level = rated_rows(runs), level_rows(runs)
+    return {"ratio": (sum(map(rated_met, rated)), len(rated)),
+            "level": (sum(map(level_met, level)), len(level))}
 
 
 def format_targets(runs: Sequence[ScenarioRun]) -> str:
